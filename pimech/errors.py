@@ -1,0 +1,50 @@
+"""The one exception family pimech raises for bad input.
+
+Every message has one phrasing: ``"<where>: <what is wrong>"``, where *where*
+names the file (or ``poses[17]``, ``<array>``) so a batch job's log line is
+enough to find the culprit.
+"""
+
+from __future__ import annotations
+
+
+class PimechError(ValueError):
+    """Bad input: a model, an option or a pose that pimech cannot use.
+
+    Parameters
+    ----------
+    where : str
+        The file name, ``<bytes>``, ``<array>`` or ``poses[i]``.
+    what : str
+        What is wrong, lower case, no trailing period.
+    """
+
+    def __init__(self, where: str, what: str) -> None:
+        self.where = where
+        self.what = what
+        super().__init__(f"{where}: {what}")
+
+
+class GeometryError(PimechError):
+    """A model that cannot be loaded or analysed (HTTP 422, CLI exit 2)."""
+
+
+class FormatError(GeometryError):
+    """A model in a format pimech does not read (HTTP 415)."""
+
+
+class PoseError(PimechError):
+    """A pose label that is not a proper rigid motion, or a malformed pose file.
+
+    ``index`` is the position of the first bad pose in the batch (flattened,
+    row-major over the leading dimensions), or ``None`` when the whole batch is
+    malformed.
+    """
+
+    def __init__(self, where: str, what: str, index: int | None = None) -> None:
+        self.index = index
+        super().__init__(where, what)
+
+
+class OptionError(PimechError):
+    """An analysis option outside its domain."""

@@ -1,0 +1,154 @@
+"""The validated geometry every analysis starts from."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import NDArray
+
+from .errors import GeometryError
+from .tolerance import tol
+
+#: Refuse models beyond these counts: they would not fit the memory budget.
+MAX_VERTICES = 50_000_000
+MAX_FACES = 50_000_000
+
+
+@dataclass(frozen=True)
+class Geometry:
+    """A triangle mesh or a point cloud, validated.
+
+    Attributes
+    ----------
+    vertices : (n, 3) float64
+        Mesh vertices referenced by at least one face, or the cloud's points.
+    faces : (m, 3) int64 or None
+        Triangles (``None`` for a point cloud); zero-area faces removed.
+    source : str
+        The file name or ``<array>``, used in every message.
+    dropped_faces : int
+        Zero-area (degenerate) faces removed during validation.
+    unreferenced_vertices : int
+        Vertices no face used, removed during validation.
+    """
+
+    vertices: NDArray[np.float64]
+    faces: NDArray[np.int64] | None
+    source: str = "<array>"
+    dropped_faces: int = 0
+    unreferenced_vertices: int = 0
+    input_vertices: NDArray[np.float64] | None = field(default=None, repr=False)
+
+    @property
+    def kind(self) -> str:
+        return "point_cloud" if self.faces is None else "mesh"
+
+    @property
+    def all_vertices(self) -> NDArray[np.float64]:
+        """Every vertex of the file, referenced or not (the paper's point set)."""
+        return self.vertices if self.input_vertices is None else self.input_vertices
+
+
+def _check_points(points: NDArray[np.float64], source: str) -> None:
+    if points.shape[0] < 4:
+        raise GeometryError(source, f"has {points.shape[0]} points, at least 4 are needed")
+    if points.shape[0] > MAX_VERTICES:
+        raise GeometryError(source, f"has {points.shape[0]} points, more than {MAX_VERTICES}")
+    if not np.isfinite(points).all():
+        bad = int(np.argwhere(~np.isfinite(points))[0, 0])
+        raise GeometryError(source, f"point {bad} has a non-finite coordinate")
+    biggest = float(np.abs(points).max())
+    if biggest > tol.max_coordinate:
+        raise GeometryError(
+            source, f"a coordinate of magnitude {biggest:.3g} exceeds {tol.max_coordinate:.0e}"
+        )
+    centred = points - points.mean(axis=0)
+    # Singular values of a subsample are enough to detect flatness; the full
+    # SVD of millions of points would dominate the load time.
+    step = max(1, points.shape[0] // 200_000)
+    sv = np.linalg.svd(centred[::step], compute_uv=False)
+    if sv[0] <= tol.flatness * max(biggest, 1e-300) * np.sqrt(centred[::step].shape[0]):
+        raise GeometryError(source, "all points coincide")
+    if sv[1] <= tol.flatness * sv[0]:
+        raise GeometryError(source, "all points are collinear")
+    if sv[2] <= tol.flatness * sv[0]:
+        raise GeometryError(source, "all points are coplanar")
+
+
+def make_geometry(
+    vertices: object,
+    faces: object | None = None,
+    source: str = "<array>",
+) -> Geometry:
+    """Validate raw arrays and build a :class:`Geometry`.
+
+    Parameters
+    ----------
+    vertices : (n, 3) array_like
+        Coordinates in model units.
+    faces : (m, 3) array_like of int, optional
+        Triangle vertex indices; ``None`` or empty for a point cloud.
+    source : str
+        Name used in error messages.
+
+    Raises
+    ------
+    GeometryError
+        With a message naming ``source`` and the problem.
+    """
+    try:
+        v = np.asarray(vertices, dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        raise GeometryError(source, f"coordinates are not numbers ({exc})") from None
+    if v.ndim != 2 or v.shape[1] != 3:
+        raise GeometryError(source, f"coordinates have shape {v.shape}, expected (n, 3)")
+    if faces is None or np.size(faces) == 0:  # type: ignore[arg-type]
+        _check_points(v, source)
+        return Geometry(np.ascontiguousarray(v), None, source)
+
+    f_raw = np.asarray(faces)
+    if f_raw.ndim != 2 or f_raw.shape[1] != 3:
+        raise GeometryError(source, f"faces have shape {f_raw.shape}, expected (m, 3) triangles")
+    if f_raw.shape[0] > MAX_FACES:
+        raise GeometryError(source, f"has {f_raw.shape[0]} faces, more than {MAX_FACES}")
+    if not np.issubdtype(f_raw.dtype, np.integer):
+        if not np.all(np.isfinite(f_raw)) or np.any(f_raw != np.round(f_raw)):
+            raise GeometryError(source, "face indices are not integers")
+    f = f_raw.astype(np.int64)
+    bad = np.flatnonzero((f < 0).any(axis=1) | (f >= v.shape[0]).any(axis=1))
+    if bad.size:
+        i = int(bad[0])
+        raise GeometryError(
+            source,
+            f"face {i} has vertex index {f[i].tolist()} out of range 0..{v.shape[0] - 1} "
+            f"({bad.size} such faces)",
+        )
+    if not np.isfinite(v).all():
+        badv = int(np.argwhere(~np.isfinite(v))[0, 0])
+        raise GeometryError(source, f"vertex {badv} has a non-finite coordinate")
+
+    used = np.unique(f)
+    _check_points(v[used], source)
+    # Degenerate faces carry no area and no orientation: drop and count them.
+    a, b, c = v[f[:, 0]], v[f[:, 1]], v[f[:, 2]]
+    doubled_area = np.linalg.norm(np.cross(b - a, c - a), axis=1)
+    extent = float(np.linalg.norm(v[used].max(axis=0) - v[used].min(axis=0)))
+    keep = doubled_area > 2.0 * tol.zero_area * extent**2
+    dropped = int(f.shape[0] - keep.sum())
+    f = f[keep]
+    if f.shape[0] == 0:
+        raise GeometryError(source, "every face has zero area")
+    used = np.unique(f)
+    remap = np.full(v.shape[0], -1, dtype=np.int64)
+    remap[used] = np.arange(used.size)
+    compact_v = np.ascontiguousarray(v[used])
+    _check_points(compact_v, source)
+    return Geometry(
+        compact_v,
+        np.ascontiguousarray(remap[f]),
+        source,
+        dropped_faces=dropped,
+        unreferenced_vertices=int(v.shape[0] - used.size),
+        input_vertices=None if used.size == v.shape[0] else np.ascontiguousarray(v),
+    )

@@ -1,0 +1,101 @@
+"""Pose conversion between the model frame and the PA frame (SPEC.md §1).
+
+Poses are camera-from-model, ``x_cam = R x_model + t``. With the PA frame
+``x_model = c + V x_pa``::
+
+    R_pa = R V          t_pa = t + R c
+    R    = R_pa Vᵀ      t    = t_pa − R c
+
+All functions take leading batch dimensions, ``(..., 3, 3)`` and ``(..., 3)``,
+and never loop in Python per pose.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from .errors import PoseError
+from .tolerance import tol
+
+
+def as_rotations(rotations: ArrayLike, where: str = "poses") -> NDArray[np.float64]:
+    """Validate ``(..., 3, 3)`` proper rotations; raise naming the first bad index.
+
+    Accepts ``(..., 9)`` row-major too (BOP's ``cam_R_m2c``).
+    """
+    try:
+        r = np.asarray(rotations, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise PoseError(where, "rotations are not numeric arrays") from None
+    if r.ndim >= 1 and r.shape[-1] == 9:
+        r = r.reshape(*r.shape[:-1], 3, 3)
+    if r.ndim < 2 or r.shape[-2:] != (3, 3):
+        raise PoseError(where, f"rotations have shape {r.shape}, expected (..., 3, 3) or (..., 9)")
+    flat = r.reshape(-1, 3, 3)
+    finite: NDArray[np.bool_] = np.asarray(np.isfinite(flat).all(axis=(1, 2)))
+    err = np.abs(flat @ np.swapaxes(flat, 1, 2) - np.eye(3)).max(axis=(1, 2))
+    det = np.linalg.det(np.where(finite[:, None, None], flat, 0.0))
+    bad = np.flatnonzero(~finite | ~(err <= tol.orthonormal) | ~(det > 0))
+    if bad.size:
+        i = int(bad[0])
+        if not finite[i]:
+            what = "rotation has a non-finite entry"
+        elif not err[i] <= tol.orthonormal:
+            what = f"rotation is not orthonormal (|R Rᵀ − I| = {err[i]:.2e} > {tol.orthonormal:g})"
+        else:
+            what = f"rotation has determinant {det[i]:.6g}, a proper rotation has +1"
+        raise PoseError(f"{where}[{i}]", what, index=i)
+    return r
+
+
+def as_translations(translations: ArrayLike, batch_shape: tuple[int, ...],
+                    where: str = "poses") -> NDArray[np.float64]:
+    """Validate ``(..., 3)`` finite translations matching ``batch_shape``."""
+    try:
+        t = np.asarray(translations, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise PoseError(where, "translations are not numeric arrays") from None
+    if t.shape[-2:] == (3, 1):
+        t = t[..., 0]
+    if t.shape != (*batch_shape, 3):
+        raise PoseError(where, f"translations have shape {t.shape}, expected {(*batch_shape, 3)}")
+    flat = t.reshape(-1, 3)
+    bad = np.flatnonzero(~np.isfinite(flat).all(axis=1))
+    if bad.size:
+        i = int(bad[0])
+        raise PoseError(f"{where}[{i}]", "translation has a non-finite entry", index=i)
+    return t
+
+
+def to_principal(rotation: ArrayLike, translation: ArrayLike, frame_rotation: NDArray[np.float64],
+                 centroid: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Model-frame poses to PA-frame poses: ``R_pa = R V``, ``t_pa = t + R c``.
+
+    Parameters
+    ----------
+    rotation : (..., 3, 3) or (..., 9) float
+    translation : (..., 3) float
+    frame_rotation : (3, 3) float
+        ``V``.
+    centroid : (3,) float
+        ``c``.
+
+    Returns
+    -------
+    R_pa : (..., 3, 3) float
+    t_pa : (..., 3) float
+    """
+    r = as_rotations(rotation)
+    t = as_translations(translation, r.shape[:-2])
+    return r @ frame_rotation, t + r @ centroid
+
+
+def to_original(rotation_pa: ArrayLike, translation_pa: ArrayLike,
+                frame_rotation: NDArray[np.float64],
+                centroid: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """PA-frame poses to model-frame poses: ``R = R_pa Vᵀ``, ``t = t_pa − R c``."""
+    r_pa = as_rotations(rotation_pa)
+    t_pa = as_translations(translation_pa, r_pa.shape[:-2])
+    r = r_pa @ frame_rotation.T
+    return r, t_pa - r @ centroid

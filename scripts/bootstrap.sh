@@ -1,0 +1,35 @@
+#!/usr/bin/env bash
+# Idempotent set-up on Debian: system packages, a virtual environment in
+# .venv, pimech with its service and dev extras. Sourced by run.sh/test.sh
+# and by docker/Dockerfile, so the tested path is the container's path.
+set -euo pipefail
+cd "$(dirname "${BASH_SOURCE[0]}")/.."
+
+# libusb-1.0-0: without it `import open3d` fails; libgomp1: Open3D's OpenMP;
+# libgl1/libegl1: loaded by Open3D's wheel at import time.
+system_packages=(python3 python3-venv python3-dev libusb-1.0-0 libgomp1 libgl1 libegl1 ca-certificates)
+[ "${PIMECH_WITH_REDIS:-0}" = 1 ] && system_packages+=(redis-server)
+missing=()
+for pkg in "${system_packages[@]}"; do
+    dpkg-query -W -f='${Status}' "$pkg" 2>/dev/null | grep -q "install ok installed" || missing+=("$pkg")
+done
+if [ "${#missing[@]}" -gt 0 ]; then
+    sudo=""
+    [ "$(id -u)" = 0 ] || sudo="sudo"
+    echo "bootstrap: installing ${missing[*]}" >&2
+    $sudo apt-get update -qq
+    DEBIAN_FRONTEND=noninteractive $sudo apt-get install -y -qq --no-install-recommends "${missing[@]}" >/dev/null
+fi
+
+python="${PYTHON:-python3}"
+venv="${PIMECH_VENV:-.venv}"
+if [ ! -x "$venv/bin/python" ]; then
+    "$python" -m venv "$venv"
+fi
+stamp="$venv/.pimech-installed"
+if [ ! -f "$stamp" ] || [ pyproject.toml -nt "$stamp" ]; then
+    "$venv/bin/python" -m pip install -q --upgrade pip
+    "$venv/bin/python" -m pip install -q -e ".[${PIMECH_EXTRAS:-service,dev}]"
+    touch "$stamp"
+fi
+export PATH="$PWD/$venv/bin:$PATH"

@@ -1,0 +1,6 @@
+#!/usr/bin/env bash
+# Set everything up (first run), then run the service on the embedded SQLite cache.
+set -euo pipefail
+cd "$(dirname "${BASH_SOURCE[0]}")/.."
+source scripts/bootstrap.sh
+exec pimech serve --host "${PIMECH_HOST:-127.0.0.1}" --port "${PIMECH_PORT:-8000}" "$@"

@@ -1,0 +1,16 @@
+#!/usr/bin/env bash
+# Set everything up (first run), then lint, type-check and run the test suite.
+set -euo pipefail
+cd "$(dirname "${BASH_SOURCE[0]}")/.."
+PIMECH_WITH_REDIS=1 source scripts/bootstrap.sh
+
+# The Redis tests talk to a real server on 127.0.0.1:6379; start one if none answers.
+if ! redis-cli -h 127.0.0.1 -p 6379 ping >/dev/null 2>&1; then
+    redis-server --daemonize yes --bind 127.0.0.1 --port 6379 --save "" --appendonly no \
+        --dir /tmp --logfile /tmp/pimech-redis.log
+    for _ in $(seq 50); do redis-cli -h 127.0.0.1 -p 6379 ping >/dev/null 2>&1 && break; sleep 0.1; done
+fi
+
+ruff check pimech service tests benchmarks scripts
+mypy
+python -m pytest -n "${PIMECH_TEST_WORKERS:-2}" -q "$@"

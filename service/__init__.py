@@ -1,0 +1,1 @@
+"""The pimech HTTP service (FastAPI); needs the ``service`` extra."""

@@ -1,0 +1,131 @@
+"""Analytic test shapes with known symmetry groups, built on the fly."""
+
+from __future__ import annotations
+
+import numpy as np
+import trimesh
+from scipy.spatial.transform import Rotation
+
+
+def mesh(m: trimesh.Trimesh) -> tuple[np.ndarray, np.ndarray]:
+    return np.asarray(m.vertices, dtype=float), np.asarray(m.faces, dtype=np.int64)
+
+
+def box(a: float = 1.0, b: float = 2.0, c: float = 3.0):
+    return mesh(trimesh.creation.box((a, b, c)))
+
+
+def cube(a: float = 1.0):
+    return box(a, a, a)
+
+
+def polygon(n: int, r: float = 1.0, phase: float = 0.0) -> np.ndarray:
+    ang = phase + 2 * np.pi * np.arange(n) / n
+    return np.stack([r * np.cos(ang), r * np.sin(ang)], axis=1)
+
+
+def prism(n: int, r: float = 1.0, h: float = 0.8, twist: float = 0.0, layers: int = 1):
+    """Regular n-gon prism along z (D_n); ``twist`` radians over the height."""
+    rings = []
+    for k in range(layers + 1):
+        z = -h / 2 + h * k / layers
+        ring = polygon(n, r, twist * k / layers)
+        rings.append(np.column_stack([ring, np.full(n, z)]))
+    v = np.concatenate([*rings, [[0, 0, -h / 2]], [[0, 0, h / 2]]])
+    bottom, top = len(v) - 2, len(v) - 1
+    faces = []
+    for k in range(layers):
+        for i in range(n):
+            a, b = k * n + i, k * n + (i + 1) % n
+            c, d = a + n, b + n
+            faces += [[a, b, d], [a, d, c]]
+    for i in range(n):
+        faces.append([bottom, (i + 1) % n, i])
+        faces.append([top, layers * n + i, layers * n + (i + 1) % n])
+    return v, np.array(faces)
+
+
+def pyramid(n: int, r: float = 1.0, h: float = 1.2):
+    """Regular n-gon pyramid, apex on +z (C_n)."""
+    ring = np.column_stack([polygon(n, r), np.zeros(n)])
+    v = np.concatenate([ring, [[0, 0, h]], [[0, 0, 0]]])
+    apex, base = n, n + 1
+    faces = []
+    for i in range(n):
+        faces.append([i, (i + 1) % n, apex])
+        faces.append([base, (i + 1) % n, i])
+    return v, np.array(faces)
+
+
+def cylinder(r: float = 0.5, h: float = 2.0, sections: int = 128):
+    return mesh(trimesh.creation.cylinder(r, h, sections=sections))
+
+
+def cone(r: float = 0.6, h: float = 1.5, sections: int = 128):
+    return mesh(trimesh.creation.cone(r, h, sections=sections))
+
+
+def sphere(subdivisions: int = 4):
+    return mesh(trimesh.creation.icosphere(subdivisions=subdivisions))
+
+
+def tetrahedron():
+    v = np.array([[1, 1, 1], [1, -1, -1], [-1, 1, -1], [-1, -1, 1]], dtype=float)
+    return mesh(trimesh.convex.convex_hull(v))
+
+
+def icosahedron():
+    return mesh(trimesh.creation.icosahedron())
+
+
+def asymmetric(seed: int = 3):
+    """A generic convex polytope: no symmetry at all (C1)."""
+    rng = np.random.default_rng(seed)
+    pts = rng.normal(size=(14, 3)) * [1.0, 1.6, 2.3]
+    return mesh(trimesh.convex.convex_hull(pts))
+
+
+def cyclic(n: int, seed: int = 5):
+    """Convex hull of n rotated copies of a generic chiral point set: exactly C_n."""
+    rng = np.random.default_rng(seed)
+    base = rng.normal(size=(4, 3)) * [0.5, 0.3, 0.6] + [1.0, 0.0, 0.0]
+    base[:, 2] += np.array([0.9, -0.4, 0.2, -0.7])  # break any z-mirror
+    pts = np.concatenate([Rotation.from_euler("z", 2 * np.pi * k / n).apply(base) for k in range(n)])
+    pts = np.concatenate([pts, [[0.0, 0.0, 1.3]]])  # an apex: no perpendicular 2-fold axis
+    return mesh(trimesh.convex.convex_hull(pts))
+
+
+def c2_shape(seed: int = 7):
+    """A shape whose only symmetry is one 2-fold axis (z)."""
+    rng = np.random.default_rng(seed)
+    base = rng.normal(size=(7, 3)) * [1.0, 0.6, 0.8] + [0.6, 0.2, 0.0]
+    pts = np.concatenate([base, base * [-1, -1, 1]])
+    return mesh(trimesh.convex.convex_hull(pts))
+
+
+def random_motion(seed: int, shift: float = 50.0) -> tuple[np.ndarray, np.ndarray]:
+    rng = np.random.default_rng(seed)
+    return Rotation.random(random_state=rng).as_matrix(), rng.normal(size=3) * shift
+
+
+def moved(shape, q: np.ndarray, d: np.ndarray):
+    v, f = shape
+    return v @ q.T + d, f
+
+
+def subdivide_one_face(shape, times: int):
+    """Split face 0 of a mesh ``times`` times, always the newest sub-triangle."""
+    v, f = shape
+    v = [tuple(x) for x in v]
+    faces = [tuple(x) for x in f]
+    target = 0
+    for _ in range(times):
+        a, b, c = faces[target]
+        centre = tuple((np.array(v[a]) + np.array(v[b]) + np.array(v[c])) / 3)
+        v.append(centre)
+        m = len(v) - 1
+        faces[target] = (a, b, m)
+        faces.append((b, c, m))
+        faces.append((c, a, m))
+        target = len(faces) - 1
+    return np.array(v), np.array(faces)

@@ -1,0 +1,102 @@
+"""The command line: reports, pose files, and one-line errors with exit 2."""
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+import shapes
+from formats import write_mesh
+from scipy.spatial.transform import Rotation
+
+from pimech.cli import main
+
+
+def run(*args):
+    proc = subprocess.run([sys.executable, "-m", "pimech.cli", *args], capture_output=True, text=True)
+    return proc.returncode, proc.stdout, proc.stderr
+
+
+@pytest.fixture(scope="module")
+def model(tmp_path_factory):
+    v, f = shapes.asymmetric()
+    return write_mesh(v * 30 + [100, 50, -20], f, tmp_path_factory.mktemp("m") / "obj_000007", "obj")
+
+
+def pose_records(n, seed=0, obj_id=7):
+    rng = np.random.default_rng(seed)
+    rs = Rotation.random(n, random_state=rng).as_matrix()
+    return [{"cam_R_m2c": r.reshape(9).tolist(), "cam_t_m2c": (rng.normal(size=3) * 100).tolist(),
+             "obj_id": obj_id, "note": f"k{i}"} for i, r in enumerate(rs)]
+
+
+def test_analyze_json(model, capsys):
+    assert main(["analyze", str(model), "--json", "--no-symmetry"]) == 0
+    report = json.loads(capsys.readouterr().out)
+    for key in ("object_id", "kind", "inertia", "centroid", "principal_moments", "rotation", "diameter"):
+        assert key in report
+    assert report["kind"] == "mesh" and report["inertia"] == "surface"
+    assert np.asarray(report["rotation"]).shape == (3, 3)
+
+
+@pytest.mark.parametrize("layout", ["list", "scene_gt"])
+def test_pose_round_trip_keeps_keys(model, tmp_path, layout):
+    records = pose_records(5)
+    other = {"cam_R_m2c": np.eye(3).reshape(9).tolist(), "cam_t_m2c": [0, 0, 1], "obj_id": 9}
+    data = records if layout == "list" else {"0": records[:2], "3": [*records[2:], other]}
+    src = tmp_path / "poses.json"
+    src.write_text(json.dumps(data))
+    pa, back = tmp_path / "pa.json", tmp_path / "back.json"
+    assert main(["poses", "to-principal", str(model), "--input", str(src), "--output", str(pa),
+                 "--no-symmetry"]) == 0
+    assert main(["poses", "to-original", str(model), "--input", str(pa), "--output", str(back),
+                 "--no-symmetry"]) == 0
+    out_pa, out_back = json.loads(pa.read_text()), json.loads(back.read_text())
+    assert type(out_pa) is type(data)
+    def flat(d):
+        return (d if isinstance(d, list) else [r for k in d for r in d[k]])
+    for orig, conv, rt in zip(flat(data), flat(out_pa), flat(out_back), strict=False):
+        assert set(orig) == set(conv) == set(rt)
+        assert orig.get("note") == conv.get("note")
+        np.testing.assert_allclose(rt["cam_R_m2c"], orig["cam_R_m2c"], atol=1e-12)
+        np.testing.assert_allclose(rt["cam_t_m2c"], orig["cam_t_m2c"], atol=1e-9)
+        if orig["obj_id"] == 9:  # another object's record passes through untouched
+            assert conv == orig
+        else:
+            assert not np.allclose(conv["cam_t_m2c"], orig["cam_t_m2c"])
+
+
+def test_errors_are_one_line_exit_2(model, tmp_path):
+    bad_json = tmp_path / "bad.json"
+    bad_json.write_text("{not json")
+    bad_pose = tmp_path / "bad_pose.json"
+    recs = pose_records(4)
+    recs[2]["cam_R_m2c"] = [1, 0, 0, 0, 1, 0, 0, 0, -1]
+    bad_pose.write_text(json.dumps(recs))
+    short = tmp_path / "short.json"
+    short.write_text(json.dumps([{"cam_R_m2c": [1, 0, 0], "cam_t_m2c": [0, 0, 0]}]))
+    empty = tmp_path / "empty.ply"
+    empty.write_bytes(b"")
+    v, f = shapes.box()
+    open_box = write_mesh(v, f[1:], tmp_path / "open_box", "obj")
+    cases = [
+        (["analyze", str(tmp_path / "missing.ply")], "cannot read file"),
+        (["analyze", str(empty)], "file is empty"),
+        (["analyze", str(open_box), "--inertia", "volume"], "closed"),
+        (["analyze", str(model), "--tolerance", "-1"], "tolerance"),
+        (["analyze"], "required"),
+        (["frobnicate"], "invalid choice"),
+        (["poses", "to-principal", str(model), "--input", str(bad_json)], "invalid JSON"),
+        (["poses", "to-principal", str(model), "--input", str(bad_pose), "--no-symmetry"],
+         r"poses[2]: rotation has determinant"),
+        (["poses", "to-original", str(model), "--input", str(short), "--no-symmetry"],
+         "poses[0]: needs cam_R_m2c"),
+        (["poses", "to-principal", str(model), "--input", str(bad_pose), "--obj-id", "3"],
+         "no record has obj_id 3"),
+    ]
+    for args, message in cases:
+        code, _out, err = run(*args)
+        assert code == 2, (args, err)
+        assert err.count("\n") == 1 and "Traceback" not in err, err
+        assert message in err, (message, err)

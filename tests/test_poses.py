@@ -1,0 +1,81 @@
+"""Pose conversion: round trips, the camera-frame identity, validation."""
+
+import numpy as np
+import pytest
+import shapes
+from scipy.spatial.transform import Rotation
+
+import pimech
+
+
+@pytest.fixture(scope="module")
+def report_and_points():
+    v, f = shapes.asymmetric()
+    v = v * 40 + [300.0, -120.0, 800.0]  # origin far from the centroid, mm-like
+    return pimech.analyze((v, f), symmetry=False), v
+
+
+def random_poses(n, seed=0):
+    rng = np.random.default_rng(seed)
+    return Rotation.random(n, random_state=rng).as_matrix(), rng.normal(size=(n, 3)) * 500
+
+
+def test_round_trip(report_and_points):
+    report, _ = report_and_points
+    r, t = random_poses(1000)
+    r_pa, t_pa = report.to_principal(r, t)
+    r2, t2 = report.to_original(r_pa, t_pa)
+    np.testing.assert_allclose(r2, r, atol=1e-12)
+    np.testing.assert_allclose(t2, t, atol=1e-12 * 1000)
+
+
+def test_camera_points_are_unchanged(report_and_points):
+    report, v = report_and_points
+    r, t = random_poses(50, seed=1)
+    r_pa, t_pa = report.to_principal(r, t)
+    x_pa = report.model_to_principal_points(v)
+    cam_model = np.einsum("nij,vj->nvi", r, v) + t[:, None, :]
+    cam_pa = np.einsum("nij,vj->nvi", r_pa, x_pa) + t_pa[:, None, :]
+    np.testing.assert_allclose(cam_pa, cam_model, atol=1e-9)
+    assert np.abs(t_pa - t).max() > 1.0  # the translation does change
+
+
+def test_single_pose_and_batch_shapes(report_and_points):
+    report, _ = report_and_points
+    r, t = random_poses(24, seed=2)
+    r_pa, t_pa = report.to_principal(r[0], t[0])
+    assert r_pa.shape == (3, 3) and t_pa.shape == (3,)
+    r_b, _t_b = report.to_principal(r.reshape(4, 6, 3, 3), t.reshape(4, 6, 3))
+    assert r_b.shape == (4, 6, 3, 3)
+    np.testing.assert_allclose(r_b.reshape(24, 3, 3)[0], r_pa)
+    r_flat, _ = report.to_principal(r.reshape(24, 9), t)
+    np.testing.assert_allclose(r_flat, r_b.reshape(24, 3, 3))
+
+
+@pytest.mark.parametrize(
+    "mutate, message",
+    [
+        (lambda r: r * 1.01, "not orthonormal"),
+        (lambda r: r @ np.diag([1.0, 1.0, -1.0]), "determinant"),
+        (lambda r: np.where(np.eye(3, dtype=bool), np.nan, r), "non-finite"),
+    ],
+)
+def test_bad_rotation_names_its_index(report_and_points, mutate, message):
+    report, _ = report_and_points
+    r, t = random_poses(10, seed=3)
+    r[7] = mutate(r[7])
+    with pytest.raises(pimech.PoseError, match=message) as info:
+        report.to_principal(r, t)
+    assert info.value.index == 7 and "poses[7]" in str(info.value)
+
+
+def test_bad_shapes(report_and_points):
+    report, _ = report_and_points
+    r, t = random_poses(3)
+    with pytest.raises(pimech.PoseError, match="translations have shape"):
+        report.to_principal(r, t[:2])
+    with pytest.raises(pimech.PoseError, match="rotations have shape"):
+        report.to_principal(np.zeros((3, 4)), t)
+    t[1, 0] = np.inf
+    with pytest.raises(pimech.PoseError, match=r"poses\[1\]: translation"):
+        report.to_original(r, t)
