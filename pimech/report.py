@@ -16,6 +16,7 @@ from .hashing import ALGORITHM_VERSION, object_id
 from .inertia import MASS_MODELS, default_model, evaluation_set, mass_properties
 from .io import load
 from .measure import diameter
+from .symmetry import detect
 from .tolerance import tol
 
 
@@ -147,6 +148,10 @@ def analyze(source: Any, inertia: str | None = None, *, format: str | None = Non
     selector = FrameSelector(points, weights, mass.centroid)
     frame = principal_frame(mass.inertia, mass.centroid, selector)
     size_points = geometry.vertices
+    size = diameter(size_points)
+    group = None
+    if symmetry:
+        group, frame = detect(geometry, frame, selector, size, tolerance, angle_step_deg, max_fold)
     options: dict[str, Any] = {"inertia": model, "symmetry": symmetry}
     if symmetry:
         options.update(tolerance=tolerance, angle_step_deg=angle_step_deg, max_fold=max_fold)
@@ -156,7 +161,7 @@ def analyze(source: Any, inertia: str | None = None, *, format: str | None = Non
         inertia=model,
         mass=mass.mass,
         frame=frame,
-        diameter=diameter(size_points),
+        diameter=size,
         bbox_min=size_points.min(axis=0),
         bbox_size=size_points.max(axis=0) - size_points.min(axis=0),
         source=geometry.source,
@@ -164,5 +169,6 @@ def analyze(source: Any, inertia: str | None = None, *, format: str | None = Non
         n_faces=0 if geometry.faces is None else int(geometry.faces.shape[0]),
         dropped_faces=geometry.dropped_faces,
         options=options,
+        symmetry=group,
     )
     return report

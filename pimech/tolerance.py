@@ -15,11 +15,11 @@ class Tolerance:
     """Thresholds for validation, frame selection and symmetry decisions."""
 
     #: Two principal moments count as equal when their gap, relative to the
-    #: largest moment, is below this. Eigenvectors of a symmetric 3x3 matrix
-    #: computed in float64 move by about 1e-16 / gap radians under round-off,
-    #: so 1e-5 keeps every non-degenerate frame reproducible to ~1e-11 while
-    #: catching every exactly symmetric model (gap ~1e-15).
-    eigen_gap: float = 1e-5
+    #: largest moment, is below this. A symmetric model read from a float32
+    #: file (STL, GLB, most PLY) has its equal moments split by up to ~1e-5;
+    #: below 1e-3 the eigenvectors are too sensitive to mean anything, and
+    #: the in-plane axes are chosen from the geometry instead.
+    eigen_gap: float = 1e-3
 
     #: Entries of two frame signatures that differ by less than this (they are
     #: normalised to order one) are treated as equal and the next entry
