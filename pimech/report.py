@@ -73,6 +73,44 @@ class Report:
         """PA-frame poses back into the model frame."""
         return poses.to_original(rotation_pa, translation_pa, self.rotation, self.centroid)
 
+    def canonicalize(self, rotation_pa: ArrayLike, reference: ArrayLike | None = None,
+                     return_symmetry: bool = False) -> Any:
+        """Canonical PA-frame rotations (SPEC.md §1), ``(..., 3, 3)`` in and out.
+
+        With ``return_symmetry=True`` returns a :class:`~pimech.canonical.Canonical`
+        holding, per pose, the index into ``symmetry.discrete`` and the angle
+        about the continuous axis that were applied.
+        """
+        from .canonical import canonicalize
+
+        sym = self._require_symmetry()
+        result = canonicalize(rotation_pa, sym.discrete, sym.continuous_axes, reference)
+        return result if return_symmetry else result.rotation
+
+    def canonicalize_labels(self, rotation: ArrayLike, translation: ArrayLike,
+                            frame: str = "principal", reference: ArrayLike | None = None
+                            ) -> tuple[NDArray[np.float64], NDArray[np.float64], list[dict[str, Any]]]:
+        """Model-frame labels to canonical labels in the PA frame (or model frame).
+
+        Returns rotations, translations and, per pose, the applied symmetry
+        (``{"sym_index": k, "sym_angle_deg": θ}``).
+        """
+        r_pa, t_pa = self.to_principal(rotation, translation)
+        result = self.canonicalize(r_pa, reference, return_symmetry=True)
+        extra = [{"sym_index": int(i), "sym_angle_deg": float(np.degrees(a))}
+                 for i, a in zip(result.index.reshape(-1), result.angle.reshape(-1), strict=True)]
+        if frame == "principal":
+            return result.rotation, t_pa, extra
+        if frame != "model":
+            raise OptionError("frame", f"must be 'principal' or 'model', got {frame!r}")
+        r, t = self.to_original(result.rotation, t_pa)
+        return r, t, extra
+
+    def _require_symmetry(self) -> Any:
+        if self.symmetry is None:
+            raise OptionError("symmetry", "this report was made without symmetry detection")
+        return self.symmetry
+
     def model_to_principal_points(self, points: ArrayLike) -> NDArray[np.float64]:
         """Model-frame points ``(n, 3)`` in PA coordinates: ``x_pa = Vᵀ (x − c)``."""
         return (np.asarray(points, dtype=np.float64) - self.centroid) @ self.rotation

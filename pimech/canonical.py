@@ -1,0 +1,107 @@
+"""Canonical labels: one rotation per appearance of a symmetric object.
+
+``canon(R_pa) = R_pa S*`` with ``S* = argmax_{S∈G} tr(R_refᵀ R_pa S)`` — the
+equivalent pose closest to ``R_ref`` (default identity). For every ``S ∈ G``:
+``canon(R S) = canon(R)``, ``canon(R) ∈ R·G`` and ``canon(canon(R)) = canon(R)``.
+
+Finite groups score every element at once (one ``(N, 9) @ (9, K)`` product);
+a continuous axis is maximised in closed form: with ``M = R_refᵀ R_pa D`` and
+``S = D R(a, θ)``, ``tr(M R(a, θ)) = A cos θ + B sin θ + aᵀMa`` with
+``A = tr M − aᵀMa`` and ``B = tr(M [a]×)``, so ``θ* = atan2(B, A)``.
+
+Ties (a measure-zero set, e.g. a continuous axis pointing exactly along the
+reference's) go to the lowest element index and to ``θ = 0``; near them the
+canonical label jumps, which is inherent to any choice of one representative.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from .poses import as_rotations
+
+#: Scores within this of the maximum count as tied (lowest index wins).
+TIE = 1e-9
+
+
+@dataclass(frozen=True)
+class Canonical:
+    """Canonical rotations and the symmetry applied to reach each.
+
+    Attributes
+    ----------
+    rotation : (..., 3, 3) float
+        ``canon(R_pa) = R_pa S``.
+    index : (...,) int
+        Index into ``discrete`` of the discrete part of ``S``.
+    angle : (...,) float
+        Radians about the continuous axis (0 for finite groups);
+        ``S = discrete[index] @ R(axis, angle)``.
+    """
+
+    rotation: NDArray[np.float64]
+    index: NDArray[np.int64]
+    angle: NDArray[np.float64]
+
+
+def _skew(a: NDArray[np.float64]) -> NDArray[np.float64]:
+    return np.array([[0, -a[2], a[1]], [a[2], 0, -a[0]], [-a[1], a[0], 0]])
+
+
+def canonicalize(rotation_pa: ArrayLike, discrete: list[NDArray[np.float64]],
+                 continuous_axes: list[NDArray[np.float64]],
+                 reference: ArrayLike | None = None) -> Canonical:
+    """Canonical PA-frame rotations for the group ``discrete`` ⋉ ``continuous_axes``.
+
+    Parameters
+    ----------
+    rotation_pa : (..., 3, 3) float
+    discrete : list of (3, 3)
+        The finite part, identity first.
+    continuous_axes : list of (3,)
+        None, one (``C_inf``/``D_inf``) or several (``SO3``).
+    reference : (3, 3), optional
+        ``R_ref``; default identity.
+    """
+    r = as_rotations(rotation_pa)
+    shape = r.shape[:-2]
+    flat = r.reshape(-1, 3, 3)
+    ref = np.eye(3) if reference is None else as_rotations(reference, "reference").reshape(3, 3)
+    m = np.swapaxes(ref, -1, -2)[None] @ flat  # R_refᵀ R_pa
+    n = flat.shape[0]
+    if len(continuous_axes) >= 2:  # SO3: every rotation is equivalent to R_ref
+        rot = np.broadcast_to(ref, flat.shape).copy()
+        return Canonical(rot.reshape(r.shape), np.zeros(shape, np.int64), np.zeros(shape))
+    elems = np.asarray(discrete, dtype=np.float64).reshape(-1, 3, 3)
+    if not continuous_axes:
+        # tr(M S) = Σ_ij M_ij S_ji: one product for all poses and elements.
+        scores = m.reshape(n, 9) @ np.swapaxes(elems, 1, 2).reshape(-1, 9).T
+        best = _first_max(scores)
+        out = flat @ elems[best]
+        return Canonical(out.reshape(r.shape), best.reshape(shape), np.zeros(shape))
+    a = np.asarray(continuous_axes[0], dtype=np.float64)
+    aa, k = np.outer(a, a), _skew(a)
+    score_list: list[NDArray[np.float64]] = []
+    theta_list: list[NDArray[np.float64]] = []
+    for d in elems:
+        md = m @ d
+        ama = np.einsum("nij,ij->n", md, aa)
+        big_a = np.trace(md, axis1=1, axis2=2) - ama
+        big_b = np.einsum("nij,ji->n", md, k)
+        theta = np.where(np.hypot(big_a, big_b) > TIE, np.arctan2(big_b, big_a), 0.0)
+        score_list.append(np.hypot(big_a, big_b) + ama)
+        theta_list.append(theta)
+    best = _first_max(np.stack(score_list, axis=1))
+    theta = np.stack(theta_list, axis=1)[np.arange(n), best]
+    c, s = np.cos(theta)[:, None, None], np.sin(theta)[:, None, None]
+    about = np.eye(3) + s * k + (1 - c) * (k @ k)
+    out = flat @ elems[best] @ about
+    return Canonical(out.reshape(r.shape), best.reshape(shape), theta.reshape(shape))
+
+
+def _first_max(scores: NDArray[np.float64]) -> NDArray[np.int64]:
+    top = scores.max(axis=1, keepdims=True)
+    return np.argmax(scores >= top - TIE, axis=1).astype(np.int64)

@@ -1,0 +1,137 @@
+"""Canonical labels: invariance, membership, idempotence, for every group type."""
+
+import numpy as np
+import pytest
+import shapes
+from scipy.spatial import cKDTree
+from scipy.spatial.transform import Rotation
+
+import pimech
+from pimech.canonical import canonicalize
+from pimech.rotations import axis_angle, close_group
+from pimech.symmetry import cyclic, dihedral
+
+X, Y, Z = np.eye(3)
+GOLDEN = (1 + np.sqrt(5)) / 2
+
+
+def _unit(v):
+    return np.asarray(v, float) / np.linalg.norm(v)
+
+
+GROUPS = {
+    "C1": ([np.eye(3)], []),
+    "C2": (cyclic(Z, 2), []),
+    "D2": (dihedral(Z, 2, X), []),
+    "C5": (cyclic(_unit([1, 2, 3]), 5), []),
+    "D7": (dihedral(Z, 7, X), []),
+    "C_inf": ([np.eye(3)], [Z]),
+    "D_inf": ([np.eye(3), axis_angle(X, np.pi)], [Z]),
+    "SO3": ([np.eye(3)], [X, Y, Z]),
+    "T": (close_group([axis_angle(_unit([1, 1, 1]), 2 * np.pi / 3), axis_angle(Z, np.pi)]), []),
+    "O": (close_group([axis_angle(Z, np.pi / 2), axis_angle(_unit([1, 1, 1]), 2 * np.pi / 3)]), []),
+    "I": (close_group([axis_angle(_unit([0, 1, GOLDEN]), 2 * np.pi / 5),
+                       axis_angle(_unit([1, 1, 1]), 2 * np.pi / 3)]), []),
+}
+ORDERS = {"C1": 1, "C2": 2, "D2": 4, "C5": 5, "D7": 14, "T": 12, "O": 24, "I": 60}
+
+
+def group_samples(name, rng, count=6):
+    discrete, axes = GROUPS[name]
+    if len(axes) >= 2:
+        return Rotation.random(count, random_state=rng).as_matrix()
+    if not axes:
+        return np.array(discrete)
+    theta = rng.uniform(0, 2 * np.pi, count)
+    return np.array([d @ axis_angle(axes[0], t) for d in discrete for t in theta])
+
+
+def in_group(name, m):
+    """Is each (n, 3, 3) rotation an element of the group?"""
+    discrete, axes = GROUPS[name]
+    if len(axes) >= 2:
+        return np.ones(len(m), bool)
+    if not axes:
+        return np.array([min(np.abs(x - s).max() for s in discrete) < 1e-9 for x in m])
+    a = axes[0]
+    ok = []
+    for x in m:
+        # x = d R(a, θ): then dᵀ x fixes a.
+        ok.append(any(np.abs(d.T @ x @ a - a).max() < 1e-9 for d in discrete))
+    return np.array(ok)
+
+
+@pytest.mark.parametrize("name", list(GROUPS))
+def test_group_orders(name):
+    if name in ORDERS:
+        assert len(GROUPS[name][0]) == ORDERS[name]
+
+
+@pytest.mark.parametrize("name", list(GROUPS))
+@pytest.mark.parametrize("seed", range(3))
+def test_invariance_membership_idempotence(name, seed):
+    rng = np.random.default_rng(seed)
+    discrete, axes = GROUPS[name]
+    r = Rotation.random(300, random_state=rng).as_matrix()
+    c = canonicalize(r, discrete, axes).rotation
+    # Membership: the canonical label is the same pose up to a group element.
+    assert in_group(name, np.swapaxes(r, 1, 2) @ c).all()
+    # Idempotence.
+    np.testing.assert_allclose(canonicalize(c, discrete, axes).rotation, c, atol=1e-9)
+    # Invariance: every equivalent label has the same canonical label.
+    for s in group_samples(name, rng):
+        np.testing.assert_allclose(canonicalize(r @ s, discrete, axes).rotation, c, atol=1e-8)
+
+
+@pytest.mark.parametrize("name", ["D7", "O", "D_inf"])
+def test_reference_rotation(name):
+    rng = np.random.default_rng(4)
+    discrete, axes = GROUPS[name]
+    ref = Rotation.random(random_state=rng).as_matrix()
+    r = Rotation.random(200, random_state=rng).as_matrix()
+    c = canonicalize(r, discrete, axes, reference=ref).rotation
+    # No equivalent pose is closer to the reference than the canonical one.
+    for s in group_samples(name, rng, count=40):
+        assert np.all(np.trace(ref.T @ (r @ s), axis1=1, axis2=2)
+                      <= np.trace(ref.T @ c, axis1=1, axis2=2) + 1e-9)
+
+
+def test_applied_symmetry_is_reported():
+    discrete, axes = GROUPS["D_inf"]
+    r = Rotation.random(50, random_state=np.random.default_rng(5)).as_matrix()
+    res = canonicalize(r, discrete, axes)
+    s = np.array(discrete)[res.index] @ np.stack([axis_angle(Z, t) for t in res.angle])
+    np.testing.assert_allclose(r @ s, res.rotation, atol=1e-12)
+
+
+@pytest.mark.parametrize("shape, group", [(shapes.prism(6), "D6"), (shapes.cone(), "C_inf"),
+                                          (shapes.cube(), "O")])
+def test_canonical_label_is_the_same_physical_pose(shape, group):
+    v, f = shape
+    v = v * 30 + [200.0, -50.0, 400.0]  # model origin far from the centroid
+    report = pimech.analyze((v, f))
+    assert report.symmetry.name == group
+    rng = np.random.default_rng(6)
+    r = Rotation.random(20, random_state=rng).as_matrix()
+    t = rng.normal(size=(20, 3)) * 300
+    r_c, t_c, extra = report.canonicalize_labels(r, t)
+    assert len(extra) == 20 and {"sym_index", "sym_angle_deg"} <= set(extra[0])
+    x_pa = report.model_to_principal_points(v)
+    for i in range(20):
+        seen = v @ r[i].T + t[i]
+        canon = x_pa @ r_c[i].T + t_c[i]
+        # The same surface in the camera: vertices land on vertices (or, for
+        # the cone, on the same circles, checked with a generous bound).
+        bound = (1e-6 if group != "C_inf" else 0.01) * report.diameter
+        assert cKDTree(seen).query(canon)[0].max() < bound
+    # Model-frame output, then back through the PA frame: the same canonical label.
+    r_m, t_m, _ = report.canonicalize_labels(r, t, frame="model")
+    r_pa2, t_pa2 = report.to_principal(r_m, t_m)
+    np.testing.assert_allclose(report.canonicalize(r_pa2), r_c, atol=1e-8)
+    np.testing.assert_allclose(t_pa2, t_c, atol=1e-7)
+
+
+def test_canonicalize_needs_symmetry():
+    report = pimech.analyze(shapes.box(), symmetry=False)
+    with pytest.raises(pimech.OptionError, match="without symmetry"):
+        report.canonicalize(np.eye(3))
