@@ -36,6 +36,7 @@ SPHERE_KAPPA = 12.0
 #: Points kept (by a fixed stride, so the subset moves with the model) for
 #: profiles; enough for a stable peak, cheap for 1M-face models.
 PROFILE_POINTS = 8_000
+MOMENT_POINTS = 200_000
 
 _PAIR_A = np.array([0, 0, 0, 1, 1, 2])
 _PAIR_B = np.array([0, 1, 2, 1, 2, 2])
@@ -111,9 +112,12 @@ class FrameSelector:
         x = x / rms
         # Third and fourth moment tensors (normalised) through the six
         # quadratic monomials: two BLAS products instead of an (n, 81) einsum.
-        quad = (x[:, _PAIR_A] * x[:, _PAIR_B]) * w[:, None]
-        t3_small = quad.T @ x
-        t4_small = quad.T @ (x[:, _PAIR_A] * x[:, _PAIR_B])
+        # Beyond MOMENT_POINTS a fixed stride keeps them equivariant and cheap.
+        mstep = max(1, x.shape[0] // MOMENT_POINTS)
+        xm, wm = x[::mstep], w[::mstep] / w[::mstep].sum()
+        pairs = xm[:, _PAIR_A] * xm[:, _PAIR_B]
+        t3_small = (pairs * wm[:, None]).T @ xm
+        t4_small = (pairs * wm[:, None]).T @ pairs
         self.t3 = t3_small[_PAIR_INDEX][:, :, :]
         self.t4 = t4_small[_PAIR_INDEX][:, :, _PAIR_INDEX]
         step = max(1, x.shape[0] // PROFILE_POINTS)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from functools import cached_property
 
 import numpy as np
 from numpy.typing import NDArray
@@ -44,10 +45,24 @@ class Geometry:
     def kind(self) -> str:
         return "point_cloud" if self.faces is None else "mesh"
 
+    @cached_property
+    def face_areas(self) -> NDArray[np.float64]:
+        """``(m,)`` triangle areas (computed once, used by every mass model)."""
+        assert self.faces is not None
+        v, f = self.vertices, self.faces
+        a = v[f[:, 0]]
+        return 0.5 * np.linalg.norm(np.cross(v[f[:, 1]] - a, v[f[:, 2]] - a), axis=1)
+
     @property
     def all_vertices(self) -> NDArray[np.float64]:
         """Every vertex of the file, referenced or not (the paper's point set)."""
         return self.vertices if self.input_vertices is None else self.input_vertices
+
+
+def _used_vertices(faces: NDArray[np.int64], count: int) -> NDArray[np.int64]:
+    mask = np.zeros(count, dtype=bool)
+    mask[faces.ravel()] = True  # O(n), unlike np.unique's sort
+    return np.flatnonzero(mask)
 
 
 def _check_points(points: NDArray[np.float64], source: str) -> None:
@@ -128,7 +143,7 @@ def make_geometry(
         badv = int(np.argwhere(~np.isfinite(v))[0, 0])
         raise GeometryError(source, f"vertex {badv} has a non-finite coordinate")
 
-    used = np.unique(f)
+    used = _used_vertices(f, v.shape[0])
     _check_points(v[used], source)
     # Degenerate faces carry no area and no orientation: drop and count them.
     a, b, c = v[f[:, 0]], v[f[:, 1]], v[f[:, 2]]
@@ -139,7 +154,7 @@ def make_geometry(
     f = f[keep]
     if f.shape[0] == 0:
         raise GeometryError(source, "every face has zero area")
-    used = np.unique(f)
+    used = _used_vertices(f, v.shape[0])
     remap = np.full(v.shape[0], -1, dtype=np.int64)
     remap[used] = np.arange(used.size)
     compact_v = np.ascontiguousarray(v[used])

@@ -66,7 +66,7 @@ def mass_properties(geometry: Geometry, model: str | None = None) -> MassPropert
         return point_mass_properties(geometry.all_vertices)
     assert geometry.faces is not None
     if model == "surface":
-        return surface_mass_properties(geometry.vertices, geometry.faces)
+        return surface_mass_properties(geometry.vertices, geometry.faces, geometry.face_areas)
     return volume_mass_properties(geometry.vertices, geometry.faces, geometry.source)
 
 
@@ -103,15 +103,15 @@ def _second_moment_sum(a, b, c, weight):
         b * weight[:, None]).T @ b + (c * weight[:, None]).T @ c
 
 
-def surface_mass_properties(vertices: NDArray[np.float64],
-                            faces: NDArray[np.int64]) -> MassProperties:
+def surface_mass_properties(vertices: NDArray[np.float64], faces: NDArray[np.int64],
+                            areas: NDArray[np.float64] | None = None) -> MassProperties:
     """Uniform unit surface density, exact.
 
     For a triangle (a, b, c) of area A: ``∫x dA = A (a+b+c)/3`` and
     ``∫x xᵀ dA = A/12 [(a+b+c)(a+b+c)ᵀ + a aᵀ + b bᵀ + c cᵀ]``.
     """
     origin, a, b, c = _corners(vertices, faces)
-    area = 0.5 * np.linalg.norm(np.cross(b - a, c - a), axis=1)
+    area = 0.5 * np.linalg.norm(np.cross(b - a, c - a), axis=1) if areas is None else areas
     mass = float(area.sum())
     first = (area[:, None] * (a + b + c)).sum(axis=0) / 3.0
     second = _second_moment_sum(a, b, c, area) / 12.0
@@ -196,7 +196,7 @@ def evaluation_set(geometry: Geometry, model: str) -> tuple[NDArray[np.float64],
         return cloud, np.ones(cloud.shape[0])
     v, f = geometry.vertices, geometry.faces
     a, b, c = v[f[:, 0]], v[f[:, 1]], v[f[:, 2]]
-    area = 0.5 * np.linalg.norm(np.cross(b - a, c - a), axis=1)
+    area = geometry.face_areas
     if f.shape[0] > FINE_RULE_MAX_FACES:
         # Faces this small make the centroid rule accurate to O(h²), and the
         # rule still moves rigidly with the mesh.

@@ -8,7 +8,7 @@ from numpy.typing import NDArray
 #: Up to this many hull vertices, every pair is compared.
 _EXACT_PAIRS = 3000
 #: Above this many points the double-normal search runs on all of them.
-_HULL_MAX_POINTS = 200_000
+_HULL_MAX_POINTS = 20_000
 
 
 def _max_pair_distance(a: NDArray[np.float64], b: NDArray[np.float64]) -> float:

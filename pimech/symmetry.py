@@ -35,6 +35,8 @@ from .tolerance import Tolerance, tol
 #: Prefilter on the coarse sampling: a candidate must be within this factor
 #: of the thresholds to be measured on the fine sampling.
 COARSE_SLACK = 2.0
+#: Axis refinement moves an axis by at most this much (5°).
+MAX_REFINE_RAD = np.radians(5.0)
 
 
 @dataclass
@@ -118,7 +120,10 @@ class Detector:
                  tolerances: Tolerance = tol) -> None:
         self.oracle = DeviationOracle(geometry, frame.centroid, frame.rotation)
         self.limit_high = tolerance * diameter
-        self.limit_mean = tolerance * tolerances.symmetry_mean_ratio * diameter
+        # The floor of a noisy cloud is only estimated; a quarter of it is
+        # allowed on top of the mean tolerance (meshes have no floor).
+        self.limit_mean = (tolerance * tolerances.symmetry_mean_ratio * diameter
+                           + 0.25 * self.oracle.floor_mean)
         self.step = angle_step_deg
         self.max_fold = max_fold
 
@@ -147,14 +152,18 @@ class Detector:
 
         def cost(dirs: NDArray[np.float64]) -> NDArray[np.float64]:
             rots = np.stack([axis_angle(d, angles_rad) for d in dirs]).reshape(-1, 3, 3)
-            return self.oracle.measure(rots, coarse=True).mean.reshape(len(dirs), -1).sum(axis=1)
+            dev = self.oracle.measure(rots, coarse=True, exact=True)
+            return dev.mean.reshape(len(dirs), -1).sum(axis=1)
 
         best, best_cost = axis, float(cost(axis[None])[0])
-        step = 0.03
+        step = 0.02
         while step > 1e-7:
             trial = np.stack([best + step * p, best - step * p, best + step * q, best - step * q])
             trial /= np.linalg.norm(trial, axis=1, keepdims=True)
             c = cost(trial)
+            # Stay near the start: the search refines this axis, it must not
+            # wander off to another symmetry axis.
+            c[trial @ axis < np.cos(MAX_REFINE_RAD)] = np.inf
             i = int(np.argmin(c))
             if c[i] < best_cost:
                 best, best_cost = trial[i], float(c[i])
@@ -181,12 +190,20 @@ class Detector:
         # angles that passed, and, if the whole grid passed (a continuous
         # symmetry?), eight grid angles spread over the turn.
         fine = np.zeros_like(ok)
-        fine[grid.size:] = ok[grid.size:]
-        if ok[: grid.size].all():
+        continuous_candidate = bool(ok.all())
+        if continuous_candidate:
             fine[np.linspace(0, grid.size - 1, 8).astype(int)] = True
+        else:
+            fine[grid.size:] = ok[grid.size:]
         if fine.any():
             measured = self.oracle.measure(rotations[fine])
             ok[np.flatnonzero(fine)] &= self._ok(measured)
+        if continuous_candidate and not ok.all():  # not continuous after all: test the folds
+            retry = np.zeros_like(ok)
+            retry[grid.size:] = ok[grid.size:]
+            ok[grid.size:] = False
+            if retry.any():
+                ok[np.flatnonzero(retry)] = self._ok(self.oracle.measure(rotations[retry]))
         grid_ok, exact_ok = ok[: grid.size], ok[grid.size:]
         order = np.argsort(angles, kind="stable")
         keep = np.r_[True, np.diff(angles[order]) > 1e-9]
@@ -218,14 +235,14 @@ class Detector:
             dirs = np.cos(t)[:, None] * p + np.sin(t)[:, None] * q
             return np.stack([axis_angle(d, np.pi) for d in dirs])
 
-        score = self.oracle.measure(flips(theta), coarse=True).mean
+        score = self.oracle.measure(flips(theta), coarse=True, exact=True).mean
         best: NDArray[np.float64] | None = None
         for i in np.argsort(score)[:3]:
             lo, hi = theta[i] - span / count, theta[i] + span / count
             golden = (np.sqrt(5) - 1) / 2
             for _ in range(30):  # golden-section search on the coarse mean deviation
                 a, b = hi - golden * (hi - lo), lo + golden * (hi - lo)
-                fa, fb = self.oracle.measure(flips(np.array([a, b])), coarse=True).mean
+                fa, fb = self.oracle.measure(flips(np.array([a, b])), coarse=True, exact=True).mean
                 if fa <= fb:
                     hi = b
                 else:
@@ -333,7 +350,7 @@ def detect(geometry: Geometry, frame: Frame, selector: FrameSelector, diameter: 
             return _reframe_axial(group, u, flip, frame, selector, None)
         elements = [eye]
         for g in generators:  # a generator that does not close (noise) is left out
-            if np.abs(np.array(elements) - g).max(axis=(1, 2)).min() < 1e-6:
+            if np.abs(np.array(elements) - g).max(axis=(1, 2)).min() < 1e-4:
                 continue
             grown = close_group([*elements[1:], g], limit=60)
             if grown is not None:

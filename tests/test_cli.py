@@ -100,3 +100,44 @@ def test_errors_are_one_line_exit_2(model, tmp_path):
         assert code == 2, (args, err)
         assert err.count("\n") == 1 and "Traceback" not in err, err
         assert message in err, (message, err)
+
+
+def test_canonicalize_command(tmp_path):
+    v, f = shapes.prism(6)
+    model = write_mesh(v * 20 + [5, 6, 7], f, tmp_path / "obj_000003", "ply")
+    src = tmp_path / "scene_gt.json"
+    src.write_text(json.dumps({"1": pose_records(4, obj_id=3)}))
+    out = tmp_path / "canon.json"
+    assert main(["poses", "canonicalize", str(model), "--input", str(src), "--output", str(out)]) == 0
+    data = json.loads(out.read_text())
+    assert list(data) == ["1"] and len(data["1"]) == 4
+    rec = data["1"][0]
+    assert {"cam_R_m2c", "cam_t_m2c", "obj_id", "note", "sym_index", "sym_angle_deg"} <= set(rec)
+    out_m = tmp_path / "canon_model.json"
+    assert main(["poses", "canonicalize", str(model), "--input", str(src), "--output", str(out_m),
+                 "--frame", "model"]) == 0
+    rec_m = json.loads(out_m.read_text())["1"][0]
+    r = np.asarray(rec_m["cam_R_m2c"]).reshape(3, 3)
+    np.testing.assert_allclose(r @ r.T, np.eye(3), atol=1e-9)
+
+
+def test_models_info_command(tmp_path):
+    folder = tmp_path / "models"
+    folder.mkdir()
+    write_mesh(*shapes.box(10, 20, 30), folder / "obj_000001", "ply")
+    write_mesh(*shapes.cylinder(5, 20), folder / "obj_000002", "ply")
+    write_mesh(*shapes.asymmetric(), folder / "obj_000010", "obj")
+    (folder / "readme.txt").write_text("not a model")
+    out = tmp_path / "models_info.json"
+    code, _, err = run("models-info", str(folder), "--output", str(out))
+    assert code == 0, err
+    info = json.loads(out.read_text())
+    assert sorted(info, key=int) == ["1", "2", "10"]
+    assert info["1"]["diameter"] == pytest.approx(np.sqrt(10**2 + 20**2 + 30**2))
+    assert info["1"]["size_z"] == pytest.approx(30) and info["1"]["min_x"] == pytest.approx(-5)
+    assert len(info["1"]["symmetries_discrete"]) == 3
+    assert len(info["2"]["symmetries_continuous"]) == 1
+    assert len(info["2"]["symmetries_discrete"]) == 1
+    assert "symmetries_discrete" not in info["10"] and "symmetries_continuous" not in info["10"]
+    code, _, err = run("models-info", str(tmp_path / "nowhere"))
+    assert code == 2 and "is not a folder" in err

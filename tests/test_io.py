@@ -51,7 +51,8 @@ def test_textured_glb_with_missing_image_and_node_transform(tmp_path, mesh):
     path = textured_glb(*mesh, tmp_path / "textured.glb", translation=(10.0, 0.0, 0.0))
     g = pimech.load(path)
     assert g.faces.shape[0] == mesh[1].shape[0]
-    np.testing.assert_allclose(g.vertices.mean(axis=0), [*mesh[0].mean(axis=0), 10, 0, 0], atol=1e-5)
+    np.testing.assert_allclose(g.vertices.mean(axis=0), mesh[0].mean(axis=0) + np.array([10.0, 0, 0]),
+                               atol=1e-5)
 
 
 def test_scene_is_flattened(tmp_path):

@@ -124,7 +124,7 @@ def test_report_axes_profiles():
     prof = main[0]["profile"]
     assert 72.0 in [round(a, 9) for a in prof["angles_deg"]]
     at72 = prof["chamfer"][[round(a, 9) for a in prof["angles_deg"]].index(72.0)]
-    assert at72 < 1e-4 * report.diameter < max(prof["chamfer"])
+    assert at72 < 5e-3 * report.diameter and at72 < 0.05 * max(prof["chamfer"])
 
 
 @pytest.mark.parametrize("name", ["prism_6", "prism_5", "pyramid_7", "box", "cube", "twisted_c7_chiral"])

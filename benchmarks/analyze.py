@@ -1,0 +1,88 @@
+"""Analysis time and peak memory for meshes of 1k–1M faces and clouds of 10k–1M points.
+
+Each case runs in a fresh process (so peak RSS is the case's own) and prints
+one line: case, size, group found, load+analyse seconds (median of repeats),
+and where the time goes (frame / symmetry), and peak RSS.
+
+    python benchmarks/analyze.py            # all cases
+    python benchmarks/analyze.py --quick    # up to 100k
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import subprocess
+import sys
+
+CASE = r"""
+import json, resource, sys, time
+import numpy as np, trimesh
+import pimech
+from pimech import report as rep
+
+kind, size, repeats = sys.argv[1], int(sys.argv[2]), int(sys.argv[3])
+
+def sphere_faces(n):
+    sub = max(0, int(round(np.log(n / 20) / np.log(4))))
+    return trimesh.creation.icosphere(subdivisions=sub)
+
+if kind == "asymmetric":
+    m = sphere_faces(size)
+    v = m.vertices * (1 + 0.15 * np.sin(3 * m.vertices[:, :1] + 2 * m.vertices[:, 1:2] ** 2)
+                      + 0.1 * m.vertices[:, 2:3]) * [40, 60, 90]
+    source = (v, m.faces)
+elif kind == "cylinder":
+    sections = max(16, int(np.sqrt(size / 2)))
+    m = trimesh.creation.cylinder(radius=20, height=80, sections=sections)
+    m = m.subdivide_to_size(max_edge=m.extents.max() / max(2, int(np.sqrt(size / sections / 2))))
+    source = (np.asarray(m.vertices), np.asarray(m.faces))
+else:  # noisy cloud of a hexagonal prism
+    ang = np.arange(6) * np.pi / 3
+    ring = np.column_stack([np.cos(ang), np.sin(ang)]) * 30
+    pts = np.concatenate([np.column_stack([ring, np.full(6, z)]) for z in (-10, 10)])
+    m = trimesh.convex.convex_hull(pts)
+    cloud = m.sample(size, seed=0) if "seed" in m.sample.__code__.co_varnames else m.sample(size)
+    source = cloud + np.random.default_rng(0).normal(size=cloud.shape) * 0.003 * 63
+
+timings = {"frame": 0.0, "symmetry": 0.0}
+orig_detect = rep.detect
+def timed_detect(*a, **k):
+    t = time.perf_counter(); out = orig_detect(*a, **k); timings["symmetry"] += time.perf_counter() - t
+    return out
+rep.detect = timed_detect
+runs = []
+for _ in range(repeats):
+    timings["symmetry"] = 0.0
+    t = time.perf_counter()
+    r = pimech.analyze(source)
+    runs.append((time.perf_counter() - t, timings["symmetry"]))
+runs.sort()
+total, symmetry = runs[len(runs) // 2]
+faces = len(source[1]) if isinstance(source, tuple) else 0
+points = len(source[0]) if isinstance(source, tuple) else len(source)
+print(json.dumps({"case": kind, "faces": faces, "points": points, "group": r.symmetry.name,
+                  "seconds": total, "symmetry_seconds": symmetry,
+                  "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024}))
+"""
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--quick", action="store_true")
+    parser.add_argument("--repeats", type=int, default=3)
+    args = parser.parse_args()
+    sizes = [1_000, 10_000, 100_000] + ([] if args.quick else [1_000_000])
+    cases = [(k, s) for k in ("asymmetric", "cylinder") for s in sizes]
+    cases += [("cloud", s) for s in ([10_000, 100_000] + ([] if args.quick else [1_000_000]))]
+    print(f"{'case':<11}{'faces':>9}{'points':>9}{'group':>7}{'total s':>9}{'symm s':>8}{'peak MB':>9}")
+    for kind, size in cases:
+        out = subprocess.run([sys.executable, "-c", CASE, kind, str(size), str(args.repeats)],
+                             capture_output=True, text=True, check=True).stdout
+        row = json.loads(out.strip().splitlines()[-1])
+        print(f"{row['case']:<11}{row['faces']:>9}{row['points']:>9}{row['group']:>7}"
+              f"{row['seconds']:>9.3f}{row['symmetry_seconds']:>8.3f}{row['peak_rss_mb']:>9.0f}")
+
+
+if __name__ == "__main__":
+    main()
