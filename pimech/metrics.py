@@ -1,0 +1,270 @@
+"""Pose-error metrics, vectorised over N poses, exact where BOP discretises.
+
+Definitions follow the BOP toolkit (``bop_toolkit_lib/pose_error.py``): ``re``,
+``te``, ``add``, ``adi`` (ADD-S), ``mssd``, ``mspd``. The toolkit samples a
+continuous symmetry at a fixed number of angles; here the minimum over the
+angle is solved: MSSD's ``max_x |e(x) − g(R(θ)x)|²`` is an upper envelope of
+sinusoids in θ, continuous and piecewise smooth, so its minimum is bracketed
+on a 5° grid and located by a vectorised golden-section search to 1e-10 rad;
+the symmetry-aware rotation error has a closed form (``θ* = atan2(B, A)``,
+as in :mod:`pimech.canonical`).
+
+Symmetries are in the model frame, as BOP stores them: discrete ``x ↦ R x + t``
+(identity included) and continuous axes through an offset point.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from .poses import as_rotations
+
+#: Grid that brackets the continuous minimum, then golden-section iterations.
+BRACKET_DEG = 5.0
+GOLDEN_ITERATIONS = 60
+#: Points per chunk of the (N, n) distance arrays (bounds memory).
+CHUNK = 4_000_000
+
+
+@dataclass(frozen=True)
+class Symmetries:
+    """Model-frame symmetries: ``discrete`` (K, 4, 4) with identity first, and
+    ``continuous`` (axis, offset) pairs (at most one axis; ``SO3`` is marked
+    by ``full``)."""
+
+    discrete: NDArray[np.float64] = field(default_factory=lambda: np.eye(4)[None])
+    continuous: tuple[tuple[NDArray[np.float64], NDArray[np.float64]], ...] = ()
+    full: bool = False
+
+    @classmethod
+    def from_bop(cls, info: dict[str, Any]) -> Symmetries:
+        """From a ``models_info.json`` entry (identity added)."""
+        mats = [np.eye(4)] + [np.asarray(m, float).reshape(4, 4)
+                              for m in info.get("symmetries_discrete", [])]
+        cont = tuple((np.asarray(c["axis"], float) / np.linalg.norm(c["axis"]),
+                      np.asarray(c["offset"], float))
+                     for c in info.get("symmetries_continuous", []))
+        return cls(np.array(mats), cont[:1], full=len(cont) >= 2)
+
+    @classmethod
+    def from_report(cls, report: Any) -> Symmetries:
+        bop = report.to_dict()["bop"]
+        return cls.from_bop(bop)
+
+
+def _pairs(r_est: ArrayLike, r_gt: ArrayLike) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    est = as_rotations(r_est, "estimates").reshape(-1, 3, 3)
+    return est, as_rotations(r_gt, "ground truth").reshape(-1, 3, 3)
+
+
+def _angle(r: NDArray[np.float64]) -> NDArray[np.float64]:
+    return np.degrees(np.arccos(np.clip((np.trace(r, axis1=-2, axis2=-1) - 1) / 2, -1.0, 1.0)))
+
+
+def re(r_est: ArrayLike, r_gt: ArrayLike) -> NDArray[np.float64]:
+    """Rotation error in degrees, ``(N,)``: the angle of ``R_est R_gtᵀ``."""
+    e, g = _pairs(r_est, r_gt)
+    return _angle(e @ np.swapaxes(g, 1, 2))
+
+
+def te(t_est: ArrayLike, t_gt: ArrayLike) -> NDArray[np.float64]:
+    """Translation error ``|t_est − t_gt|``, ``(N,)``."""
+    diff = np.asarray(t_est, float).reshape(-1, 3) - np.asarray(t_gt, float).reshape(-1, 3)
+    return np.linalg.norm(diff, axis=1)
+
+
+def _transform(r: NDArray[np.float64], t: NDArray[np.float64],
+               pts: NDArray[np.float64]) -> NDArray[np.float64]:
+    return np.einsum("nij,mj->nmi", r, pts) + t[:, None, :]
+
+
+def add(r_est: ArrayLike, t_est: ArrayLike, r_gt: ArrayLike, t_gt: ArrayLike,
+        pts: ArrayLike) -> NDArray[np.float64]:
+    """ADD: mean distance between corresponding model points, ``(N,)``."""
+    e, g = _pairs(r_est, r_gt)
+    te_, tg = np.asarray(t_est, float).reshape(-1, 3), np.asarray(t_gt, float).reshape(-1, 3)
+    p = np.asarray(pts, float)
+    # |(Re − Rg) x + (te − tg)|: one (N, n) array per chunk.
+    dr, dt = e - g, te_ - tg
+    out = np.empty(len(e))
+    step = max(1, CHUNK // max(1, len(p)))
+    for s in range(0, len(e), step):
+        out[s:s + step] = np.linalg.norm(_transform(dr[s:s + step], dt[s:s + step], p), axis=2).mean(axis=1)
+    return out
+
+
+def adi(r_est: ArrayLike, t_est: ArrayLike, r_gt: ArrayLike, t_gt: ArrayLike,
+        pts: ArrayLike) -> NDArray[np.float64]:
+    """ADI / ADD-S: mean distance from each estimated point to the nearest
+    ground-truth point, ``(N,)`` (one KD-tree of the model, batched queries)."""
+    from scipy.spatial import cKDTree
+
+    e, g = _pairs(r_est, r_gt)
+    te_, tg = np.asarray(t_est, float).reshape(-1, 3), np.asarray(t_gt, float).reshape(-1, 3)
+    p = np.asarray(pts, float)
+    tree = cKDTree(p)
+    # Estimated points in the ground-truth model frame: Rgᵀ (Re x + te − tg).
+    rel_r = np.swapaxes(g, 1, 2) @ e
+    rel_t = np.einsum("nji,nj->ni", g, te_ - tg)
+    out = np.empty(len(e))
+    step = max(1, CHUNK // max(1, len(p)))
+    for s in range(0, len(e), step):
+        q = _transform(rel_r[s:s + step], rel_t[s:s + step], p)
+        d, _ = tree.query(q.reshape(-1, 3), workers=-1)
+        out[s:s + step] = d.reshape(len(q), -1).mean(axis=1)
+    return out
+
+
+def _about(axis: NDArray[np.float64], offset: NDArray[np.float64], theta: NDArray[np.float64]):
+    """(k, 4, 4) rotations by ``theta`` about ``axis`` through ``offset``."""
+    k = np.array([[0, -axis[2], axis[1]], [axis[2], 0, -axis[0]], [-axis[1], axis[0], 0]])
+    s, c = np.sin(theta)[:, None, None], np.cos(theta)[:, None, None]
+    r = np.eye(3) + s * k + (1 - c) * (k @ k)
+    m = np.zeros((len(theta), 4, 4))
+    m[:, :3, :3] = r
+    m[:, :3, 3] = offset - r @ offset
+    m[:, 3, 3] = 1
+    return m
+
+
+def _min_over_angle(cost: Callable[[NDArray[np.float64]], NDArray[np.float64]],
+                    n: int) -> NDArray[np.float64]:
+    """Per pose, ``min_θ cost(θ)`` where ``cost`` maps (n,) angles to (n,) values:
+    bracket on the grid, then golden-section around the best three grid minima."""
+    grid = np.radians(np.arange(0.0, 360.0, BRACKET_DEG))
+    values = np.stack([cost(np.full(n, a)) for a in grid], axis=1)  # (n, G)
+    best = values.min(axis=1)
+    half = np.radians(BRACKET_DEG)
+    golden = (np.sqrt(5) - 1) / 2
+    for rank in range(3):
+        centre = grid[np.argsort(values, axis=1, kind="stable")[:, rank]]
+        lo, hi = centre - half, centre + half
+        a, b = hi - golden * (hi - lo), lo + golden * (hi - lo)
+        fa, fb = cost(a), cost(b)
+        for _ in range(GOLDEN_ITERATIONS):
+            left = fa <= fb
+            hi = np.where(left, b, hi)
+            lo = np.where(left, lo, a)
+            b_new = np.where(left, a, lo + golden * (hi - lo))
+            a_new = np.where(left, hi - golden * (hi - lo), b)
+            fa_new = np.where(left, np.nan, fb)
+            fb_new = np.where(left, fa, np.nan)
+            need_a, need_b = np.isnan(fa_new), np.isnan(fb_new)
+            a, b = a_new, b_new
+            fa = np.where(need_a, cost(a), fa_new)
+            fb = np.where(need_b, cost(b), fb_new)
+        best = np.minimum(best, np.minimum(fa, fb))
+    return best
+
+
+def _symmetric_min(per_transform: Callable[[NDArray[np.float64], slice], NDArray[np.float64]],
+                   n: int, symmetries: Symmetries) -> NDArray[np.float64]:
+    """``min over S`` of ``per_transform(S_stack (n, 4, 4), rows)``."""
+    best = np.full(n, np.inf)
+    rows = slice(0, n)
+    for d in symmetries.discrete:
+        if not symmetries.continuous:
+            best = np.minimum(best, per_transform(np.broadcast_to(d, (n, 4, 4)), rows))
+            continue
+        axis, offset = symmetries.continuous[0]
+
+        def cost(theta: NDArray[np.float64], d: NDArray[np.float64] = d,
+                 axis: NDArray[np.float64] = axis, offset: NDArray[np.float64] = offset
+                 ) -> NDArray[np.float64]:
+            return per_transform(d @ _about(axis, offset, theta), rows)
+
+        best = np.minimum(best, _min_over_angle(cost, n))
+    return best
+
+
+def mssd(r_est: ArrayLike, t_est: ArrayLike, r_gt: ArrayLike, t_gt: ArrayLike, pts: ArrayLike,
+         symmetries: Symmetries | None = None) -> NDArray[np.float64]:
+    """MSSD: ``min_S max_x |e(x) − g(S x)|``, ``(N,)``."""
+    e, g = _pairs(r_est, r_gt)
+    te_, tg = np.asarray(t_est, float).reshape(-1, 3), np.asarray(t_gt, float).reshape(-1, 3)
+    p = np.asarray(pts, float)
+    est = _transform(e, te_, p)
+    sym = symmetries or Symmetries()
+
+    def per_transform(m: NDArray[np.float64], rows: slice) -> NDArray[np.float64]:
+        r = g @ m[:, :3, :3]
+        t = np.einsum("nij,nj->ni", g, m[:, :3, 3]) + tg
+        return np.linalg.norm(est - _transform(r, t, p), axis=2).max(axis=1)
+
+    if sym.full:
+        # Any rotation about the centre is a symmetry: the best one makes the
+        # two rotations agree, leaving the distance between the centre's images.
+        centre = sym.continuous[0][1]
+        return np.linalg.norm(e @ centre + te_ - (g @ centre + tg), axis=1)
+    return _symmetric_min(per_transform, len(e), sym)
+
+
+def mspd(r_est: ArrayLike, t_est: ArrayLike, r_gt: ArrayLike, t_gt: ArrayLike, camera: ArrayLike,
+         pts: ArrayLike, symmetries: Symmetries | None = None) -> NDArray[np.float64]:
+    """MSPD: ``min_S max_x |π(e(x)) − π(g(S x))|`` in pixels, ``(N,)``; ``camera`` is K (3, 3)."""
+    e, g = _pairs(r_est, r_gt)
+    te_, tg = np.asarray(t_est, float).reshape(-1, 3), np.asarray(t_gt, float).reshape(-1, 3)
+    k = np.asarray(camera, float)
+    p = np.asarray(pts, float)
+
+    def project(x: NDArray[np.float64]) -> NDArray[np.float64]:
+        uvw = x @ k.T
+        return uvw[..., :2] / uvw[..., 2:3]
+
+    est = project(_transform(e, te_, p))
+    sym = symmetries or Symmetries()
+
+    def per_transform(m: NDArray[np.float64], rows: slice) -> NDArray[np.float64]:
+        r = g @ m[:, :3, :3]
+        t = np.einsum("nij,nj->ni", g, m[:, :3, 3]) + tg
+        return np.linalg.norm(est - project(_transform(r, t, p)), axis=2).max(axis=1)
+
+    return _symmetric_min(per_transform, len(e), sym)
+
+
+def re_sym(r_est: ArrayLike, r_gt: ArrayLike, symmetries: Symmetries | None = None) -> NDArray[np.float64]:
+    """Symmetry-aware rotation error: ``min_S angle(R_est, R_gt R_S)`` in degrees, exact."""
+    e, g = _pairs(r_est, r_gt)
+    sym = symmetries or Symmetries()
+    if sym.full:
+        return np.zeros(len(e))
+    m = np.swapaxes(e, 1, 2) @ g  # tr(R_eᵀ R_g R_s) is the cosine to maximise
+    best = np.full(len(e), -np.inf)
+    for d in sym.discrete:
+        md = m @ d[:3, :3]
+        if not sym.continuous:
+            best = np.maximum(best, np.trace(md, axis1=1, axis2=2))
+            continue
+        a = sym.continuous[0][0]
+        ama = np.einsum("nij,i,j->n", md, a, a)
+        big_a = np.trace(md, axis1=1, axis2=2) - ama
+        big_b = np.einsum("nij,ji->n", md, np.array([[0, -a[2], a[1]], [a[2], 0, -a[0]], [-a[1], a[0], 0]]))
+        best = np.maximum(best, np.hypot(big_a, big_b) + ama)
+    return np.degrees(np.arccos(np.clip((best - 1) / 2, -1.0, 1.0)))
+
+
+def recall(errors: ArrayLike, thresholds: ArrayLike) -> NDArray[np.float64]:
+    """Fraction of errors strictly below each threshold, ``(T,)``."""
+    err = np.asarray(errors, float).reshape(-1)
+    th = np.asarray(thresholds, float).reshape(-1)
+    return (err[None, :] < th[:, None]).mean(axis=1)
+
+
+def mssd_recall(errors: ArrayLike, diameter: float) -> float:
+    """BOP average recall of MSSD over thresholds 0.05…0.5 × diameter."""
+    return float(recall(errors, np.arange(0.05, 0.51, 0.05) * diameter).mean())
+
+
+def mspd_recall(errors: ArrayLike, image_width: float = 640.0) -> float:
+    """BOP average recall of MSPD over thresholds 5…50 px × width/640."""
+    return float(recall(errors, np.arange(5, 51, 5) * image_width / 640.0).mean())
+
+
+def add_s_accuracy(errors: ArrayLike, diameter: float, fraction: float = 0.1) -> float:
+    """ADD(-S) accuracy: fraction of poses with error below ``fraction × diameter``."""
+    return float(recall(errors, [fraction * diameter])[0])

@@ -1,0 +1,127 @@
+"""Metrics against brute-force references written independently here."""
+
+import numpy as np
+import pytest
+import shapes
+from scipy.spatial.transform import Rotation
+
+import pimech
+from pimech import metrics
+from pimech.metrics import Symmetries
+
+RNG = np.random.default_rng(0)
+
+
+def poses(n, seed):
+    rng = np.random.default_rng(seed)
+    return Rotation.random(n, random_state=rng).as_matrix(), rng.normal(size=(n, 3)) * 20 + [0, 0, 500]
+
+
+def brute_transforms(sym: Symmetries, steps=3600):
+    """Every symmetry as a 4x4, continuous ones densely sampled."""
+    out = []
+    for d in sym.discrete:
+        if not sym.continuous:
+            out.append(d)
+            continue
+        a, o = sym.continuous[0]
+        for th in np.linspace(0, 2 * np.pi, steps, endpoint=False):
+            r = Rotation.from_rotvec(a * th).as_matrix()
+            m = np.eye(4)
+            m[:3, :3], m[:3, 3] = r, o - r @ o
+            out.append(d @ m)
+    return out
+
+
+def test_re_te_add_against_loops():
+    re_, te_ = poses(30, 1)
+    rg, tg = poses(30, 2)
+    pts = RNG.normal(size=(200, 3)) * 30
+    for i in range(30):
+        ang = np.degrees(Rotation.from_matrix(re_[i] @ rg[i].T).magnitude())
+        assert metrics.re(re_, rg)[i] == pytest.approx(ang, abs=1e-6)
+        e, g = pts @ re_[i].T + te_[i], pts @ rg[i].T + tg[i]
+        assert metrics.add(re_, te_, rg, tg, pts)[i] == pytest.approx(np.linalg.norm(e - g, axis=1).mean())
+        nn = np.sqrt(((e[:, None] - g[None]) ** 2).sum(-1)).min(axis=1).mean()
+        assert metrics.adi(re_, te_, rg, tg, pts)[i] == pytest.approx(nn)
+    np.testing.assert_allclose(metrics.te(te_, tg), np.linalg.norm(te_ - tg, axis=1))
+
+
+@pytest.fixture(scope="module", params=["D6", "D_inf", "C_inf", "O"])
+def symmetric_model(request):
+    shape = {"D6": shapes.prism(6), "D_inf": shapes.cylinder(), "C_inf": shapes.cone(),
+             "O": shapes.cube()}[request.param]
+    v, f = shape
+    v = v * 40 + [10.0, -5.0, 3.0]
+    report = pimech.analyze((v, f))
+    assert report.symmetry.name == request.param
+    return report, v[:: max(1, len(v) // 150)]
+
+
+def test_mssd_and_re_sym_against_brute_force(symmetric_model):
+    report, pts = symmetric_model
+    sym = Symmetries.from_report(report)
+    rg, tg = poses(12, 3)
+    # Estimates near an equivalent pose, plus noise: the interesting regime.
+    s_all = brute_transforms(sym, steps=720)
+    picks = [s_all[i] for i in RNG.integers(0, len(s_all), 12)]
+    noise = Rotation.from_rotvec(RNG.normal(size=(12, 3)) * 0.05).as_matrix()
+    re_ = np.array([rg[i] @ picks[i][:3, :3] for i in range(12)]) @ noise
+    te_ = tg + RNG.normal(size=(12, 3))
+    got = metrics.mssd(re_, te_, rg, tg, pts, sym)
+    got_re = metrics.re_sym(re_, rg, sym)
+    for i in range(12):
+        e = pts @ re_[i].T + te_[i]
+        ref = min(np.linalg.norm(e - ((pts @ s[:3, :3].T + s[:3, 3]) @ rg[i].T + tg[i]), axis=1).max()
+                  for s in brute_transforms(sym))
+        # Dense sampling can only be above the exact minimum, and close to it.
+        assert got[i] <= ref + 1e-9 and got[i] == pytest.approx(ref, rel=1e-3, abs=1e-6)
+        ref_re = min(np.degrees(Rotation.from_matrix(re_[i].T @ rg[i] @ s[:3, :3]).magnitude())
+                     for s in brute_transforms(sym))
+        assert got_re[i] <= ref_re + 1e-7 and got_re[i] == pytest.approx(ref_re, abs=0.06)
+
+
+def test_mspd_against_brute_force():
+    v, f = shapes.cylinder()
+    report = pimech.analyze((v * 40, f))
+    sym = Symmetries.from_report(report)
+    pts = (v * 40)[::4]
+    k = np.array([[600.0, 0, 320], [0, 600.0, 240], [0, 0, 1]])
+    rg, tg = poses(6, 5)
+    re_, te_ = rg @ Rotation.from_rotvec(RNG.normal(size=(6, 3)) * 0.1).as_matrix(), tg + 2.0
+    got = metrics.mspd(re_, te_, rg, tg, k, pts, sym)
+
+    def proj(x):
+        u = x @ k.T
+        return u[:, :2] / u[:, 2:]
+
+    for i in range(6):
+        e = proj(pts @ re_[i].T + te_[i])
+        ref = min(np.linalg.norm(e - proj((pts @ s[:3, :3].T + s[:3, 3]) @ rg[i].T + tg[i]), axis=1).max()
+                  for s in brute_transforms(sym))
+        # Dense 0.1° sampling overshoots a kinked minimum by at most ~0.05 px here.
+        assert got[i] <= ref + 1e-9 and got[i] == pytest.approx(ref, abs=0.05)
+
+
+def test_sphere_mssd_is_centre_distance():
+    report = pimech.analyze(shapes.sphere(3))
+    sym = Symmetries.from_report(report)
+    assert sym.full
+    rg, tg = poses(5, 7)
+    re_, _ = poses(5, 8)
+    got = metrics.mssd(re_, tg + [3.0, 0, 4.0], rg, tg, shapes.sphere(3)[0], sym)
+    np.testing.assert_allclose(got, 5.0, atol=1e-6)
+    np.testing.assert_allclose(metrics.re_sym(re_, rg, sym), 0.0)
+
+
+def test_recalls():
+    err = np.array([0.0, 1.0, 2.0, 3.0, 10.0])
+    np.testing.assert_allclose(metrics.recall(err, [1.0, 2.5, 100]), [0.2, 0.6, 1.0])
+    assert metrics.add_s_accuracy(err, diameter=25.0) == pytest.approx(0.6)
+    assert metrics.mssd_recall([0.0] * 3, 10.0) == 1.0
+    assert metrics.mspd_recall([7.0], 640) == pytest.approx(0.9)
+
+
+def test_metrics_validate_rotations():
+    with pytest.raises(pimech.PoseError, match="estimates"):
+        metrics.re(np.ones((2, 3, 3)), np.eye(3)[None].repeat(2, 0))
