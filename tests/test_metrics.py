@@ -74,8 +74,11 @@ def test_mssd_and_re_sym_against_brute_force(symmetric_model):
         e = pts @ re_[i].T + te_[i]
         ref = min(np.linalg.norm(e - ((pts @ s[:3, :3].T + s[:3, 3]) @ rg[i].T + tg[i]), axis=1).max()
                   for s in brute_transforms(sym))
-        # Dense sampling can only be above the exact minimum, and close to it.
-        assert got[i] <= ref + 1e-9 and got[i] == pytest.approx(ref, rel=1e-3, abs=1e-6)
+        # Dense sampling can only be above the exact minimum, by at most the
+        # distance a point moves in half a sampling step.
+        step = 2 * np.pi / 3600 if sym.continuous else 0.0
+        bound = np.linalg.norm(pts - pts.mean(axis=0), axis=1).max() * 2 * step / 2 + 1e-9
+        assert ref - bound <= got[i] <= ref + 1e-9
         ref_re = min(np.degrees(Rotation.from_matrix(re_[i].T @ rg[i] @ s[:3, :3]).magnitude())
                      for s in brute_transforms(sym))
         assert got_re[i] <= ref_re + 1e-7 and got_re[i] == pytest.approx(ref_re, abs=0.06)
