@@ -78,15 +78,17 @@ class DeviationOracle:
     centroid : (3,) float
     rotation : (3, 3) float
         The PA frame ``V``; rotations passed to :meth:`measure` are PA-frame.
+    floor_cap : float
+        Largest sampling floor subtracted (model units).
     """
 
     def __init__(self, geometry: Geometry, centroid: NDArray[np.float64],
-                 rotation: NDArray[np.float64]) -> None:
+                 rotation: NDArray[np.float64], floor_cap: float = np.inf) -> None:
         import open3d
 
         o3d: Any = open3d
-
-        self._o3d: Any = o3d
+        self._o3d = o3d
+        self.floor_cap = floor_cap
         pa = (geometry.vertices - centroid) @ rotation
         self.is_mesh = geometry.faces is not None
         if geometry.faces is not None:
@@ -119,7 +121,10 @@ class DeviationOracle:
     def _floor(self, samples: NDArray[np.float64]) -> tuple[float, float]:
         _, d2 = self.index.knn_search(self._o3d.core.Tensor(samples.astype(np.float32)), 2)
         nearest_other = np.sqrt(np.maximum(d2.numpy()[:, 1].astype(np.float64), 0.0))
-        return float(nearest_other.mean()), float(np.quantile(nearest_other, QUANTILE))
+        # A cloud too sparse to show its surface must not excuse any deviation:
+        # the floor is capped (at the tolerance), so sparse clouds decide strictly.
+        return (min(float(nearest_other.mean()), self.floor_cap),
+                min(float(np.quantile(nearest_other, QUANTILE)), self.floor_cap))
 
     def _distances(self, queries: NDArray[np.float64], exact: bool) -> NDArray[np.float64]:
         q = self._o3d.core.Tensor(queries.astype(np.float32))

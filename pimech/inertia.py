@@ -51,9 +51,8 @@ def default_model(geometry: Geometry) -> str:
     return "points" if geometry.faces is None else "surface"
 
 
-def mass_properties(geometry: Geometry, model: str | None = None) -> MassProperties:
-    """Mass properties of ``geometry`` under ``model`` (see :data:`MASS_MODELS`)."""
-    model = model or default_model(geometry)
+def check_model(geometry: Geometry, model: str) -> None:
+    """Raise :class:`OptionError` unless ``model`` applies to ``geometry``."""
     if model not in MASS_MODELS:
         raise OptionError("inertia", f"unknown mass model {model!r}; use one of {MASS_MODELS}")
     if geometry.faces is None and model != "points":
@@ -62,6 +61,12 @@ def mass_properties(geometry: Geometry, model: str | None = None) -> MassPropert
         )
     if geometry.faces is not None and model == "points":
         raise OptionError("inertia", f"{geometry.source} is a mesh: use surface, volume or vertices")
+
+
+def mass_properties(geometry: Geometry, model: str | None = None) -> MassProperties:
+    """Mass properties of ``geometry`` under ``model`` (see :data:`MASS_MODELS`)."""
+    model = model or default_model(geometry)
+    check_model(geometry, model)
     if model in ("points", "vertices"):
         return point_mass_properties(geometry.all_vertices)
     assert geometry.faces is not None

@@ -13,7 +13,7 @@ from .errors import OptionError
 from .frame import Frame, FrameSelector, principal_frame
 from .geometry import Geometry
 from .hashing import ALGORITHM_VERSION, object_id
-from .inertia import MASS_MODELS, default_model, evaluation_set, mass_properties
+from .inertia import check_model, default_model, evaluation_set, mass_properties
 from .io import load
 from .measure import diameter
 from .symmetry import detect
@@ -144,6 +144,25 @@ class Report:
         return out
 
 
+def analysis_options(geometry: Geometry, inertia: str | None = None, symmetry: bool = True,
+                     tolerance: float | None = None, angle_step_deg: float = 5.0,
+                     max_fold: int = 24) -> dict[str, Any]:
+    """Validated, normalised analysis options (they are part of the object id)."""
+    model = inertia or default_model(geometry)
+    check_model(geometry, model)
+    options: dict[str, Any] = {"inertia": model, "symmetry": bool(symmetry)}
+    if symmetry:
+        tolerance = tol.symmetry if tolerance is None else float(tolerance)
+        if not 0.0 < tolerance < 0.5:
+            raise OptionError("tolerance", f"must be in (0, 0.5) diameters, got {tolerance}")
+        if not 0.1 <= angle_step_deg <= 90.0:
+            raise OptionError("angle_step_deg", f"must be in [0.1, 90], got {angle_step_deg}")
+        if not 2 <= max_fold <= 120:
+            raise OptionError("max_fold", f"must be in [2, 120], got {max_fold}")
+        options.update(tolerance=tolerance, angle_step_deg=float(angle_step_deg), max_fold=int(max_fold))
+    return options
+
+
 def analyze(source: Any, inertia: str | None = None, *, format: str | None = None,
             name: str | None = None, symmetry: bool = True, tolerance: float | None = None,
             angle_step_deg: float = 5.0, max_fold: int = 24) -> Report:
@@ -171,16 +190,8 @@ def analyze(source: Any, inertia: str | None = None, *, format: str | None = Non
     Report
     """
     geometry: Geometry = load(source, format=format, name=name)
-    model = inertia or default_model(geometry)
-    if model not in MASS_MODELS:
-        raise OptionError("inertia", f"unknown mass model {model!r}; use one of {MASS_MODELS}")
-    tolerance = tol.symmetry if tolerance is None else float(tolerance)
-    if not 0.0 < tolerance < 0.5:
-        raise OptionError("tolerance", f"must be in (0, 0.5) diameters, got {tolerance}")
-    if not 0.1 <= angle_step_deg <= 90.0:
-        raise OptionError("angle_step_deg", f"must be in [0.1, 90], got {angle_step_deg}")
-    if not 2 <= max_fold <= 120:
-        raise OptionError("max_fold", f"must be in [2, 120], got {max_fold}")
+    options = analysis_options(geometry, inertia, symmetry, tolerance, angle_step_deg, max_fold)
+    model = options["inertia"]
     mass = mass_properties(geometry, model)
     points, weights = evaluation_set(geometry, model)
     selector = FrameSelector(points, weights, mass.centroid)
@@ -189,10 +200,8 @@ def analyze(source: Any, inertia: str | None = None, *, format: str | None = Non
     size = diameter(size_points)
     group = None
     if symmetry:
-        group, frame = detect(geometry, frame, selector, size, tolerance, angle_step_deg, max_fold)
-    options: dict[str, Any] = {"inertia": model, "symmetry": symmetry}
-    if symmetry:
-        options.update(tolerance=tolerance, angle_step_deg=angle_step_deg, max_fold=max_fold)
+        group, frame = detect(geometry, frame, selector, size, options["tolerance"],
+                              options["angle_step_deg"], options["max_fold"])
     report = Report(
         object_id=object_id(geometry, options),
         kind=geometry.kind,

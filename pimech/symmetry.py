@@ -118,7 +118,8 @@ class Detector:
     def __init__(self, geometry: Geometry, frame: Frame, diameter: float,
                  tolerance: float, angle_step_deg: float, max_fold: int,
                  tolerances: Tolerance = tol) -> None:
-        self.oracle = DeviationOracle(geometry, frame.centroid, frame.rotation)
+        self.oracle = DeviationOracle(geometry, frame.centroid, frame.rotation,
+                                      floor_cap=tolerance * diameter)
         self.limit_high = tolerance * diameter
         # The floor of a noisy cloud is only estimated; a quarter of it is
         # allowed on top of the mean tolerance (meshes have no floor).
@@ -240,7 +241,7 @@ class Detector:
         for i in np.argsort(score)[:3]:
             lo, hi = theta[i] - span / count, theta[i] + span / count
             golden = (np.sqrt(5) - 1) / 2
-            for _ in range(30):  # golden-section search on the coarse mean deviation
+            for _ in range(48):  # golden-section search on the mean deviation (to ~1e-10 rad)
                 a, b = hi - golden * (hi - lo), lo + golden * (hi - lo)
                 fa, fb = self.oracle.measure(flips(np.array([a, b])), coarse=True, exact=True).mean
                 if fa <= fb:

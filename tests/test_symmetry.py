@@ -147,3 +147,10 @@ def test_dihedral_frame_puts_x_on_a_twofold_axis():
     report = pimech.analyze(shapes.prism(6, h=0.3))
     flip = axis_angle(np.array([1.0, 0.0, 0.0]), np.pi)
     assert any(np.abs(s - flip).max() < 1e-6 for s in report.symmetry.discrete)
+
+
+def test_sparse_cloud_is_decided_strictly():
+    # 14 points of a random polytope: the sampling floor is a third of the size,
+    # and must not make every rotation look like a symmetry.
+    v, _ = shapes.asymmetric()
+    assert pimech.analyze(v).symmetry.name == "C1"

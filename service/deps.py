@@ -1,0 +1,34 @@
+"""``Annotated`` dependencies shared by the routers."""
+
+from __future__ import annotations
+
+from typing import Annotated
+
+from fastapi import Depends, Request
+
+from .analysis import Analyzer
+from .cache import Cache
+from .settings import Settings
+from .telemetry import Telemetry
+
+
+def get_settings(request: Request) -> Settings:
+    return request.app.state.settings
+
+
+def get_cache(request: Request) -> Cache:
+    return request.app.state.cache
+
+
+def get_analyzer(request: Request) -> Analyzer:
+    return request.app.state.analyzer
+
+
+def get_telemetry(request: Request) -> Telemetry:
+    return request.app.state.telemetry
+
+
+SettingsDep = Annotated[Settings, Depends(get_settings)]
+CacheDep = Annotated[Cache, Depends(get_cache)]
+AnalyzerDep = Annotated[Analyzer, Depends(get_analyzer)]
+TelemetryDep = Annotated[Telemetry, Depends(get_telemetry)]

@@ -1,0 +1,113 @@
+"""Batch pose endpoints: JSON and NPY agree with the library; bad poses are 422."""
+
+from __future__ import annotations
+
+import io
+
+import httpx
+import numpy as np
+import pytest
+import shapes
+
+import pimech
+
+from .conftest import Server
+from .helpers import npy_bytes, ply_bytes, pose_records
+
+
+@pytest.fixture(scope="module")
+def hexagon(server: Server):
+    v, f = shapes.prism(6)
+    v = v * 30 + [100.0, -40.0, 250.0]
+    data = ply_bytes(v, f)
+    report = httpx.post(server.url + "/v1/objects", content=data, headers={"content-type": "model/ply"},
+                        timeout=60).json()
+    return report["object_id"], pimech.analyze(data, format="ply", name="<upload>")
+
+
+@pytest.mark.parametrize("op", ["to-principal", "to-original", "canonicalize"])
+def test_json_and_npy_agree_with_library(server: Server, hexagon, op):
+    oid, lib = hexagon
+    records, r, t = pose_records(500, seed=1)
+    js = httpx.post(f"{server.url}/v1/objects/{oid}/poses/{op}", json={"poses": records}, timeout=60)
+    assert js.status_code == 200, js.text
+    out = js.json()["poses"]
+    assert all(o["obj_id"] == 1 for o in out)
+    got_r = np.array([o["cam_R_m2c"] for o in out]).reshape(-1, 3, 3)
+    got_t = np.array([o["cam_t_m2c"] for o in out])
+    if op == "to-principal":
+        want_r, want_t = lib.to_principal(r, t)
+    elif op == "to-original":
+        want_r, want_t = lib.to_original(r, t)
+    else:
+        want_r, want_t, extra = lib.canonicalize_labels(r, t)
+        assert [o["sym_index"] for o in out] == [e["sym_index"] for e in extra]
+    np.testing.assert_allclose(got_r, want_r, atol=1e-12)
+    np.testing.assert_allclose(got_t, want_t, atol=1e-9)
+    arr = np.column_stack([r.reshape(-1, 9), t])
+    nb = httpx.post(f"{server.url}/v1/objects/{oid}/poses/{op}", content=npy_bytes(arr),
+                    headers={"content-type": "application/x-npy"}, timeout=60)
+    assert nb.status_code == 200 and nb.headers["content-type"] == "application/x-npy"
+    res = np.load(io.BytesIO(nb.content))
+    assert res.shape == (500, 14 if op == "canonicalize" else 12)
+    np.testing.assert_allclose(res[:, :9].reshape(-1, 3, 3), want_r, atol=1e-12)
+    np.testing.assert_allclose(res[:, 9:12], want_t, atol=1e-9)
+
+
+def test_canonicalize_model_frame(server: Server, hexagon):
+    oid, lib = hexagon
+    records, r, t = pose_records(20, seed=2)
+    out = httpx.post(f"{server.url}/v1/objects/{oid}/poses/canonicalize", params={"frame": "model"},
+                     json={"poses": records}).json()["poses"]
+    want_r, _, _ = lib.canonicalize_labels(r, t, frame="model")
+    np.testing.assert_allclose(np.array([o["cam_R_m2c"] for o in out]).reshape(-1, 3, 3), want_r,
+                               atol=1e-12)
+
+
+BAD = {
+    "non_orthonormal": (lambda rec: rec.__setitem__("cam_R_m2c", [x * 1.1 for x in rec["cam_R_m2c"]]),
+                        "not orthonormal"),
+    "det_minus_one": (lambda rec: rec.__setitem__("cam_R_m2c", [1, 0, 0, 0, 1, 0, 0, 0, -1]), "determinant"),
+    "wrong_shape": (lambda rec: rec.__setitem__("cam_R_m2c", [1, 0, 0]), "needs cam_R_m2c"),
+    "nan": (lambda rec: rec.__setitem__("cam_t_m2c", [0, float("nan"), 0]), "non-finite"),
+    "missing": (lambda rec: rec.pop("cam_t_m2c"), "needs cam_R_m2c"),
+}
+
+
+@pytest.mark.parametrize("case", list(BAD))
+def test_bad_poses_are_422_with_index(server: Server, hexagon, case):
+    oid, _ = hexagon
+    records, _, _ = pose_records(6, seed=3)
+    mutate, message = BAD[case]
+    mutate(records[4])
+    import json as _json
+
+    body = _json.dumps({"poses": records}).replace("NaN", "NaN")
+    r = httpx.post(f"{server.url}/v1/objects/{oid}/poses/to-principal", content=body,
+                   headers={"content-type": "application/json"})
+    assert r.status_code == 422 and r.headers["content-type"] == "application/problem+json"
+    problem = r.json()
+    assert problem["index"] == 4 and message in problem["detail"]
+
+
+def test_pose_limits_and_media(server: Server, hexagon):
+    oid, _ = hexagon
+    records, _, _ = pose_records(3)
+    too_many = np.zeros((1001, 12))
+    r = httpx.post(f"{server.url}/v1/objects/{oid}/poses/to-principal", content=npy_bytes(too_many),
+                   headers={"content-type": "application/x-npy"})
+    assert r.status_code == 413 and r.json()["limit"] == 1000
+    many, _, _ = pose_records(1001)
+    r = httpx.post(f"{server.url}/v1/objects/{oid}/poses/canonicalize", json={"poses": many})
+    assert r.status_code == 413
+    r = httpx.post(f"{server.url}/v1/objects/{oid}/poses/to-principal", content=b"<xml/>",
+                   headers={"content-type": "application/xml"})
+    assert r.status_code == 415
+    r = httpx.post(f"{server.url}/v1/objects/{oid}/poses/to-principal", content=b"{oops",
+                   headers={"content-type": "application/json"})
+    assert r.status_code == 400 and r.json()["status"] == 400
+    r = httpx.post(f"{server.url}/v1/objects/{oid}/poses/to-principal", content=npy_bytes(np.zeros((3, 7))),
+                   headers={"content-type": "application/x-npy"})
+    assert r.status_code == 422
+    r = httpx.post(f"{server.url}/v1/objects/{'0' * 32}/poses/canonicalize", json={"poses": records})
+    assert r.status_code == 404 and r.headers["content-type"] == "application/problem+json"
