@@ -53,7 +53,7 @@ def _skew(a: NDArray[np.float64]) -> NDArray[np.float64]:
 
 def canonicalize(rotation_pa: ArrayLike, discrete: list[NDArray[np.float64]],
                  continuous_axes: list[NDArray[np.float64]],
-                 reference: ArrayLike | None = None) -> Canonical:
+                 reference: ArrayLike | None = None, validate: bool = True) -> Canonical:
     """Canonical PA-frame rotations for the group ``discrete`` ⋉ ``continuous_axes``.
 
     Parameters
@@ -65,8 +65,11 @@ def canonicalize(rotation_pa: ArrayLike, discrete: list[NDArray[np.float64]],
         None, one (``C_inf``/``D_inf``) or several (``SO3``).
     reference : (3, 3), optional
         ``R_ref``; default identity.
+    validate : bool
+        Check that the input are proper rotations (skip only for rotations
+        that were just validated, e.g. the output of ``to_principal``).
     """
-    r = as_rotations(rotation_pa)
+    r = as_rotations(rotation_pa) if validate else np.asarray(rotation_pa, dtype=np.float64)
     shape = r.shape[:-2]
     flat = r.reshape(-1, 3, 3)
     ref = np.eye(3) if reference is None else as_rotations(reference, "reference").reshape(3, 3)

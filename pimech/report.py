@@ -95,8 +95,11 @@ class Report:
         Returns rotations, translations and, per pose, the applied symmetry
         (``{"sym_index": k, "sym_angle_deg": θ}``).
         """
-        r_pa, t_pa = self.to_principal(rotation, translation)
-        result = self.canonicalize(r_pa, reference, return_symmetry=True)
+        from .canonical import canonicalize
+
+        r_pa, t_pa = self.to_principal(rotation, translation)  # validates the rotations
+        sym = self._require_symmetry()
+        result = canonicalize(r_pa, sym.discrete, sym.continuous_axes, reference, validate=False)
         extra = [{"sym_index": int(i), "sym_angle_deg": float(np.degrees(a))}
                  for i, a in zip(result.index.reshape(-1), result.angle.reshape(-1), strict=True)]
         if frame == "principal":

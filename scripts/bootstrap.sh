@@ -5,10 +5,16 @@
 set -euo pipefail
 cd "$(dirname "${BASH_SOURCE[0]}")/.."
 
+python="${PYTHON:-python3}"
 # libusb-1.0-0: without it `import open3d` fails; libgomp1: Open3D's OpenMP;
 # libgl1/libegl1: loaded by Open3D's wheel at import time.
-system_packages=(python3 python3-venv python3-dev libusb-1.0-0 libgomp1 libgl1 libegl1 ca-certificates)
-[ "${PIMECH_WITH_REDIS:-0}" = 1 ] && system_packages+=(redis-server)
+system_packages=(libusb-1.0-0 libgomp1 libgl1 libegl1 ca-certificates)
+if ! "$python" -c "import venv, ensurepip" >/dev/null 2>&1; then
+    system_packages+=(python3 python3-venv)  # Debian splits venv/ensurepip out of python3
+fi
+if [ "${PIMECH_WITH_REDIS:-0}" = 1 ] && ! command -v redis-server >/dev/null 2>&1; then
+    system_packages+=(redis-server redis-tools)
+fi
 missing=()
 for pkg in "${system_packages[@]}"; do
     dpkg-query -W -f='${Status}' "$pkg" 2>/dev/null | grep -q "install ok installed" || missing+=("$pkg")
@@ -21,7 +27,6 @@ if [ "${#missing[@]}" -gt 0 ]; then
     DEBIAN_FRONTEND=noninteractive $sudo apt-get install -y -qq --no-install-recommends "${missing[@]}" >/dev/null
 fi
 
-python="${PYTHON:-python3}"
 venv="${PIMECH_VENV:-.venv}"
 if [ ! -x "$venv/bin/python" ]; then
     "$python" -m venv "$venv"

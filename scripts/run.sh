@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
-# Set everything up (first run), then analyse the sample model the repository
-# ships (until the HTTP service lands, this is the main job).
+# Set everything up (first run), then run the service on the embedded SQLite
+# cache (var/pimech-cache.sqlite3; PIMECH_CACHE=redis://... to share one).
 set -euo pipefail
 cd "$(dirname "${BASH_SOURCE[0]}")/.."
 source scripts/bootstrap.sh
-exec pimech analyze "${1:-examples/obj_000001.ply}" --json
+exec pimech serve --host "${PIMECH_HOST:-127.0.0.1}" --port "${PIMECH_PORT:-8000}" "$@"

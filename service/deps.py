@@ -1,4 +1,8 @@
-"""``Annotated`` dependencies shared by the routers."""
+"""``Annotated`` dependencies shared by the routers.
+
+They are ``async``: FastAPI runs plain functions in a thread pool, which costs
+more than these lookups.
+"""
 
 from __future__ import annotations
 
@@ -12,19 +16,19 @@ from .settings import Settings
 from .telemetry import Telemetry
 
 
-def get_settings(request: Request) -> Settings:
+async def get_settings(request: Request) -> Settings:
     return request.app.state.settings
 
 
-def get_cache(request: Request) -> Cache:
+async def get_cache(request: Request) -> Cache:
     return request.app.state.cache
 
 
-def get_analyzer(request: Request) -> Analyzer:
+async def get_analyzer(request: Request) -> Analyzer:
     return request.app.state.analyzer
 
 
-def get_telemetry(request: Request) -> Telemetry:
+async def get_telemetry(request: Request) -> Telemetry:
     return request.app.state.telemetry
 
 

@@ -17,7 +17,7 @@ from pimech.report import analysis_options
 
 from ..analysis import AnalysisFailed, QueueFull
 from ..bodies import model_upload, read_limited
-from ..deps import AnalyzerDep, CacheDep, SettingsDep, TelemetryDep
+from ..deps import AnalyzerDep, SettingsDep, TelemetryDep
 from ..problems import Problem, from_pimech_error
 
 router = APIRouter(prefix="/v1/objects", tags=["objects"])
@@ -141,17 +141,19 @@ async def create_object(
 
 @router.get("/{object_id}", operation_id="get_object", response_model=ReportModel,
             responses={304: {"description": "Not modified"}, **PROBLEM_RESPONSES})
-async def get_object(object_id: ObjectId, request: Request, cache: CacheDep,
-                     telemetry: TelemetryDep) -> Response:
+async def get_object(object_id: ObjectId, request: Request) -> Response:
     """The report of an analysed object."""
+    # The hot path of annotation tools: state is read directly rather than
+    # through dependencies, which cost more than the lookup itself.
+    state = request.app.state
     headers = report_headers(object_id)
     if request.headers.get("if-none-match") in (headers["ETag"], "*"):
         return Response(status_code=304, headers=headers)
-    report = request.app.state.reports.get(object_id)
+    report = state.reports.get(object_id)
     if report is None:
-        report = cache.get(object_id)
+        report = state.cache.get(object_id)
         if report is None:
             raise Problem(404, f"no object {object_id}; POST the model to /v1/objects first")
-        request.app.state.reports.put(object_id, report)
-    telemetry.cache_hits.inc()
+        state.reports.put(object_id, report)
+    state.telemetry.cache_hits.inc()
     return Response(report, media_type="application/json", headers=headers)

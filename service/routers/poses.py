@@ -3,12 +3,12 @@
 from __future__ import annotations
 
 import io
-import json
 from dataclasses import dataclass
 from enum import Enum
 from typing import Any
 
 import numpy as np
+import orjson
 from fastapi import APIRouter, Request, Response
 
 from pimech import poses as pose_math
@@ -45,7 +45,7 @@ def object_frame(request: Request, cache: Any, object_id: str) -> ObjectFrame:
         body = request.app.state.reports.get(object_id) or cache.get(object_id)
         if body is None:
             raise Problem(404, f"no object {object_id}; POST the model to /v1/objects first")
-        report = json.loads(body)
+        report = orjson.loads(body)
         sym = report.get("symmetry")
         frame = ObjectFrame(np.asarray(report["rotation"], float), np.asarray(report["centroid"], float),
                             None if sym is None else [np.asarray(s, float) for s in sym["discrete"]],
@@ -103,9 +103,14 @@ async def _convert(operation: str, object_id: str, request: Request, settings: A
             raise Problem(415, f"poses must be application/json or {NPY}",
                           supported_media_types=["application/json", NPY])
         try:
-            doc = json.loads(body)
-        except (ValueError, UnicodeDecodeError):
-            raise Problem(400, "body is not valid JSON") from None
+            doc = orjson.loads(body)
+        except orjson.JSONDecodeError:
+            try:  # orjson refuses NaN/Infinity; the stdlib reads them, validation then names the pose
+                import json
+
+                doc = json.loads(body)
+            except (ValueError, UnicodeDecodeError):
+                raise Problem(400, "body is not valid JSON") from None
         records, rot, tra = _json_poses(doc, settings.max_poses)
         reference = doc.get("reference")
     extra_cols: list[np.ndarray] = []
@@ -120,7 +125,7 @@ async def _convert(operation: str, object_id: str, request: Request, settings: A
             r_pa, t = pose_math.to_principal(rot, tra, obj.rotation, obj.centroid)
             if reference is not None:
                 reference = np.asarray(reference, dtype=np.float64).reshape(3, 3)
-            result = canonicalize(r_pa, obj.discrete, obj.continuous, reference)
+            result = canonicalize(r_pa, obj.discrete, obj.continuous, reference, validate=False)
             r = result.rotation
             if frame == Frame.model:
                 r, t = pose_math.to_original(r, t, obj.rotation, obj.centroid)
@@ -138,17 +143,17 @@ async def _convert(operation: str, object_id: str, request: Request, settings: A
         np.save(buf, out)
         return Response(buf.getvalue(), media_type=NPY)
     assert records is not None
-    r_list, t_list = r.reshape(-1, 9).tolist(), t.tolist()
-    out_records = []
+    # Rows of C-contiguous arrays: orjson writes them without Python floats.
+    r_rows, t_rows = np.ascontiguousarray(r.reshape(-1, 9)), np.ascontiguousarray(t)
     if extra_cols:
         idx_list, ang_list = extra_cols[0].astype(int).tolist(), extra_cols[1].tolist()
-        for rec, rr, tt, k, a in zip(records, r_list, t_list, idx_list, ang_list, strict=True):
-            out_records.append({**rec, "cam_R_m2c": rr, "cam_t_m2c": tt,
-                                "sym_index": k, "sym_angle_deg": a})
+        out_records = [{**rec, "cam_R_m2c": rr, "cam_t_m2c": tt, "sym_index": k, "sym_angle_deg": a}
+                       for rec, rr, tt, k, a in zip(records, r_rows, t_rows, idx_list, ang_list,
+                                                    strict=True)]
     else:
-        for rec, rr, tt in zip(records, r_list, t_list, strict=True):
-            out_records.append({**rec, "cam_R_m2c": rr, "cam_t_m2c": tt})
-    return Response(json.dumps({"poses": out_records}, separators=(",", ":")),
+        out_records = [{**rec, "cam_R_m2c": rr, "cam_t_m2c": tt}
+                       for rec, rr, tt in zip(records, r_rows, t_rows, strict=True)]
+    return Response(orjson.dumps({"poses": out_records}, option=orjson.OPT_SERIALIZE_NUMPY),
                     media_type="application/json")
 
 
