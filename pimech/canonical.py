@@ -22,9 +22,12 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from .poses import as_rotations
+from .tolerance import tol
 
 #: Scores within this of the maximum count as tied (lowest index wins).
 TIE = 1e-9
+#: Batches at least this large use the compiled kernels (when numba is there).
+COMPILED_MIN_POSES = 4096
 
 
 @dataclass(frozen=True)
@@ -69,6 +72,9 @@ def canonicalize(rotation_pa: ArrayLike, discrete: list[NDArray[np.float64]],
         Check that the input are proper rotations (skip only for rotations
         that were just validated, e.g. the output of ``to_principal``).
     """
+    fast = _compiled(rotation_pa, discrete, continuous_axes, reference)
+    if fast is not None:
+        return fast
     r = as_rotations(rotation_pa) if validate else np.asarray(rotation_pa, dtype=np.float64)
     shape = r.shape[:-2]
     flat = r.reshape(-1, 3, 3)
@@ -103,6 +109,42 @@ def canonicalize(rotation_pa: ArrayLike, discrete: list[NDArray[np.float64]],
     about = np.eye(3) + s * k + (1 - c) * (k @ k)
     out = flat @ elems[best] @ about
     return Canonical(out.reshape(r.shape), best.reshape(shape), theta.reshape(shape))
+
+
+def _compiled(rotation_pa: ArrayLike, discrete: list[NDArray[np.float64]],
+              continuous_axes: list[NDArray[np.float64]], reference: ArrayLike | None) -> Canonical | None:
+    """The fused numba kernels, for large batches (validation included)."""
+    from . import _kernels
+
+    r = rotation_pa if isinstance(rotation_pa, np.ndarray) else None
+    if (not _kernels.AVAILABLE or r is None or r.dtype != np.float64 or r.ndim < 3
+            or r.shape[-2:] != (3, 3) or r.size < 9 * COMPILED_MIN_POSES):
+        return None
+    flat = np.ascontiguousarray(r.reshape(-1, 3, 3))
+    n = flat.shape[0]
+    use_ref = reference is not None
+    ref_t = np.eye(3)
+    if reference is not None:
+        ref_t = np.ascontiguousarray(as_rotations(reference, "reference").reshape(3, 3).T)
+    elems = np.ascontiguousarray(np.asarray(discrete, dtype=np.float64).reshape(-1, 3, 3))
+    out = np.empty_like(flat)
+    index = np.zeros(n, dtype=np.int64)
+    angle = np.zeros(n)
+    bad = np.zeros(n, dtype=np.uint8)
+    if len(continuous_axes) >= 2:  # SO3: validate, then every label is R_ref
+        _kernels.canonical_finite(flat, ref_t, use_ref, np.eye(3)[None], out, index, bad,
+                                  tol.orthonormal, TIE)
+        out[:] = ref_t.T
+    elif continuous_axes:
+        axis = np.ascontiguousarray(np.asarray(continuous_axes[0], dtype=np.float64))
+        _kernels.canonical_axis(flat, ref_t, use_ref, elems, axis, out, index, angle, bad,
+                                tol.orthonormal, TIE)
+    else:
+        _kernels.canonical_finite(flat, ref_t, use_ref, elems, out, index, bad, tol.orthonormal, TIE)
+    if bad.any():
+        as_rotations(flat)  # raises the standard message for the first bad pose
+    shape = r.shape[:-2]
+    return Canonical(out.reshape(r.shape), index.reshape(shape), angle.reshape(shape))
 
 
 def _first_max(scores: NDArray[np.float64]) -> NDArray[np.int64]:

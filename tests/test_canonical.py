@@ -135,3 +135,35 @@ def test_canonicalize_needs_symmetry():
     report = pimech.analyze(shapes.box(), symmetry=False)
     with pytest.raises(pimech.OptionError, match="without symmetry"):
         report.canonicalize(np.eye(3))
+
+
+@pytest.mark.parametrize("name", list(GROUPS))
+def test_compiled_kernel_matches_numpy_path(name, monkeypatch):
+    from pimech import _kernels, canonical
+
+    if not _kernels.AVAILABLE:
+        pytest.skip("numba not installed")
+    discrete, axes = GROUPS[name]
+    rng = np.random.default_rng(9)
+    r = Rotation.random(canonical.COMPILED_MIN_POSES + 10, random_state=rng).as_matrix()
+    ref = Rotation.random(random_state=rng).as_matrix()
+    for reference in (None, ref):
+        fast = canonicalize(r, discrete, axes, reference)
+        monkeypatch.setattr(_kernels, "AVAILABLE", False)
+        slow = canonicalize(r, discrete, axes, reference)
+        monkeypatch.setattr(_kernels, "AVAILABLE", True)
+        np.testing.assert_allclose(fast.rotation, slow.rotation, atol=1e-12)
+        np.testing.assert_array_equal(fast.index, slow.index)
+        np.testing.assert_allclose(fast.angle, slow.angle, atol=1e-12)
+
+
+def test_compiled_kernel_rejects_bad_rotations():
+    from pimech import canonical
+
+    r = Rotation.random(canonical.COMPILED_MIN_POSES + 5, random_state=np.random.default_rng(1)).as_matrix()
+    r[4000, 0, 0] = np.nan
+    with pytest.raises(pimech.PoseError, match=r"poses\[4000\]: rotation has a non-finite"):
+        canonicalize(r, *GROUPS["D7"])
+    r[4000] = np.diag([1.0, 1.0, -1.0])
+    with pytest.raises(pimech.PoseError, match="determinant"):
+        canonicalize(r, *GROUPS["C_inf"])
