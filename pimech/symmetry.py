@@ -328,38 +328,59 @@ def detect(geometry: Geometry, frame: Frame, selector: FrameSelector, diameter: 
     """
     det = Detector(geometry, frame, diameter, tolerance, angle_step_deg, max_fold, tolerances)
     limit = tolerance * diameter
+    if frame.degeneracy == "isotropic":
+        return _detect_isotropic(det, frame, selector, limit)
+    group, new_frame = _detect_axial(det, frame, selector, limit)
+    if max(frame.eigen_gaps) < NEAR_ISOTROPIC and (group.order or np.inf) < 12:
+        # Nearly equal moments (a scanned cube: noise splits them by ~1%) leave
+        # the eigenvectors arbitrary; the polyhedral search may find more.
+        wider, wider_frame = _detect_isotropic(det, frame, selector, limit)
+        if (wider.order or np.inf) > (group.order or np.inf):
+            return wider, wider_frame
+    return group, new_frame
+
+
+#: Largest eigen-gap for which a shape is also searched as if isotropic.
+NEAR_ISOTROPIC = 0.05
+
+
+def _detect_isotropic(det: Detector, frame: Frame, selector: FrameSelector,
+                      limit: float) -> tuple[SymmetryGroup, Frame]:
     eye = np.eye(3)
     v = frame.rotation
+    rng = np.random.default_rng(7)
+    from scipy.spatial.transform import Rotation
 
-    if frame.degeneracy == "isotropic":
-        rng = np.random.default_rng(7)
-        from scipy.spatial.transform import Rotation
+    probes = Rotation.random(3, random_state=rng).as_matrix()
+    if det.passes(probes)[0].all():
+        axes_tests = [det.test_axis(eye[i]) for i in range(3)]
+        return SymmetryGroup("SO3", [eye], [eye[0], eye[1], eye[2]], axes_tests, limit), frame
+    candidates = _critical_directions(selector)
+    candidates = candidates @ v  # model-frame directions into the PA frame
+    generators, continuous, tests = _group_from_axes(det, candidates)
+    if continuous:
+        u = continuous[0]
+        flip = det.find_flip(u, None)
+        group = SymmetryGroup("D_inf" if flip is not None else "C_inf",
+                              [eye] if flip is None else [eye, axis_angle(flip, np.pi)],
+                              [u], tests, limit)
+        return _reframe_axial(group, u, flip, frame, selector, None)
+    elements = [eye]
+    for g in generators:  # a generator that does not close (noise) is left out
+        if np.abs(np.array(elements) - g).max(axis=(1, 2)).min() < 0.05:
+            continue
+        grown = close_group([*elements[1:], g], limit=60)
+        if grown is not None:
+            elements = grown
+    name = _name_finite(elements)
+    group = SymmetryGroup(name, elements, [], tests, limit)
+    return _reframe_polyhedral(group, frame, selector)
 
-        probes = Rotation.random(3, random_state=rng).as_matrix()
-        if det.passes(probes)[0].all():
-            axes_tests = [det.test_axis(eye[i]) for i in range(3)]
-            return SymmetryGroup("SO3", [eye], [eye[0], eye[1], eye[2]], axes_tests, limit), frame
-        candidates = _critical_directions(selector)
-        candidates = candidates @ v  # model-frame directions into the PA frame
-        generators, continuous, tests = _group_from_axes(det, candidates)
-        if continuous:
-            u = continuous[0]
-            flip = det.find_flip(u, None)
-            group = SymmetryGroup("D_inf" if flip is not None else "C_inf",
-                                  [eye] if flip is None else [eye, axis_angle(flip, np.pi)],
-                                  [u], tests, limit)
-            return _reframe_axial(group, u, flip, frame, selector, None)
-        elements = [eye]
-        for g in generators:  # a generator that does not close (noise) is left out
-            if np.abs(np.array(elements) - g).max(axis=(1, 2)).min() < 1e-4:
-                continue
-            grown = close_group([*elements[1:], g], limit=60)
-            if grown is not None:
-                elements = grown
-        name = _name_finite(elements)
-        group = SymmetryGroup(name, elements, [], tests, limit)
-        return _reframe_polyhedral(group, frame, selector)
 
+
+def _detect_axial(det: Detector, frame: Frame, selector: FrameSelector,
+                  limit: float) -> tuple[SymmetryGroup, Frame]:
+    eye = np.eye(3)
     # A cloud's principal axes carry its noise: refine them on the geometry.
     tests = [det.test_axis(eye[i], refine=not det.oracle.is_mesh) for i in range(3)]
     rank = [np.inf if t.type == "continuous" else float(t.fold or 1) for t in tests]

@@ -7,7 +7,7 @@ import open3d as o3d
 import pytest
 import shapes
 import trimesh
-from formats import MESH_FORMATS, write_mesh
+from formats import MESH_FORMATS, write_cloud, write_mesh
 
 import pimech
 from pimech.deviation import surface_samples
@@ -32,13 +32,14 @@ for n in range(3, 13):
     ZOO[f"pyramid_{n}"] = (shapes.pyramid(n), f"C{n}", n)
 
 
+@pytest.mark.parametrize("fmt", MESH_FORMATS)
 @pytest.mark.parametrize("name", list(ZOO))
-def test_zoo_moved_and_saved(tmp_path, name):
+def test_zoo_moved_and_saved(tmp_path, name, fmt):
     shape, group, order = ZOO[name]
-    index = list(ZOO).index(name)
-    q, d = shapes.random_motion(index, shift=20.0)
+    seed = list(ZOO).index(name) * len(MESH_FORMATS) + MESH_FORMATS.index(fmt)
+    q, d = shapes.random_motion(seed, shift=20.0)
     moved = shapes.moved(shape, q, d)
-    path = write_mesh(*moved, tmp_path / name, MESH_FORMATS[index % len(MESH_FORMATS)])
+    path = write_mesh(*moved, tmp_path / name, fmt)
     report = pimech.analyze(path)
     sym = report.symmetry
     assert sym.name == group
@@ -82,15 +83,18 @@ def noisy_cloud(shape, n=20000, noise=0.003, seed=0):
     return pts + np.random.default_rng(seed).normal(size=pts.shape) * noise * diam
 
 
-@pytest.mark.parametrize("name, group", [
-    ("box", "D2"), ("prism_6", "D6"), ("cylinder", "D_inf"), ("cone", "C_inf"),
-    ("pyramid_5", "C5"), ("asymmetric", "C1"),
+@pytest.mark.parametrize("name, group, fmt", [
+    ("box", "D2", "npy"), ("prism_6", "D6", "pcd"), ("cylinder", "D_inf", "xyz"),
+    ("cone", "C_inf", "ply"), ("pyramid_5", "C5", "pcd_ascii"), ("asymmetric", "C1", "npy"),
+    ("prism_7", "D7", "xyz"), ("cube", "O", "npy"), ("tetrahedron", "T", "pcd"),
+    ("icosahedron", "I", "ply"),
 ])
-def test_noisy_point_clouds(name, group):
+def test_noisy_point_clouds(tmp_path, name, group, fmt):
     shape = ZOO[name][0]
     q, d = shapes.random_motion(3)
     cloud = noisy_cloud(shapes.moved(shape, q, d))
-    assert pimech.analyze(cloud).symmetry.name == group
+    path = write_cloud(cloud, tmp_path / name, fmt)
+    assert pimech.analyze(path).symmetry.name == group
 
 
 def cylinder_with_knob(size_fraction):
