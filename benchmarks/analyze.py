@@ -23,26 +23,32 @@ from pimech import report as rep
 
 kind, size, repeats = sys.argv[1], int(sys.argv[2]), int(sys.argv[3])
 
-def sphere_faces(n):
-    sub = max(0, int(round(np.log(n / 20) / np.log(4))))
-    return trimesh.creation.icosphere(subdivisions=sub)
+def torus(faces, bumpy):
+    # A closed torus grid with about `faces` triangles (2 nu nv).
+    nu = max(8, int(round(np.sqrt(faces / 2 * 3))))
+    nv = max(4, int(round(faces / 2 / nu)))
+    u, v = np.meshgrid(np.linspace(0, 2 * np.pi, nu, endpoint=False),
+                       np.linspace(0, 2 * np.pi, nv, endpoint=False), indexing="ij")
+    tube = 12 + (2.5 * np.sin(3 * u + 0.7) + 1.5 * np.cos(2 * v + u) if bumpy else 0)
+    big = 40 + (4 * np.cos(u + 0.3) if bumpy else 0)
+    pts = np.stack([(big + tube * np.cos(v)) * np.cos(u), (big + tube * np.cos(v)) * np.sin(u),
+                    tube * np.sin(v) * (1.3 if bumpy else 1.0)], axis=-1).reshape(-1, 3)
+    i, j = np.meshgrid(np.arange(nu), np.arange(nv), indexing="ij")
+    a, b = i * nv + j, ((i + 1) % nu) * nv + j
+    c, d = ((i + 1) % nu) * nv + (j + 1) % nv, i * nv + (j + 1) % nv
+    f = np.concatenate([np.stack([a, b, c], -1).reshape(-1, 3), np.stack([a, c, d], -1).reshape(-1, 3)])
+    return pts, f
 
 if kind == "asymmetric":
-    m = sphere_faces(size)
-    v = m.vertices * (1 + 0.15 * np.sin(3 * m.vertices[:, :1] + 2 * m.vertices[:, 1:2] ** 2)
-                      + 0.1 * m.vertices[:, 2:3]) * [40, 60, 90]
-    source = (v, m.faces)
-elif kind == "cylinder":
-    sections = max(16, int(np.sqrt(size / 2)))
-    m = trimesh.creation.cylinder(radius=20, height=80, sections=sections)
-    m = m.subdivide_to_size(max_edge=m.extents.max() / max(2, int(np.sqrt(size / sections / 2))))
-    source = (np.asarray(m.vertices), np.asarray(m.faces))
+    source = torus(size, bumpy=True)
+elif kind == "torus":  # a torus of revolution: D_inf
+    source = torus(size, bumpy=False)
 else:  # noisy cloud of a hexagonal prism
     ang = np.arange(6) * np.pi / 3
     ring = np.column_stack([np.cos(ang), np.sin(ang)]) * 30
     pts = np.concatenate([np.column_stack([ring, np.full(6, z)]) for z in (-10, 10)])
     m = trimesh.convex.convex_hull(pts)
-    cloud = m.sample(size, seed=0) if "seed" in m.sample.__code__.co_varnames else m.sample(size)
+    cloud = m.sample(size)
     source = cloud + np.random.default_rng(0).normal(size=cloud.shape) * 0.003 * 63
 
 timings = {"frame": 0.0, "symmetry": 0.0}
@@ -73,7 +79,7 @@ def main() -> None:
     parser.add_argument("--repeats", type=int, default=3)
     args = parser.parse_args()
     sizes = [1_000, 10_000, 100_000] + ([] if args.quick else [1_000_000])
-    cases = [(k, s) for k in ("asymmetric", "cylinder") for s in sizes]
+    cases = [(k, s) for k in ("asymmetric", "torus") for s in sizes]
     cases += [("cloud", s) for s in ([10_000, 100_000] + ([] if args.quick else [1_000_000]))]
     print(f"{'case':<11}{'faces':>9}{'points':>9}{'group':>7}{'total s':>9}{'symm s':>8}{'peak MB':>9}")
     for kind, size in cases:

@@ -140,7 +140,7 @@ class FrameSelector:
             out[s:s + 256] = np.exp(SPHERE_KAPPA * (d @ self.dirs.T - 1.0)) @ self.omega
         return out
 
-    def plane_directions(self, u: NDArray[np.float64], max_count: int = 64) -> list[NDArray[np.float64]]:
+    def plane_directions(self, u: NDArray[np.float64], max_count: int = 48) -> list[NDArray[np.float64]]:
         """Directions ⊥ ``u`` where the angular mass profile about ``u`` peaks.
 
         The profile ``f(θ) = Σ_k c_k Re(H_k e^{-ikθ})`` is a smoothed angular

@@ -91,7 +91,10 @@ BAD_FILES = {
     "bad.npy": (b"\x93NUMPY garbage", "not a valid .npy"),
     "bad.pcd": (b"hello", "not a PCD"),
     "model.dae": (b"<xml/>", "unsupported format"),
-    "bad_index.obj": (b"v 0 0 0\nv 1 0 0\nv 0 1 0\nv 0 0 1\nf 1 2 9\n", ""),
+    "bad_index.obj": (b"v 0 0 0\nv 1 0 0\nv 0 1 0\nv 0 0 1\nf 1 2 9\n", "out of bounds"),
+    "bad_index.ply": (b"ply\nformat ascii 1.0\nelement vertex 4\nproperty float x\nproperty float y\n"
+                      b"property float z\nelement face 1\nproperty list uchar int vertex_indices\n"
+                      b"end_header\n0 0 0\n1 0 0\n0 1 0\n0 0 1\n3 0 1 9\n", "out of range"),
 }
 
 
