@@ -45,8 +45,10 @@ if njit is not None:
         return det > 0
 
     @njit(cache=True, inline="always")
-    def _relative(r, p, ref_t, use_ref, m):  # pragma: no cover - compiled
-        """``m = R_refᵀ R_p`` (or ``R_p``)."""
+    def _relative(r, p, ref_t, use_ref, orth_tol, m):  # pragma: no cover - compiled
+        """Validate pose ``p``; if proper, ``m = R_refᵀ R_p`` (or ``R_p``) and True."""
+        if not _proper(r, p, orth_tol):
+            return False
         for i in range(3):
             for j in range(3):
                 if use_ref:
@@ -54,6 +56,7 @@ if njit is not None:
                                + ref_t[i, 2] * r[p, 2, j])
                 else:
                     m[i, j] = r[p, i, j]
+        return True
 
     @njit(cache=True, inline="always")
     def _first_within(scores, tie):  # pragma: no cover - compiled
@@ -67,11 +70,10 @@ if njit is not None:
     def canonical_finite(r, ref_t, use_ref, elems, out, index, bad, orth_tol, tie):  # pragma: no cover
         k = elems.shape[0]
         for p in prange(r.shape[0]):
-            if not _proper(r, p, orth_tol):
+            m = np.empty((3, 3))
+            if not _relative(r, p, ref_t, use_ref, orth_tol, m):
                 bad[p] = 1
                 continue
-            m = np.empty((3, 3))
-            _relative(r, p, ref_t, use_ref, m)
             scores = np.empty(k)
             for e in range(k):  # tr(M S)
                 s = 0.0
@@ -92,11 +94,10 @@ if njit is not None:
         k = elems.shape[0]
         a0, a1, a2 = axis[0], axis[1], axis[2]
         for p in prange(r.shape[0]):
-            if not _proper(r, p, orth_tol):
+            m = np.empty((3, 3))
+            if not _relative(r, p, ref_t, use_ref, orth_tol, m):
                 bad[p] = 1
                 continue
-            m = np.empty((3, 3))
-            _relative(r, p, ref_t, use_ref, m)
             scores = np.empty(k)
             thetas = np.empty(k)
             md = np.empty((3, 3))
