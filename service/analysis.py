@@ -17,6 +17,7 @@ from pimech.errors import PimechError
 from pimech.geometry import Geometry
 
 from .cache import Cache
+from .problems import Problem
 from .settings import Settings
 
 
@@ -64,14 +65,24 @@ class Analyzer:
         self._pending = 0
         self.ready = False
         self.computed = 0
+        self._warming: asyncio.Future[None] | None = None
 
-    async def start(self) -> None:
+    async def start(self, wait: bool = False) -> None:
+        """Start the workers; ``ready`` turns true once each has imported Open3D
+        (``/readyz`` answers 503 until then, ``/healthz`` at once)."""
         ctx = multiprocessing.get_context("spawn")
         self._pool = ProcessPoolExecutor(max_workers=self.settings.workers, mp_context=ctx)
         loop = asyncio.get_running_loop()
-        await asyncio.gather(*[loop.run_in_executor(self._pool, _warm)
-                               for _ in range(self.settings.workers)])
-        self.ready = True
+        warming = asyncio.gather(*[loop.run_in_executor(self._pool, _warm)
+                                   for _ in range(self.settings.workers)])
+
+        async def mark_ready() -> None:
+            await warming
+            self.ready = True
+
+        self._warming = asyncio.ensure_future(mark_ready())
+        if wait:
+            await self._warming
 
     async def stop(self) -> None:
         self.ready = False
@@ -140,8 +151,9 @@ class Analyzer:
                 body, error = await loop.run_in_executor(self._pool, _analyze, geometry, options)
             except BrokenProcessPool:  # a worker died (e.g. out of memory): start afresh
                 await self.stop()
-                await self.start()
-                raise
+                await self.start(wait=True)
+                raise Problem(503, "the analysis worker stopped (out of memory?); retry later",
+                              headers={"Retry-After": str(self.settings.retry_after_s)}) from None
         finally:
             self._pending -= 1
         if error is not None:

@@ -167,3 +167,35 @@ def test_compiled_kernel_rejects_bad_rotations():
     r[4000] = np.diag([1.0, 1.0, -1.0])
     with pytest.raises(pimech.PoseError, match="determinant"):
         canonicalize(r, *GROUPS["C_inf"])
+
+
+from hypothesis import assume, given, settings  # noqa: E402
+from hypothesis import strategies as st  # noqa: E402
+
+unit_quaternions = st.lists(st.floats(-1, 1, allow_nan=False), min_size=4, max_size=4).filter(
+    lambda q: np.linalg.norm(q) > 0.1)
+
+
+@settings(max_examples=60, deadline=None, derandomize=True)
+@given(q=unit_quaternions, name=st.sampled_from(sorted(GROUPS)), pick=st.integers(0, 10_000),
+       theta=st.floats(0, 2 * np.pi))
+def test_invariance_property(q, name, pick, theta):
+    """Hypothesis: any rotation, any group element (any angle for continuous parts)."""
+    discrete, axes = GROUPS[name]
+    r = Rotation.from_quat(np.asarray(q) / np.linalg.norm(q)).as_matrix()[None]
+    s = discrete[pick % len(discrete)]
+    if len(axes) == 1:
+        s = s @ axis_angle(axes[0], theta)
+    elif len(axes) >= 2:
+        s = Rotation.from_rotvec(np.asarray(q[:3]) * theta).as_matrix()
+    c = canonicalize(r, discrete, axes).rotation
+    # Hypothesis likes exact ties (a measure-zero set where the label jumps, see
+    # the README); keep to inputs where 1e-3 rad nudges move the label by as
+    # little (near a tie the scores differ only to second order).
+    nudges = Rotation.from_rotvec(np.concatenate([np.eye(3), -np.eye(3)]) * 1e-3).as_matrix()
+    for nudge in nudges:
+        assume(np.abs(canonicalize(r @ nudge, discrete, axes).rotation - c).max() < 1e-2)
+    c2 = canonicalize(r @ s, discrete, axes).rotation
+    np.testing.assert_allclose(c2, c, atol=1e-7)
+    np.testing.assert_allclose(canonicalize(c, discrete, axes).rotation, c, atol=1e-9)
+    assert in_group(name, np.swapaxes(r, 1, 2) @ c).all()

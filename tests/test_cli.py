@@ -141,3 +141,15 @@ def test_models_info_command(tmp_path):
     assert "symmetries_discrete" not in info["10"] and "symmetries_continuous" not in info["10"]
     code, _, err = run("models-info", str(tmp_path / "nowhere"))
     assert code == 2 and "is not a folder" in err
+
+
+@pytest.mark.parametrize("name", sorted(__import__("test_io").BAD_FILES))
+def test_every_bad_file_is_one_line_exit_2(tmp_path, capsys, name):
+    from test_io import BAD_FILES
+
+    data, message = BAD_FILES[name]
+    path = tmp_path / name
+    path.write_bytes(data)
+    assert main(["analyze", str(path)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and str(path) in err and message in err

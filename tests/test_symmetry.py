@@ -158,3 +158,20 @@ def test_sparse_cloud_is_decided_strictly():
     # and must not make every rotation look like a symmetry.
     v, _ = shapes.asymmetric()
     assert pimech.analyze(v).symmetry.name == "C1"
+
+
+def test_cylinder_with_isotropic_inertia_is_d_inf():
+    # Surface inertia of a closed cylinder is isotropic at h ≈ 1.6697 r: the
+    # axis is then no eigen-direction at all and must be found by search.
+    from scipy.optimize import brentq
+
+    def gap(h):
+        side, cap = 2 * np.pi * h, np.pi
+        return side + cap - (side * (0.5 + h * h / 12) + 2 * cap * (0.25 + h * h / 4))
+
+    shape = shapes.cylinder(1.0, brentq(gap, 0.1, 5.0), sections=128)
+    q, d = shapes.random_motion(4)
+    report = pimech.analyze(shapes.moved(shape, q, d))
+    assert report.frame.degeneracy == "isotropic"
+    assert report.symmetry.name == "D_inf"
+    check_bop_export(report, shapes.moved(shape, q, d))
