@@ -87,7 +87,7 @@ class Analyzer:
     async def stop(self) -> None:
         self.ready = False
         if self._pool is not None:
-            self._pool.shutdown(wait=False, cancel_futures=True)
+            self._pool.shutdown(wait=True, cancel_futures=True)
 
     @property
     def capacity(self) -> int:
