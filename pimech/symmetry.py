@@ -399,6 +399,15 @@ def _detect_axial(det: Detector, frame: Frame, selector: FrameSelector,
             group = SymmetryGroup(f"D{fold}", dihedral(u, fold, flip), [], tests, limit)
         if main in (0, 2) and flip is not None and fold is not None:
             return _reframe_axial(group, u, flip, frame, selector, main, fold)
+        if main in (0, 2) and abs(float(u[main])) < 1 - 1e-12:
+            # A cloud's axis was refined off its noisy eigenvector: the PA frame
+            # follows it, in-plane axes from the angular profile as for inertia.
+            v = frame.rotation
+            directions = selector.plane_directions(v @ u)
+            cands = [frame_about_axis(sign * (v @ u), a, main)
+                     for sign in (1.0, -1.0) for a in directions]
+            new = selector.best(cands)
+            return group.in_frame(v.T @ new), _with_rotation(frame, new)
         return group, frame
     twofold = [i for i in range(3) if rank[i] == 2]
     if len(twofold) >= 2:

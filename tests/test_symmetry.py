@@ -175,3 +175,16 @@ def test_cylinder_with_isotropic_inertia_is_d_inf():
     assert report.frame.degeneracy == "isotropic"
     assert report.symmetry.name == "D_inf"
     check_bop_export(report, shapes.moved(shape, q, d))
+
+
+@pytest.mark.parametrize("name", ["cone", "pyramid_7"])
+def test_noisy_cloud_frame_follows_the_refined_axis(name):
+    """The symmetry axis found on a noisy cloud is a PA axis, not the noisy eigenvector."""
+    q, d = shapes.random_motion(5)
+    report = pimech.analyze(noisy_cloud(shapes.moved(ZOO[name][0], q, d)))
+    main = [a for a in report.symmetry.axes if a.type != "none" and (a.fold or 99) > 2]
+    assert main
+    axis = np.abs(main[0].axis)
+    assert axis.max() > 1 - 1e-9
+    for s in report.symmetry.discrete:  # group elements keep that axis fixed
+        np.testing.assert_allclose(np.abs(s @ main[0].axis), axis, atol=1e-9)
