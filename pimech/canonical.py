@@ -22,6 +22,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from .poses import as_rotations
+from .rotations import axis_angle, skew
 from .tolerance import tol
 
 #: Scores within this of the maximum count as tied (lowest index wins).
@@ -50,8 +51,35 @@ class Canonical:
     angle: NDArray[np.float64]
 
 
-def _skew(a: NDArray[np.float64]) -> NDArray[np.float64]:
-    return np.array([[0, -a[2], a[1]], [a[2], 0, -a[0]], [-a[1], a[0], 0]])
+def best_element(m: NDArray[np.float64], elements: NDArray[np.float64],
+                 axis: NDArray[np.float64] | None = None
+                 ) -> tuple[NDArray[np.float64], NDArray[np.int64], NDArray[np.float64]]:
+    """``max over S = D R(axis, θ)`` of ``tr(M S)``, per (n, 3, 3) ``M``.
+
+    Returns the maximum score, the index of ``D`` in ``elements`` (lowest
+    within ``TIE``) and ``θ`` (0 without an axis).
+    """
+    n = m.shape[0]
+    if axis is None:
+        # tr(M S) = Σ_ij M_ij S_ji: one product for all poses and elements.
+        scores = m.reshape(n, 9) @ np.swapaxes(elements, 1, 2).reshape(-1, 9).T
+        best = _first_max(scores)
+        return scores[np.arange(n), best], best, np.zeros(n)
+    aa, k = np.outer(axis, axis), skew(axis)
+    score_list: list[NDArray[np.float64]] = []
+    theta_list: list[NDArray[np.float64]] = []
+    for d in elements:
+        md = m @ d
+        ama = np.einsum("nij,ij->n", md, aa)
+        big_a = np.trace(md, axis1=1, axis2=2) - ama
+        big_b = np.einsum("nij,ji->n", md, k)
+        theta = np.where(np.hypot(big_a, big_b) > TIE, np.arctan2(big_b, big_a), 0.0)
+        score_list.append(np.hypot(big_a, big_b) + ama)
+        theta_list.append(theta)
+    scores = np.stack(score_list, axis=1)
+    best = _first_max(scores)
+    rows = np.arange(n)
+    return scores[rows, best], best, np.stack(theta_list, axis=1)[rows, best]
 
 
 def canonicalize(rotation_pa: ArrayLike, discrete: list[NDArray[np.float64]],
@@ -79,35 +107,18 @@ def canonicalize(rotation_pa: ArrayLike, discrete: list[NDArray[np.float64]],
     shape = r.shape[:-2]
     flat = r.reshape(-1, 3, 3)
     ref = np.eye(3) if reference is None else as_rotations(reference, "reference").reshape(3, 3)
-    m = np.swapaxes(ref, -1, -2)[None] @ flat  # R_refᵀ R_pa
-    n = flat.shape[0]
     if len(continuous_axes) >= 2:  # SO3: every rotation is equivalent to R_ref
         rot = np.broadcast_to(ref, flat.shape).copy()
         return Canonical(rot.reshape(r.shape), np.zeros(shape, np.int64), np.zeros(shape))
+    m = np.swapaxes(ref, -1, -2)[None] @ flat  # R_refᵀ R_pa
     elems = np.asarray(discrete, dtype=np.float64).reshape(-1, 3, 3)
     if not continuous_axes:
-        # tr(M S) = Σ_ij M_ij S_ji: one product for all poses and elements.
-        scores = m.reshape(n, 9) @ np.swapaxes(elems, 1, 2).reshape(-1, 9).T
-        best = _first_max(scores)
+        _, best, _ = best_element(m, elems)
         out = flat @ elems[best]
         return Canonical(out.reshape(r.shape), best.reshape(shape), np.zeros(shape))
     a = np.asarray(continuous_axes[0], dtype=np.float64)
-    aa, k = np.outer(a, a), _skew(a)
-    score_list: list[NDArray[np.float64]] = []
-    theta_list: list[NDArray[np.float64]] = []
-    for d in elems:
-        md = m @ d
-        ama = np.einsum("nij,ij->n", md, aa)
-        big_a = np.trace(md, axis1=1, axis2=2) - ama
-        big_b = np.einsum("nij,ji->n", md, k)
-        theta = np.where(np.hypot(big_a, big_b) > TIE, np.arctan2(big_b, big_a), 0.0)
-        score_list.append(np.hypot(big_a, big_b) + ama)
-        theta_list.append(theta)
-    best = _first_max(np.stack(score_list, axis=1))
-    theta = np.stack(theta_list, axis=1)[np.arange(n), best]
-    c, s = np.cos(theta)[:, None, None], np.sin(theta)[:, None, None]
-    about = np.eye(3) + s * k + (1 - c) * (k @ k)
-    out = flat @ elems[best] @ about
+    _, best, theta = best_element(m, elems, a)
+    out = flat @ elems[best] @ axis_angle(a, theta)
     return Canonical(out.reshape(r.shape), best.reshape(shape), theta.reshape(shape))
 
 

@@ -22,7 +22,9 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from .canonical import best_element
 from .poses import as_rotations
+from .rotations import axis_angle
 
 #: Grid that brackets the continuous minimum, then golden-section iterations.
 BRACKET_DEG = 5.0
@@ -53,8 +55,7 @@ class Symmetries:
 
     @classmethod
     def from_report(cls, report: Any) -> Symmetries:
-        bop = report.to_dict()["bop"]
-        return cls.from_bop(bop)
+        return cls.from_bop(report.symmetry.bop(report.rotation, report.centroid))
 
 
 def _pairs(r_est: ArrayLike, r_gt: ArrayLike) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
@@ -122,9 +123,7 @@ def adi(r_est: ArrayLike, t_est: ArrayLike, r_gt: ArrayLike, t_gt: ArrayLike,
 
 def _about(axis: NDArray[np.float64], offset: NDArray[np.float64], theta: NDArray[np.float64]):
     """(k, 4, 4) rotations by ``theta`` about ``axis`` through ``offset``."""
-    k = np.array([[0, -axis[2], axis[1]], [axis[2], 0, -axis[0]], [-axis[1], axis[0], 0]])
-    s, c = np.sin(theta)[:, None, None], np.cos(theta)[:, None, None]
-    r = np.eye(3) + s * k + (1 - c) * (k @ k)
+    r = axis_angle(axis, theta)
     m = np.zeros((len(theta), 4, 4))
     m[:, :3, :3] = r
     m[:, :3, 3] = offset - r @ offset
@@ -234,17 +233,8 @@ def re_sym(r_est: ArrayLike, r_gt: ArrayLike, symmetries: Symmetries | None = No
     if sym.full:
         return np.zeros(len(e))
     m = np.swapaxes(e, 1, 2) @ g  # tr(R_eᵀ R_g R_s) is the cosine to maximise
-    best = np.full(len(e), -np.inf)
-    for d in sym.discrete:
-        md = m @ d[:3, :3]
-        if not sym.continuous:
-            best = np.maximum(best, np.trace(md, axis1=1, axis2=2))
-            continue
-        a = sym.continuous[0][0]
-        ama = np.einsum("nij,i,j->n", md, a, a)
-        big_a = np.trace(md, axis1=1, axis2=2) - ama
-        big_b = np.einsum("nij,ji->n", md, np.array([[0, -a[2], a[1]], [a[2], 0, -a[0]], [-a[1], a[0], 0]]))
-        best = np.maximum(best, np.hypot(big_a, big_b) + ama)
+    axis = sym.continuous[0][0] if sym.continuous else None
+    best, _, _ = best_element(m, np.ascontiguousarray(sym.discrete[:, :3, :3]), axis)
     return np.degrees(np.arccos(np.clip((best - 1) / 2, -1.0, 1.0)))
 
 

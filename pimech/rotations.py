@@ -6,13 +6,18 @@ import numpy as np
 from numpy.typing import NDArray
 
 
+def skew(a: NDArray[np.float64]) -> NDArray[np.float64]:
+    """``[a]×``: the matrix with ``[a]× v = a × v``."""
+    return np.array([[0, -a[2], a[1]], [a[2], 0, -a[0]], [-a[1], a[0], 0]])
+
+
 def axis_angle(axis: NDArray[np.float64], angle: float | NDArray[np.float64]) -> NDArray[np.float64]:
     """Rotation matrices about a unit ``axis`` by ``angle`` (radians), Rodrigues.
 
     ``angle`` may be an array of shape ``(k,)``; the result is then ``(k, 3, 3)``.
     """
     a = np.asarray(angle, dtype=np.float64)
-    k = np.array([[0, -axis[2], axis[1]], [axis[2], 0, -axis[0]], [-axis[1], axis[0], 0]])
+    k = skew(axis)
     s, c = np.sin(a)[..., None, None], np.cos(a)[..., None, None]
     return np.eye(3) + s * k + (1 - c) * (k @ k)
 

@@ -13,7 +13,7 @@ from fastapi import APIRouter, Request, Response
 
 from pimech import poses as pose_math
 from pimech.canonical import canonicalize
-from pimech.errors import PimechError, PoseError
+from pimech.errors import PimechError
 
 from ..bodies import media_type, read_limited
 from ..deps import CacheDep, SettingsDep, TelemetryDep
@@ -130,8 +130,6 @@ async def _convert(operation: str, object_id: str, request: Request, settings: A
             if frame == Frame.model:
                 r, t = pose_math.to_original(r, t, obj.rotation, obj.centroid)
             extra_cols = [result.index.astype(np.float64), np.degrees(result.angle)]
-    except PoseError as exc:
-        raise from_pimech_error(exc) from None
     except PimechError as exc:
         raise from_pimech_error(exc) from None
     except ValueError:
