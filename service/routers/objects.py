@@ -59,6 +59,17 @@ class ReportModel(BaseModel):
     bop: dict[str, Any] | None = None
 
 
+def cached_report(state: Any, object_id: str) -> bytes:
+    """The report JSON from the in-process LRU or the cache; 404 if unknown."""
+    report = state.reports.get(object_id)
+    if report is None:
+        report = state.cache.get(object_id)
+        if report is None:
+            raise Problem(404, f"no object {object_id}; POST the model to /v1/objects first")
+        state.reports.put(object_id, report)
+    return bytes(report)
+
+
 def report_headers(object_id: str) -> dict[str, str]:
     # A report never changes for its id: the id is a strong validator.
     return {"ETag": f'"{object_id}"', "Cache-Control": "public, max-age=31536000, immutable",
@@ -149,11 +160,6 @@ async def get_object(object_id: ObjectId, request: Request) -> Response:
     headers = report_headers(object_id)
     if request.headers.get("if-none-match") in (headers["ETag"], "*"):
         return Response(status_code=304, headers=headers)
-    report = state.reports.get(object_id)
-    if report is None:
-        report = state.cache.get(object_id)
-        if report is None:
-            raise Problem(404, f"no object {object_id}; POST the model to /v1/objects first")
-        state.reports.put(object_id, report)
+    report = cached_report(state, object_id)
     state.telemetry.cache_hits.inc()
     return Response(report, media_type="application/json", headers=headers)

@@ -16,9 +16,9 @@ from pimech.canonical import canonicalize
 from pimech.errors import PimechError
 
 from ..bodies import media_type, read_limited
-from ..deps import CacheDep, SettingsDep, TelemetryDep
+from ..deps import SettingsDep, TelemetryDep
 from ..problems import Problem, from_pimech_error
-from .objects import PROBLEM_RESPONSES, ObjectId
+from .objects import PROBLEM_RESPONSES, ObjectId, cached_report
 
 router = APIRouter(prefix="/v1/objects/{object_id}/poses", tags=["poses"])
 
@@ -38,14 +38,11 @@ class ObjectFrame:
     continuous: list[np.ndarray]
 
 
-def object_frame(request: Request, cache: Any, object_id: str) -> ObjectFrame:
+def object_frame(request: Request, object_id: str) -> ObjectFrame:
     frames = request.app.state.frames
     frame = frames.get(object_id)
     if frame is None:
-        body = request.app.state.reports.get(object_id) or cache.get(object_id)
-        if body is None:
-            raise Problem(404, f"no object {object_id}; POST the model to /v1/objects first")
-        report = orjson.loads(body)
+        report = orjson.loads(cached_report(request.app.state, object_id))
         sym = report.get("symmetry")
         frame = ObjectFrame(np.asarray(report["rotation"], float), np.asarray(report["centroid"], float),
                             None if sym is None else [np.asarray(s, float) for s in sym["discrete"]],
@@ -89,10 +86,10 @@ def _npy_poses(body: bytes, limit: int) -> tuple[np.ndarray, np.ndarray]:
     return arr[:, :9].reshape(-1, 3, 3), arr[:, 9:]
 
 
-async def _convert(operation: str, object_id: str, request: Request, settings: Any, cache: Any,
+async def _convert(operation: str, object_id: str, request: Request, settings: Any,
                    telemetry: Any, frame: Frame = Frame.principal) -> Response:
     body = await read_limited(request, settings.max_upload_bytes)
-    obj = object_frame(request, cache, object_id)
+    obj = object_frame(request, object_id)
     binary = media_type(request) == NPY
     reference = None
     if binary:
@@ -181,24 +178,24 @@ RESPONSES = {200: {"content": {NPY: {}}}, **PROBLEM_RESPONSES}
 @router.post("/to-principal", operation_id="poses_to_principal", responses=RESPONSES,
              openapi_extra=POSES_BODY)
 async def poses_to_principal(object_id: ObjectId, request: Request, settings: SettingsDep,
-                             cache: CacheDep, telemetry: TelemetryDep) -> Response:
+                             telemetry: TelemetryDep) -> Response:
     """Model-frame poses into the PA frame: ``R V``, ``t + R c``."""
-    return await _convert("to-principal", object_id, request, settings, cache, telemetry)
+    return await _convert("to-principal", object_id, request, settings, telemetry)
 
 
 @router.post("/to-original", operation_id="poses_to_original", responses=RESPONSES,
              openapi_extra=POSES_BODY)
 async def poses_to_original(object_id: ObjectId, request: Request, settings: SettingsDep,
-                            cache: CacheDep, telemetry: TelemetryDep) -> Response:
+                            telemetry: TelemetryDep) -> Response:
     """PA-frame poses back into the model frame: ``R_pa Vᵀ``, ``t_pa − R c``."""
-    return await _convert("to-original", object_id, request, settings, cache, telemetry)
+    return await _convert("to-original", object_id, request, settings, telemetry)
 
 
 @router.post("/canonicalize", operation_id="poses_canonicalize", responses=RESPONSES,
              openapi_extra=POSES_BODY)
 async def poses_canonicalize(object_id: ObjectId, request: Request, settings: SettingsDep,
-                             cache: CacheDep, telemetry: TelemetryDep,
+                             telemetry: TelemetryDep,
                              frame: Frame = Frame.principal) -> Response:
     """Model-frame labels to canonical labels (PA frame, or ``frame=model``), with the
     applied symmetry (``sym_index`` into ``symmetry.discrete``, ``sym_angle_deg``)."""
-    return await _convert("canonicalize", object_id, request, settings, cache, telemetry, frame)
+    return await _convert("canonicalize", object_id, request, settings, telemetry, frame)
