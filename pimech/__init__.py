@@ -1,20 +1,34 @@
 """pimech: principal axes of inertia, rotational symmetry and canonical pose labels.
 
+A thin facade: the names below are the public API; the modules behind them
+hold one concern each (``io`` loaders, ``mass`` models, ``frame``,
+``symmetry``, ``labels``, ``canonical``, ``metrics``, ``bop``, ``datasets``).
+
 >>> import pimech
 >>> report = pimech.analyze("obj_000001.ply")          # doctest: +SKIP
 >>> R_pa, t_pa = report.to_principal(R, t)             # doctest: +SKIP
 """
 
-from .errors import FormatError, GeometryError, OptionError, PimechError, PoseError
+from .errors import BudgetError, FormatError, GeometryError, OptionError, PimechError, PoseError
 from .geometry import Geometry
 from .io import FORMATS, load
+from .labels import OPERATIONS, convert
+from .mass import MASS_MODELS
+from .options import AnalysisOptions
 from .report import Report, analyze
-from .tolerance import Tolerance, tol
+from .symmetry import GROUP_TYPES, SymmetryGroup
+from .thresholds import ALGORITHM_VERSION, Thresholds, thresholds
 
-__version__ = "0.1.0"
+__version__ = "0.2.0"
 
 __all__ = [
+    "ALGORITHM_VERSION",
     "FORMATS",
+    "GROUP_TYPES",
+    "MASS_MODELS",
+    "OPERATIONS",
+    "AnalysisOptions",
+    "BudgetError",
     "FormatError",
     "Geometry",
     "GeometryError",
@@ -22,9 +36,11 @@ __all__ = [
     "PimechError",
     "PoseError",
     "Report",
-    "Tolerance",
+    "SymmetryGroup",
+    "Thresholds",
     "__version__",
     "analyze",
+    "convert",
     "load",
-    "tol",
+    "thresholds",
 ]

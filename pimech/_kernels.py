@@ -17,11 +17,9 @@ import numpy as np
 
 njit: Any
 try:
-    from numba import config, njit, prange
-
-    # OpenMP (libgomp1, which Open3D needs too) first: the TBB that some
-    # machines carry is older than numba accepts, and it would warn.
-    config.THREADING_LAYER_PRIORITY = ["omp", "workqueue", "tbb"]  # type: ignore[attr-defined]
+    # numba's threading layer is the host application's choice
+    # (NUMBA_THREADING_LAYER): pimech does not set process-wide configuration.
+    from numba import njit, prange
 except ImportError:  # pragma: no cover - exercised where numba is missing
     njit = None
 

@@ -8,6 +8,7 @@ from typing import Any
 
 from .errors import PimechError
 from .io import FORMATS
+from .options import AnalysisOptions
 from .posefile import object_number
 from .report import analyze
 
@@ -19,7 +20,7 @@ def model_info(report: Any) -> dict[str, Any]:
         info[f"min_{axis}"] = float(lo)
         info[f"size_{axis}"] = float(size)
     if report.symmetry is not None:
-        bop = report.symmetry.bop(report.rotation, report.centroid)
+        bop = report.bop_symmetries()
         if bop["symmetries_discrete"]:
             info["symmetries_discrete"] = bop["symmetries_discrete"]
         if bop["symmetries_continuous"]:
@@ -45,7 +46,8 @@ def model_files(models_dir: str | Path) -> list[tuple[int, Path]]:
     return sorted(found.items())
 
 
-def models_info(models_dir: str | Path, progress: bool = False, **options: Any) -> dict[str, Any]:
+def models_info(models_dir: str | Path, progress: bool = False, options: AnalysisOptions | None = None
+                ) -> dict[str, Any]:
     """``{"<obj_id>": {...}}`` for every model of a folder (see :func:`model_info`)."""
     files = model_files(models_dir)
     bar = None
@@ -53,7 +55,7 @@ def models_info(models_dir: str | Path, progress: bool = False, **options: Any) 
         try:
             from tqdm import tqdm
 
-            bar = tqdm(total=len(files), unit="model", file=sys.stderr, leave=False)
+            bar = tqdm(total=len(files), unit="model", file=sys.stderr, leave=False, disable=None)
         except ImportError:
             bar = None
     out: dict[str, Any] = {}
@@ -61,7 +63,7 @@ def models_info(models_dir: str | Path, progress: bool = False, **options: Any) 
         for number, path in files:
             if bar is not None:
                 bar.set_postfix_str(path.name)
-            out[str(number)] = model_info(analyze(path, **options))
+            out[str(number)] = model_info(analyze(path, options=options))
             if bar is not None:
                 bar.update()
     finally:

@@ -23,10 +23,10 @@ from numpy.typing import ArrayLike, NDArray
 
 from .poses import as_rotations
 from .rotations import axis_angle, skew
-from .tolerance import tol
+from .thresholds import thresholds
 
 #: Scores within this of the maximum count as tied (lowest index wins).
-TIE = 1e-9
+TIE = thresholds.tie
 #: Batches at least this large use the compiled kernels (when numba is there).
 COMPILED_MIN_POSES = 4096
 
@@ -144,14 +144,14 @@ def _compiled(rotation_pa: ArrayLike, discrete: list[NDArray[np.float64]],
     bad = np.zeros(n, dtype=np.uint8)
     if len(continuous_axes) >= 2:  # SO3: validate, then every label is R_ref
         _kernels.canonical_finite(flat, ref_t, use_ref, np.eye(3)[None], out, index, bad,
-                                  tol.orthonormal, TIE)
+                                  thresholds.orthonormal, TIE)
         out[:] = ref_t.T
     elif continuous_axes:
         axis = np.ascontiguousarray(np.asarray(continuous_axes[0], dtype=np.float64))
         _kernels.canonical_axis(flat, ref_t, use_ref, elems, axis, out, index, angle, bad,
-                                tol.orthonormal, TIE)
+                                thresholds.orthonormal, TIE)
     else:
-        _kernels.canonical_finite(flat, ref_t, use_ref, elems, out, index, bad, tol.orthonormal, TIE)
+        _kernels.canonical_finite(flat, ref_t, use_ref, elems, out, index, bad, thresholds.orthonormal, TIE)
     if bad.any():
         as_rotations(flat)  # raises the standard message for the first bad pose
     shape = r.shape[:-2]

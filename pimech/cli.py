@@ -1,20 +1,24 @@
-"""The ``pimech`` command (SPEC.md §3).
+"""The ``pimech`` command.
 
-Bad input prints one line on stderr and exits with status 2; nothing else
-ever prints a traceback.
+Analysis flags are built from :mod:`pimech.options` (one place for every
+option); pose commands run :func:`pimech.labels.convert`. Bad input prints one
+line on stderr and exits with status 2; nothing ever prints a traceback.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import logging
 import sys
 from pathlib import Path
 from typing import Any, NoReturn
 
-from .errors import PimechError
+from .errors import OptionError, PimechError
+from .options import AnalysisOptions, option_fields
 
 EXIT_BAD_INPUT = 2
+EXIT_FAILED = 1
 
 
 class _Parser(argparse.ArgumentParser):
@@ -23,45 +27,72 @@ class _Parser(argparse.ArgumentParser):
         raise SystemExit(EXIT_BAD_INPUT)
 
 
-def _add_analysis_options(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--inertia", choices=["surface", "volume", "vertices", "points"],
-                   help="mass model (default: surface for meshes, points for clouds)")
-    p.add_argument("--tolerance", type=float, default=None,
-                   help="symmetry tolerance in units of the diameter (default 0.025)")
-    p.add_argument("--angle-step", type=float, default=5.0, dest="angle_step_deg",
-                   help="grid step of the per-axis angle profile, degrees (default 5)")
-    p.add_argument("--no-symmetry", action="store_true", help="skip symmetry detection")
+def add_option_flags(p: argparse.ArgumentParser) -> None:
+    """One flag per analysis option; unset flags leave the option's own default."""
+    for f in option_fields():
+        flag = "--" + f.name.replace("_", "-")
+        if f.kind is bool:
+            p.add_argument(f"--no-{f.name.replace('_', '-')}", dest=f.name, action="store_false", default=None,
+                           help=f"do not {f.spec.help}")
+        elif f.spec.choices is not None:
+            p.add_argument(flag, choices=list(f.spec.choices), default=None, help=f.spec.help)
+        else:
+            p.add_argument(flag, type=f.kind, default=None, metavar="X",
+                           help=f"{f.spec.help} (default {f.default:g}, range {f.spec.describe_range()})")
+
+
+def _options(args: argparse.Namespace, model: str | None = None) -> AnalysisOptions:
+    values = {f.name: getattr(args, f.name, None) for f in option_fields()}
+    given = getattr(args, "symmetries", None)
+    if given is not None:
+        from .posefile import object_number
+        from .symmetry.given import GivenSymmetries
+
+        obj_id = args.obj_id if args.obj_id is not None else (object_number(model) if model else None)
+        values["symmetries"] = GivenSymmetries.from_file(given, obj_id)
+    return AnalysisOptions.from_kwargs(**values)
 
 
 def _parser() -> argparse.ArgumentParser:
-    parser = _Parser(prog="pimech", description=__doc__.splitlines()[0] if __doc__ else None)
+    from .io import FORMATS
+    from .labels import FRAMES, OPERATIONS
+
+    parser = _Parser(prog="pimech", description="Principal frames, symmetry groups and canonical pose "
+                                                "labels of 3D models.")
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
 
     a = sub.add_parser("analyze", help="principal frame and symmetry report of a model")
-    a.add_argument("model")
-    _add_analysis_options(a)
+    a.add_argument("model", help=f"a model file ({', '.join(FORMATS)})")
+    add_option_flags(a)
     a.add_argument("--json", action="store_true", help="print the JSON report (default: summary)")
+    a.add_argument("--explain", action="store_true", help="print every symmetry decision with its margin")
+    a.add_argument("--html", metavar="OUT.html", help="write the interactive report page (one file)")
+    a.add_argument("--symmetries", metavar="FILE",
+                   help="use these symmetries (BOP models_info.json or one entry) instead of detecting them")
+    a.add_argument("--obj-id", type=int, default=None,
+                   help="entry of --symmetries (default: from an obj_NNNNNN file name)")
 
     p = sub.add_parser("poses", help="convert pose labels")
-    psub = p.add_subparsers(dest="poses_command", required=True, parser_class=_Parser)
-    for name, text in (("to-principal", "model-frame poses into the PA frame"),
-                       ("to-original", "PA-frame poses back into the model frame"),
-                       ("canonicalize", "model-frame labels to canonical labels")):
-        q = psub.add_parser(name, help=text)
+    psub = p.add_subparsers(dest="operation", required=True, parser_class=_Parser)
+    texts = {"to-principal": "model-frame poses into the PA frame",
+             "to-original": "PA-frame poses back into the model frame",
+             "canonicalize": "model-frame labels to canonical labels"}
+    for name in OPERATIONS:
+        q = psub.add_parser(name, help=texts[name])
         q.add_argument("model")
         q.add_argument("--input", required=True, help="POSES.json or scene_gt.json")
         q.add_argument("--output", help="output file (default: stdout)")
         q.add_argument("--obj-id", type=int, default=None,
                        help="convert records of this obj_id (default: from obj_NNNNNN file name)")
-        _add_analysis_options(q)
+        add_option_flags(q)
         if name == "canonicalize":
-            q.add_argument("--frame", choices=["principal", "model"], default="principal",
-                           help="express canonical labels in the PA frame (default) or model frame")
+            q.add_argument("--frame", choices=list(FRAMES), default=FRAMES[0],
+                           help="express canonical labels in the PA frame (default) or the model frame")
 
     m = sub.add_parser("models-info", help="BOP models_info.json for a folder of models")
     m.add_argument("models_dir")
     m.add_argument("--output", help="output file (default: stdout)")
-    _add_analysis_options(m)
+    add_option_flags(m)
 
     s = sub.add_parser("serve", help="run the HTTP service")
     s.add_argument("--host", default=None)
@@ -73,24 +104,20 @@ def _parser() -> argparse.ArgumentParser:
     return parser
 
 
-def _analysis_kwargs(args: argparse.Namespace) -> dict[str, Any]:
-    return {
-        "inertia": args.inertia,
-        "symmetry": not args.no_symmetry,
-        "tolerance": args.tolerance,
-        "angle_step_deg": args.angle_step_deg,
-    }
-
-
-def _write_json(data: Any, output: str | None) -> None:
-    text = json.dumps(data, indent=2)
+def _write_text(text: str, output: str | None) -> None:
     if output:
+        from .datasets.files import write_atomic
+
         try:
-            Path(output).write_text(text + "\n", encoding="utf-8")
+            write_atomic(Path(output), text.encode())
         except OSError as exc:
             raise PimechError(output, f"cannot write file ({exc.strerror or exc})") from None
     else:
-        sys.stdout.write(text + "\n")
+        sys.stdout.write(text)
+
+
+def _write_json(data: Any, output: str | None) -> None:
+    _write_text(json.dumps(data, indent=2) + "\n", output)
 
 
 def _summary(report: Any) -> str:
@@ -100,58 +127,97 @@ def _summary(report: Any) -> str:
         f"kind       {d['kind']} ({d['n_vertices']} vertices, {d['n_faces']} faces)",
         f"inertia    {d['inertia']}",
         f"centroid   {' '.join(f'{x:.6g}' for x in d['centroid'])}",
+        f"origin     {' '.join(f'{x:.6g}' for x in d['origin'])}",
         f"moments    {' '.join(f'{x:.6g}' for x in d['principal_moments'])}",
         f"diameter   {d['diameter']:.6g}",
     ]
     if "symmetry" in d:
         sym = d["symmetry"]
         order = "infinite" if sym["order"] is None else sym["order"]
-        lines.append(f"symmetry   {sym['group']} (order {order})")
+        lines.append(f"symmetry   {sym['group']} (order {order}, {sym['source']})")
     return "\n".join(lines)
+
+
+def explain(report: Any) -> str:
+    """Every symmetry decision as a table: axis, fold, statistics, limits, margin."""
+    sym = report.require_symmetry()
+    rule = sym.rule
+    d = report.diameter
+    out = [f"decision rule: a rotated copy within {rule['distance']:.4g} ({100 * rule['tolerance']:.3g} % of the "
+           f"diameter) of the surface on all but {100 * rule['detail_area']:.3g} % of it, mean within "
+           f"{rule['mean_limit']:.4g}; exact: at most {100 * rule['exact_area']:.2g} % beyond "
+           f"{rule['exact_distance']:.4g}",
+           f"{'axis (model frame)':>26}  {'found':>9}  {'tested':>10} {'angle':>7} {'outside':>8} "
+           f"{'mean %D':>8} {'margin':>7}  verdict"]
+    for axis in sym.axes:
+        direction = report.rotation @ axis.axis
+        found = {"continuous": "inf", "discrete": f"{axis.fold}-fold", "none": "none"}[axis.kind]
+        head = f"[{direction[0]:7.3f} {direction[1]:7.3f} {direction[2]:7.3f}]"
+        tests = axis.folds or []
+        if not tests:
+            out.append(f"{head:>26}  {found:>9}  (screened out on the coarse sampling)")
+        for i, t in enumerate(tests):
+            tested = "continuous" if t.fold is None else f"{t.fold}-fold"
+            verdict = "holds" if t.passed else "fails"
+            out.append(f"{head if i == 0 else '':>26}  {found if i == 0 else '':>9}  {tested:>10} "
+                       f"{t.angle_deg:6.1f}° {100 * t.outside:7.2f}% {100 * t.mean / d:8.3f} {t.margin:7.2f}  "
+                       f"{verdict}")
+    return "\n".join(out)
+
+
+def _warn_given(report: Any) -> None:
+    sym = report.symmetry
+    for g in (sym.given if sym is not None else []):
+        if not g["holds"]:
+            sys.stderr.write(f"pimech: warning: {g['element']} does not hold within the tolerance "
+                             f"({100 * g['outside']:.1f} % of the surface outside, mean "
+                             f"{g['mean']:.4g}, margin {g['margin']:.2f})\n")
 
 
 def _cmd_analyze(args: argparse.Namespace) -> None:
     from .report import analyze
 
-    report = analyze(args.model, **_analysis_kwargs(args))
+    if args.obj_id is not None and args.symmetries is None:
+        raise OptionError("--obj-id", "selects an entry of --symmetries; give --symmetries FILE too")
+    report = analyze(args.model, options=_options(args, args.model))
+    _warn_given(report)
+    if args.html:
+        from .view import write_html
+
+        write_html(report, args.html)
     if args.json:
         _write_json(report.to_dict(), None)
     else:
         sys.stdout.write(_summary(report) + "\n")
+    if args.explain:
+        sys.stdout.write(explain(report) + "\n")
 
 
 def _cmd_poses(args: argparse.Namespace) -> None:
+    from .labels import convert
     from .posefile import object_number, read_pose_document
     from .report import analyze
 
     obj_id = args.obj_id if args.obj_id is not None else object_number(args.model)
     document = read_pose_document(args.input, obj_id)
     rotations, translations = document.arrays()
-    where = f"{args.input}: poses"
-    report = analyze(args.model, **_analysis_kwargs(args))
-    extra = None
+    report = analyze(args.model, options=_options(args))
     try:
-        if args.poses_command == "to-principal":
-            r, t = report.to_principal(rotations, translations)
-        elif args.poses_command == "to-original":
-            r, t = report.to_original(rotations, translations)
-        else:
-            r, t, extra = report.canonicalize_labels(rotations, translations, frame=args.frame)
+        out = convert(report, args.operation, rotations, translations, frame=getattr(args, "frame", "principal"))
     except PimechError as exc:
-        raise PimechError(f"{where}{exc.where[len('poses'):]}" if exc.where.startswith("poses")
-                          else exc.where, exc.what) from None
-    _write_json(document.updated(r, t, extra), args.output)
+        raise exc.relocated(args.input) if exc.where.startswith("poses") else exc from None
+    _write_json(document.updated(out.rotation, out.translation, out.symmetry_records() or None), args.output)
 
 
 def _cmd_models_info(args: argparse.Namespace) -> None:
     from .bop import models_info
 
-    _write_json(models_info(args.models_dir, progress=True, **_analysis_kwargs(args)), args.output)
+    _write_json(models_info(args.models_dir, progress=True, options=_options(args)), args.output)
 
 
 def _cmd_serve(args: argparse.Namespace) -> None:
     try:
-        from service.main import serve
+        from pimech_service.main import serve
     except ImportError as exc:
         raise PimechError("serve", f"the service extra is not installed ({exc.name}); "
                           "pip install 'pimech[service]'") from None
@@ -159,12 +225,28 @@ def _cmd_serve(args: argparse.Namespace) -> None:
           max_poses=args.max_poses, workers=args.workers)
 
 
+HANDLERS = {"analyze": _cmd_analyze, "poses": _cmd_poses, "models-info": _cmd_models_info,
+            "serve": _cmd_serve}
+
+
+def configure_process() -> None:
+    """Process-wide settings that an application (this CLI, a service worker) owns.
+
+    trimesh reports texture and material problems that are not the user's
+    business here; numba should prefer OpenMP (libgomp, which Open3D needs
+    too) over a TBB that some machines carry and numba finds too old.
+    """
+    import os
+
+    logging.getLogger("trimesh").setLevel(logging.ERROR)
+    os.environ.setdefault("NUMBA_THREADING_LAYER_PRIORITY", "omp workqueue tbb")
+
+
 def main(argv: list[str] | None = None) -> int:
+    configure_process()
     args = _parser().parse_args(argv)
-    handlers = {"analyze": _cmd_analyze, "poses": _cmd_poses,
-                "models-info": _cmd_models_info, "serve": _cmd_serve}
     try:
-        handlers[args.command](args)
+        HANDLERS[args.command](args)
     except PimechError as exc:
         sys.stderr.write(f"pimech: {exc}\n")
         return EXIT_BAD_INPUT
@@ -175,10 +257,13 @@ def main(argv: list[str] | None = None) -> int:
         return 0
     except MemoryError:
         sys.stderr.write("pimech: out of memory\n")
-        return 1
+        return EXIT_FAILED
+    except RecursionError:
+        sys.stderr.write("pimech: input is nested too deeply\n")
+        return EXIT_BAD_INPUT
     except Exception as exc:  # a bug of ours: still one line, never a traceback
-        sys.stderr.write(f"pimech: internal error ({type(exc).__name__}: {exc})\n")
-        return 1
+        sys.stderr.write(f"pimech: internal error ({type(exc).__name__}: {str(exc)[:200]})\n")
+        return EXIT_FAILED
     return 0
 
 

@@ -2,10 +2,15 @@
 
 Every message has one phrasing: ``"<where>: <what is wrong>"``, where *where*
 names the file (or ``poses[17]``, ``<array>``) so a batch job's log line is
-enough to find the culprit.
+enough to find the culprit. Errors pickle (they cross process pools) and can
+be *relocated*: a caller that knows more context prefixes ``where``
+(``poses[2]`` becomes ``scene_gt.json: poses[2]``) without losing the class or
+the failing index.
 """
 
 from __future__ import annotations
+
+from typing import Any
 
 
 class PimechError(ValueError):
@@ -23,6 +28,18 @@ class PimechError(ValueError):
         self.where = where
         self.what = what
         super().__init__(f"{where}: {what}")
+
+    def _extra(self) -> tuple[Any, ...]:
+        return ()
+
+    def __reduce__(self) -> tuple[Any, ...]:
+        # ``Exception.__reduce__`` would call ``cls(message)``, which lacks ``what``.
+        return (type(self), (self.where, self.what, *self._extra()))
+
+    def relocated(self, prefix: str) -> PimechError:
+        """The same error with ``where`` prefixed by ``prefix`` (``"prefix: where"``)."""
+        where = f"{prefix}: {self.where}" if self.where else prefix
+        return type(self)(where, self.what, *self._extra())
 
 
 class GeometryError(PimechError):
@@ -45,6 +62,13 @@ class PoseError(PimechError):
         self.index = index
         super().__init__(where, what)
 
+    def _extra(self) -> tuple[Any, ...]:
+        return (self.index,)
+
 
 class OptionError(PimechError):
     """An analysis option outside its domain."""
+
+
+class BudgetError(PimechError):
+    """An analysis that would exceed its work budget (HTTP 422, CLI exit 2)."""

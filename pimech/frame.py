@@ -11,7 +11,7 @@ cylinder, every cube). pimech resolves both from the geometry:
 2. it scores each candidate by a *signature* made of geometric quantities
    measured in that frame (directional mass densities, third and fourth
    moments) and keeps the lexicographically greatest, entries closer than
-   ``tol.signature`` counting as equal.
+   ``thresholds.signature`` counting as equal.
 
 Every quantity involved is computed from weighted points that move rigidly with
 the model, so moving the input moves every candidate with it and the same one
@@ -27,16 +27,7 @@ from itertools import combinations_with_replacement
 import numpy as np
 from numpy.typing import NDArray
 
-from .tolerance import Tolerance, tol
-
-#: Angular harmonics used for in-plane directions (covers N-fold up to 24+).
-HARMONICS = 36
-#: Concentration of the von Mises kernel of the spherical mass profile.
-SPHERE_KAPPA = 12.0
-#: Points kept (by a fixed stride, so the subset moves with the model) for
-#: profiles; enough for a stable peak, cheap for 1M-face models.
-PROFILE_POINTS = 8_000
-MOMENT_POINTS = 200_000
+from .thresholds import Thresholds, thresholds
 
 _PAIR_A = np.array([0, 0, 0, 1, 1, 2])
 _PAIR_B = np.array([0, 1, 2, 1, 2, 2])
@@ -59,8 +50,10 @@ class Frame:
     Attributes
     ----------
     centroid : (3,) float
+        Centre of mass of the mass model.
     rotation : (3, 3) float
-        ``V``: columns are the principal axes in the model frame, det +1.
+        ``V``: columns are the PA axes in the model frame, det +1 — the
+        principal axes, or the symmetry axes nearest to them.
     moments : (3,) float
         Principal moments, ascending.
     eigen_gaps : (2,) float
@@ -69,6 +62,9 @@ class Frame:
         ``"none"``, ``"axial"`` (two equal moments) or ``"isotropic"``.
     unique_axis : int or None
         Column of ``V`` that is the unique axis when ``degeneracy == "axial"``.
+    origin : (3,) float
+        The PA frame's origin: the centroid, or for a symmetric object the
+        fixed point of its symmetry group nearest to the centroid.
     """
 
     centroid: NDArray[np.float64]
@@ -77,6 +73,22 @@ class Frame:
     eigen_gaps: NDArray[np.float64]
     degeneracy: str
     unique_axis: int | None
+    origin: NDArray[np.float64] | None = None
+
+    def __post_init__(self) -> None:
+        if self.origin is None:
+            object.__setattr__(self, "origin", self.centroid)
+
+    @property
+    def centre(self) -> NDArray[np.float64]:
+        """The origin, typed as always set."""
+        assert self.origin is not None
+        return self.origin
+
+    def with_axes(self, rotation: NDArray[np.float64], origin: NDArray[np.float64] | None = None) -> Frame:
+        """The same frame statistics with other axes (and origin)."""
+        return Frame(self.centroid, rotation, self.moments, self.eigen_gaps, self.degeneracy,
+                     self.unique_axis, self.centre if origin is None else origin)
 
 
 def _unit(v: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -99,12 +111,12 @@ class FrameSelector:
         Weighted evaluation points (model frame).
     weights : (n,) float
     centroid : (3,) float
-    tolerance : Tolerance
+    limits : Thresholds
     """
 
     def __init__(self, points: NDArray[np.float64], weights: NDArray[np.float64],
-                 centroid: NDArray[np.float64], tolerance: Tolerance = tol) -> None:
-        self.tol = tolerance
+                 centroid: NDArray[np.float64], limits: Thresholds = thresholds) -> None:
+        self.limits = limits
         x = points - centroid
         w = weights / weights.sum()
         rms = float(np.sqrt(np.einsum("i,ij,ij->", w, x, x)))
@@ -112,15 +124,15 @@ class FrameSelector:
         x = x / rms
         # Third and fourth moment tensors (normalised) through the six
         # quadratic monomials: two BLAS products instead of an (n, 81) einsum.
-        # Beyond MOMENT_POINTS a fixed stride keeps them equivariant and cheap.
-        mstep = max(1, x.shape[0] // MOMENT_POINTS)
+        # Beyond ``moment_points`` a fixed stride keeps them equivariant and cheap.
+        mstep = max(1, x.shape[0] // limits.moment_points)
         xm, wm = x[::mstep], w[::mstep] / w[::mstep].sum()
         pairs = xm[:, _PAIR_A] * xm[:, _PAIR_B]
         t3_small = (pairs * wm[:, None]).T @ xm
         t4_small = (pairs * wm[:, None]).T @ pairs
         self.t3 = t3_small[_PAIR_INDEX][:, :, :]
         self.t4 = t4_small[_PAIR_INDEX][:, :, _PAIR_INDEX]
-        step = max(1, x.shape[0] // PROFILE_POINTS)
+        step = max(1, x.shape[0] // limits.profile_points)
         xs, ws = x[::step], w[::step]
         r = np.linalg.norm(xs, axis=1)
         keep = r > 1e-9
@@ -137,7 +149,7 @@ class FrameSelector:
         out = np.empty(directions.shape[0])
         for s in range(0, directions.shape[0], 256):
             d = directions[s:s + 256]
-            out[s:s + 256] = np.exp(SPHERE_KAPPA * (d @ self.dirs.T - 1.0)) @ self.omega
+            out[s:s + 256] = np.exp(self.limits.sphere_kappa * (d @ self.dirs.T - 1.0)) @ self.omega
         return out
 
     def plane_directions(self, u: NDArray[np.float64], max_count: int = 48) -> list[NDArray[np.float64]]:
@@ -154,13 +166,14 @@ class FrameSelector:
         ok = rho > 1e-9
         phase = zeta[ok] / rho[ok]
         weight = self.omega[ok] * rho[ok] ** 2
-        k = np.arange(1, HARMONICS + 1)
-        harmonics = np.empty(HARMONICS, dtype=complex)
+        harmonic_count = self.limits.harmonics
+        k = np.arange(1, harmonic_count + 1)
+        harmonics = np.empty(harmonic_count, dtype=complex)
         power = np.ones_like(phase)
-        for i in range(HARMONICS):
+        for i in range(harmonic_count):
             power = power * phase
             harmonics[i] = weight @ power
-        taper = np.exp(-2.0 * (k / HARMONICS) ** 2)
+        taper = np.exp(-2.0 * (k / harmonic_count) ** 2)
         coef = taper * harmonics
 
         def f(theta: NDArray[np.float64], order: int = 0) -> NDArray[np.float64]:
@@ -206,7 +219,7 @@ class FrameSelector:
         refined = []
         for n in starts:
             for _ in range(400):  # mean shift on the sphere converges to a peak
-                kern = self.omega * np.exp(SPHERE_KAPPA * (self.dirs @ n - 1.0))
+                kern = self.omega * np.exp(self.limits.sphere_kappa * (self.dirs @ n - 1.0))
                 n_new = _unit(kern @ self.dirs)
                 if np.linalg.norm(n_new - n) < 1e-15:
                     n = n_new
@@ -242,7 +255,7 @@ class FrameSelector:
         for rot in candidates[1:]:
             sig = self.signature(rot)
             diff = sig - best_sig
-            big = np.flatnonzero(np.abs(diff) > self.tol.signature)
+            big = np.flatnonzero(np.abs(diff) > self.limits.signature)
             if big.size and diff[big[0]] > 0:
                 best_rot, best_sig = rot, sig
         return best_rot
@@ -268,13 +281,13 @@ def frame_about_axis(u: NDArray[np.float64], a: NDArray[np.float64], column: int
     return np.stack([u, a, b], axis=1)
 
 
-def principal_frame(inertia: NDArray[np.float64], centroid: NDArray[np.float64],
-                    selector: FrameSelector, tolerance: Tolerance = tol) -> Frame:
+def principal_frame(tensor: NDArray[np.float64], centroid: NDArray[np.float64],
+                    selector: FrameSelector, limits: Thresholds = thresholds) -> Frame:
     """The PA frame of a shape from its inertia tensor and geometry statistics."""
-    moments, vecs = np.linalg.eigh(inertia)
+    moments, vecs = np.linalg.eigh(tensor)
     top = max(float(moments[2]), 1e-300)
     gaps = np.array([moments[1] - moments[0], moments[2] - moments[1]]) / top
-    equal = gaps < tolerance.eigen_gap
+    equal = gaps < limits.eigen_gap
     if np.linalg.det(vecs) < 0:
         vecs[:, 2] = -vecs[:, 2]
 

@@ -4,12 +4,14 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from functools import cached_property
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
 from .errors import GeometryError
-from .tolerance import tol
+from .normalize import Normalization, drop_degenerate, drop_duplicates, orient, weld
+from .thresholds import thresholds
 
 #: Refuse models beyond these counts: they would not fit the memory budget.
 MAX_VERTICES = 50_000_000
@@ -28,8 +30,9 @@ class Geometry:
         Triangles (``None`` for a point cloud); zero-area faces removed.
     source : str
         The file name or ``<array>``, used in every message.
-    dropped_faces : int
-        Zero-area (degenerate) faces removed during validation.
+    normalization : Normalization
+        What clean-up changed: welded vertices, degenerate and duplicate faces
+        dropped, orientation flipped (see :mod:`pimech.normalize`).
     unreferenced_vertices : int
         Vertices no face used, removed during validation.
     """
@@ -37,7 +40,7 @@ class Geometry:
     vertices: NDArray[np.float64]
     faces: NDArray[np.int64] | None
     source: str = "<array>"
-    dropped_faces: int = 0
+    normalization: Normalization = field(default_factory=Normalization)
     unreferenced_vertices: int = 0
     input_vertices: NDArray[np.float64] | None = field(default=None, repr=False)
 
@@ -52,6 +55,11 @@ class Geometry:
         v, f = self.vertices, self.faces
         a = v[f[:, 0]]
         return 0.5 * np.linalg.norm(np.cross(v[f[:, 1]] - a, v[f[:, 2]] - a), axis=1)
+
+    @property
+    def dropped_faces(self) -> int:
+        """Faces removed by clean-up (degenerate or duplicate)."""
+        return self.normalization.degenerate_faces + self.normalization.duplicate_faces
 
     @property
     def all_vertices(self) -> NDArray[np.float64]:
@@ -74,21 +82,38 @@ def _check_points(points: NDArray[np.float64], source: str) -> None:
         bad = int(np.argwhere(~np.isfinite(points))[0, 0])
         raise GeometryError(source, f"point {bad} has a non-finite coordinate")
     biggest = float(np.abs(points).max())
-    if biggest > tol.max_coordinate:
+    if biggest > thresholds.max_coordinate:
         raise GeometryError(
-            source, f"a coordinate of magnitude {biggest:.3g} exceeds {tol.max_coordinate:.0e}"
+            source, f"a coordinate of magnitude {biggest:.3g} exceeds {thresholds.max_coordinate:.0e}"
         )
     centred = points - points.mean(axis=0)
     # Singular values of a subsample are enough to detect flatness; the full
     # SVD of millions of points would dominate the load time.
     step = max(1, points.shape[0] // 200_000)
     sv = np.linalg.svd(centred[::step], compute_uv=False)
-    if sv[0] <= tol.flatness * max(biggest, 1e-300) * np.sqrt(centred[::step].shape[0]):
+    if sv[0] <= thresholds.flatness * max(biggest, 1e-300) * np.sqrt(centred[::step].shape[0]):
         raise GeometryError(source, "all points coincide")
-    if sv[1] <= tol.flatness * sv[0]:
+    if sv[1] <= thresholds.flatness * sv[0]:
         raise GeometryError(source, "all points are collinear")
-    if sv[2] <= tol.flatness * sv[0]:
+    if sv[2] <= thresholds.flatness * sv[0]:
         raise GeometryError(source, "all points are coplanar")
+
+
+def as_real_array(values: object, source: str, what: str) -> NDArray[Any]:
+    """``values`` as float64, refusing anything but real numbers.
+
+    numpy would turn ``"1.5"``, ``True`` or a ``timedelta64`` into a number
+    without a word; a coordinate or a pose entry must be one already.
+    """
+    try:
+        raw = np.asarray(values)
+    except (TypeError, ValueError) as exc:
+        raise GeometryError(source, f"{what} are not an array of numbers ({str(exc)[:80]})") from None
+    if raw.dtype.kind not in "iuf":
+        kind = {"b": "booleans", "U": "strings", "S": "strings", "O": "not all numbers",
+                "m": "time spans", "M": "dates", "c": "complex numbers"}.get(raw.dtype.kind, str(raw.dtype))
+        raise GeometryError(source, f"{what} must be real numbers, got {kind}")
+    return raw
 
 
 def make_geometry(
@@ -112,24 +137,20 @@ def make_geometry(
     GeometryError
         With a message naming ``source`` and the problem.
     """
-    try:
-        v = np.asarray(vertices, dtype=np.float64)
-    except (TypeError, ValueError) as exc:
-        raise GeometryError(source, f"coordinates are not numbers ({exc})") from None
+    v = as_real_array(vertices, source, "coordinates").astype(np.float64, copy=False)
     if v.ndim != 2 or v.shape[1] != 3:
         raise GeometryError(source, f"coordinates have shape {v.shape}, expected (n, 3)")
     if faces is None or np.size(faces) == 0:  # type: ignore[arg-type]
         _check_points(v, source)
         return Geometry(np.ascontiguousarray(v), None, source)
 
-    f_raw = np.asarray(faces)
+    f_raw = as_real_array(faces, source, "face indices")
     if f_raw.ndim != 2 or f_raw.shape[1] != 3:
         raise GeometryError(source, f"faces have shape {f_raw.shape}, expected (m, 3) triangles")
     if f_raw.shape[0] > MAX_FACES:
         raise GeometryError(source, f"has {f_raw.shape[0]} faces, more than {MAX_FACES}")
-    if not np.issubdtype(f_raw.dtype, np.integer):
-        if not np.all(np.isfinite(f_raw)) or np.any(f_raw != np.round(f_raw)):
-            raise GeometryError(source, "face indices are not integers")
+    if f_raw.dtype.kind == "f" and (not np.all(np.isfinite(f_raw)) or np.any(f_raw != np.round(f_raw))):
+        raise GeometryError(source, "face indices are not integers")
     f = f_raw.astype(np.int64)
     bad = np.flatnonzero((f < 0).any(axis=1) | (f >= v.shape[0]).any(axis=1))
     if bad.size:
@@ -145,15 +166,22 @@ def make_geometry(
 
     used = _used_vertices(f, v.shape[0])
     _check_points(v[used], source)
-    # Degenerate faces carry no area and no orientation: drop and count them.
-    a, b, c = v[f[:, 0]], v[f[:, 1]], v[f[:, 2]]
-    doubled_area = np.linalg.norm(np.cross(b - a, c - a), axis=1)
     extent = float(np.linalg.norm(v[used].max(axis=0) - v[used].min(axis=0)))
-    keep = doubled_area > 2.0 * tol.zero_area * extent**2
-    dropped = int(f.shape[0] - keep.sum())
-    f = f[keep]
+    # Weld first (an STL soup repeats every corner), so that degenerate and
+    # duplicate faces are found by index, then orient a closed mesh outwards.
+    kept, representative = weld(v, extent)
+    welded = int(v.shape[0] - kept.size)
+    v = v[kept]
+    f = representative[f]
+    good = drop_degenerate(v, f, extent)
+    degenerate = int(f.shape[0] - good.sum())
+    f = f[good]
     if f.shape[0] == 0:
         raise GeometryError(source, "every face has zero area")
+    unique = drop_duplicates(f)
+    duplicates = int(f.shape[0] - unique.sum())
+    f = f[unique]
+    f, flipped = orient(v, f)
     used = _used_vertices(f, v.shape[0])
     remap = np.full(v.shape[0], -1, dtype=np.int64)
     remap[used] = np.arange(used.size)
@@ -163,7 +191,7 @@ def make_geometry(
         compact_v,
         np.ascontiguousarray(remap[f]),
         source,
-        dropped_faces=dropped,
+        normalization=Normalization(welded, degenerate, duplicates, flipped),
         unreferenced_vertices=int(v.shape[0] - used.size),
         input_vertices=None if used.size == v.shape[0] else np.ascontiguousarray(v),
     )

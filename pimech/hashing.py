@@ -1,4 +1,15 @@
-"""Object ids: content hashes, stable across processes, machines and formats."""
+"""Object ids: content hashes, stable across processes, machines and formats.
+
+**Same geometry.** Two models have the same id when, after loading (welding
+coincident vertices, dropping degenerate and duplicate faces, orienting a
+closed mesh outwards), they hold the same triangles — in any order, with any
+vertex numbering and any starting corner (the orientation kept) — with
+coordinates equal in single precision. So a mesh saved as PLY, STL (a
+triangle soup), OBJ or OFF by the same exporter, or re-indexed, has one id;
+moving a vertex by more than float32 resolves (~6e-8 of its magnitude) is
+another geometry. A point cloud is the set of its points in single precision.
+The options that change the result, and the algorithm version, are hashed too.
+"""
 
 from __future__ import annotations
 
@@ -7,26 +18,57 @@ import json
 from typing import Any
 
 import numpy as np
+from numpy.typing import NDArray
 
 from .geometry import Geometry
+from .thresholds import ALGORITHM_VERSION
 
-#: Bump when a change alters any number in a report: it invalidates caches.
-ALGORITHM_VERSION = "pimech-1"
+__all__ = ["ALGORITHM_VERSION", "object_id"]
+
+
+def _byte_order(rows: NDArray[Any]) -> NDArray[np.int64]:
+    """A canonical order of equal-length rows: by their bytes."""
+    rows = np.ascontiguousarray(rows)
+    view = rows.view(np.dtype((np.void, rows.dtype.itemsize * rows.shape[1]))).reshape(-1)
+    return np.argsort(view, kind="stable")
+
+
+def _canonical_points(points: NDArray[np.float64]) -> NDArray[np.float32]:
+    single = np.ascontiguousarray(points, dtype="<f4")
+    return single[_byte_order(single)]
+
+
+def _canonical_mesh(vertices: NDArray[np.float64], faces: NDArray[np.int64]
+                    ) -> tuple[NDArray[np.float32], NDArray[np.int64]]:
+    single = np.ascontiguousarray(vertices, dtype="<f4")
+    order = _byte_order(single)
+    rank = np.empty(order.size, dtype=np.int64)
+    rank[order] = np.arange(order.size)
+    tri = rank[faces]
+    # Start every face at its lowest-ranked corner, keeping the cyclic order.
+    shift = np.argmin(tri, axis=1)
+    cols = (shift[:, None] + np.arange(3)[None, :]) % 3
+    tri = np.take_along_axis(tri, cols, axis=1).astype("<i8")
+    return single[order], tri[_byte_order(tri)]
 
 
 def object_id(geometry: Geometry, options: dict[str, Any]) -> str:
-    """SHA-256 of the normalised geometry, the options and the algorithm version.
+    """SHA-256 of the canonical geometry, the options and the algorithm version.
 
-    Geometry is hashed after validation (float64 little-endian vertices, int64
-    little-endian faces, degenerate faces dropped), so the same model read from
-    PLY or OBJ gets the same id. Returns 32 hex digits (128 bits).
+    Returns 32 hex digits (128 bits).
     """
     h = hashlib.sha256()
     h.update(ALGORITHM_VERSION.encode())
     h.update(json.dumps(options, sort_keys=True, separators=(",", ":")).encode())
     h.update(geometry.kind.encode())
-    h.update(np.ascontiguousarray(geometry.all_vertices, dtype="<f8").tobytes())
-    if geometry.faces is not None:
+    if geometry.faces is None:
+        h.update(_canonical_points(geometry.vertices).tobytes())
+    else:
+        vertices, faces = _canonical_mesh(geometry.vertices, geometry.faces)
+        h.update(vertices.tobytes())
         h.update(b"faces")
-        h.update(np.ascontiguousarray(geometry.faces, dtype="<i8").tobytes())
+        h.update(faces.tobytes())
+        if options.get("inertia") == "vertices" and geometry.input_vertices is not None:
+            h.update(b"all vertices")  # the paper's point set counts unreferenced vertices too
+            h.update(_canonical_points(geometry.input_vertices).tobytes())
     return h.hexdigest()[:32]

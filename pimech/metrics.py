@@ -55,7 +55,7 @@ class Symmetries:
 
     @classmethod
     def from_report(cls, report: Any) -> Symmetries:
-        return cls.from_bop(report.symmetry.bop(report.rotation, report.centroid))
+        return cls.from_bop(report.bop_symmetries())
 
 
 def _pairs(r_est: ArrayLike, r_gt: ArrayLike) -> tuple[NDArray[np.float64], NDArray[np.float64]]:

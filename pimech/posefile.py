@@ -29,23 +29,12 @@ class PoseDocument:
     data: Any
     records: list[dict[str, Any]]
     where: str
+    #: Whether the text may hold JSON booleans (then pose entries are checked for them).
+    booleans: bool = True
 
     def arrays(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         """``(N, 3, 3)`` rotations and ``(N, 3)`` translations of the selected records."""
-        rot = np.empty((len(self.records), 9))
-        tra = np.empty((len(self.records), 3))
-        for i, rec in enumerate(self.records):
-            r, t = rec.get(ROTATION_KEY), rec.get(TRANSLATION_KEY)
-            try:
-                rot[i] = np.asarray(r, dtype=np.float64).reshape(9)
-                tra[i] = np.asarray(t, dtype=np.float64).reshape(3)
-            except (TypeError, ValueError):
-                raise PoseError(
-                    f"{self.where}: poses[{i}]",
-                    f"needs {ROTATION_KEY} (9 numbers) and {TRANSLATION_KEY} (3 numbers)",
-                    index=i,
-                ) from None
-        return rot.reshape(-1, 3, 3), tra
+        return pose_arrays(self.records, f"{self.where}: poses", self.booleans)
 
     def updated(self, rotations: NDArray[np.float64], translations: NDArray[np.float64],
                 extra: list[dict[str, Any]] | None = None) -> Any:
@@ -66,6 +55,51 @@ class PoseDocument:
         if isinstance(self.data, list):
             return [convert(rec) for rec in self.data]
         return {key: [convert(rec) for rec in group] for key, group in self.data.items()}
+
+
+def pose_arrays(records: list[Any], where: str = "poses", check_booleans: bool = True
+                ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """``(N, 3, 3)`` rotations and ``(N, 3)`` translations of BOP pose records.
+
+    One vectorised conversion; only when it fails (or may have coerced a
+    boolean) are the records walked, to name the first bad one. Strings and
+    booleans are not numbers here.
+    """
+    n = len(records)
+    try:
+        rot = np.asarray([rec[ROTATION_KEY] for rec in records])
+        tra = np.asarray([rec[TRANSLATION_KEY] for rec in records])
+        ok = (rot.dtype.kind in "iuf" and tra.dtype.kind in "iuf" and rot.shape in ((n, 9), (n, 3, 3))
+              and tra.shape in ((n, 3), (n, 3, 1)))
+    except (TypeError, ValueError, KeyError, IndexError):
+        ok = False
+    if ok and check_booleans:
+        # numpy turns True into 1 without a word; a boolean is never a pose entry.
+        ok = not any(type(x) is bool for rec in records for key in (ROTATION_KEY, TRANSLATION_KEY)
+                     for x in _flat(rec[key]))
+    if not ok:
+        for i, rec in enumerate(records):
+            if not _record_ok(rec):
+                raise PoseError(f"{where}[{i}]", f"needs {ROTATION_KEY} (9 numbers) and {TRANSLATION_KEY} "
+                                                 "(3 numbers)", index=i)
+        raise PoseError(where, "pose records are malformed")
+    return rot.astype(np.float64).reshape(n, 3, 3), tra.astype(np.float64).reshape(n, 3)
+
+
+def _flat(value: Any) -> list[Any]:
+    if isinstance(value, list) and value and isinstance(value[0], list):
+        return [x for row in value for x in (row if isinstance(row, list) else [row])]
+    return value if isinstance(value, list) else [value]
+
+
+def _record_ok(rec: Any) -> bool:
+    if not isinstance(rec, dict):
+        return False
+    for key, size in ((ROTATION_KEY, 9), (TRANSLATION_KEY, 3)):
+        values = _flat(rec.get(key))
+        if len(values) != size or not all(type(x) in (int, float) for x in values):
+            return False
+    return True
 
 
 def _select(data: Any, obj_id: int | None, where: str, collect_all: bool = False) -> list[dict]:
@@ -105,15 +139,30 @@ def read_pose_document(path: str | Path, obj_id: int | None = None) -> PoseDocum
         raise PoseError(where, f"cannot read file ({exc.strerror or exc})") from None
     except UnicodeDecodeError:
         raise PoseError(where, "not UTF-8 text") from None
+    document = pose_document(parse_json(text, where), where, obj_id)
+    document.booleans = "true" in text or "false" in text
+    return document
+
+
+def parse_json(text: str | bytes, where: str) -> Any:
+    """JSON with one error phrasing (NaN and Infinity are read; validation names them)."""
     try:
-        data = json.loads(text)
+        return json.loads(text)
+    except RecursionError:
+        raise PoseError(where, "JSON is nested too deeply") from None
     except json.JSONDecodeError as exc:
         raise PoseError(where, f"invalid JSON at line {exc.lineno} column {exc.colno}") from None
-    return pose_document(data, where, obj_id)
+    except (ValueError, UnicodeDecodeError):
+        raise PoseError(where, "not valid JSON text") from None
 
 
 def pose_document(data: Any, where: str, obj_id: int | None = None) -> PoseDocument:
     everything = _select(data, None, where, collect_all=True)
+    for i, rec in enumerate(everything):
+        value = rec.get("obj_id", 0)
+        if type(value) is not int:
+            raise PoseError(f"{where}: records[{i}]", f"obj_id must be a whole number, got {str(value)[:40]}",
+                            index=i)
     ids = {rec.get("obj_id") for rec in everything if "obj_id" in rec}
     if obj_id is not None and ids and obj_id not in ids:
         raise PoseError(where, f"no record has obj_id {obj_id} (found {sorted(map(str, ids))})")

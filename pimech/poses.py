@@ -1,7 +1,7 @@
-"""Pose conversion between the model frame and the PA frame (SPEC.md §1).
+"""Pose conversion between the model frame and the PA frame (``docs/conventions.md``).
 
 Poses are camera-from-model, ``x_cam = R x_model + t``. With the PA frame
-``x_model = c + V x_pa``::
+``x_model = c + V x_pa`` (``c`` the PA origin)::
 
     R_pa = R V          t_pa = t + R c
     R    = R_pa Vᵀ      t    = t_pa − R c
@@ -16,7 +16,19 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from .errors import PoseError
-from .tolerance import tol
+from .thresholds import thresholds
+
+
+def _real(values: ArrayLike, where: str, what: str) -> NDArray[np.float64]:
+    """float64, refusing strings, booleans and anything else numpy would coerce."""
+    try:
+        raw = np.asarray(values)
+    except (TypeError, ValueError):
+        raise PoseError(where, f"{what} are not numeric arrays") from None
+    if raw.dtype.kind not in "iuf":
+        kind = {"b": "booleans", "U": "strings", "S": "strings"}.get(raw.dtype.kind, "a mix of values")
+        raise PoseError(where, f"{what} must be real numbers, not {kind}")
+    return raw.astype(np.float64, copy=False)
 
 
 def as_rotations(rotations: ArrayLike, where: str = "poses") -> NDArray[np.float64]:
@@ -24,10 +36,7 @@ def as_rotations(rotations: ArrayLike, where: str = "poses") -> NDArray[np.float
 
     Accepts ``(..., 9)`` row-major too (BOP's ``cam_R_m2c``).
     """
-    try:
-        r = np.asarray(rotations, dtype=np.float64)
-    except (TypeError, ValueError):
-        raise PoseError(where, "rotations are not numeric arrays") from None
+    r = _real(rotations, where, "rotations")
     if r.ndim >= 1 and r.shape[-1] == 9:
         r = r.reshape(*r.shape[:-1], 3, 3)
     if r.ndim < 2 or r.shape[-2:] != (3, 3):
@@ -36,13 +45,13 @@ def as_rotations(rotations: ArrayLike, where: str = "poses") -> NDArray[np.float
     finite: NDArray[np.bool_] = np.asarray(np.isfinite(flat).all(axis=(1, 2)))
     err = np.abs(flat @ np.swapaxes(flat, 1, 2) - np.eye(3)).max(axis=(1, 2))
     det = np.linalg.det(np.where(finite[:, None, None], flat, 0.0))
-    bad = np.flatnonzero(~finite | ~(err <= tol.orthonormal) | ~(det > 0))
+    bad = np.flatnonzero(~finite | ~(err <= thresholds.orthonormal) | ~(det > 0))
     if bad.size:
         i = int(bad[0])
         if not finite[i]:
             what = "rotation has a non-finite entry"
-        elif not err[i] <= tol.orthonormal:
-            what = f"rotation is not orthonormal (|R Rᵀ − I| = {err[i]:.2e} > {tol.orthonormal:g})"
+        elif not err[i] <= thresholds.orthonormal:
+            what = f"rotation is not orthonormal (|R Rᵀ − I| = {err[i]:.2e} > {thresholds.orthonormal:g})"
         else:
             what = f"rotation has determinant {det[i]:.6g}, a proper rotation has +1"
         raise PoseError(f"{where}[{i}]", what, index=i)
@@ -52,10 +61,7 @@ def as_rotations(rotations: ArrayLike, where: str = "poses") -> NDArray[np.float
 def as_translations(translations: ArrayLike, batch_shape: tuple[int, ...],
                     where: str = "poses") -> NDArray[np.float64]:
     """Validate ``(..., 3)`` finite translations matching ``batch_shape``."""
-    try:
-        t = np.asarray(translations, dtype=np.float64)
-    except (TypeError, ValueError):
-        raise PoseError(where, "translations are not numeric arrays") from None
+    t = _real(translations, where, "translations")
     if t.shape[-2:] == (3, 1):
         t = t[..., 0]
     if t.shape != (*batch_shape, 3):

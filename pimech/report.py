@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -12,15 +12,17 @@ from . import poses
 from .errors import OptionError
 from .frame import Frame, FrameSelector, principal_frame
 from .geometry import Geometry
-from .hashing import ALGORITHM_VERSION, object_id
-from .inertia import check_model, default_model, evaluation_set, mass_properties
+from .hashing import object_id
 from .io import load
+from .mass import evaluation_set, mass_properties
 from .measure import diameter
-from .symmetry import detect
-from .tolerance import tol
+from .normalize import Normalization
+from .options import AnalysisOptions
+from .symmetry import SymmetryGroup, detect
+from .thresholds import ALGORITHM_VERSION
 
 
-@dataclass
+@dataclass(frozen=True)
 class Report:
     """Everything pimech knows about one object.
 
@@ -33,10 +35,14 @@ class Report:
         The mass model used.
     mass : float
     frame : Frame
+        The PA frame: ``x_model = origin + V x_pa``.
     diameter : float
     bbox_min, bbox_size : (3,) float
         Axis-aligned box of the model (model frame), as BOP's models_info.
+    source : str
+        Where the model came from (a path, ``<upload>``, ``<array>``).
     symmetry : SymmetryGroup or None
+    options : AnalysisOptions
     """
 
     object_id: str
@@ -50,32 +56,42 @@ class Report:
     source: str
     n_vertices: int
     n_faces: int
-    dropped_faces: int
-    options: dict[str, Any] = field(default_factory=dict)
-    symmetry: Any = None
+    normalization: Normalization
+    options: AnalysisOptions
+    symmetry: SymmetryGroup | None = None
 
     @property
     def centroid(self) -> NDArray[np.float64]:
         return self.frame.centroid
 
     @property
+    def origin(self) -> NDArray[np.float64]:
+        """The PA frame's origin ``c`` (the centroid, or the symmetry group's fixed point)."""
+        return self.frame.centre
+
+    @property
     def rotation(self) -> NDArray[np.float64]:
-        """``V``: columns are the principal axes in the model frame."""
+        """``V``: columns are the PA axes in the model frame."""
         return self.frame.rotation
 
+    @property
+    def dropped_faces(self) -> int:
+        return self.normalization.degenerate_faces + self.normalization.duplicate_faces
+
+    # ------------------------------------------------------------------ poses
     def to_principal(self, rotation: ArrayLike, translation: ArrayLike
                      ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-        """Model-frame poses ``(..., 3, 3), (..., 3)`` into the PA frame."""
-        return poses.to_principal(rotation, translation, self.rotation, self.centroid)
+        """Model-frame poses ``(..., 3, 3), (..., 3)`` into the PA frame: ``R V``, ``t + R c``."""
+        return poses.to_principal(rotation, translation, self.rotation, self.origin)
 
     def to_original(self, rotation_pa: ArrayLike, translation_pa: ArrayLike
                     ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-        """PA-frame poses back into the model frame."""
-        return poses.to_original(rotation_pa, translation_pa, self.rotation, self.centroid)
+        """PA-frame poses back into the model frame: ``R_pa Vᵀ``, ``t_pa − R c``."""
+        return poses.to_original(rotation_pa, translation_pa, self.rotation, self.origin)
 
     def canonicalize(self, rotation_pa: ArrayLike, reference: ArrayLike | None = None,
                      return_symmetry: bool = False) -> Any:
-        """Canonical PA-frame rotations (SPEC.md §1), ``(..., 3, 3)`` in and out.
+        """Canonical PA-frame rotations, ``(..., 3, 3)`` in and out.
 
         With ``return_symmetry=True`` returns a :class:`~pimech.canonical.Canonical`
         holding, per pose, the index into ``symmetry.discrete`` and the angle
@@ -83,43 +99,40 @@ class Report:
         """
         from .canonical import canonicalize
 
-        sym = self._require_symmetry()
+        sym = self.require_symmetry()
         result = canonicalize(rotation_pa, sym.discrete, sym.continuous_axes, reference)
         return result if return_symmetry else result.rotation
 
-    def canonicalize_labels(self, rotation: ArrayLike, translation: ArrayLike,
-                            frame: str = "principal", reference: ArrayLike | None = None
+    def convert(self, operation: str, rotation: ArrayLike, translation: ArrayLike,
+                frame: str = "principal", reference: ArrayLike | None = None) -> Any:
+        """One pose-label operation on a batch (see :func:`pimech.labels.convert`)."""
+        from .labels import convert
+
+        return convert(self, operation, rotation, translation, frame=frame, reference=reference)
+
+    def canonicalize_labels(self, rotation: ArrayLike, translation: ArrayLike, frame: str = "principal",
+                            reference: ArrayLike | None = None
                             ) -> tuple[NDArray[np.float64], NDArray[np.float64], list[dict[str, Any]]]:
-        """Model-frame labels to canonical labels in the PA frame (or model frame).
+        """Model-frame labels to canonical labels, with the applied symmetry per pose."""
+        out = self.convert("canonicalize", rotation, translation, frame=frame, reference=reference)
+        return out.rotation, out.translation, out.symmetry_records()
 
-        Returns rotations, translations and, per pose, the applied symmetry
-        (``{"sym_index": k, "sym_angle_deg": θ}``).
-        """
-        from .canonical import canonicalize
-
-        r_pa, t_pa = self.to_principal(rotation, translation)  # validates the rotations
-        sym = self._require_symmetry()
-        result = canonicalize(r_pa, sym.discrete, sym.continuous_axes, reference, validate=False)
-        extra = [{"sym_index": int(i), "sym_angle_deg": float(np.degrees(a))}
-                 for i, a in zip(result.index.reshape(-1), result.angle.reshape(-1), strict=True)]
-        if frame == "principal":
-            return result.rotation, t_pa, extra
-        if frame != "model":
-            raise OptionError("frame", f"must be 'principal' or 'model', got {frame!r}")
-        r, t = self.to_original(result.rotation, t_pa)
-        return r, t, extra
-
-    def _require_symmetry(self) -> Any:
+    def require_symmetry(self) -> SymmetryGroup:
         if self.symmetry is None:
             raise OptionError("symmetry", "this report was made without symmetry detection")
         return self.symmetry
 
     def model_to_principal_points(self, points: ArrayLike) -> NDArray[np.float64]:
         """Model-frame points ``(n, 3)`` in PA coordinates: ``x_pa = Vᵀ (x − c)``."""
-        return (np.asarray(points, dtype=np.float64) - self.centroid) @ self.rotation
+        return (np.asarray(points, dtype=np.float64) - self.origin) @ self.rotation
 
+    def bop_symmetries(self) -> dict[str, Any]:
+        """BOP ``symmetries_discrete`` / ``symmetries_continuous`` (model frame)."""
+        return self.require_symmetry().bop(self.rotation, self.origin)
+
+    # ------------------------------------------------------------------- JSON
     def to_dict(self) -> dict[str, Any]:
-        """The JSON report of SPEC.md §4."""
+        """The JSON report (``docs/conventions.md``)."""
         f = self.frame
         out: dict[str, Any] = {
             "object_id": self.object_id,
@@ -129,9 +142,11 @@ class Report:
             "inertia": self.inertia,
             "mass": self.mass,
             "centroid": f.centroid.tolist(),
+            "origin": f.centre.tolist(),
             "principal_moments": f.moments.tolist(),
             "eigen_gaps": f.eigen_gaps.tolist(),
             "degeneracy": f.degeneracy,
+            "unique_axis": f.unique_axis,
             "rotation": f.rotation.tolist(),
             "diameter": self.diameter,
             "bbox_min": self.bbox_min.tolist(),
@@ -139,74 +154,60 @@ class Report:
             "n_vertices": self.n_vertices,
             "n_faces": self.n_faces,
             "dropped_faces": self.dropped_faces,
-            "options": self.options,
+            "normalization": self.normalization.to_dict(),
+            "options": self.options.key(),
         }
         if self.symmetry is not None:
             out["symmetry"] = self.symmetry.to_dict()
-            out["bop"] = self.symmetry.bop(self.rotation, self.centroid)
+            out["bop"] = self.bop_symmetries()
         return out
 
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> Report:
+        """A report from its JSON (e.g. a cached one); the inverse of :meth:`to_dict`."""
+        from .symmetry.given import GivenSymmetries
 
-def analysis_options(geometry: Geometry, inertia: str | None = None, symmetry: bool = True,
-                     tolerance: float | None = None, angle_step_deg: float = 5.0,
-                     max_fold: int = 24) -> dict[str, Any]:
-    """Validated, normalised analysis options (they are part of the object id)."""
-    model = inertia or default_model(geometry)
-    check_model(geometry, model)
-    options: dict[str, Any] = {"inertia": model, "symmetry": bool(symmetry)}
-    if symmetry:
-        tolerance = tol.symmetry if tolerance is None else float(tolerance)
-        if not 0.0 < tolerance < 0.5:
-            raise OptionError("tolerance", f"must be in (0, 0.5) diameters, got {tolerance}")
-        if not 0.1 <= angle_step_deg <= 90.0:
-            raise OptionError("angle_step_deg", f"must be in [0.1, 90], got {angle_step_deg}")
-        if not 2 <= max_fold <= 120:
-            raise OptionError("max_fold", f"must be in [2, 120], got {max_fold}")
-        options.update(tolerance=tolerance, angle_step_deg=float(angle_step_deg), max_fold=int(max_fold))
-    return options
+        frame = Frame(np.asarray(d["centroid"], float), np.asarray(d["rotation"], float),
+                      np.asarray(d["principal_moments"], float), np.asarray(d["eigen_gaps"], float),
+                      d["degeneracy"], d.get("unique_axis"), np.asarray(d.get("origin", d["centroid"]), float))
+        opts = dict(d.get("options", {}))
+        given = opts.pop("symmetries", None)
+        options = AnalysisOptions.from_kwargs(**opts)
+        if given is not None:
+            options = AnalysisOptions.from_kwargs(**opts, symmetries=GivenSymmetries.from_key(given))
+        norm = d.get("normalization", {})
+        return cls(
+            object_id=d["object_id"], kind=d["kind"], inertia=d["inertia"], mass=float(d["mass"]), frame=frame,
+            diameter=float(d["diameter"]), bbox_min=np.asarray(d["bbox_min"], float),
+            bbox_size=np.asarray(d["bbox_size"], float), source=d.get("source", ""),
+            n_vertices=int(d["n_vertices"]), n_faces=int(d["n_faces"]),
+            normalization=Normalization(**norm) if norm else Normalization(), options=options,
+            symmetry=None if d.get("symmetry") is None else SymmetryGroup.from_dict(d["symmetry"]),
+        )
 
 
-def analyze(source: Any, inertia: str | None = None, *, format: str | None = None,
-            name: str | None = None, symmetry: bool = True, tolerance: float | None = None,
-            angle_step_deg: float = 5.0, max_fold: int = 24) -> Report:
-    """Analyse a model: principal frame, symmetry group, BOP symmetries.
-
-    Parameters
-    ----------
-    source : path, bytes (with ``format``), (n, 3) array, (vertices, faces),
-        trimesh / Open3D geometry, or a :class:`~pimech.geometry.Geometry`.
-    inertia : {"surface", "volume", "vertices", "points"}, optional
-        Mass model; default ``"surface"`` for meshes, ``"points"`` for clouds.
-    format : str, optional
-        File format of ``source`` when it is bytes.
-    symmetry : bool
-        Detect the rotational symmetry group (default True).
-    tolerance : float, optional
-        Symmetry tolerance in units of the diameter (default ``tol.symmetry``).
-    angle_step_deg : float
-        Grid step of the per-axis angle profile (the paper's 5°).
-    max_fold : int
-        Largest N tested exactly as 360°/N.
-
-    Returns
-    -------
-    Report
-    """
-    geometry: Geometry = load(source, format=format, name=name)
-    options = analysis_options(geometry, inertia, symmetry, tolerance, angle_step_deg, max_fold)
-    model = options["inertia"]
+def analyze_geometry(geometry: Geometry, options: AnalysisOptions) -> Report:
+    """Analyse loaded geometry with (resolved or not) options."""
+    opts = options.resolved(geometry)
+    model = opts.inertia
+    assert model is not None
     mass = mass_properties(geometry, model)
     points, weights = evaluation_set(geometry, model)
     selector = FrameSelector(points, weights, mass.centroid)
-    frame = principal_frame(mass.inertia, mass.centroid, selector)
+    frame = principal_frame(mass.tensor, mass.centroid, selector)
     size_points = geometry.vertices
     size = diameter(size_points)
     group = None
-    if symmetry:
-        group, frame = detect(geometry, frame, selector, size, options["tolerance"],
-                              options["angle_step_deg"], options["max_fold"])
-    report = Report(
-        object_id=object_id(geometry, options),
+    if opts.symmetry:
+        if opts.symmetries is not None:
+            from .symmetry.given import apply_given
+
+            group, frame = apply_given(geometry, frame, selector, size, opts)
+        else:
+            group, frame = detect(geometry, frame, selector, size, opts.tolerance, opts.detail_area,
+                                  opts.angle_step_deg, opts.max_fold)
+    return Report(
+        object_id=object_id(geometry, opts.key()),
         kind=geometry.kind,
         inertia=model,
         mass=mass.mass,
@@ -217,8 +218,39 @@ def analyze(source: Any, inertia: str | None = None, *, format: str | None = Non
         source=geometry.source,
         n_vertices=int(geometry.vertices.shape[0]),
         n_faces=0 if geometry.faces is None else int(geometry.faces.shape[0]),
-        dropped_faces=geometry.dropped_faces,
-        options=options,
+        normalization=geometry.normalization,
+        options=opts,
         symmetry=group,
     )
-    return report
+
+
+def analyze(source: Any, inertia: str | None = None, *, format: str | None = None, name: str | None = None,
+            options: AnalysisOptions | None = None, **option_values: Any) -> Report:
+    """Analyse a model: principal frame, symmetry group, BOP symmetries.
+
+    Parameters
+    ----------
+    source : path, bytes (with ``format``), (n, 3) array, (vertices, faces),
+        trimesh / Open3D geometry, or a :class:`~pimech.geometry.Geometry`.
+    inertia : {"surface", "volume", "vertices", "points"}, optional
+        Mass model; default ``"surface"`` for meshes, ``"points"`` for clouds.
+    format : str, optional
+        File format of ``source`` when it is bytes.
+    name : str, optional
+        Name used in messages and as the report's ``source``.
+    options : AnalysisOptions, optional
+        All options at once; or give them as keywords (``symmetry=False``,
+        ``tolerance=0.02``, ``detail_area=0.1``, ``angle_step_deg=5``,
+        ``max_fold=24``, ``symmetries=<BOP entry>``): see
+        :class:`~pimech.options.AnalysisOptions`.
+
+    Returns
+    -------
+    Report
+    """
+    if options is None:
+        options = AnalysisOptions.from_kwargs(inertia=inertia, **option_values)
+    elif inertia is not None or option_values:
+        raise OptionError("options", "give either an AnalysisOptions or keyword options, not both")
+    geometry: Geometry = load(source, format=format, name=name)
+    return analyze_geometry(geometry, options)

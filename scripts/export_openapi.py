@@ -3,13 +3,11 @@
 from __future__ import annotations
 
 import json
-import sys
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parent.parent
-sys.path.insert(0, str(ROOT))
+from pimech_service.main import create_app
 
-from service.main import create_app  # noqa: E402
+ROOT = Path(__file__).resolve().parent.parent
 
 
 def schema_text() -> str:

@@ -1,1 +1,1 @@
-"""The pimech HTTP service (FastAPI); needs the ``service`` extra."""
+"""The pimech HTTP service (FastAPI), installed as ``pimech_service``; needs the ``service`` extra."""

@@ -1,166 +1,183 @@
-"""Analyses off the event loop: a spawned process pool with a bounded queue,
-computed once per object within a process (single flight) and across
-replicas (cache claims)."""
+"""Analyses for the app: computed once per object within a process (single
+flight) and across replicas (cache claims with a heartbeat), inside the
+bounded worker pool and its time budget. No HTTP here: failures are the
+exceptions of :mod:`pimech_service.workers` and :class:`CacheUnavailable`.
+"""
 
 from __future__ import annotations
 
 import asyncio
-import json
-import multiprocessing
+import contextlib
 import os
 import uuid
-from concurrent.futures import ProcessPoolExecutor
-from concurrent.futures.process import BrokenProcessPool
-from typing import Any
+from collections.abc import Awaitable, Callable
+from typing import Any, TypeVar
 
-from pimech.errors import PimechError
-from pimech.geometry import Geometry
+from pimech.cache import CacheError, ReportCache
 
-from .cache import Cache
-from .problems import Problem
-from .settings import Settings
+from .core.config import Settings
+from .tasks import Identified, Upload
+from .workers import WorkerPool
 
-
-class QueueFull(Exception):
-    """More analyses are waiting than the service accepts."""
+T = TypeVar("T")
 
 
-class AnalysisFailed(Exception):
-    """The analysis raised a pimech error (bad geometry): carries it."""
-
-    def __init__(self, error: PimechError) -> None:
-        self.error = error
-        super().__init__(str(error))
+class CacheUnavailable(Exception):
+    """The report cache cannot be reached or written."""
 
 
-def _warm() -> bool:
-    import open3d  # noqa: F401  (import once per worker, before the first request)
+class AsyncCache:
+    """The library's (blocking) cache, called off the event loop."""
 
-    import pimech  # noqa: F401
+    def __init__(self, cache: ReportCache) -> None:
+        self.sync = cache
 
-    return True
+    async def _call(self, fn: Callable[..., T], *args: Any) -> T:
+        try:
+            return await asyncio.to_thread(fn, *args)
+        except CacheError as exc:
+            raise CacheUnavailable(str(exc)) from None
+
+    async def get(self, key: str) -> bytes | None:
+        return await self._call(self.sync.get, key)
+
+    async def put(self, key: str, value: bytes) -> None:
+        await self._call(self.sync.put, key, value)
+
+    async def claim(self, key: str, owner: str, ttl_s: float) -> bool:
+        return await self._call(self.sync.claim, key, owner, ttl_s)
+
+    async def renew(self, key: str, owner: str, ttl_s: float) -> bool:
+        return await self._call(self.sync.renew, key, owner, ttl_s)
+
+    async def release(self, key: str, owner: str) -> None:
+        await self._call(self.sync.release, key, owner)
+
+    async def claimed(self, key: str) -> bool:
+        return await self._call(self.sync.claimed, key)
+
+    async def writable(self) -> bool:
+        return await self._call(self.sync.writable)
+
+    async def ping(self) -> bool:
+        return await self._call(self.sync.ping)
 
 
-def _analyze(geometry: Geometry, options: dict[str, Any]
-             ) -> tuple[bytes | None, tuple[str, str, str] | None]:
-    """Worker: analyse; return the report JSON or the pimech error (class, where, what)."""
-    import pimech
+class _Flight:
+    """One analysis in progress in this process, and how many requests wait for it."""
 
-    try:
-        report = pimech.analyze(geometry, **options)
-        return json.dumps(report.to_dict(), separators=(",", ":")).encode(), None
-    except PimechError as exc:
-        return None, (type(exc).__name__, exc.where, exc.what)
+    def __init__(self, task: asyncio.Task[tuple[bytes, bool]]) -> None:
+        self.task = task
+        self.waiters = 0
 
 
 class Analyzer:
-    """Runs analyses for the app; one per process."""
+    """Identifies uploads and produces their reports; one per process."""
 
-    def __init__(self, settings: Settings, cache: Cache) -> None:
+    def __init__(self, settings: Settings, cache: AsyncCache) -> None:
         self.settings = settings
         self.cache = cache
-        self.owner = f"{os.getpid()}-{uuid.uuid4().hex[:8]}"
-        self._pool: ProcessPoolExecutor | None = None
-        self._inflight: dict[str, asyncio.Future[bytes]] = {}
-        self._pending = 0
-        self.ready = False
+        # The owner identity in claims: this process, unique across restarts.
+        self.owner = f"{os.uname().nodename}:{os.getpid()}:{uuid.uuid4().hex[:8]}"
+        self.pool = WorkerPool(settings.workers, settings.max_queue)
+        self._flights: dict[str, _Flight] = {}
         self.computed = 0
-        self._warming: asyncio.Future[None] | None = None
-
-    async def start(self, wait: bool = False) -> None:
-        """Start the workers; ``ready`` turns true once each has imported Open3D
-        (``/readyz`` answers 503 until then, ``/healthz`` at once)."""
-        ctx = multiprocessing.get_context("spawn")
-        self._pool = ProcessPoolExecutor(max_workers=self.settings.workers, mp_context=ctx)
-        loop = asyncio.get_running_loop()
-        warming = asyncio.gather(*[loop.run_in_executor(self._pool, _warm)
-                                   for _ in range(self.settings.workers)])
-
-        async def mark_ready() -> None:
-            await warming
-            self.ready = True
-
-        self._warming = asyncio.ensure_future(mark_ready())
-        if wait:
-            await self._warming
-
-    async def stop(self) -> None:
-        self.ready = False
-        if self._pool is not None:
-            self._pool.shutdown(wait=True, cancel_futures=True)
 
     @property
-    def capacity(self) -> int:
-        return self.settings.workers + self.settings.max_queue
+    def ready(self) -> bool:
+        return self.pool.ready
 
-    async def report(self, object_id: str, geometry: Geometry,
-                     options: dict[str, Any]) -> tuple[bytes, bool]:
-        """The report of ``object_id``: ``(json, computed_here)``."""
-        cached = self.cache.get(object_id)
+    async def start(self, wait: bool = False) -> None:
+        await self.pool.start(wait=wait)
+
+    async def stop(self) -> None:
+        for flight in list(self._flights.values()):
+            flight.task.cancel()
+        await self.pool.stop()
+
+    async def identify(self, upload: Upload, option_values: dict[str, Any]) -> Identified:
+        """Parse and normalise the upload in a worker and hash its object id."""
+        return await self.pool.run("pimech_service.tasks:identify", upload, option_values,
+                                   timeout=self.settings.analysis_timeout_s)
+
+    async def report(self, ident: Identified) -> tuple[bytes, bool]:
+        """The report of ``ident``: ``(json, computed here)``.
+
+        Identical concurrent requests share one computation; when every
+        request waiting for it has gone (clients disconnected), it is stopped.
+        """
+        cached = await self.cache.get(ident.object_id)
         if cached is not None:
             return cached, False
-        running = self._inflight.get(object_id)
-        if running is not None:  # an identical upload is being analysed here
-            return await asyncio.shield(running), False
-        loop = asyncio.get_running_loop()
-        future: asyncio.Future[bytes] = loop.create_future()
-        self._inflight[object_id] = future
+        flight = self._flights.get(ident.object_id)
+        if flight is None:
+            flight = _Flight(asyncio.ensure_future(self._claim_and_compute(ident)))
+            self._flights[ident.object_id] = flight
+            key = ident.object_id
+            flight.task.add_done_callback(lambda _task: self._flights.pop(key, None))
+            first = True
+        else:
+            first = False
+        flight.waiters += 1
         try:
-            body, computed = await self._claim_and_compute(object_id, geometry, options)
-            future.set_result(body)
-            return body, computed
-        except BaseException as exc:
-            future.set_exception(exc)
-            future.exception()  # retrieved: no "never retrieved" warning when nobody waits
+            body, computed = await asyncio.shield(flight.task)
+        except asyncio.CancelledError:
+            flight.waiters -= 1
+            if flight.waiters == 0 and not flight.task.done():
+                flight.task.cancel()  # nobody waits any more: stop the worker
             raise
-        finally:
-            del self._inflight[object_id]
+        flight.waiters -= 1
+        return body, computed and first
 
-    async def _claim_and_compute(self, object_id: str, geometry: Geometry,
-                                 options: dict[str, Any]) -> tuple[bytes, bool]:
+    async def _claim_and_compute(self, ident: Identified) -> tuple[bytes, bool]:
+        key, ttl = ident.object_id, self.settings.claim_ttl_s
+        delay = 0.05
         while True:
-            if self.cache.claim(object_id, self.owner, self.settings.claim_ttl_s):
+            if await self.cache.claim(key, self.owner, ttl):
+                heartbeat = asyncio.ensure_future(self._heartbeat(key, ttl))
                 try:
-                    cached = self.cache.get(object_id)  # finished while we were claiming
+                    cached = await self.cache.get(key)  # finished while we were claiming
                     if cached is not None:
                         return cached, False
-                    body = await self._compute(geometry, options)
-                    self.cache.put(object_id, body)
+                    body = await self.pool.run("pimech_service.tasks:analyze", ident.geometry, ident.options,
+                                               timeout=self.settings.analysis_timeout_s)
+                    await self.cache.put(key, body)  # only complete reports are ever written
+                    self.computed += 1
                     return body, True
                 finally:
-                    self.cache.release(object_id, self.owner)
-            # Another replica is computing it: wait for its report, or for its
-            # claim to vanish (it failed or crashed), then try again.
-            while self.cache.claimed(object_id):
-                await asyncio.sleep(0.05)
-                cached = self.cache.get(object_id)
+                    heartbeat.cancel()
+                    with contextlib.suppress(CacheUnavailable, asyncio.CancelledError):
+                        await asyncio.shield(self.cache.release(key, self.owner))
+            # Another replica computes it: wait for its report, or for its claim
+            # to vanish (it failed, or died and stopped renewing), then try again.
+            while await self.cache.claimed(key):
+                await asyncio.sleep(delay)
+                delay = min(2 * delay, 0.5)
+                cached = await self.cache.get(key)
                 if cached is not None:
                     return cached, False
-            cached = self.cache.get(object_id)
+            cached = await self.cache.get(key)
             if cached is not None:
                 return cached, False
 
-    async def _compute(self, geometry: Geometry, options: dict[str, Any]) -> bytes:
-        if self._pending >= self.capacity:
-            raise QueueFull()
-        assert self._pool is not None
-        self._pending += 1
-        try:
-            loop = asyncio.get_running_loop()
-            try:
-                body, error = await loop.run_in_executor(self._pool, _analyze, geometry, options)
-            except BrokenProcessPool:  # a worker died (e.g. out of memory): start afresh
-                await self.stop()
-                await self.start(wait=True)
-                raise Problem(503, "the analysis worker stopped (out of memory?); retry later",
-                              headers={"Retry-After": str(self.settings.retry_after_s)}) from None
-        finally:
-            self._pending -= 1
-        if error is not None:
-            import pimech.errors as errors
+    async def _heartbeat(self, key: str, ttl: float) -> None:
+        """Renew our claim every third of its lifetime while we compute."""
+        while True:
+            await asyncio.sleep(ttl / 3)
+            with contextlib.suppress(CacheUnavailable):
+                await self.cache.renew(key, self.owner, ttl)
 
-            cls = getattr(errors, error[0], PimechError)
-            raise AnalysisFailed(cls(error[1], error[2]))
-        assert body is not None
-        self.computed += 1
-        return body
+
+async def with_disconnect(is_disconnected: Callable[[], Awaitable[bool]], work: Awaitable[T],
+                          poll_s: float = 0.5) -> T:
+    """Await ``work``, cancelling it when the client disconnects."""
+    task = asyncio.ensure_future(work)
+    while True:
+        done, _ = await asyncio.wait({task}, timeout=poll_s)
+        if done:
+            return task.result()
+        if await is_disconnected():
+            task.cancel()
+            with contextlib.suppress(asyncio.CancelledError):
+                await task
+            raise asyncio.CancelledError()

@@ -2,8 +2,10 @@
 
 from __future__ import annotations
 
+import asyncio
+import logging
+import sys
 import time
-from collections import OrderedDict
 from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
 from typing import Any
@@ -11,33 +13,16 @@ from typing import Any
 from fastapi import FastAPI
 
 from pimech import __version__
+from pimech.cache import CacheError, open_cache
 
-from . import problems
-from .analysis import Analyzer
-from .cache import open_cache
-from .routers import health, objects, poses
-from .settings import Settings
+from .analysis import Analyzer, AsyncCache
+from .api import problems
+from .api.deps import LRU
+from .api.routes import health, objects, poses
+from .core.config import Settings
 from .telemetry import Telemetry
 
-
-class LRU:
-    """A small in-process LRU (reports are immutable, so never stale)."""
-
-    def __init__(self, size: int = 256) -> None:
-        self.size = size
-        self._data: OrderedDict[str, Any] = OrderedDict()
-
-    def get(self, key: str) -> Any:
-        value = self._data.get(key)
-        if value is not None:
-            self._data.move_to_end(key)
-        return value
-
-    def put(self, key: str, value: Any) -> None:
-        self._data[key] = value
-        self._data.move_to_end(key)
-        while len(self._data) > self.size:
-            self._data.popitem(last=False)
+log = logging.getLogger("pimech.service")
 
 
 class LatencyMiddleware:
@@ -60,8 +45,14 @@ class LatencyMiddleware:
         await self.app(scope, receive, send_wrapper)
         route = scope.get("route")
         path = getattr(route, "path", "unmatched")
-        self.telemetry.requests.labels(path, scope["method"], str(status[0])).observe(
-            time.perf_counter() - start)
+        self.telemetry.requests.labels(path, scope["method"], str(status[0])).observe(time.perf_counter() - start)
+
+
+def open_settings_cache(settings: Settings) -> AsyncCache:
+    """The configured cache, reached once (a clear error now beats a 500 per request)."""
+    cache = open_cache(settings.cache, max_bytes=settings.cache_max_bytes, max_age_s=settings.cache_max_age_s)
+    cache.ping()
+    return AsyncCache(cache)
 
 
 def create_app(settings: Settings | None = None) -> FastAPI:
@@ -70,21 +61,22 @@ def create_app(settings: Settings | None = None) -> FastAPI:
 
     @asynccontextmanager
     async def lifespan(app: FastAPI) -> AsyncIterator[None]:
-        cache = open_cache(settings.cache)
+        cache = await asyncio.to_thread(open_settings_cache, settings)
         analyzer = Analyzer(settings, cache)
         app.state.cache, app.state.analyzer = cache, analyzer
+        app.state.pose_slots = asyncio.Semaphore(settings.pose_threads)
         await analyzer.start()
         try:
             yield
         finally:
             await analyzer.stop()
-            cache.close()
+            cache.sync.close()
 
     app = FastAPI(title="pimech", version=__version__, lifespan=lifespan,
                   description="Principal frames, symmetry groups and canonical pose labels of 3D models.")
     app.state.settings, app.state.telemetry = settings, telemetry
-    app.state.reports, app.state.frames = LRU(), LRU()
-    problems.install(app)
+    app.state.reports, app.state.objects = LRU(), LRU()
+    problems.install(app, telemetry, settings.retry_after_s)
     app.include_router(objects.router)
     app.include_router(poses.router)
     app.include_router(health.router)
@@ -93,13 +85,17 @@ def create_app(settings: Settings | None = None) -> FastAPI:
 
 
 def serve(host: str | None = None, port: int | None = None, cache: str | None = None,
-          max_upload_mb: float | None = None, max_poses: int | None = None,
-          workers: int | None = None) -> None:
+          max_upload_mb: float | None = None, max_poses: int | None = None, workers: int | None = None) -> None:
     """Run one uvicorn process (scale with replicas, not with uvicorn workers)."""
     import uvicorn
 
     given: dict[str, Any] = dict(host=host, port=port, cache=cache, max_upload_mb=max_upload_mb,
                                  max_poses=max_poses, workers=workers)
     settings = Settings(**{k: v for k, v in given.items() if v is not None})
+    try:
+        open_settings_cache(settings).sync.close()
+    except CacheError as exc:
+        sys.stderr.write(f"pimech: cannot start: {exc}\n")
+        raise SystemExit(2) from None
     uvicorn.run(create_app(settings), host=settings.host, port=settings.port, log_level="info",
-                access_log=False)
+                access_log=False, timeout_graceful_shutdown=8)

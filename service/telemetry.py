@@ -19,3 +19,7 @@ class Telemetry:
                                           registry=self.registry,
                                           buckets=(0.05, 0.1, 0.25, 0.5, 1, 2, 5, 10, 30, 60))
         self.poses = Counter("pimech_poses", "Poses converted", ["operation"], registry=self.registry)
+        self.timeouts = Counter("pimech_analysis_timeouts", "Analyses stopped at their time budget",
+                                registry=self.registry)
+        self.errors = Counter("pimech_internal_errors", "Unexpected errors answered with a 500",
+                              registry=self.registry)

@@ -2,38 +2,38 @@
 
 import numpy as np
 import pytest
-import shapes
 from scipy.spatial import cKDTree
 from scipy.spatial.transform import Rotation
 
 import pimech
 from pimech.canonical import canonicalize
-from pimech.rotations import axis_angle, close_group
-from pimech.symmetry import cyclic, dihedral
+from pimech.rotations import axis_angle
+from pimech.symmetry import group_order, name_of, standard_group
+from tests.support import shapes
 
 X, Y, Z = np.eye(3)
-GOLDEN = (1 + np.sqrt(5)) / 2
+NAMES = ["C1", "C2", "D2", "C5", "D7", "C_inf", "D_inf", "SO3", "T", "O", "I"]
+GROUPS = {name: standard_group(name) for name in NAMES}
+# An oblique C5 too: canonical labels must not depend on the group's axes lying on the frame's.
+_tilt = Rotation.from_euler("xyz", [0.3, -0.7, 1.1]).as_matrix()
+GROUPS["C5"] = ([_tilt @ s @ _tilt.T for s in GROUPS["C5"][0]], [])
 
 
-def _unit(v):
-    return np.asarray(v, float) / np.linalg.norm(v)
-
-
-GROUPS = {
-    "C1": ([np.eye(3)], []),
-    "C2": (cyclic(Z, 2), []),
-    "D2": (dihedral(Z, 2, X), []),
-    "C5": (cyclic(_unit([1, 2, 3]), 5), []),
-    "D7": (dihedral(Z, 7, X), []),
-    "C_inf": ([np.eye(3)], [Z]),
-    "D_inf": ([np.eye(3), axis_angle(X, np.pi)], [Z]),
-    "SO3": ([np.eye(3)], [X, Y, Z]),
-    "T": (close_group([axis_angle(_unit([1, 1, 1]), 2 * np.pi / 3), axis_angle(Z, np.pi)]), []),
-    "O": (close_group([axis_angle(Z, np.pi / 2), axis_angle(_unit([1, 1, 1]), 2 * np.pi / 3)]), []),
-    "I": (close_group([axis_angle(_unit([0, 1, GOLDEN]), 2 * np.pi / 5),
-                       axis_angle(_unit([1, 1, 1]), 2 * np.pi / 3)]), []),
-}
-ORDERS = {"C1": 1, "C2": 2, "D2": 4, "C5": 5, "D7": 14, "T": 12, "O": 24, "I": 60}
+@pytest.mark.parametrize("name", NAMES)
+def test_group_orders(name):
+    discrete, axes = GROUPS[name]
+    assert name_of(discrete, axes) == name
+    order = group_order(name)
+    if order is None:  # continuous: one axis (C_inf, D_inf) or three (SO3), finite part of 1 or 2
+        assert len(axes) == (3 if name == "SO3" else 1)
+        assert len(discrete) == (2 if name == "D_inf" else 1)
+    else:
+        assert len(discrete) == order and not axes
+    # Closed under products and inverses, identity first.
+    np.testing.assert_allclose(discrete[0], np.eye(3), atol=1e-12)
+    for a in discrete:
+        for b in discrete:
+            assert min(np.abs(a @ b - c).max() for c in discrete) < 1e-9
 
 
 def group_samples(name, rng, count=6):
@@ -59,12 +59,6 @@ def in_group(name, m):
         # x = d R(a, θ): then dᵀ x fixes a.
         ok.append(any(np.abs(d.T @ x @ a - a).max() < 1e-9 for d in discrete))
     return np.array(ok)
-
-
-@pytest.mark.parametrize("name", list(GROUPS))
-def test_group_orders(name):
-    if name in ORDERS:
-        assert len(GROUPS[name][0]) == ORDERS[name]
 
 
 @pytest.mark.parametrize("name", list(GROUPS))

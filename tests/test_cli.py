@@ -6,15 +6,18 @@ import sys
 
 import numpy as np
 import pytest
-import shapes
-from formats import write_mesh
+from scipy.spatial import cKDTree
 from scipy.spatial.transform import Rotation
 
+import pimech
 from pimech.cli import main
+from tests.support import shapes
+from tests.support.bad_files import BAD_FILES
+from tests.support.formats import write_mesh
 
 
 def run(*args):
-    proc = subprocess.run([sys.executable, "-m", "pimech.cli", *args], capture_output=True, text=True)
+    proc = subprocess.run([sys.executable, "-m", "pimech.cli", *args], capture_output=True, text=True, timeout=60)
     return proc.returncode, proc.stdout, proc.stderr
 
 
@@ -116,9 +119,20 @@ def test_canonicalize_command(tmp_path):
     out_m = tmp_path / "canon_model.json"
     assert main(["poses", "canonicalize", str(model), "--input", str(src), "--output", str(out_m),
                  "--frame", "model"]) == 0
-    rec_m = json.loads(out_m.read_text())["1"][0]
-    r = np.asarray(rec_m["cam_R_m2c"]).reshape(3, 3)
-    np.testing.assert_allclose(r @ r.T, np.eye(3), atol=1e-9)
+    report = pimech.analyze(model)
+    v_model = v * 20 + [5, 6, 7]
+    for given, pa, mod in zip(pose_records(4, obj_id=3), data["1"], json.loads(out_m.read_text())["1"],
+                              strict=True):
+        r0, t0 = np.reshape(given["cam_R_m2c"], (3, 3)), np.asarray(given["cam_t_m2c"])
+        r_m, t_m = np.reshape(mod["cam_R_m2c"], (3, 3)), np.asarray(mod["cam_t_m2c"])
+        r_pa, t_pa = np.reshape(pa["cam_R_m2c"], (3, 3)), np.asarray(pa["cam_t_m2c"])
+        seen = v_model @ r0.T + t0
+        # The model-frame label places the model's own vertices on the same surface ...
+        assert cKDTree(seen).query(v_model @ r_m.T + t_m)[0].max() < 1e-6 * report.diameter
+        # ... and is the PA-frame canonical label expressed back in the model frame.
+        np.testing.assert_allclose(r_m, r_pa @ report.rotation.T, atol=1e-9)
+        np.testing.assert_allclose(t_m, t_pa - r_m @ report.origin, atol=1e-8)
+        assert mod["sym_index"] == pa["sym_index"]
 
 
 def test_models_info_command(tmp_path):
@@ -143,13 +157,45 @@ def test_models_info_command(tmp_path):
     assert code == 2 and "is not a folder" in err
 
 
-@pytest.mark.parametrize("name", sorted(__import__("test_io").BAD_FILES))
+@pytest.mark.parametrize("name", sorted(BAD_FILES))
 def test_every_bad_file_is_one_line_exit_2(tmp_path, capsys, name):
-    from test_io import BAD_FILES
-
     data, message = BAD_FILES[name]
     path = tmp_path / name
     path.write_bytes(data)
     assert main(["analyze", str(path)]) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and str(path) in err and message in err
+
+
+@pytest.mark.timeout(60)
+def test_non_regular_and_hostile_inputs_exit_2(model, tmp_path):
+    import os
+
+    fifo = tmp_path / "pipe.ply"
+    os.mkfifo(fifo)
+    zero = tmp_path / "zero.ply"
+    zero.symlink_to("/dev/zero")
+    (tmp_path / "models").mkdir()
+    os.mkfifo(tmp_path / "models" / "obj_000001.ply")
+    listed = tmp_path / "list_id.json"
+    listed.write_text(json.dumps([{"cam_R_m2c": np.eye(3).reshape(9).tolist(), "cam_t_m2c": [0, 0, 1],
+                                   "obj_id": [1]}]))
+    nested = tmp_path / "nested.json"
+    nested.write_text("[" * 100_000 + "]" * 100_000)
+    bools = tmp_path / "bools.json"
+    bools.write_text(json.dumps([{"cam_R_m2c": [True, 0, 0, 0, 1, 0, 0, 0, 1], "cam_t_m2c": [0, 0, 1]}]))
+    cases = [
+        (["analyze", str(fifo)], "a FIFO, not a regular file"),
+        (["analyze", str(zero)], "a device, not a regular file"),
+        (["models-info", str(tmp_path / "models")], "a FIFO, not a regular file"),
+        (["poses", "to-principal", str(model), "--input", str(listed), "--no-symmetry"], "obj_id must be"),
+        (["poses", "to-principal", str(model), "--input", str(nested), "--no-symmetry"], "nested too deeply"),
+        (["poses", "to-principal", str(model), "--input", str(bools), "--no-symmetry"], "poses[0]: needs"),
+        (["analyze", str(model), "--max-fold", "1000"], "max_fold: must be in [2, 60]"),
+        (["analyze", str(model), "--angle-step-deg", "0.01"], "angle_step_deg: must be in [1, 90]"),
+    ]
+    for args, message in cases:
+        code, _out, err = run(*args)
+        assert code == 2, (args, err)
+        assert err.count("\n") == 1 and "Traceback" not in err, err
+        assert message in err, (message, err)

@@ -2,10 +2,10 @@
 
 import numpy as np
 import pytest
-import shapes
 from scipy.spatial import cKDTree
 
 import pimech
+from tests.support import shapes
 
 MOTIONS = range(8)
 
@@ -80,11 +80,11 @@ def test_frame_conventions(name):
     assert np.linalg.det(v) == pytest.approx(1.0)
     assert np.all(np.diff(report.frame.moments) >= 0)
     # The inertia tensor is diagonal in the PA frame, with the moments in order.
-    from pimech.inertia import mass_properties
+    from pimech.mass import mass_properties
 
     mp = mass_properties(pimech.load(shape))
-    diag = v.T @ mp.inertia @ v
-    np.testing.assert_allclose(diag, np.diag(report.frame.moments), atol=1e-10 * mp.inertia.max())
+    diag = v.T @ mp.tensor @ v
+    np.testing.assert_allclose(diag, np.diag(report.frame.moments), atol=1e-10 * mp.tensor.max())
 
 
 def test_degeneracy_is_reported():

@@ -2,10 +2,18 @@
 
 import numpy as np
 import pytest
-import shapes
-from formats import CLOUD_FORMATS, MESH_FORMATS, textured_glb, textured_obj, write_cloud, write_mesh
 
 import pimech
+from tests.support import shapes
+from tests.support.bad_files import BAD_FILES
+from tests.support.formats import (
+    CLOUD_FORMATS,
+    MESH_FORMATS,
+    textured_glb,
+    textured_obj,
+    write_cloud,
+    write_mesh,
+)
 
 
 @pytest.fixture(scope="module")
@@ -77,25 +85,6 @@ def test_zero_area_faces_are_dropped_and_counted(mesh):
     assert pimech.analyze((v, f2), symmetry=False).dropped_faces == 2
 
 
-BAD_FILES = {
-    "empty.ply": (b"", "file is empty"),
-    "truncated.ply": (b"ply\nformat binary_little_endian 1.0\nelement vertex 100\nproperty float x\n"
-                      b"property float y\nproperty float z\nend_header\n" + b"\0" * 40, "ply"),
-    "nan.xyz": (b"0 0 0\n1 0 0\n0 1 0\nnan 0 1\n", "non-finite"),
-    "three.xyz": (b"0 0 0\n1 0 0\n0 1 0\n", "at least 4"),
-    "flat.xyz": (b"0 0 0\n1 0 0\n0 1 0\n1 1 0\n2 3 0\n", "coplanar"),
-    "line.xyz": (b"0 0 0\n1 1 1\n2 2 2\n3 3 3\n", "collinear"),
-    "same.xyz": (b"1 1 1\n1 1 1\n1 1 1\n1 1 1\n", "coincide"),
-    "huge.xyz": (b"0 0 0\n1e13 0 0\n0 1 0\n0 0 1\n", "exceeds"),
-    "text.xyz": (b"0 0 0\n1 0 zero\n", "not numeric"),
-    "bad.npy": (b"\x93NUMPY garbage", "not a valid .npy"),
-    "bad.pcd": (b"hello", "not a PCD"),
-    "model.dae": (b"<xml/>", "unsupported format"),
-    "bad_index.obj": (b"v 0 0 0\nv 1 0 0\nv 0 1 0\nv 0 0 1\nf 1 2 9\n", "out of bounds"),
-    "bad_index.ply": (b"ply\nformat ascii 1.0\nelement vertex 4\nproperty float x\nproperty float y\n"
-                      b"property float z\nelement face 1\nproperty list uchar int vertex_indices\n"
-                      b"end_header\n0 0 0\n1 0 0\n0 1 0\n0 0 1\n3 0 1 9\n", "out of range"),
-}
 
 
 @pytest.mark.parametrize("name", list(BAD_FILES))
@@ -128,7 +117,7 @@ def test_array_errors(mesh):
 
 
 def test_bad_options(mesh):
-    with pytest.raises(pimech.OptionError, match="unknown mass model"):
+    with pytest.raises(pimech.OptionError, match="inertia: must be one of surface"):
         pimech.analyze(mesh, inertia="density")
     with pytest.raises(pimech.OptionError, match="point cloud"):
         pimech.analyze(np.random.default_rng(0).normal(size=(10, 3)), inertia="surface")
@@ -152,3 +141,116 @@ def test_object_id_is_stable_and_content_based(tmp_path, mesh):
     v, f = mesh
     assert pimech.analyze((v + 1e-6, f), symmetry=False).object_id != pimech.analyze(
         mesh, symmetry=False).object_id
+
+
+# ------------------------------------------------------------ welding and same geometry
+def test_stl_is_welded_and_has_the_id_of_the_same_mesh_as_ply(tmp_path):
+    v, f = shapes.prism(7)
+    stl = pimech.load(write_mesh(v, f, tmp_path / "m", "stl"))
+    ply = pimech.load(write_mesh(v, f, tmp_path / "m", "ply"))
+    assert stl.vertices.shape == ply.vertices.shape == v.shape  # 3 corners per face became shared
+    assert stl.normalization.welded_vertices == 3 * len(f) - len(v)
+    ids = {pimech.analyze(write_mesh(v, f, tmp_path / "m", fmt), symmetry=False).object_id
+           for fmt in ("stl", "stl_ascii", "ply", "ply_ascii", "obj", "off", "glb")}
+    assert len(ids) == 1
+
+
+def test_volume_model_works_on_stl_soups(tmp_path):
+    v, f = shapes.box(1, 2, 3)
+    report = pimech.analyze(write_mesh(v, f, tmp_path / "box", "stl"), inertia="volume", symmetry=False)
+    assert report.mass == pytest.approx(6.0, rel=1e-6)
+
+
+def test_id_ignores_order_numbering_and_starting_corner():
+    v, f = shapes.asymmetric()
+    rng = np.random.default_rng(3)
+    perm = rng.permutation(len(v))
+    inverse = np.argsort(perm)
+    f2 = inverse[f][rng.permutation(len(f))]
+    f2 = np.roll(f2, 1, axis=1)  # another starting corner, same orientation
+    a = pimech.analyze((v, f), symmetry=False).object_id
+    assert pimech.analyze((v[perm], f2), symmetry=False).object_id == a
+    assert pimech.analyze((v, f[:, ::-1]), symmetry=False).object_id == a  # reoriented outwards on load
+    assert pimech.analyze((v * (1 + 1e-5), f), symmetry=False).object_id != a
+
+
+def test_inside_out_closed_mesh_is_oriented():
+    v, f = shapes.box(1, 2, 3)
+    g = pimech.load((v, f[:, ::-1]))
+    assert g.normalization.flipped
+    report = pimech.analyze((v, f[:, ::-1]), inertia="volume", symmetry=False)
+    assert report.mass == pytest.approx(6.0) and report.normalization.flipped
+
+
+def test_duplicate_and_degenerate_faces_are_dropped_and_counted():
+    v = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1]], float)
+    f = np.array([[0, 1, 2], [0, 1, 3], [0, 2, 3], [1, 2, 3]] * 2500 + [[0, 0, 1]])
+    g = pimech.load((v, f))
+    assert g.faces.shape == (4, 3)
+    assert g.normalization.duplicate_faces == 9996 and g.normalization.degenerate_faces == 1
+
+
+def test_coordinates_must_be_numbers():
+    with pytest.raises(pimech.GeometryError, match="booleans"):
+        pimech.load(np.ones((5, 3), dtype=bool))
+    with pytest.raises(pimech.GeometryError, match="strings"):
+        pimech.load([["1", "2", "3"]] * 5)
+    with pytest.raises(pimech.GeometryError, match="time spans"):
+        pimech.load(np.zeros((5, 3), dtype="timedelta64[s]"))
+
+
+def huge_npy_header() -> bytes:
+    """An NPY file whose header declares 10¹² × 3 doubles over 96 bytes of data."""
+    head = b"{'descr': '<f8', 'fortran_order': False, 'shape': (1000000000000, 3), }"
+    head += b" " * (-(len(head) + 11) % 64) + b"\n"
+    return b"\x93NUMPY\x01\x00" + len(head).to_bytes(2, "little") + head + b"\0" * 96
+
+
+def test_npy_header_is_checked_before_allocating(tmp_path):
+    path = tmp_path / "huge.npy"
+    path.write_bytes(huge_npy_header())
+    with pytest.raises(pimech.GeometryError, match="declares shape"):
+        pimech.load(path)
+
+
+def glb(nodes, scene_nodes=(0,)):
+    """A GLB of one tetrahedron mesh instanced by ``nodes``."""
+    import json
+    import struct
+
+    pos = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1]], "<f4").tobytes()
+    idx = np.array([0, 1, 2, 0, 1, 3, 0, 2, 3, 1, 2, 3], "<u4").tobytes()
+    doc = {"asset": {"version": "2.0"}, "scene": 0, "scenes": [{"nodes": list(scene_nodes)}], "nodes": nodes,
+           "meshes": [{"primitives": [{"attributes": {"POSITION": 0}, "indices": 1}]}],
+           "buffers": [{"byteLength": len(pos + idx)}],
+           "bufferViews": [{"buffer": 0, "byteOffset": 0, "byteLength": len(pos)},
+                           {"buffer": 0, "byteOffset": len(pos), "byteLength": len(idx)}],
+           "accessors": [{"bufferView": 0, "componentType": 5126, "count": 4, "type": "VEC3"},
+                         {"bufferView": 1, "componentType": 5125, "count": 12, "type": "SCALAR"}]}
+    js = json.dumps(doc).encode()
+    js += b" " * (-len(js) % 4)
+    body = struct.pack("<II", len(js), 0x4E4F534A) + js + struct.pack("<II", len(pos + idx), 0x004E4942) + pos + idx
+    return struct.pack("<III", 0x46546C67, 2, 12 + len(body)) + body
+
+
+@pytest.mark.timeout(20)
+def test_gltf_nested_chain_is_flattened_in_one_pass():
+    # 300 nested nodes, each instancing the mesh one step further along x
+    # (trimesh's flattening needed minutes for this file).
+    chain = [{"children": [i + 1], "mesh": 0, "translation": [2.0, 0, 0]} for i in range(300)] + [{"mesh": 0}]
+    g = pimech.load(glb(chain), format="glb")
+    # The last node adds no translation: its instance coincides with its parent's.
+    assert g.faces.shape[0] == 4 * 300 and g.normalization.duplicate_faces == 4
+    np.testing.assert_allclose(g.vertices[:, 0].max(), 2.0 * 300 + 1.0, rtol=1e-6)
+
+
+@pytest.mark.parametrize("nodes, scene, message", [
+    ([{"children": [1], "mesh": 0}, {"children": [0]}], (0,), "reached twice"),
+    ([{"children": [2], "mesh": 0}, {"children": [2]}, {"mesh": 0}], (0, 1), "reached twice"),
+    ([{"children": [7], "mesh": 0}], (0,), "out of range"),
+    ([{"mesh": 3}], (0,), "out of range"),
+    ([{"mesh": 0, "matrix": [1, 2]}], (0,), "invalid transform"),
+])
+def test_gltf_bad_node_graphs(nodes, scene, message):
+    with pytest.raises(pimech.GeometryError, match=message):
+        pimech.load(glb(nodes, scene), format="glb")

@@ -2,12 +2,12 @@
 
 import numpy as np
 import pytest
-import shapes
 from scipy.spatial.transform import Rotation
 
 import pimech
 from pimech import metrics
 from pimech.metrics import Symmetries
+from tests.support import shapes
 
 RNG = np.random.default_rng(0)
 

@@ -2,10 +2,10 @@
 
 import numpy as np
 import pytest
-import shapes
 from scipy.spatial.transform import Rotation
 
 import pimech
+from tests.support import shapes
 
 
 @pytest.fixture(scope="module")

@@ -4,18 +4,9 @@ from __future__ import annotations
 
 import httpx
 import numpy as np
-import shapes
 
-from .conftest import Server
-from .helpers import ply_bytes
-
-
-def problem(r: httpx.Response, status: int) -> dict:
-    assert r.status_code == status, (r.status_code, r.text)
-    assert r.headers["content-type"] == "application/problem+json"
-    body = r.json()
-    assert body["status"] == status and body["title"] and body["detail"] and body["type"]
-    return body
+from tests.support import shapes
+from tests.support.servers import Server, ply_bytes, problem
 
 
 def test_upload_errors(server: Server):
@@ -79,7 +70,7 @@ def test_queue_limit_gives_503_with_retry_after(tmp_path):
 
         def upload(seed):
             pts = np.random.default_rng(seed).normal(size=(400_000, 3)) * [1, 2, 3]
-            from .helpers import npy_bytes
+            from tests.support.servers import npy_bytes
 
             return httpx.post(srv.url + "/v1/objects", content=npy_bytes(pts),
                               headers={"content-type": "application/x-npy"}, timeout=120)

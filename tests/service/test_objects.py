@@ -7,12 +7,11 @@ import json
 import httpx
 import numpy as np
 import pytest
-import shapes
 import trimesh
-from formats import textured_glb
 
-from .conftest import Server
-from .helpers import npy_bytes, ply_bytes
+from tests.support import shapes
+from tests.support.formats import textured_glb
+from tests.support.servers import Server, npy_bytes, ply_bytes
 
 
 def upload_forms(tmp_path):

@@ -7,12 +7,10 @@ import io
 import httpx
 import numpy as np
 import pytest
-import shapes
 
 import pimech
-
-from .conftest import Server
-from .helpers import npy_bytes, ply_bytes, pose_records
+from tests.support import shapes
+from tests.support.servers import Server, npy_bytes, ply_bytes, pose_records
 
 
 @pytest.fixture(scope="module")

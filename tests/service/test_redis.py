@@ -6,10 +6,9 @@ import concurrent.futures as cf
 
 import httpx
 import pytest
-import shapes
 
-from .conftest import REDIS_URL, Server
-from .helpers import ply_bytes
+from tests.support import shapes
+from tests.support.servers import REDIS_URL, Server, ply_bytes
 
 
 @pytest.fixture(scope="module")
@@ -52,22 +51,3 @@ def test_concurrent_identical_uploads_are_computed_once(replicas):
     assert len({r.content for r in results}) == 1
     after = a.metric("pimech_analyses_total") + b.metric("pimech_analyses_total")
     assert after == before + 1
-
-
-def test_redis_cache_claims(redis_available):
-    from service.cache import RedisCache
-
-    cache = RedisCache(REDIS_URL)
-    assert cache.claim("k1", "me", 5.0) and not cache.claim("k1", "you", 5.0)
-    cache.release("k1", "you")  # not the owner: no effect
-    assert cache.claimed("k1")
-    cache.release("k1", "me")
-    assert not cache.claimed("k1")
-    assert cache.claim("k2", "me", 0.05)
-    import time
-
-    time.sleep(0.1)  # an expired claim (crashed replica) frees the object
-    assert cache.claim("k2", "you", 5.0)
-    cache.put("r", b"report")
-    cache.put("r", b"other")  # written once
-    assert cache.get("r") == b"report" and cache.get("missing") is None

@@ -9,9 +9,9 @@ import pytest
 import schemathesis
 from hypothesis import HealthCheck, settings
 
-from service.main import create_app
-
-from .conftest import Server
+from pimech.io import MEDIA_TYPES
+from pimech_service.main import create_app
+from tests.support.servers import Server
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -27,7 +27,7 @@ def test_operation_ids_are_stable():
             "poses_canonicalize", "healthz", "readyz", "metrics"} <= ops
 
 
-@schemathesis.serializer("model/ply", "model/obj", "model/stl", "model/gltf-binary", "application/x-npy")
+@schemathesis.serializer(*sorted(MEDIA_TYPES), "application/vnd.apache.arrow.stream")
 def _binary(ctx, value):  # fuzz the binary bodies as raw bytes too
     from schemathesis.transport.requests import binary_serializer
 

@@ -129,3 +129,92 @@ def subdivide_one_face(shape, times: int):
         faces.append((c, a, m))
         target = len(faces) - 1
     return np.array(v), np.array(faces)
+
+
+# ------------------------------------------------------------------ real-like shapes
+def tube(r: float = 0.5, h: float = 2.0, sections: int = 96, layers: int = 24, dent=None):
+    """A closed cylinder tessellated in layers; ``dent(theta, z) -> depth`` pushes the side inwards."""
+    theta = 2 * np.pi * np.arange(sections) / sections
+    zs = np.linspace(-h / 2, h / 2, layers + 1)
+    rings = []
+    for z in zs:
+        depth = np.zeros(sections) if dent is None else np.array([dent(t, z) for t in theta])
+        rr = r - depth
+        rings.append(np.column_stack([rr * np.cos(theta), rr * np.sin(theta), np.full(sections, z)]))
+    v = np.concatenate([*rings, [[0, 0, -h / 2]], [[0, 0, h / 2]]])
+    bottom, top = len(v) - 2, len(v) - 1
+    faces = []
+    for k in range(layers):
+        for i in range(sections):
+            a, b = k * sections + i, k * sections + (i + 1) % sections
+            faces += [[a, b, b + sections], [a, b + sections, a + sections]]
+    for i in range(sections):
+        faces.append([bottom, (i + 1) % sections, i])
+        faces.append([top, layers * sections + i, layers * sections + (i + 1) % sections])
+    return v, np.array(faces)
+
+
+def notched_cylinder(depth: float = 0.06, width: float = 0.35, height: float = 0.5):
+    """A cylinder (r 0.5, h 2) with one notch pressed into its side: C_inf up to a detail."""
+
+    def dent(t, z):
+        dt = np.angle(np.exp(1j * t))
+        return depth if abs(dt) < width / 2 and abs(z - 0.3) < height / 2 else 0.0
+
+    return tube(dent=dent)
+
+
+def with_parts(base, *parts):
+    """Concatenate meshes (a base and attached details) into one triangle set."""
+    vs, fs, n = [], [], 0
+    for v, f in (base, *parts):
+        vs.append(np.asarray(v, float))
+        fs.append(np.asarray(f) + n)
+        n += len(v)
+    return np.concatenate(vs), np.concatenate(fs)
+
+
+def block(size, centre):
+    m = trimesh.creation.box(size)
+    m.apply_translation(centre)
+    return mesh(m)
+
+
+def lettered_box(a: float = 3.0, b: float = 2.0, c: float = 1.0, count: int = 5, seed: int = 2):
+    """A box with small raised 'letters' on its top face: D2 up to details."""
+    rng = np.random.default_rng(seed)
+    letters = []
+    for k in range(count):
+        w, d = rng.uniform(0.08, 0.18, size=2)
+        x = -0.6 * a / 2 + 1.2 * (a / 2) * k / max(count - 1, 1)
+        letters.append(block((w, d, 0.04), (x, rng.uniform(-0.3, 0.3) * b, c / 2 + 0.02 - 0.002)))
+    return with_parts(box(a, b, c), *letters)
+
+
+def turned_twofold(bump: float = 0.12, seed: int = 7):
+    """A C2 part (2-fold about z) stretched along z until the moments about x
+    and z are nearly equal, with one small block that breaks the 2-fold a
+    little and turns the principal axes of that plane far away from z."""
+    v, f = c2_shape(seed)
+    from pimech.mass import surface_mass_properties
+
+    def moments(stretch):
+        w = v * [1.0, 1.0, stretch]
+        t = surface_mass_properties(w, f).tensor
+        return t[0, 0], t[2, 2]
+
+    lo, hi = 0.2, 5.0
+    for _ in range(60):  # bisect I_xx(stretch) = I_zz(stretch)
+        mid = 0.5 * (lo + hi)
+        a, b = moments(mid)
+        lo, hi = (mid, hi) if (a - b) * (moments(lo)[0] - moments(lo)[1]) > 0 else (lo, mid)
+    w = v * [1.0, 1.0, 1.01 * mid]
+    top = w[np.argmax(w[:, 0] + w[:, 2])]  # a corner far out in x and z
+    return with_parts((w, f), block((bump, bump, bump), top - 0.4 * bump * np.sign(top)))
+
+
+def off_centre_axis(knob: float = 0.22):
+    """A cylinder with a block on one side: still C_inf up to a detail, but its
+    axis no longer passes through the centroid."""
+    v, f = tube(r=0.5, h=2.0)
+    return with_parts((v, f), block((knob, knob, knob), (0.5 + knob / 2 - 0.01, 0.0, 0.0)))

@@ -2,10 +2,10 @@
 
 import numpy as np
 import pytest
-import shapes
 
 import pimech
-from pimech.inertia import mass_properties
+from pimech.mass import mass_properties
+from tests.support import shapes
 
 
 def box_solid_moments(a, b, c):
@@ -51,7 +51,7 @@ def test_vertex_mode_is_the_papers_formula():
     # By hand: r = v − c; Σ r rᵀ has diagonal (3, 12, 27) and off-diagonals
     # Σ x y = (−.5)(−1)·3 + (1.5)(−1) + (−.5)(3) = 1.5 − 1.5 − 1.5 = −1.5, etc.
     expected = np.array([[39.0, 2.0, 3.0], [2.0, 30.0, 6.0], [3.0, 6.0, 15.0]])
-    np.testing.assert_allclose(mp.inertia, expected, atol=1e-12)
+    np.testing.assert_allclose(mp.tensor, expected, atol=1e-12)
     assert mp.mass == 4
 
 

@@ -1,4 +1,4 @@
-"""Mass models and their inertia tensors.
+"""Mass models and their inertia tensors (the ``inertia`` analysis option names one).
 
 Four mass models:
 
@@ -24,7 +24,10 @@ from numpy.typing import NDArray
 
 from .errors import GeometryError, OptionError
 from .geometry import Geometry
+from .normalize import edge_defects
+from .thresholds import thresholds
 
+#: The mass models, in the order the option lists them.
 MASS_MODELS = ("surface", "volume", "vertices", "points")
 
 
@@ -38,13 +41,13 @@ class MassProperties:
         Area, volume or number of points.
     centroid : (3,) float
         Centre of mass, model frame.
-    inertia : (3, 3) float
+    tensor : (3, 3) float
         Inertia tensor about the centroid, ``Σ m (|r|² I − r rᵀ)``.
     """
 
     mass: float
     centroid: NDArray[np.float64]
-    inertia: NDArray[np.float64]
+    tensor: NDArray[np.float64]
 
 
 def default_model(geometry: Geometry) -> str:
@@ -123,23 +126,6 @@ def surface_mass_properties(vertices: NDArray[np.float64], faces: NDArray[np.int
     return _tensor(mass, first, second, origin)
 
 
-def boundary_edge_count(faces: NDArray[np.int64]) -> tuple[int, int]:
-    """``(boundary or non-manifold edges, inconsistently oriented edges)``.
-
-    A closed, consistently oriented surface uses every directed edge exactly
-    once and its reverse exactly once.
-    """
-    directed = np.concatenate([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]]])
-    n = int(faces.max()) + 1
-    key = directed[:, 0] * n + directed[:, 1]
-    rev = directed[:, 1] * n + directed[:, 0]
-    uniq, counts = np.unique(key, return_counts=True)
-    repeated = int((counts > 1).sum())
-    present = np.isin(rev, uniq, assume_unique=False)
-    unmatched = int((~present).sum())
-    return unmatched, repeated
-
-
 def volume_mass_properties(vertices: NDArray[np.float64], faces: NDArray[np.int64],
                            source: str = "<array>") -> MassProperties:
     """Uniform unit solid density of a closed mesh, exact.
@@ -154,7 +140,7 @@ def volume_mass_properties(vertices: NDArray[np.float64], faces: NDArray[np.int6
         When the mesh is not closed and consistently oriented: its volume is
         then undefined, and no silent fallback would be honest.
     """
-    boundary, flipped = boundary_edge_count(faces)
+    boundary, flipped = edge_defects(faces)
     if boundary or flipped:
         raise GeometryError(
             source,
@@ -173,9 +159,6 @@ def volume_mass_properties(vertices: NDArray[np.float64], faces: NDArray[np.int6
         volume, first, second = -volume, -first, -second
     return _tensor(volume, first, second, origin)
 
-
-#: Meshes with more faces use one point per face instead of six.
-FINE_RULE_MAX_FACES = 20_000
 
 # A symmetric 6-point rule on the triangle, exact for polynomials of degree 4
 # (Strang & Fix / Dunavant), in barycentric coordinates; weights sum to 1.
@@ -202,7 +185,7 @@ def evaluation_set(geometry: Geometry, model: str) -> tuple[NDArray[np.float64],
     v, f = geometry.vertices, geometry.faces
     a, b, c = v[f[:, 0]], v[f[:, 1]], v[f[:, 2]]
     area = geometry.face_areas
-    if f.shape[0] > FINE_RULE_MAX_FACES:
+    if f.shape[0] > thresholds.fine_rule_max_faces:
         # Faces this small make the centroid rule accurate to O(h²), and the
         # rule still moves rigidly with the mesh.
         return (a + b + c) / 3.0, area

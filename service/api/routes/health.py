@@ -5,6 +5,7 @@ from __future__ import annotations
 from fastapi import APIRouter, Response
 from prometheus_client import CONTENT_TYPE_LATEST, generate_latest
 
+from ...analysis import CacheUnavailable
 from ..deps import AnalyzerDep, CacheDep, TelemetryDep
 from ..problems import Problem
 
@@ -13,19 +14,19 @@ router = APIRouter(tags=["health"])
 
 @router.get("/healthz", operation_id="healthz")
 async def healthz() -> dict[str, str]:
-    """The process is alive."""
+    """The process is alive (the event loop answers)."""
     return {"status": "ok"}
 
 
 @router.get("/readyz", operation_id="readyz", responses={503: {"description": "Not ready"}})
 async def readyz(analyzer: AnalyzerDep, cache: CacheDep) -> dict[str, str]:
-    """Workers are started and the cache answers."""
+    """Workers are started and the cache can be written."""
     if not analyzer.ready:
-        raise Problem(503, "analysis workers are starting")
+        raise Problem(503, "analysis workers are starting", headers={"Retry-After": "2"})
     try:
-        cache.ping()
-    except Exception as exc:  # any cache failure means not ready
-        raise Problem(503, f"cache unavailable ({type(exc).__name__})") from None
+        await cache.writable()
+    except CacheUnavailable as exc:
+        raise Problem(503, f"the cache cannot be written ({exc})", headers={"Retry-After": "5"}) from None
     return {"status": "ready"}
 
 

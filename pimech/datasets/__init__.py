@@ -1,0 +1,1 @@
+"""Whole datasets: BOP dataset conversion and model collections at scale."""

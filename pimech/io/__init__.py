@@ -1,0 +1,138 @@
+"""Reading models: files, in-memory bytes with a declared format, arrays.
+
+One loader table, :data:`LOADERS`, joins the per-family tables (``meshes``,
+``clouds``, ``gltf``), the way trimesh's ``exchange`` modules register theirs.
+Everything else — the list of formats in error messages, the CLI's help, the
+HTTP media types and the OpenAPI enum — is built from it.
+
+Meshes: PLY (ascii/binary), OBJ, STL (ascii/binary), OFF, GLB/glTF (a scene is
+flattened into one mesh, node transforms applied). Point clouds: PLY without
+faces, PCD, XYZ, ``.npy`` of shape (n, 3). Only positions and triangles are
+read, so a model whose texture image is missing still loads its geometry.
+Every loaded model is validated and normalised by
+:func:`pimech.geometry.make_geometry` (welded, cleaned, oriented).
+"""
+
+from __future__ import annotations
+
+import os
+import stat
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ..errors import FormatError, GeometryError
+from ..geometry import Geometry, make_geometry
+from . import clouds, gltf, meshes
+from ._format import FileFormat, RawModel
+
+#: Every readable format, by lower-case file suffix.
+LOADERS: dict[str, FileFormat] = {**meshes.LOADERS, **gltf.LOADERS, **clouds.LOADERS}
+FORMATS: tuple[str, ...] = tuple(LOADERS)
+MESH_FORMATS: tuple[str, ...] = tuple(k for k, v in LOADERS.items() if "mesh" in v.holds)
+#: Media type -> format, for uploads that declare one.
+MEDIA_TYPES: dict[str, str] = {m: k for k, v in LOADERS.items() for m in v.media_types}
+
+#: Refuse files larger than this before reading them (2 GiB).
+MAX_FILE_BYTES = 2 * 1024**3
+
+__all__ = ["FORMATS", "LOADERS", "MAX_FILE_BYTES", "MEDIA_TYPES", "MESH_FORMATS", "FileFormat", "RawModel",
+           "format_of", "load", "load_bytes", "read_file"]
+
+
+def _unsupported(where: str, fmt: str) -> FormatError:
+    return FormatError(where, f"unsupported format {fmt or '(no suffix)'!r}; supported: {', '.join(FORMATS)}")
+
+
+def format_of(name: str, where: str | None = None) -> str:
+    """The format of a file name from its suffix, e.g. ``"model.PLY" -> "ply"``."""
+    suffix = Path(name).suffix.lower().lstrip(".")
+    if suffix not in LOADERS:
+        raise _unsupported(where or name, suffix)
+    return suffix
+
+
+def read_file(path: str | os.PathLike[str], limit: int = MAX_FILE_BYTES, where: str | None = None,
+              error: type[GeometryError] | Any = GeometryError) -> bytes:
+    """The bytes of a *regular* file of at most ``limit`` bytes.
+
+    FIFOs, devices and directories (also behind a symbolic link, e.g. a
+    ``model.ply`` pointing at ``/dev/zero``) are refused before reading, and
+    the read stops at ``limit + 1`` bytes whatever the size claimed.
+    """
+    where = where or str(path)
+    try:
+        info = os.stat(path)
+    except OSError as exc:
+        raise error(where, f"cannot read file ({exc.strerror or exc})") from None
+    if not stat.S_ISREG(info.st_mode):
+        kind = ("a folder" if stat.S_ISDIR(info.st_mode) else "a FIFO" if stat.S_ISFIFO(info.st_mode)
+                else "a device" if stat.S_ISCHR(info.st_mode) or stat.S_ISBLK(info.st_mode) else "a socket")
+        raise error(where, f"is {kind}, not a regular file")
+    if info.st_size > limit:
+        raise error(where, f"file of {info.st_size} bytes exceeds the limit of {limit} bytes")
+    try:
+        with open(path, "rb") as fh:
+            data = fh.read(limit + 1)
+    except OSError as exc:
+        raise error(where, f"cannot read file ({exc.strerror or exc})") from None
+    if len(data) > limit:
+        raise error(where, f"file exceeds the limit of {limit} bytes")
+    return data
+
+
+def load(source: Any, format: str | None = None, name: str | None = None) -> Geometry:
+    """Load, validate and normalise a model.
+
+    Parameters
+    ----------
+    source : path, bytes, (n, 3) array, (vertices, faces) tuple, Geometry,
+        trimesh.Trimesh / PointCloud or open3d TriangleMesh / PointCloud.
+    format : str, optional
+        One of :data:`FORMATS`; required for bytes, taken from the suffix for
+        paths when omitted.
+    name : str, optional
+        Name used in error messages (default: the path, or ``<bytes>``).
+
+    Returns
+    -------
+    Geometry
+
+    Raises
+    ------
+    GeometryError, FormatError
+    """
+    if isinstance(source, Geometry):
+        return source
+    if isinstance(source, (str, os.PathLike)):
+        path = Path(source)
+        where = name or str(path)
+        fmt = (format or format_of(path.name, where)).lower()
+        return load_bytes(read_file(path, where=where), fmt, where)
+    if isinstance(source, (bytes, bytearray, memoryview)):
+        if format is None:
+            raise FormatError(name or "<bytes>", "bytes need a declared format")
+        return load_bytes(bytes(source), format.lower(), name or "<bytes>")
+    where = name or "<array>"
+    if isinstance(source, tuple) and len(source) == 2:
+        return make_geometry(source[0], source[1], where)
+    if hasattr(source, "vertices") and hasattr(source, "faces"):  # trimesh.Trimesh
+        return make_geometry(np.asarray(source.vertices), np.asarray(source.faces), where)
+    if hasattr(source, "triangles") and hasattr(source, "vertices"):  # open3d TriangleMesh
+        return make_geometry(np.asarray(source.vertices), np.asarray(source.triangles), where)
+    if hasattr(source, "points"):  # open3d / trimesh point clouds
+        return make_geometry(np.asarray(source.points), None, where)
+    return make_geometry(source, None, where)
+
+
+def load_bytes(data: bytes, format: str, name: str = "<bytes>") -> Geometry:
+    """Load a model from the bytes of a file in ``format`` (see :data:`FORMATS`)."""
+    fmt = format.lower().lstrip(".")
+    loader = LOADERS.get(fmt)
+    if loader is None:
+        raise _unsupported(name, fmt)
+    if len(data) == 0:
+        raise GeometryError(name, "file is empty")
+    vertices, faces = loader.read(data, name)
+    return make_geometry(vertices, faces, name)

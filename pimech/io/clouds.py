@@ -1,0 +1,98 @@
+"""Point-cloud readers: NPY, XYZ, PCD."""
+
+from __future__ import annotations
+
+import io
+import os
+import tempfile
+from typing import Any
+
+import numpy as np
+
+from ..errors import GeometryError
+from ._format import FileFormat, RawModel
+
+#: An NPY header may declare any shape; refuse before allocating beyond this.
+MAX_NPY_POINTS = 50_000_000
+
+
+def npy_header(data: bytes, where: str) -> tuple[tuple[int, ...], np.dtype[Any], int]:
+    """``(shape, dtype, data offset)`` of an ``.npy`` file, read before any allocation.
+
+    An NPY header may declare any shape, so callers check the size it
+    implies against the bytes actually there before loading.
+    """
+    stream = io.BytesIO(data)
+    try:
+        version = np.lib.format.read_magic(stream)
+        reader = {(1, 0): np.lib.format.read_array_header_1_0, (2, 0): np.lib.format.read_array_header_2_0}
+        if version not in reader:
+            raise ValueError(f"unsupported NPY version {version}")
+        shape, _, dtype = reader[version](stream)
+    except Exception as exc:  # numpy's header parser raises anything from TokenError to MemoryError
+        raise GeometryError(where, f"not a valid .npy array ({str(exc)[:80]})") from None
+    if dtype.hasobject:
+        raise GeometryError(where, "not a valid .npy array (object arrays hold pickles)")
+    expected = int(np.prod(shape, dtype=np.float64)) * dtype.itemsize
+    if len(data) - stream.tell() < expected:
+        raise GeometryError(where, f".npy array declares shape {shape} but the file holds fewer bytes")
+    return tuple(shape), dtype, stream.tell()
+
+
+def read_npy(data: bytes, where: str) -> RawModel:
+    """An ``.npy`` array of shape ``(n, 3)`` and a real numeric dtype (no pickles)."""
+    shape, dtype, _ = npy_header(data, where)
+    if len(shape) != 2 or shape[1] != 3:
+        raise GeometryError(where, f".npy array has shape {shape}, expected (n, 3)")
+    if dtype.kind not in "iuf":
+        raise GeometryError(where, f".npy array has dtype {dtype}, expected real numbers")
+    if shape[0] > MAX_NPY_POINTS:
+        raise GeometryError(where, f".npy array declares {shape[0]} points, more than {MAX_NPY_POINTS}")
+    try:
+        arr = np.load(io.BytesIO(data), allow_pickle=False)
+    except Exception as exc:  # same parser as above
+        raise GeometryError(where, f"not a valid .npy array ({exc})") from None
+    return np.asarray(arr, dtype=np.float64), None
+
+
+def read_xyz(data: bytes, where: str) -> RawModel:
+    """Whitespace- or comma-separated ``x y z`` lines (more columns ignored, ``#`` comments)."""
+    rows = []
+    for lineno, raw in enumerate(data.decode("utf-8", "replace").splitlines(), start=1):
+        line = raw.split("#", 1)[0].replace(",", " ").strip()
+        if not line:
+            continue
+        parts = line.split()
+        if len(parts) < 3:
+            raise GeometryError(where, f"line {lineno} has {len(parts)} values, expected x y z")
+        try:
+            rows.append((float(parts[0]), float(parts[1]), float(parts[2])))
+        except ValueError:
+            raise GeometryError(where, f"line {lineno} is not numeric: {raw.strip()[:40]!r}") from None
+    if not rows:
+        raise GeometryError(where, "no points")
+    return np.array(rows, dtype=np.float64), None
+
+
+def read_pcd(data: bytes, where: str) -> RawModel:
+    """PCD (ascii or binary), through Open3D."""
+    if not data.lstrip().startswith((b"#", b"VERSION", b"FIELDS")):
+        raise GeometryError(where, "not a PCD file (no PCD header)")
+    import open3d as o3d
+
+    with tempfile.TemporaryDirectory() as tmp:
+        path = os.path.join(tmp, "cloud.pcd")
+        with open(path, "wb") as fh:
+            fh.write(data)
+        cloud = o3d.io.read_point_cloud(path, format="pcd")  # type: ignore[arg-type]
+    points = np.asarray(cloud.points)
+    if points.shape[0] == 0:
+        raise GeometryError(where, "no points could be read (empty or truncated PCD)")
+    return np.asarray(points, dtype=np.float64), None
+
+
+LOADERS = {
+    "pcd": FileFormat("pcd", "Point Cloud Data (ascii or binary)", "point cloud", (), read_pcd),
+    "xyz": FileFormat("xyz", "text, one 'x y z' point per line", "point cloud", (), read_xyz),
+    "npy": FileFormat("npy", "NumPy array of shape (n, 3)", "point cloud", ("application/x-npy",), read_npy),
+}

@@ -1,0 +1,293 @@
+"""glTF 2.0 readers (binary ``.glb`` and JSON ``.gltf`` with embedded buffers).
+
+pimech reads glTF itself rather than through trimesh: a scene is flattened in
+one pass over its node trees (trimesh's flattening is super-linear in the
+depth: 150 nested nodes took 7 s), a node graph that is not a forest (a
+cycle, a node with two parents) is a clear error, and the instanced size is
+checked against the geometry limits *before* any vertex is transformed, so
+a small file that instances one mesh a million times is refused at once.
+
+Only positions and triangles (or points) are read; materials, textures and
+animations are skipped.
+"""
+
+from __future__ import annotations
+
+import base64
+import json
+import struct
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from ..errors import GeometryError
+from ..geometry import MAX_FACES, MAX_VERTICES
+from ._format import FileFormat, RawModel
+
+_GLB_MAGIC = 0x46546C67
+_CHUNK_JSON = 0x4E4F534A
+_CHUNK_BIN = 0x004E4942
+_COMPONENTS = {5120: "<i1", 5121: "<u1", 5122: "<i2", 5123: "<u2", 5125: "<u4", 5126: "<f4"}
+_WIDTH = {"SCALAR": 1, "VEC2": 2, "VEC3": 3, "VEC4": 4, "MAT4": 16}
+_UNSUPPORTED = ("KHR_draco_mesh_compression", "EXT_meshopt_compression")
+#: More nodes than this in one file is refused (a scene of parts has hundreds).
+MAX_NODES = 100_000
+
+
+def read_glb(data: bytes, where: str) -> RawModel:
+    if len(data) < 20:
+        raise GeometryError(where, "not a GLB file (too short)")
+    magic, version, _length = struct.unpack_from("<III", data, 0)
+    if magic != _GLB_MAGIC:
+        raise GeometryError(where, "not a GLB file (no glTF magic)")
+    if version != 2:
+        raise GeometryError(where, f"glTF version {version} is not supported (only 2)")
+    doc: Any = None
+    binary = b""
+    offset = 12
+    while offset + 8 <= len(data):
+        size, kind = struct.unpack_from("<II", data, offset)
+        chunk = data[offset + 8: offset + 8 + size]
+        if len(chunk) < size:
+            raise GeometryError(where, "GLB chunk is truncated")
+        if kind == _CHUNK_JSON and doc is None:
+            doc = _parse_json(chunk, where)
+        elif kind == _CHUNK_BIN and not binary:
+            binary = chunk
+        offset += 8 + size
+    if doc is None:
+        raise GeometryError(where, "GLB file has no JSON chunk")
+    return _Scene(doc, where, glb_binary=binary).flatten()
+
+
+def read_gltf(data: bytes, where: str) -> RawModel:
+    return _Scene(_parse_json(data, where), where, glb_binary=None).flatten()
+
+
+def _parse_json(data: bytes, where: str) -> Any:
+    try:
+        doc = json.loads(data.decode("utf-8"))
+    except RecursionError:
+        raise GeometryError(where, "glTF JSON is nested too deeply") from None
+    except (UnicodeDecodeError, ValueError) as exc:
+        raise GeometryError(where, f"glTF JSON does not parse ({str(exc)[:80]})") from None
+    if not isinstance(doc, dict):
+        raise GeometryError(where, "glTF JSON is not an object")
+    return doc
+
+
+def _node_matrix(node: dict[str, Any]) -> NDArray[np.float64]:
+    if "matrix" in node:
+        return np.asarray(node["matrix"], dtype=np.float64).reshape(4, 4).T  # column-major
+    m = np.eye(4)
+    x, y, z, w = np.asarray(node.get("rotation", [0, 0, 0, 1]), dtype=np.float64)
+    rot = np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+                    [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+                    [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)]])
+    m[:3, :3] = rot * np.asarray(node.get("scale", [1, 1, 1]), dtype=np.float64)
+    m[:3, 3] = np.asarray(node.get("translation", [0, 0, 0]), dtype=np.float64)
+    return m
+
+
+class _Scene:
+    def __init__(self, doc: dict[str, Any], where: str, glb_binary: bytes | None) -> None:
+        self.doc, self.where, self.glb = doc, where, glb_binary
+        required = set(doc.get("extensionsRequired") or [])
+        bad = sorted(required.intersection(_UNSUPPORTED))
+        if bad:
+            raise GeometryError(where, f"compressed glTF ({', '.join(bad)}) is not supported")
+        self._buffers: dict[int, bytes] = {}
+        self._meshes: dict[int, tuple[list[NDArray[np.float64]], list[NDArray[np.int64]],
+                                      list[NDArray[np.float64]]]] = {}
+
+    def _fail(self, what: str) -> GeometryError:
+        return GeometryError(self.where, what)
+
+    def _list(self, key: str) -> list[Any]:
+        value = self.doc.get(key, [])
+        if not isinstance(value, list):
+            raise self._fail(f"glTF '{key}' is not a list")
+        return value
+
+    def _item(self, key: str, index: Any) -> dict[str, Any]:
+        items = self._list(key)
+        if not isinstance(index, int) or isinstance(index, bool) or not 0 <= index < len(items):
+            raise self._fail(f"glTF {key} index {index!r} is out of range")
+        item = items[index]
+        if not isinstance(item, dict):
+            raise self._fail(f"glTF {key}[{index}] is not an object")
+        return item
+
+    def _buffer(self, index: int) -> bytes:
+        if index not in self._buffers:
+            buf = self._item("buffers", index)
+            uri = buf.get("uri")
+            if uri is None:
+                if self.glb is None:
+                    raise self._fail(f"buffer {index} has no data")
+                data = self.glb
+            elif isinstance(uri, str) and uri.startswith("data:") and ";base64," in uri:
+                try:
+                    data = base64.b64decode(uri.split(";base64,", 1)[1], validate=True)
+                except ValueError:
+                    raise self._fail(f"buffer {index} has invalid base64 data") from None
+            else:
+                raise self._fail(f"buffer {index} refers to an external file ({str(uri)[:60]!r}); "
+                                 "upload a .glb or a .gltf with embedded buffers")
+            self._buffers[index] = data
+        return self._buffers[index]
+
+    def _accessor(self, index: Any, kinds: tuple[str, ...]) -> NDArray[Any]:
+        acc = self._item("accessors", index)
+        kind = acc.get("type")
+        if kind not in kinds:
+            raise self._fail(f"accessor {index} has type {kind!r}, expected {' or '.join(kinds)}")
+        if "sparse" in acc:
+            raise self._fail(f"accessor {index} is sparse, which is not supported")
+        dtype = _COMPONENTS.get(acc.get("componentType"))  # type: ignore[arg-type]
+        count = acc.get("count")
+        if dtype is None or not isinstance(count, int) or count < 0:
+            raise self._fail(f"accessor {index} has an invalid componentType or count")
+        width = _WIDTH[kind]
+        if "bufferView" not in acc:
+            return np.zeros((count, width))
+        view = self._item("bufferViews", acc["bufferView"])
+        data = self._buffer(view.get("buffer", 0))
+        item = np.dtype(dtype).itemsize * width
+        try:
+            stride = int(view.get("byteStride") or item)
+            view_start = int(view.get("byteOffset", 0))
+            view_end = view_start + int(view.get("byteLength", 0))
+            start = view_start + int(acc.get("byteOffset", 0))
+        except (TypeError, ValueError):
+            raise self._fail(f"accessor {index} has invalid offsets") from None
+        end = start + (count - 1) * stride + item if count else start
+        if view_start < 0 or start < view_start or stride < item or end > view_end or view_end > len(data):
+            raise self._fail(f"accessor {index} reads past the end of its buffer")
+        raw = np.frombuffer(data, dtype=np.uint8, count=end - start, offset=start) if count else np.zeros(0, np.uint8)
+        if count and stride != item:
+            rows = np.lib.stride_tricks.as_strided(raw, shape=(count, item), strides=(stride, 1))
+            raw = np.ascontiguousarray(rows).reshape(-1)
+        values = raw.view(dtype).reshape(count, width).astype(np.float64)
+        if acc.get("normalized") and np.dtype(dtype).kind in "iu":
+            values /= float(np.iinfo(np.dtype(dtype)).max)
+        return values
+
+    def _mesh(self, index: int) -> tuple[list[NDArray[np.float64]], list[NDArray[np.int64]],
+                                         list[NDArray[np.float64]]]:
+        if index not in self._meshes:
+            mesh = self._item("meshes", index)
+            tri_v: list[NDArray[np.float64]] = []
+            tri_f: list[NDArray[np.int64]] = []
+            points: list[NDArray[np.float64]] = []
+            for prim in mesh.get("primitives", []) or []:
+                if not isinstance(prim, dict) or "POSITION" not in (prim.get("attributes") or {}):
+                    continue
+                pos = self._accessor(prim["attributes"]["POSITION"], ("VEC3",))
+                mode = prim.get("mode", 4)
+                if "indices" in prim:
+                    idx = self._accessor(prim["indices"], ("SCALAR",)).reshape(-1).astype(np.int64)
+                else:
+                    idx = np.arange(pos.shape[0], dtype=np.int64)
+                if idx.size and (idx.min() < 0 or idx.max() >= pos.shape[0]):
+                    raise self._fail(f"mesh {index} has a vertex index out of range")
+                if mode == 0:
+                    points.append(pos[idx])
+                    continue
+                faces = _triangles(idx, mode)
+                if faces is None:
+                    continue  # lines
+                tri_v.append(pos)
+                tri_f.append(faces)
+            self._meshes[index] = (tri_v, tri_f, points)
+        return self._meshes[index]
+
+    def _roots(self) -> list[int]:
+        nodes = self._list("nodes")
+        scenes = self._list("scenes")
+        if scenes:
+            chosen = self.doc.get("scene", 0)
+            scene = self._item("scenes", chosen)
+            roots = scene.get("nodes", [])
+        else:
+            children = {c for n in nodes if isinstance(n, dict) for c in (n.get("children") or [])}
+            roots = [i for i in range(len(nodes)) if i not in children]
+        if not isinstance(roots, list):
+            raise self._fail("glTF scene nodes is not a list")
+        return roots
+
+    def flatten(self) -> RawModel:
+        nodes = self._list("nodes")
+        if len(nodes) > MAX_NODES:
+            raise self._fail(f"glTF has {len(nodes)} nodes, more than {MAX_NODES}")
+        # Plan first: which mesh is instanced with which world matrix. Each node
+        # is visited at most once, so a cycle or a shared child is found here.
+        seen: set[int] = set()
+        instances: list[tuple[int, NDArray[np.float64]]] = []
+        stack = [(r, np.eye(4)) for r in reversed(self._roots())]
+        while stack:
+            index, parent = stack.pop()
+            node = self._item("nodes", index)
+            if index in seen:
+                raise self._fail(f"glTF node {index} is reached twice (a cycle or a shared child)")
+            seen.add(index)
+            try:
+                world = parent @ _node_matrix(node)
+            except (TypeError, ValueError):
+                raise self._fail(f"glTF node {index} has an invalid transform") from None
+            if "mesh" in node:
+                instances.append((node["mesh"], world))
+            children = node.get("children") or []
+            if not isinstance(children, list):
+                raise self._fail(f"glTF node {index} children is not a list")
+            stack.extend((c, world) for c in reversed(children))
+        total_v = total_f = 0
+        for mesh, _ in instances:
+            tri_v, tri_f, pts = self._mesh(mesh)
+            total_v += sum(v.shape[0] for v in tri_v) + sum(p.shape[0] for p in pts)
+            total_f += sum(f.shape[0] for f in tri_f)
+        if total_v > MAX_VERTICES or total_f > MAX_FACES:
+            raise self._fail(f"the scene instances {total_v} vertices and {total_f} faces, more than "
+                             f"the limits of {MAX_VERTICES} and {MAX_FACES}")
+        out_v: list[NDArray[np.float64]] = []
+        out_f: list[NDArray[np.int64]] = []
+        out_p: list[NDArray[np.float64]] = []
+        base = 0
+        for mesh, world in instances:
+            tri_v, tri_f, pts = self._mesh(mesh)
+            for v, f in zip(tri_v, tri_f, strict=True):
+                out_v.append(v @ world[:3, :3].T + world[:3, 3])
+                out_f.append(f + base)
+                base += v.shape[0]
+            out_p.extend(p @ world[:3, :3].T + world[:3, 3] for p in pts)
+        if out_f and sum(f.shape[0] for f in out_f):
+            return np.concatenate(out_v), np.concatenate(out_f)
+        if out_p:
+            return np.concatenate(out_p), None
+        raise self._fail("glTF file contains no geometry")
+
+
+def _triangles(idx: NDArray[np.int64], mode: Any) -> NDArray[np.int64] | None:
+    if mode == 4:
+        n = idx.size // 3
+        return idx[: 3 * n].reshape(n, 3)
+    if mode in (5, 6) and idx.size >= 3:
+        k = np.arange(idx.size - 2)
+        if mode == 5:  # strip: every other triangle reversed to keep the winding
+            even = (k % 2) == 0
+            a, b, c = idx[k], np.where(even, idx[k + 1], idx[k + 2]), np.where(even, idx[k + 2], idx[k + 1])
+        else:  # fan
+            a, b, c = np.full(k.size, idx[0]), idx[k + 1], idx[k + 2]
+        return np.stack([a, b, c], axis=1)
+    if mode in (5, 6):
+        return np.zeros((0, 3), dtype=np.int64)
+    return None
+
+
+LOADERS = {
+    "glb": FileFormat("glb", "binary glTF 2.0 (scenes flattened)", "mesh or point cloud",
+                      ("model/gltf-binary",), read_glb),
+    "gltf": FileFormat("gltf", "glTF 2.0 JSON with embedded buffers", "mesh or point cloud",
+                       ("model/gltf+json",), read_gltf),
+}

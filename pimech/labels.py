@@ -1,0 +1,111 @@
+"""The pose-label pipeline: one conversion that the library, the CLI, the HTTP
+service and the dataset converter all call.
+
+Operations (:data:`OPERATIONS`):
+
+``to-principal``
+    model-frame poses into the PA frame, ``R V``, ``t + R c``;
+``to-original``
+    PA-frame poses back, ``R_pa Vᵀ``, ``t_pa − R c``;
+``canonicalize``
+    model-frame labels to canonical labels, ``canon(R V)``, in the PA frame,
+    or (``frame="model"``) expressed back in the model frame, with the
+    symmetry applied to each (``sym_index`` into ``symmetry.discrete`` and
+    ``sym_angle_deg`` about the continuous axis).
+
+Everything is batched over leading dimensions; nothing loops per pose.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from .errors import OptionError
+from .poses import as_rotations
+
+if TYPE_CHECKING:
+    from .report import Report
+
+OPERATIONS = ("to-principal", "to-original", "canonicalize")
+#: The frames canonical labels can be expressed in.
+FRAMES = ("principal", "model")
+
+
+@dataclass(frozen=True)
+class Converted:
+    """Converted poses ``(..., 3, 3)``, ``(..., 3)`` and, for ``canonicalize``,
+    the applied symmetry per pose."""
+
+    rotation: NDArray[np.float64]
+    translation: NDArray[np.float64]
+    sym_index: NDArray[np.int64] | None = None
+    sym_angle_deg: NDArray[np.float64] | None = None
+
+    def symmetry_records(self) -> list[dict[str, Any]]:
+        """``[{"sym_index": k, "sym_angle_deg": θ}, ...]`` (empty without symmetry)."""
+        if self.sym_index is None or self.sym_angle_deg is None:
+            return []
+        return [{"sym_index": int(k), "sym_angle_deg": float(a)}
+                for k, a in zip(self.sym_index.reshape(-1), self.sym_angle_deg.reshape(-1), strict=True)]
+
+    def table(self) -> NDArray[np.float64]:
+        """``(N, 12)`` rows ``[R row-major, t]``, ``(N, 14)`` with index and angle appended."""
+        cols = [self.rotation.reshape(-1, 9), self.translation.reshape(-1, 3)]
+        if self.sym_index is not None and self.sym_angle_deg is not None:
+            cols += [self.sym_index.reshape(-1, 1).astype(np.float64), self.sym_angle_deg.reshape(-1, 1)]
+        return np.concatenate(cols, axis=1)
+
+
+def check_operation(operation: str, frame: str = "principal") -> None:
+    if operation not in OPERATIONS:
+        raise OptionError("operation", f"must be one of {', '.join(OPERATIONS)}, got {operation!r}")
+    if frame not in FRAMES:
+        raise OptionError("frame", f"must be one of {', '.join(FRAMES)}, got {frame!r}")
+
+
+def convert(report: Report, operation: str, rotation: ArrayLike, translation: ArrayLike, *,
+            frame: str = "principal", reference: ArrayLike | None = None) -> Converted:
+    """Apply ``operation`` to a batch of poses of the object of ``report``.
+
+    Parameters
+    ----------
+    report : Report
+    operation : {"to-principal", "to-original", "canonicalize"}
+    rotation : (..., 3, 3) or (..., 9) float
+    translation : (..., 3) float
+    frame : {"principal", "model"}
+        Frame of the canonical labels (``canonicalize`` only).
+    reference : (3, 3) or (9,) float, optional
+        ``R_ref`` of the canonical label (default identity).
+
+    Raises
+    ------
+    PoseError
+        Naming the index of the first pose that is not a proper rigid motion.
+    OptionError
+        For an unknown operation or frame, or a report without symmetry.
+    """
+    check_operation(operation, frame)
+    if operation == "to-principal":
+        return Converted(*report.to_principal(rotation, translation))
+    if operation == "to-original":
+        return Converted(*report.to_original(rotation, translation))
+    from .canonical import canonicalize
+
+    sym = report.require_symmetry()
+    ref = None
+    if reference is not None:
+        ref = as_rotations(reference, "reference")
+        if ref.size != 9:
+            raise OptionError("reference", f"must be one rotation (9 numbers), got shape {ref.shape}")
+        ref = ref.reshape(3, 3)
+    r_pa, t_pa = report.to_principal(rotation, translation)  # validates the poses
+    result = canonicalize(r_pa, sym.discrete, sym.continuous_axes, ref, validate=False)
+    r, t = result.rotation, t_pa
+    if frame == "model":
+        r, t = report.to_original(r, t)
+    return Converted(r, t, result.index, np.degrees(result.angle))

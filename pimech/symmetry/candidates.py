@@ -1,0 +1,158 @@
+"""Axis hypotheses: where a symmetry axis may lie, before refinement.
+
+* The principal axes. An N-fold axis with N ≥ 3 (and a continuous one) is
+  always one of them: it makes two moments equal and is the third.
+* A 2-fold axis is an eigenvector of an exactly symmetric shape too, but when
+  two moments are close a small detail turns the eigenvectors in their plane
+  arbitrarily (on a real T-LESS part, 17° away from the 2-fold axis). So the
+  plane of every pair of moments closer than :data:`PLANE_GAP` is sampled.
+* Geometry: the dominant directions of the area-weighted face normals (the
+  extended Gaussian image). A 2-fold axis lies along a large flat face's
+  normal, or halfway between two large faces it swaps.
+* Isotropic and nearly isotropic shapes: the critical directions of the
+  spherical mass profile (every axis of a finite rotation group is one).
+
+Directions are unit vectors in model coordinates; duplicates (within
+:data:`SAME_DIRECTION`, either sense) are dropped, first kept.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import NDArray
+
+from ..frame import Frame, FrameSelector, fibonacci_sphere
+from ..geometry import Geometry
+
+#: Pairs of moments closer than this (relative to the largest) span a plane that is searched.
+PLANE_GAP = 0.1
+#: Step between the directions sampled in such a plane.
+PLANE_STEP_DEG = 10.0
+#: Normal clusters considered, and the smallest share of the area one must hold.
+NORMAL_CLUSTERS = 5
+MIN_CLUSTER_SHARE = 0.03
+#: Two clusters this close in area may be swapped by a 2-fold axis.
+SWAP_RATIO = 0.7
+#: Directions closer than this (radians, either sense) are one candidate.
+SAME_DIRECTION = np.radians(3.0)
+
+
+def unique_directions(directions: list[NDArray[np.float64]], angle: float = SAME_DIRECTION
+                      ) -> list[NDArray[np.float64]]:
+    out: list[NDArray[np.float64]] = []
+    for d in directions:
+        n = float(np.linalg.norm(d))
+        if n < 1e-12:
+            continue
+        d = d / n
+        if all(abs(float(d @ o)) < np.cos(angle) for o in out):
+            out.append(d)
+    return out
+
+
+def near_degenerate_planes(frame: Frame) -> list[NDArray[np.float64]]:
+    """Directions sampled in the planes of pairs of nearly equal moments."""
+    m, v = frame.moments, frame.rotation
+    top = max(float(m[2]), 1e-300)
+    out = []
+    for i, j in ((0, 1), (1, 2), (0, 2)):
+        if abs(float(m[j] - m[i])) / top < PLANE_GAP:
+            for t in np.radians(np.arange(PLANE_STEP_DEG, 180.0, PLANE_STEP_DEG)):
+                out.append(np.cos(t) * v[:, i] + np.sin(t) * v[:, j])
+    return out
+
+
+def normal_clusters(geometry: Geometry, normals: NDArray[np.float64] | None = None
+                    ) -> list[tuple[NDArray[np.float64], float]]:
+    """Dominant face-normal directions with their share of the area, largest first.
+
+    Normals are binned on 2000 near-uniform directions (a normal and its
+    opposite count apart: a slab's two faces are two clusters).
+    """
+    from scipy.spatial import cKDTree
+
+    if geometry.faces is not None:
+        v, f = geometry.vertices, geometry.faces
+        step = max(1, f.shape[0] // 50_000)
+        f = f[::step]
+        cross = np.cross(v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]])
+        weight = np.linalg.norm(cross, axis=1)
+        ok = weight > 0
+        dirs, weight = cross[ok] / weight[ok, None], weight[ok]
+    elif normals is not None:
+        dirs, weight = normals, np.ones(normals.shape[0])
+    else:
+        return []
+    bins = fibonacci_sphere(2000)
+    _, idx = cKDTree(bins).query(dirs)
+    share = np.bincount(idx, weights=weight, minlength=bins.shape[0]) / max(float(weight.sum()), 1e-300)
+    out: list[tuple[NDArray[np.float64], float]] = []
+    taken = np.zeros(bins.shape[0], dtype=bool)
+    for b in np.argsort(-share):
+        if share[b] < MIN_CLUSTER_SHARE or len(out) >= NORMAL_CLUSTERS:
+            break
+        if taken[b]:
+            continue
+        # The cluster: every bin within 10° of the peak; its mean normal.
+        near = bins @ bins[b] > np.cos(np.radians(10.0))
+        members = near[idx]
+        mean = (dirs[members] * weight[members, None]).sum(axis=0)
+        taken |= near
+        out.append((mean / np.linalg.norm(mean), float(share[near].sum())))
+    return out
+
+
+def twofold_candidates(geometry: Geometry, frame: Frame, normals: NDArray[np.float64] | None = None
+                       ) -> list[NDArray[np.float64]]:
+    """Directions a 2-fold axis may start from (model frame): see the module text."""
+    dirs = [frame.rotation[:, i] for i in range(3)]
+    dirs += near_degenerate_planes(frame)
+    clusters = normal_clusters(geometry, normals)
+    dirs += [d for d, _ in clusters]
+    for i in range(len(clusters)):
+        for j in range(i + 1, len(clusters)):
+            (a, wa), (b, wb) = clusters[i], clusters[j]
+            if min(wa, wb) >= SWAP_RATIO * max(wa, wb):
+                dirs += [a + b, a - b]
+    return unique_directions(dirs)
+
+
+def critical_directions(selector: FrameSelector, starts: int = 240) -> NDArray[np.float64]:
+    """Critical points of the spherical mass profile, by damped Newton on the sphere.
+
+    Every rotation axis of a finite group of symmetries is a critical point of
+    any invariant function on the sphere: the gradient there would have to be
+    invariant under the rotation, hence zero. The step solves the tangent
+    Hessian in the least-squares sense (a singular Hessian — a flat profile,
+    as on a cylinder whose inertia happens to be isotropic — gives a bounded
+    step, not an error), is capped at 0.2 rad, and directions are returned
+    sorted by how far their profile value is from the mean (most distinct first).
+    """
+    from ..thresholds import thresholds
+
+    kappa = thresholds.sphere_kappa
+    n = fibonacci_sphere(starts)
+    stride = max(1, selector.dirs.shape[0] // 2500)
+    x, w = selector.dirs[::stride], selector.omega[::stride]
+    for _ in range(25):
+        e = np.exp(kappa * (n @ x.T - 1.0)) * w  # (s, m)
+        g = kappa * e @ x  # Euclidean gradient (s, 3)
+        h = kappa * kappa * np.einsum("sm,mi,mj->sij", e, x, x)
+        gn = np.einsum("si,si->s", g, n)
+        proj = np.eye(3) - n[:, :, None] * n[:, None, :]
+        hess = proj @ h @ proj - gn[:, None, None] * proj + n[:, :, None] * n[:, None, :]
+        grad_t = g - gn[:, None] * n
+        pinv = np.linalg.pinv(hess, rcond=1e-10)
+        step = -np.einsum("sij,sj->si", pinv, grad_t)
+        step -= np.einsum("si,si->s", step, n)[:, None] * n
+        norm = np.linalg.norm(step, axis=1, keepdims=True)
+        step = step * np.minimum(1.0, 0.2 / np.maximum(norm, 1e-300))
+        n = n + step
+        n /= np.linalg.norm(n, axis=1, keepdims=True)
+    values = selector.sphere_profile(n)
+    order = np.argsort(-np.abs(values - values.mean()), kind="stable")
+    unique: list[NDArray[np.float64]] = []
+    for d in n[order]:
+        if all(abs(float(d @ u)) < np.cos(SAME_DIRECTION) for u in unique):
+            unique.append(d)
+    return np.array(unique)

@@ -1,0 +1,242 @@
+"""Symmetries given by a person (annotation tools), instead of detected ones.
+
+The input has BOP semantics, in the model file's units and frame: a
+``models_info.json`` entry (or a DOPE-style ``model_info.json``) with
+``symmetries_discrete`` (4×4 transforms ``x ↦ R x + t``, row-major 16 numbers
+or nested rows, identity excluded) and ``symmetries_continuous``
+(``{"axis": [3], "offset": [3]}``). pimech closes the set into a group,
+names it, finds its fixed point nearest the centroid (the PA origin), frames
+it exactly as a detected group (:mod:`pimech.symmetry.detect`), and measures
+how well each given element holds (``symmetry.given`` in the report).
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from ..errors import OptionError
+from ..rotations import axis_angle, nearest_rotation, rotation_angle, rotation_axis
+from .groups import close_group, name_of
+
+if TYPE_CHECKING:
+    from ..frame import Frame, FrameSelector
+    from ..geometry import Geometry
+    from ..options import AnalysisOptions
+    from .result import SymmetryGroup
+
+#: A given rotation may be off orthonormal by this much (annotations are rounded).
+ORTHONORMAL = 1e-3
+#: The given transforms must share a fixed point within this fraction of the diameter.
+FIXED_POINT = 0.01
+#: Largest group a given set may generate.
+MAX_ORDER = 240
+#: Products of given rotations are one element when within this (entries):
+#: annotation files keep 6-9 digits, so a rotation by 1 rad does not pass
+#: for a 360°/N one.
+CLOSURE_ATOL = 1e-4
+
+
+def _where(where: str | None) -> str:
+    return where or "symmetries"
+
+
+@dataclass(frozen=True)
+class GivenSymmetries:
+    """A parsed, validated symmetry set (model frame)."""
+
+    discrete: tuple[tuple[float, ...], ...] = ()
+    continuous: tuple[tuple[tuple[float, ...], tuple[float, ...]], ...] = ()
+
+    @classmethod
+    def from_entry(cls, entry: Any, where: str | None = None) -> GivenSymmetries:
+        """From one ``models_info.json`` / ``model_info.json`` entry."""
+        where = _where(where)
+        if isinstance(entry, GivenSymmetries):
+            return entry
+        if not isinstance(entry, dict):
+            raise OptionError(where, "must be an object with symmetries_discrete and/or symmetries_continuous")
+        disc_raw = entry.get("symmetries_discrete", []) or []
+        cont_raw = entry.get("symmetries_continuous", []) or []
+        if not isinstance(disc_raw, list) or not isinstance(cont_raw, list):
+            raise OptionError(where, "symmetries_discrete and symmetries_continuous must be lists")
+        discrete = []
+        for k, m in enumerate(disc_raw):
+            try:
+                arr = np.asarray(m, dtype=np.float64).reshape(4, 4)
+            except (TypeError, ValueError):
+                raise OptionError(f"{where}: symmetries_discrete[{k}]",
+                                  "must be 16 numbers (a 4x4 transform)") from None
+            if not np.all(np.isfinite(arr)) or np.abs(arr[3] - [0, 0, 0, 1]).max() > 1e-9:
+                raise OptionError(f"{where}: symmetries_discrete[{k}]", "is not a rigid transform (last row 0 0 0 1)")
+            r = arr[:3, :3]
+            if np.abs(r @ r.T - np.eye(3)).max() > ORTHONORMAL or np.linalg.det(r) <= 0:
+                raise OptionError(f"{where}: symmetries_discrete[{k}]",
+                                  "is not a proper rotation (a mirror is not a rigid motion)")
+            discrete.append(tuple(float(x) for x in arr.reshape(16)))
+        continuous = []
+        for k, c in enumerate(cont_raw):
+            try:
+                axis = np.asarray(c["axis"], dtype=np.float64).reshape(3)
+                offset = np.asarray(c.get("offset", [0, 0, 0]), dtype=np.float64).reshape(3)
+            except (TypeError, ValueError, KeyError, AttributeError):
+                raise OptionError(f"{where}: symmetries_continuous[{k}]",
+                                  'must be {"axis": [3 numbers], "offset": [3 numbers]}') from None
+            if not np.all(np.isfinite(axis)) or not np.all(np.isfinite(offset)) or np.linalg.norm(axis) < 1e-9:
+                raise OptionError(f"{where}: symmetries_continuous[{k}]", "needs a finite, non-zero axis")
+            continuous.append((tuple(float(x) for x in axis / np.linalg.norm(axis)),
+                               tuple(float(x) for x in offset)))
+        return cls(tuple(discrete), tuple(continuous))
+
+    @classmethod
+    def from_file(cls, path: str | Path, obj_id: int | None = None) -> GivenSymmetries:
+        """From a BOP ``models_info.json`` (entry ``obj_id``) or a single-entry file."""
+        from ..io import read_file
+
+        where = str(path)
+        text = read_file(path, limit=64 * 1024 * 1024, where=where, error=OptionError)
+        try:
+            doc = json.loads(text)
+        except RecursionError:
+            raise OptionError(where, "JSON is nested too deeply") from None
+        except (ValueError, UnicodeDecodeError) as exc:
+            raise OptionError(where, f"invalid JSON ({str(exc)[:80]})") from None
+        return cls.from_document(doc, where, obj_id)
+
+    @classmethod
+    def from_document(cls, doc: Any, where: str, obj_id: int | None = None) -> GivenSymmetries:
+        if isinstance(doc, dict) and ("symmetries_discrete" in doc or "symmetries_continuous" in doc):
+            return cls.from_entry(doc, where)
+        if not isinstance(doc, dict) or not all(isinstance(v, dict) for v in doc.values()):
+            raise OptionError(where, "expected a models_info.json mapping or one entry with "
+                                     "symmetries_discrete / symmetries_continuous")
+        if obj_id is None:
+            if len(doc) != 1:
+                raise OptionError(where, f"holds {len(doc)} objects; pass --obj-id")
+            return cls.from_entry(next(iter(doc.values())), f"{where}: {next(iter(doc))}")
+        if str(obj_id) not in doc:
+            raise OptionError(where, f"has no entry for object {obj_id} (found {', '.join(sorted(doc))})")
+        return cls.from_entry(doc[str(obj_id)], f"{where}: {obj_id}")
+
+    def key(self) -> dict[str, Any]:
+        """JSON form, rounded to 1e-9 so that re-serialised files keep their id."""
+        return {"symmetries_discrete": [[round(x, 9) for x in m] for m in self.discrete],
+                "symmetries_continuous": [{"axis": [round(x, 9) for x in a], "offset": [round(x, 9) for x in o]}
+                                          for a, o in self.continuous]}
+
+    @classmethod
+    def from_key(cls, d: dict[str, Any]) -> GivenSymmetries:
+        return cls.from_entry(d)
+
+    def transforms(self) -> list[tuple[NDArray[np.float64], NDArray[np.float64]]]:
+        out = []
+        for m in self.discrete:
+            arr = np.asarray(m).reshape(4, 4)
+            out.append((nearest_rotation(arr[:3, :3]), arr[:3, 3].copy()))
+        return out
+
+
+def apply_given(geometry: Geometry, frame: Frame, selector: FrameSelector, diameter: float,
+                options: AnalysisOptions) -> tuple[SymmetryGroup, Frame]:
+    """The given group in the PA frame that follows it, with each element measured."""
+    from dataclasses import replace
+
+    from .detect import _Detection
+    from .refine import Line
+    from .search import GENERIC_DEG, Verdict
+
+    given = options.symmetries
+    assert given is not None
+    det = _Detection(geometry, frame, selector, diameter, options.tolerance, options.detail_area,
+                     options.angle_step_deg, options.max_fold)
+    centroid = frame.centroid
+    transforms = given.transforms()
+    conts = [(np.asarray(a, dtype=np.float64), np.asarray(o, dtype=np.float64)) for a, o in given.continuous]
+    # The fixed point nearest the centroid: (I − R) p = t for every transform,
+    # p on every continuous axis; least squares in p − c, minimum norm.
+    rows, rhs = [], []
+    for r, t in transforms:
+        rows.append(np.eye(3) - r)
+        rhs.append(t - (np.eye(3) - r) @ centroid)
+    for a, o in conts:
+        proj = np.eye(3) - np.outer(a, a)
+        rows.append(proj)
+        rhs.append(proj @ (o - centroid))
+    if rows:
+        a_mat, b_vec = np.concatenate(rows), np.concatenate(rhs)
+        delta = np.asarray(np.linalg.lstsq(a_mat, b_vec, rcond=1e-10)[0], dtype=np.float64)
+        residual = float(np.abs(a_mat @ delta - b_vec).max())
+        if residual > FIXED_POINT * diameter:
+            raise OptionError("symmetries", f"the given transforms share no fixed point (off by {residual:.3g}, "
+                                            f"more than {FIXED_POINT:g} of the diameter)")
+    else:
+        delta = np.zeros(3)
+    origin = delta  # local (centred on the centroid), like the detector's lines
+    rotations = [r for r, _ in transforms]
+    if len(conts) >= 2 and any(abs(float(conts[0][0] @ a)) < 1 - 1e-6 for a, _ in conts[1:]):
+        name, elements, axes = "SO3", [np.eye(3)], [np.eye(3)[i] for i in range(3)]
+    else:
+        axis = conts[0][0] if conts else None
+        if axis is not None:
+            # With a continuous axis only a flip of the axis adds anything (D_inf).
+            flips = [r for r in rotations if float((r @ axis) @ axis) < -0.5]
+            elements = [np.eye(3)] + ([axis_angle(rotation_axis(flips[0]), np.pi)] if flips else [])
+            axes = [axis]
+        else:
+            closed = close_group(rotations, limit=MAX_ORDER, atol=CLOSURE_ATOL)
+            if closed is None:
+                raise OptionError("symmetries", f"the given rotations generate more than {MAX_ORDER} "
+                                                "elements: they do not form a finite group")
+            elements, axes = closed, []
+        name = name_of(elements, axes)
+    # Frame it the way detection would, then measure every given element.
+    det.tests = []
+    if name == "SO3":
+        group, new_frame = det.group("SO3", elements, axes, det.v, origin)
+    elif name == "C1":
+        group, new_frame = det.group("C1", elements, [], det.v, origin)
+    elif axes:
+        main = Verdict(Line(axes[0], origin), "continuous", None)
+        flip = None if len(elements) == 1 else Verdict(Line(rotation_axis(elements[1]), origin), "discrete", 2)
+        group, new_frame = det.axial(main, flip)
+    elif name in ("T", "O", "I"):
+        group, new_frame = det.group(name, elements, [], det._polyhedral_frame(elements), origin)
+    elif name == "D2":
+        dirs = nearest_rotation(np.stack([rotation_axis(e) for e in elements[1:4]], axis=1))
+        group, new_frame = det.group("D2", elements, [], det._d2_frame(dirs), origin)
+    else:
+        n = int(name[1:])
+        angles = rotation_angle(np.array(elements[1:]))
+        main_el = elements[1 + int(np.argmin(np.abs(angles - 2 * np.pi / n)))]
+        u = rotation_axis(main_el)
+        main = Verdict(Line(u, origin), "discrete", n)
+        flip = None
+        if name.startswith("D"):
+            flip_el = next(e for e in elements[1:] if abs(float(rotation_axis(e) @ u)) < 1e-3)
+            flip = Verdict(Line(rotation_axis(flip_el), origin), "discrete", 2)
+        group, new_frame = det.axial(main, flip)
+    measured = []
+    local_transforms = [(r, t + r @ centroid - centroid) for r, t in transforms]
+    for k, (r, t) in enumerate(local_transforms):
+        # x ↦ R x + t (local) is R about its fixed point; measure it as given.
+        fixed = np.asarray(np.linalg.lstsq(np.eye(3) - r, t, rcond=1e-10)[0], dtype=np.float64)
+        dist = det.oracle.deviations(r[None], fixed[None], "fine")
+        stats = det.rule.statistics(dist)
+        margin = float(det.rule.margin(stats)[0])
+        measured.append({"element": f"symmetries_discrete[{k}]", "mean": float(stats.mean[0]),
+                         "outside": float(stats.outside[0]), "margin": margin, "holds": margin > 0})
+    for k, (a, o) in enumerate(conts):
+        line = Line(a, o - centroid)
+        rot, cen = line.rotations(np.radians(GENERIC_DEG))
+        stats = det.rule.statistics(det.oracle.deviations(rot, cen, "fine"))
+        margins = det.rule.margin(stats)
+        worst = int(np.argmin(margins))
+        measured.append({"element": f"symmetries_continuous[{k}]", "mean": float(stats.mean[worst]),
+                         "outside": float(stats.outside[worst]), "margin": float(margins[worst]),
+                         "holds": bool(margins.min() > 0)})
+    return replace(group, source="given", given=measured), new_frame

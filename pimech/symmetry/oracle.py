@@ -1,0 +1,163 @@
+"""How far a moved copy of a shape lies from the shape itself.
+
+A candidate symmetry is a rotation about a line, ``x ↦ R (x − p) + p``. Its
+deviations are the distances of the moved surface samples ``S x`` to the
+shape and of ``S⁻¹ x`` to the shape — the two halves of the paper's
+bidirectional Chamfer distance (``d(X, SX) = d(S⁻¹X, X)``), so one spatial
+index answers both.
+
+* Meshes: exact point-to-surface distances and closest points with Open3D's
+  ``RaycastingScene`` (an exact symmetry gives zero: no sampling floor).
+  Querying costs ~0.6 µs a point near the surface on this class of machine.
+* Clouds: the distance to the nearest point's tangent plane (normals
+  estimated from the cloud), plus whatever the lateral offset exceeds the
+  cloud's spacing — so a dense clean cloud of a symmetric shape comes close
+  to zero too, and a sparse one is decided strictly.
+
+Everything is computed in coordinates centred on the model (``x − centre``),
+so a BOP model far from its file's origin keeps its precision in float32.
+All rotations of a batch are stacked into one query.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from ..geometry import Geometry
+from ..thresholds import thresholds
+
+
+def surface_samples(vertices: NDArray[np.float64], faces: NDArray[np.int64], count: int,
+                    areas: NDArray[np.float64] | None = None, seed: int | None = None) -> NDArray[np.float64]:
+    """``count`` area-uniform samples with a fixed seed.
+
+    The random numbers choose faces (by cumulative area) and barycentric
+    coordinates, so the samples of a rigidly moved mesh are the moved samples.
+    """
+    rng = np.random.default_rng(thresholds.sampling_seed if seed is None else seed)
+    if areas is None:
+        a, b, c = vertices[faces[:, 0]], vertices[faces[:, 1]], vertices[faces[:, 2]]
+        areas = 0.5 * np.linalg.norm(np.cross(b - a, c - a), axis=1)
+    cum = np.cumsum(areas)
+    idx = np.minimum(np.searchsorted(cum, rng.random(count) * cum[-1]), len(areas) - 1)
+    r1, r2 = np.sqrt(rng.random(count)), rng.random(count)
+    tri = faces[idx]
+    return ((1 - r1)[:, None] * vertices[tri[:, 0]] + (r1 * (1 - r2))[:, None] * vertices[tri[:, 1]]
+            + (r1 * r2)[:, None] * vertices[tri[:, 2]])
+
+
+def move(points: NDArray[np.float64], rotations: NDArray[np.float64],
+         centres: NDArray[np.float64]) -> NDArray[np.float64]:
+    """``R_k (x − p_k) + p_k`` for ``(m, 3)`` points and ``k`` motions: ``(k, m, 3)``."""
+    local = points[None, :, :] - centres[:, None, :]
+    return np.einsum("kij,kmj->kmi", rotations, local) + centres[:, None, :]
+
+
+class SurfaceOracle:
+    """Distances to one shape, and its fixed sample sets.
+
+    Parameters
+    ----------
+    geometry : Geometry
+    centre : (3,) float
+        Model-frame point the local coordinates are centred on (the centroid).
+
+    Attributes
+    ----------
+    samples : dict
+        ``"coarse"``, ``"refine"``, ``"fine"``: ``(m, 3)`` local sample sets.
+    is_mesh : bool
+    spacing : float
+        0 for meshes; for clouds the distance below which a lateral offset
+        from the nearest point does not count (its sampling floor).
+    floor : (m,) float
+        Empty for meshes; for clouds the distances an exact symmetry would
+        show (each fine sample against its nearest other point): the noise.
+    """
+
+    def __init__(self, geometry: Geometry, centre: NDArray[np.float64]) -> None:
+        import open3d
+
+        o3d: Any = open3d
+        self._o3d = o3d
+        self.centre = np.asarray(centre, dtype=np.float64)
+        local = geometry.vertices - self.centre
+        self.is_mesh = geometry.faces is not None
+        counts = {"coarse": thresholds.coarse_samples, "refine": thresholds.refine_samples,
+                  "fine": thresholds.fine_samples}
+        if geometry.faces is not None:
+            areas = geometry.face_areas
+            self.samples = {k: surface_samples(local, geometry.faces, n, areas, thresholds.sampling_seed + i)
+                            for i, (k, n) in enumerate(counts.items())}
+            self.scene = o3d.t.geometry.RaycastingScene()
+            self.scene.add_triangles(o3d.core.Tensor(local.astype(np.float32)),
+                                     o3d.core.Tensor(geometry.faces.astype(np.uint32)))
+            self.spacing = 0.0
+            self.floor = np.zeros(0)
+        else:
+            step = max(1, local.shape[0] // thresholds.max_indexed_points)
+            indexed = local[::step]
+            self.samples = {}
+            for k, n in counts.items():
+                stride = max(1, indexed.shape[0] // n)
+                offset = {"coarse": 0, "refine": stride // 3, "fine": (2 * stride) // 3}[k]
+                self.samples[k] = indexed[offset::stride][:n]
+            cloud = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(indexed))
+            cloud.estimate_normals(o3d.geometry.KDTreeSearchParamKNN(16))
+            self._normals = np.asarray(cloud.normals, dtype=np.float64)
+            self._points = indexed
+            self.index = o3d.core.nns.NearestNeighborSearch(o3d.core.Tensor(indexed.astype(np.float32)))
+            self.index.knn_index()
+            # A point of the surface lies within about the nearest-other-sample
+            # distance of some sample: that much lateral offset is the floor.
+            probe = self.samples["fine"]
+            idx, d2 = self.index.knn_search(o3d.core.Tensor(probe.astype(np.float32)), 2)
+            other = np.sqrt(np.maximum(d2.numpy()[:, 1].astype(np.float64), 0.0))
+            self.spacing = float(np.quantile(other, 0.9)) if other.size else 0.0
+            # The floor: each sample measured against its nearest *other*
+            # point, as a symmetry that is exact up to the cloud's noise is.
+            j = idx.numpy()[:, 1].astype(np.int64)
+            offset = probe - indexed[j]
+            across = np.abs(np.einsum("ij,ij->i", offset, self._normals[j]))
+            lateral = np.sqrt(np.maximum(np.einsum("ij,ij->i", offset, offset) - across**2, 0.0))
+            self.floor = np.hypot(across, np.maximum(lateral - self.spacing, 0.0))
+
+    def closest(self, points: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """Closest surface points and their unit normals for ``(n, 3)`` local points."""
+        q = self._o3d.core.Tensor(points.astype(np.float32))
+        if self.is_mesh:
+            res = self.scene.compute_closest_points(q)
+            return (res["points"].numpy().astype(np.float64),
+                    res["primitive_normals"].numpy().astype(np.float64))
+        idx, _ = self.index.knn_search(q, 1)
+        i = idx.numpy()[:, 0].astype(np.int64)
+        return self._points[i], self._normals[i]
+
+    def distance(self, points: NDArray[np.float64]) -> NDArray[np.float64]:
+        """Distances of ``(n, 3)`` local points to the shape."""
+        if self.is_mesh:
+            q = self._o3d.core.Tensor(points.astype(np.float32))
+            return self.scene.compute_distance(q).numpy().astype(np.float64)
+        near, normal = self.closest(points)
+        offset = points - near
+        across = np.abs(np.einsum("ij,ij->i", offset, normal))
+        lateral = np.sqrt(np.maximum(np.einsum("ij,ij->i", offset, offset) - across**2, 0.0))
+        return np.hypot(across, np.maximum(lateral - self.spacing, 0.0))
+
+    def deviations(self, rotations: NDArray[np.float64], centres: NDArray[np.float64],
+                   which: str = "fine") -> NDArray[np.float64]:
+        """Per motion, the ``2m`` distances of the moved and inversely moved samples.
+
+        ``rotations`` ``(k, 3, 3)`` about ``centres`` ``(k, 3)`` (local coordinates);
+        returns ``(k, 2m)``: forward halves first.
+        """
+        rot = np.asarray(rotations, dtype=np.float64).reshape(-1, 3, 3)
+        cen = np.broadcast_to(np.asarray(centres, dtype=np.float64), (rot.shape[0], 3))
+        pts = self.samples[which]
+        fwd = move(pts, rot, cen)
+        bwd = move(pts, np.swapaxes(rot, 1, 2), cen)
+        queries = np.concatenate([fwd, bwd], axis=1).reshape(-1, 3)
+        return self.distance(queries).reshape(rot.shape[0], 2 * pts.shape[0])

@@ -1,0 +1,134 @@
+"""Refining a symmetry axis — its direction *and* its position — on the geometry.
+
+A hypothesis is a rotation by fixed angles ``θ_k`` (exactly 360°/N, or a few
+generic angles for a continuous symmetry) about a line ``(u, p)``. The line is
+refined by Gauss-Newton on point-to-plane residuals: each moved sample
+``z = R(u, θ)(x − p) + p`` is compared with the tangent plane at its closest
+surface point, ``r = n · (z − y)``, the point-to-plane ICP objective with the
+rotation angle held fixed (so a continuous symmetry cannot slide back to the
+identity, and an N-fold one stays exactly N-fold). Residuals are weighted by
+Tukey's biweight on the distance with a graduated scale — wide at first
+(every sample pulls: the broad basin), then shrinking to three robust
+standard deviations — so the samples that land on a detail (a notch, a hole)
+stop pulling the axis after the first iterations. Every step is one batched
+closest-point query; the Jacobian is formed by finite differences of the
+motion, which needs no query.
+
+Two parametrisations: ``free`` (two angles of the direction, two offsets of
+the position across it: any axis), and ``flip`` (a direction turning about a
+given main axis and a position sliding along it: the 2-fold axes of a
+dihedral group, which must meet the main axis at a right angle).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from ..frame import perpendicular_basis
+from ..rotations import axis_angle
+from .oracle import SurfaceOracle, move
+
+#: Iterations of a quick (screening) and a full refinement.
+QUICK_ITERATIONS = 4
+FULL_ITERATIONS = 12
+#: Largest step per iteration: direction (radians) and position (diameters).
+MAX_TURN = 0.08
+MAX_SHIFT = 0.05
+#: The robust scale never drops below this fraction of the diameter (tessellation).
+SCALE_FLOOR = 0.002
+#: Graduated scale: it starts at this fraction of the diameter and shrinks by
+#: ANNEAL per iteration, so the first steps see every sample (the broad basin)
+#: and the last only those that fit (details stop pulling).
+SCALE_START = 0.05
+ANNEAL = 0.6
+
+
+@dataclass(frozen=True)
+class Line:
+    """An axis: unit direction ``u`` through point ``p`` (local coordinates)."""
+
+    u: NDArray[np.float64]
+    p: NDArray[np.float64]
+
+    def rotations(self, angles: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """``(k, 3, 3)`` rotations by ``angles`` and their ``(k, 3)`` centres."""
+        rot = axis_angle(self.u, np.asarray(angles, dtype=np.float64).reshape(-1))
+        return rot, np.broadcast_to(self.p, (rot.shape[0], 3)).copy()
+
+    def nearest_point(self, x: NDArray[np.float64]) -> NDArray[np.float64]:
+        """The point of the line nearest to ``x``."""
+        return self.p + float((x - self.p) @ self.u) * self.u
+
+    def same_as(self, other: Line, angle: float, distance: float) -> bool:
+        """Parallel within ``angle`` (radians, either sense) and within ``distance`` of each other."""
+        if abs(float(self.u @ other.u)) < np.cos(angle):
+            return False
+        gap = other.p - self.p
+        return bool(np.linalg.norm(gap - (gap @ self.u) * self.u) <= distance)
+
+
+def _free(line: Line, scale: float) -> Callable[[NDArray[np.float64]], Line]:
+    e1, e2 = perpendicular_basis(line.u)
+
+    def make(x: NDArray[np.float64]) -> Line:
+        u = line.u + x[0] * e1 + x[1] * e2
+        return Line(u / np.linalg.norm(u), line.p + scale * (x[2] * e1 + x[3] * e2))
+
+    return make
+
+
+def _flip(line: Line, main: Line, scale: float) -> Callable[[NDArray[np.float64]], Line]:
+    def make(x: NDArray[np.float64]) -> Line:
+        return Line(axis_angle(main.u, x[0]) @ line.u, line.p + scale * x[1] * main.u)
+
+    return make
+
+
+def refine(oracle: SurfaceOracle, line: Line, angles: NDArray[np.float64], diameter: float, *,
+           which: str = "refine", iterations: int = FULL_ITERATIONS, main: Line | None = None) -> Line:
+    """Refine ``line`` so that rotations by ``angles`` about it fit the shape best.
+
+    With ``main`` given, the line is a 2-fold candidate perpendicular to the
+    main axis and meeting it (``flip``), else any line (``free``).
+    """
+    x_samples = oracle.samples[which]
+    angles = np.asarray(angles, dtype=np.float64).reshape(-1)
+    eps = 1e-7
+    for it in range(iterations):
+        make = _flip(line, main, diameter) if main is not None else _free(line, diameter)
+        n_params = 2 if main is not None else 4
+        rot, cen = line.rotations(angles)
+        z = move(x_samples, rot, cen).reshape(-1, 3)
+        near, normal = oracle.closest(z)
+        offset = z - near
+        residual = np.einsum("ij,ij->i", normal, offset)
+        dist = np.linalg.norm(offset, axis=1)
+        scale = max(3.0 * 1.4826 * float(np.median(np.abs(residual))), SCALE_FLOOR * diameter,
+                    SCALE_START * diameter * ANNEAL**it)
+        weight = np.where(dist < scale, (1.0 - (dist / scale) ** 2) ** 2, 0.0)
+        if weight.sum() < 6:
+            break
+        jac = np.empty((z.shape[0], n_params))
+        for j in range(n_params):
+            step = np.zeros(n_params)
+            step[j] = eps
+            moved = make(step)
+            r2, c2 = moved.rotations(angles)
+            jac[:, j] = np.einsum("ij,ij->i", normal, move(x_samples, r2, c2).reshape(-1, 3) - z) / eps
+        h = jac.T @ (weight[:, None] * jac)
+        g = jac.T @ (weight * residual)
+        damping = 1e-9 * max(float(np.trace(h)), 1e-300)
+        try:
+            delta = -np.linalg.solve(h + damping * np.eye(n_params), g)
+        except np.linalg.LinAlgError:
+            break
+        limits = np.array([MAX_TURN, MAX_SHIFT] if main is not None else [MAX_TURN, MAX_TURN, MAX_SHIFT, MAX_SHIFT])
+        delta *= min(1.0, float(np.min(limits / np.maximum(np.abs(delta), 1e-300))))
+        line = make(delta)
+        if np.abs(delta).max() < 1e-10:
+            break
+    return line

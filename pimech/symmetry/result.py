@@ -1,0 +1,178 @@
+"""What symmetry analysis reports: the group, and the evidence per tested axis.
+
+All directions and matrices are in the PA frame. Every element of the group is
+a pure rotation about the PA origin (the group's fixed point, see
+:mod:`pimech.symmetry.detect`), so a symmetric pose is ``(R_pa S, t_pa)``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field, replace
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from .groups import Rotations
+
+
+@dataclass(frozen=True)
+class FoldTest:
+    """The decision for one rotation about one axis.
+
+    ``fold`` is N for the rotation by 360°/N, ``None`` for the worst of the
+    generic angles that test a continuous symmetry. ``mean`` and ``outside``
+    are the decision statistics (model units, and the fraction of the surface
+    beyond the tolerance), ``exact`` the fraction beyond a quarter of it;
+    ``margin`` > 0 means accepted, and how far from the limits.
+    """
+
+    fold: int | None
+    angle_deg: float
+    mean: float
+    outside: float
+    exact: float
+    margin: float
+    passed: bool
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"fold": self.fold, "angle_deg": self.angle_deg, "mean": self.mean, "outside": self.outside,
+                "exact": self.exact, "margin": self.margin, "passed": self.passed}
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> FoldTest:
+        return cls(d["fold"], d["angle_deg"], d["mean"], d["outside"], d["exact"], d["margin"], d["passed"])
+
+
+@dataclass(frozen=True)
+class AxisTest:
+    """What the test of one axis found.
+
+    Attributes
+    ----------
+    axis : (3,) float
+        Unit direction (PA frame).
+    point : (3,) float
+        A point of the axis line (PA frame); the origin for accepted axes.
+    kind : {"continuous", "discrete", "none"}
+    fold : int or None
+        N of a discrete axis, ``None`` otherwise.
+    profile : dict
+        ``angles_deg``, ``chamfer`` (the paper's bidirectional Chamfer
+        distance), ``mean`` and ``outside`` per angle, on the coarse sampling.
+    folds : list of FoldTest
+        The fine decisions taken about this axis.
+    """
+
+    axis: NDArray[np.float64]
+    point: NDArray[np.float64]
+    kind: str
+    fold: int | None
+    profile: dict[str, list[float]] = field(default_factory=dict)
+    folds: list[FoldTest] = field(default_factory=list)
+
+    @property
+    def margin(self) -> float | None:
+        """The margin of the decision that made this axis what it is."""
+        if not self.folds:
+            return None
+        if self.kind == "none":
+            return max(t.margin for t in self.folds)
+        chosen = [t for t in self.folds if t.passed and t.fold == self.fold]
+        return min(t.margin for t in chosen) if chosen else None
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"axis": self.axis.tolist(), "point": self.point.tolist(), "type": self.kind,
+                "fold": self.fold, "margin": self.margin, "profile": self.profile,
+                "decisions": [t.to_dict() for t in self.folds]}
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> AxisTest:
+        return cls(np.asarray(d["axis"], float), np.asarray(d.get("point", [0.0, 0.0, 0.0]), float),
+                   d["type"], d["fold"], d.get("profile", {}),
+                   [FoldTest.from_dict(t) for t in d.get("decisions", [])])
+
+    def moved(self, change: NDArray[np.float64], shift: NDArray[np.float64]) -> AxisTest:
+        """In another frame: ``x_new = changeᵀ (x_old − shift)``."""
+        return replace(self, axis=change.T @ self.axis, point=change.T @ (self.point - shift))
+
+
+@dataclass(frozen=True)
+class SymmetryGroup:
+    """A proper rotation group in the PA frame, with how it was found.
+
+    Attributes
+    ----------
+    name : str
+        See :data:`pimech.symmetry.groups.GROUP_TYPES`.
+    discrete : list of (3, 3)
+        The finite part, identity first.
+    continuous_axes : list of (3,)
+        None, one (``C_inf``/``D_inf``) or three (``SO3``).
+    axes : list of AxisTest
+        Every tested axis, accepted or not.
+    tolerance : float
+        The symmetry tolerance in model units.
+    rule : dict
+        The decision rule in model units (see :class:`pimech.symmetry.rule.Rule`).
+    source : {"detected", "given"}
+    given : list of dict
+        For a given set: per element, its measured deviation.
+    """
+
+    name: str
+    discrete: Rotations
+    continuous_axes: list[NDArray[np.float64]]
+    axes: list[AxisTest] = field(default_factory=list)
+    tolerance: float = 0.0
+    rule: dict[str, float] = field(default_factory=dict)
+    source: str = "detected"
+    given: list[dict[str, Any]] = field(default_factory=list)
+
+    @property
+    def order(self) -> int | None:
+        return None if self.continuous_axes else len(self.discrete)
+
+    def to_dict(self) -> dict[str, Any]:
+        out: dict[str, Any] = {
+            "group": self.name,
+            "order": self.order,
+            "source": self.source,
+            "discrete": [s.tolist() for s in self.discrete],
+            "continuous_axes": [a.tolist() for a in self.continuous_axes],
+            "tolerance": self.tolerance,
+            "rule": self.rule,
+            "axes": [a.to_dict() for a in self.axes],
+        }
+        if self.given:
+            out["given"] = self.given
+        return out
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> SymmetryGroup:
+        return cls(d["group"], [np.asarray(s, float) for s in d["discrete"]],
+                   [np.asarray(a, float) for a in d["continuous_axes"]],
+                   [AxisTest.from_dict(a) for a in d.get("axes", [])], float(d.get("tolerance", 0.0)),
+                   dict(d.get("rule", {})), d.get("source", "detected"), list(d.get("given", [])))
+
+    def bop(self, rotation: NDArray[np.float64], origin: NDArray[np.float64]) -> dict[str, Any]:
+        """BOP ``models_info.json`` symmetries, model frame: ``x ↦ R_s x + o`` with
+        ``R_s = V S Vᵀ`` and ``o = c − R_s c`` (``c`` the PA origin)."""
+        discrete = []
+        for s in self.discrete[1:]:
+            r_s = rotation @ s @ rotation.T
+            m = np.eye(4)
+            m[:3, :3] = r_s
+            m[:3, 3] = origin - r_s @ origin
+            discrete.append([float(x) for x in m.reshape(16)])
+        continuous = [{"axis": (rotation @ a).tolist(), "offset": origin.tolist()}
+                      for a in self.continuous_axes]
+        return {"symmetries_discrete": discrete, "symmetries_continuous": continuous}
+
+    def in_frame(self, change: NDArray[np.float64], shift: NDArray[np.float64] | None = None) -> SymmetryGroup:
+        """The same group in another PA frame, ``x_old = shift + change @ x_new``."""
+        shift = np.zeros(3) if shift is None else shift
+        ct = change.T
+        return replace(self, discrete=[ct @ s @ change for s in self.discrete],
+                       continuous_axes=[ct @ a for a in self.continuous_axes],
+                       axes=[a.moved(change, shift) for a in self.axes])

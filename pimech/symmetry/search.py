@@ -1,0 +1,245 @@
+"""Testing axis hypotheses: which rotations about a line are symmetries.
+
+Cost is kept bounded by testing cheaply first: every fold 2…``max_fold`` and
+the continuous hypothesis are *screened* on the coarse sampling after a
+quick refinement of the line, with the limits relaxed by
+``thresholds.coarse_slack``; only the survivors are refined fully and
+*decided* on the fine sampling (exact distances for meshes). An N-fold axis
+must pass at every multiple ``k·360°/N`` (an angle near a symmetry angle
+passes too: a 12-gon rotated by 360°/13 is off by 2.3° only, and the error
+of a wrong N grows with k). A continuous axis must pass at six generic
+angles and its whole coarse profile must pass.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import NDArray
+
+from ..frame import perpendicular_basis
+from ..rotations import axis_angle
+from ..thresholds import thresholds
+from .oracle import SurfaceOracle
+from .refine import QUICK_ITERATIONS, Line, refine
+from .result import FoldTest
+from .rule import Rule, Statistics, prefer_exact
+
+#: Generic angles deciding a continuous symmetry (none within 2° of k·360°/N, N ≤ 24).
+GENERIC_DEG = np.array([23.0, 67.0, 131.0, 173.0, 229.0, 307.0])
+#: The generic angles a continuous hypothesis is refined on.
+REFINE_GENERIC_DEG = np.array([67.0, 173.0, 229.0])
+#: Folds refined on their own during screening; higher folds share the continuous line.
+OWN_LINE_FOLDS = (2, 3, 4, 5, 6)
+#: Flip directions screened per π/N of a dihedral main axis.
+FLIP_SAMPLES = 36
+
+
+@dataclass
+class Verdict:
+    """What the tests about one line found (local model coordinates)."""
+
+    line: Line
+    kind: str  # "continuous" | "discrete" | "none"
+    fold: int | None
+    exact: bool = False
+    tests: list[FoldTest] = field(default_factory=list)
+    profile: dict[str, list[float]] = field(default_factory=dict)
+
+    @property
+    def rank(self) -> float:
+        """∞ for a continuous axis, N for an N-fold one, 1 for none."""
+        return np.inf if self.kind == "continuous" else float(self.fold or 1)
+
+
+class Search:
+    """Symmetry tests for one shape."""
+
+    def __init__(self, oracle: SurfaceOracle, rule: Rule, diameter: float, step_deg: float,
+                 max_fold: int) -> None:
+        self.oracle, self.rule, self.diameter = oracle, rule, diameter
+        self.step_deg, self.max_fold = step_deg, max_fold
+
+    # ---------------------------------------------------------------- measures
+    def statistics(self, line: Line, angles: NDArray[np.float64], which: str) -> Statistics:
+        rot, cen = line.rotations(angles)
+        return self.rule.statistics(self.oracle.deviations(rot, cen, which))
+
+    def _record(self, fold: int | None, angles_deg: NDArray[np.float64], stats: Statistics) -> FoldTest:
+        """The worst of the angles that decide ``fold``."""
+        margins = self.rule.margin(stats)
+        worst = int(np.argmin(margins))
+        return FoldTest(fold, float(angles_deg[worst]), float(stats.mean[worst]), float(stats.outside[worst]),
+                        float(stats.exact.max()), float(margins[worst]), bool(np.all(margins > 0)))
+
+    @staticmethod
+    def _angles(fold: int | None) -> NDArray[np.float64]:
+        """Degrees that decide ``fold``: every multiple up to a half turn, or the generic angles."""
+        return GENERIC_DEG if fold is None else np.arange(1, fold // 2 + 1) * 360.0 / fold
+
+    def decide(self, line: Line, fold: int | None, which: str = "fine") -> tuple[FoldTest, bool]:
+        """Decision for ``fold`` (``None``: continuous) about ``line``: the
+        recorded test and whether it is exact."""
+        angles_deg = self._angles(fold)
+        stats = self.statistics(line, np.radians(angles_deg), which)
+        exact = bool(np.all(self.rule.is_exact(stats)))
+        return self._record(fold, angles_deg, stats), exact
+
+    def plausible(self, line: Line, fold: int | None, exact: bool = False) -> tuple[FoldTest, bool]:
+        """Coarse check of every deciding angle within ``thresholds.coarse_slack``
+        (and, with ``exact``, of exactness): a fold that fails here is not
+        refined nor decided finely."""
+        angles_deg = self._angles(fold)
+        stats = self.statistics(line, np.radians(angles_deg), "coarse")
+        ok = bool(np.all(self.rule.passes(stats, thresholds.coarse_slack)))
+        if exact:
+            ok = ok and bool(np.all(stats.exact <= self._coarse_exact_allowance()))
+        return self._record(fold, angles_deg, stats), ok
+
+    def _coarse_exact_allowance(self) -> float:
+        # The exactness allowance on the coarse sampling, give or take a sample or two.
+        return 2 * self.rule.exact_area + 1.5 / (2 * self.oracle.samples["coarse"].shape[0])
+
+    def profile(self, line: Line) -> dict[str, list[float]]:
+        """Coarse statistics at every grid angle and every 360°/N, for the report."""
+        grid = np.arange(self.step_deg, 360.0 - 1e-9, self.step_deg)
+        exact = 360.0 / np.arange(2, self.max_fold + 1)
+        angles = np.unique(np.round(np.concatenate([grid, exact]), 9))
+        stats = self.statistics(line, np.radians(angles), "coarse")
+        return {"angles_deg": angles.tolist(), "chamfer": stats.chamfer.tolist(),
+                "mean": stats.mean.tolist(), "outside": stats.outside.tolist(),
+                "margin": self.rule.margin(stats).tolist()}
+
+    # ------------------------------------------------------------------- axes
+    def axis(self, u: NDArray[np.float64], p: NDArray[np.float64], max_fold: int | None = None,
+             with_profile: bool = True) -> Verdict:
+        """Test the line through ``p`` along ``u`` for every fold and for continuity."""
+        max_fold = min(max_fold or self.max_fold, self.max_fold)
+        folds = list(range(2, max_fold + 1))
+        start = Line(u / np.linalg.norm(u), np.asarray(p, dtype=np.float64))
+        quick = dict(which="coarse", iterations=QUICK_ITERATIONS)
+        lines: dict[int | None, Line] = {None: refine(self.oracle, start, np.radians(REFINE_GENERIC_DEG),
+                                                      self.diameter, **quick)}  # type: ignore[arg-type]
+        for n in folds:
+            lines[n] = (refine(self.oracle, start, np.array([2 * np.pi / n]), self.diameter, **quick)  # type: ignore[arg-type]
+                        if n in OWN_LINE_FOLDS else lines[None])
+        slack = thresholds.coarse_slack
+        rot = [lines[n].rotations(np.array([2 * np.pi / n])) for n in folds]
+        rot.append(lines[None].rotations(np.radians(GENERIC_DEG)))
+        rotations = np.concatenate([r for r, _ in rot])
+        centres = np.concatenate([c for _, c in rot])
+        coarse = self.rule.statistics(self.oracle.deviations(rotations, centres, "coarse"))
+        margins = self.rule.margin(coarse, slack)
+        fold_ok = {n: bool(margins[i] > 0) for i, n in enumerate(folds)}
+        allowed = self._coarse_exact_allowance()
+        coarse_exact = {n: bool(coarse.exact[i] <= allowed) for i, n in enumerate(folds)}
+        continuous_ok = bool(np.all(margins[len(folds):] > 0))
+
+        tests: list[FoldTest] = []
+        accepted: list[tuple[int | None, Line, bool]] = []
+        need_exact = False
+        if continuous_ok:
+            line = refine(self.oracle, lines[None], np.radians(REFINE_GENERIC_DEG), self.diameter)
+            test, exact = self.decide(line, None)
+            if test.passed:
+                prof = self.profile(line)
+                test = FoldTest(None, test.angle_deg, test.mean, test.outside, test.exact, test.margin,
+                                bool(np.all(np.asarray(prof["margin"]) > 1.0 - slack)))
+            tests.append(test)
+            if test.passed:
+                accepted.append((None, line, exact))
+                if exact:
+                    return self._verdict(accepted, tests, with_profile)
+                # Continuous up to details: every rotation passes roughly (a
+                # 12-gon passes 360°/13), so only a fold that is exact at every
+                # multiple can be preferred — the details are then its structure.
+                need_exact = True
+                folds = [n for n in folds if coarse_exact[n]]
+        largest: int | None = None
+        for n in sorted((n for n in folds if fold_ok[n]), reverse=True):
+            if largest is not None and largest % n:
+                continue  # only divisors of the largest accepted fold can be preferred over it
+            if n not in OWN_LINE_FOLDS:  # it shared the continuous line while screening
+                lines[n] = refine(self.oracle, start, np.array([2 * np.pi / n]), self.diameter, **quick)  # type: ignore[arg-type]
+            screened, plausible = self.plausible(lines[n], n, exact=need_exact)
+            if not plausible:
+                tests.append(screened)
+                continue
+            line = refine(self.oracle, lines[n], np.array([2 * np.pi / n]), self.diameter)
+            test, exact = self.decide(line, n)
+            tests.append(test)
+            if not test.passed or (need_exact and not exact):
+                continue
+            accepted.append((n, line, exact))
+            if exact:
+                break
+            largest = largest or n
+        return self._verdict(accepted, tests, with_profile, start)
+
+    def _verdict(self, accepted: list[tuple[int | None, Line, bool]], tests: list[FoldTest],
+                 with_profile: bool, start: Line | None = None) -> Verdict:
+        if not accepted:
+            assert start is not None
+            line = refine(self.oracle, start, np.array([np.pi]), self.diameter, which="coarse",
+                          iterations=QUICK_ITERATIONS)
+            return Verdict(line, "none", None, False, tests, self.profile(line) if with_profile else {})
+        choice = prefer_exact([(np.inf if n is None else float(n), exact) for n, _, exact in accepted])
+        fold, line, exact = accepted[choice]
+        kind = "continuous" if fold is None else "discrete"
+        return Verdict(line, kind, fold, exact, tests, self.profile(line) if with_profile else {})
+
+    def twofold(self, u: NDArray[np.float64], p: NDArray[np.float64]) -> Verdict | None:
+        """A 2-fold axis starting from ``u`` through ``p``, or ``None``."""
+        half = np.array([np.pi])
+        line = refine(self.oracle, Line(u / np.linalg.norm(u), p), half, self.diameter, which="coarse",
+                      iterations=QUICK_ITERATIONS)
+        coarse = self.statistics(line, half, "coarse")
+        if not self.rule.passes(coarse, thresholds.coarse_slack)[0]:
+            return None
+        line = refine(self.oracle, line, half, self.diameter)
+        test, exact = self.decide(line, 2)
+        if not test.passed:
+            return None
+        return Verdict(line, "discrete", 2, exact, [test], self.profile(line))
+
+    def flips(self, main: Line, fold: int | None) -> Verdict | None:
+        """A 2-fold axis perpendicular to ``main`` and meeting it (``C_n → D_n``)."""
+        e1, _ = perpendicular_basis(main.u)
+        half = np.array([np.pi])
+        if fold is None:  # continuous: any perpendicular direction will do
+            starts = [Line(e1, main.p)]
+        else:
+            span = np.pi / fold
+            phi = np.arange(FLIP_SAMPLES) * span / FLIP_SAMPLES
+            dirs = axis_angle(main.u, phi) @ e1
+            rot = np.stack([axis_angle(d, np.pi) for d in dirs])
+            coarse = self.rule.statistics(self.oracle.deviations(rot, np.broadcast_to(main.p, (len(rot), 3)),
+                                                                 "coarse"))
+            score = coarse.mean
+            # The two best local minima on the circle of flip directions.
+            minima = np.flatnonzero((score <= np.roll(score, 1)) & (score <= np.roll(score, -1)))
+            minima = minima[np.argsort(score[minima])][:2]
+            starts = [Line(dirs[i], main.p) for i in minima]
+        for start in starts:
+            line = refine(self.oracle, start, half, self.diameter, which="coarse",
+                          iterations=QUICK_ITERATIONS, main=main)
+            if not self.rule.passes(self.statistics(line, half, "coarse"), thresholds.coarse_slack)[0]:
+                continue
+            line = refine(self.oracle, line, half, self.diameter, main=main)
+            test, exact = self.decide(line, 2)
+            if test.passed:
+                return Verdict(line, "discrete", 2, exact, [test], self.profile(line))
+        return None
+
+    def everything(self) -> bool:
+        """Does every rotation about the centroid map the shape onto itself (a sphere)?"""
+        from scipy.spatial.transform import Rotation
+
+        probes = Rotation.random(3, random_state=np.random.default_rng(7)).as_matrix()
+        centre = np.zeros((3, 3))
+        coarse = self.rule.statistics(self.oracle.deviations(probes, centre, "coarse"))
+        if not np.all(self.rule.passes(coarse, thresholds.coarse_slack)):
+            return False
+        fine = self.rule.statistics(self.oracle.deviations(probes, centre, "fine"))
+        return bool(np.all(self.rule.passes(fine)))

@@ -1,0 +1,161 @@
+"""Reading request bodies within their limits, and telling the upload forms apart."""
+
+from __future__ import annotations
+
+import asyncio
+from dataclasses import dataclass
+from typing import Any
+
+from fastapi import Request
+
+from pimech.io import FORMATS, LOADERS, MEDIA_TYPES
+
+from ..tasks import Upload
+from .problems import Problem
+
+#: Media types that carry a file of any format (``?format=`` or a multipart filename says which).
+GENERIC_TYPES = ("application/octet-stream", "text/plain")
+JSON = "application/json"
+MULTIPART = "multipart/form-data"
+#: Every media type an upload may declare (from the loader table).
+UPLOAD_TYPES = sorted({*MEDIA_TYPES, *GENERIC_TYPES, JSON, MULTIPART})
+MAX_PARTS = 8
+
+
+def media_type(request: Request) -> str:
+    return request.headers.get("content-type", "").split(";")[0].strip().lower()
+
+
+async def read_limited(request: Request, limit: int, idle_timeout_s: float) -> bytes:
+    """The whole body; 413 as soon as it exceeds ``limit`` bytes, 408 when the
+    client sends nothing for ``idle_timeout_s``."""
+    declared = request.headers.get("content-length")
+    if declared is not None and declared.isdigit() and int(declared) > limit:
+        raise Problem(413, f"body of {declared} bytes exceeds the limit of {limit} bytes", limit=limit)
+    chunks, size = [], 0
+    stream = request.stream().__aiter__()
+    while True:
+        try:
+            chunk = await asyncio.wait_for(stream.__anext__(), idle_timeout_s)
+        except StopAsyncIteration:
+            break
+        except asyncio.TimeoutError:
+            raise Problem(408, f"the request body stalled for {idle_timeout_s:g} s") from None
+        size += len(chunk)
+        if size > limit:
+            raise Problem(413, f"body exceeds the limit of {limit} bytes", limit=limit)
+        chunks.append(chunk)
+    return b"".join(chunks)
+
+
+def check_format(fmt: str | None) -> str | None:
+    """A declared ``?format=``: one of the loader table's, else 415."""
+    if fmt is None:
+        return None
+    fmt = fmt.lower()
+    if fmt not in LOADERS:
+        raise Problem(415, f"unsupported format {fmt!r}; supported: {', '.join(FORMATS)}",
+                      supported_formats=list(FORMATS))
+    return fmt
+
+
+@dataclass
+class Part:
+    name: str
+    filename: str | None
+    data: bytes
+
+
+def parse_multipart(content_type: str, body: bytes) -> list[Part]:
+    """The parts of a multipart body (runs in a thread: it is Python per byte run)."""
+    from python_multipart.multipart import MultipartParser, parse_options_header
+
+    _, params = parse_options_header(content_type.encode("latin-1"))
+    boundary = params.get(b"boundary")
+    if not boundary:
+        raise Problem(400, "multipart body without a boundary")
+    parts: list[Part] = []
+    state: dict[str, Any] = {}
+
+    def on_part_begin() -> None:
+        state.update(headers={}, field=b"", value=b"", data=[])
+
+    def on_header_field(data: bytes, start: int, end: int) -> None:
+        state["field"] += data[start:end]
+
+    def on_header_value(data: bytes, start: int, end: int) -> None:
+        state["value"] += data[start:end]
+
+    def on_header_end() -> None:
+        state["headers"][state["field"].lower()] = state["value"]
+        state["field"], state["value"] = b"", b""
+
+    def on_part_data(data: bytes, start: int, end: int) -> None:
+        state["data"].append(data[start:end])
+
+    def on_part_end() -> None:
+        if len(parts) >= MAX_PARTS:
+            raise Problem(400, f"multipart body has more than {MAX_PARTS} parts")
+        _, disp = parse_options_header(state["headers"].get(b"content-disposition", b""))
+        name = disp.get(b"name", b"").decode("utf-8", "replace")
+        filename = disp.get(b"filename")
+        parts.append(Part(name, None if filename is None else filename.decode("utf-8", "replace"),
+                          b"".join(state["data"])))
+
+    callbacks: Any = {"on_part_begin": on_part_begin, "on_header_field": on_header_field,
+                      "on_header_value": on_header_value, "on_header_end": on_header_end,
+                      "on_part_data": on_part_data, "on_part_end": on_part_end}
+    parser = MultipartParser(boundary, callbacks)
+    try:
+        parser.write(body)
+        parser.finalize()
+    except Problem:
+        raise
+    except Exception as exc:
+        raise Problem(400, f"malformed multipart body ({str(exc)[:80]})") from None
+    return parts
+
+
+def _json_part(data: bytes, what: str) -> Any:
+    import orjson
+
+    try:
+        return orjson.loads(data)
+    except orjson.JSONDecodeError:
+        raise Problem(400, f"the {what} part is not valid JSON") from None
+
+
+async def model_upload(request: Request, body: bytes, fmt: str | None) -> Upload:
+    """The upload in any accepted form (raw body, multipart ``file`` [+ ``symmetries``], JSON points)."""
+    kind = media_type(request)
+    fmt = check_format(fmt)
+    if kind == MULTIPART:
+        parts = await asyncio.to_thread(parse_multipart, request.headers["content-type"], body)
+        files = [p for p in parts if p.name == "file"]
+        if len(files) != 1:
+            raise Problem(400, "multipart body needs exactly one part named 'file'"
+                               f" (found {len(files)})")
+        given = None
+        sym = [p for p in parts if p.name == "symmetries"]
+        if len(sym) > 1:
+            raise Problem(400, "multipart body has more than one 'symmetries' part")
+        if sym:
+            given = _json_part(sym[0].data, "symmetries")
+        upload = files[0]
+        if fmt is None and upload.filename and "." in upload.filename:
+            suffix = upload.filename.rsplit(".", 1)[-1].lower()
+            fmt = suffix if suffix in LOADERS else None
+        if fmt is None:
+            raise Problem(415, "cannot tell the format of the 'file' part; pass ?format= or a filename "
+                               f"with one of {', '.join(FORMATS)}", supported_formats=list(FORMATS))
+        return Upload("file", upload.data, fmt, given)
+    if kind == JSON:
+        return Upload("points", body)
+    if kind in MEDIA_TYPES or kind in GENERIC_TYPES:
+        declared = fmt or MEDIA_TYPES.get(kind)
+        if declared is None:
+            raise Problem(415, f"{kind} needs ?format= (one of {', '.join(FORMATS)})",
+                          supported_formats=list(FORMATS))
+        return Upload("file", body, declared)
+    raise Problem(415, f"unsupported media type {kind or '(none)'!r}", supported_media_types=UPLOAD_TYPES,
+                  supported_formats=list(FORMATS))

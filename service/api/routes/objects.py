@@ -1,0 +1,98 @@
+"""``/v1/objects``: upload a model (analysed once, cached), fetch its report."""
+
+from __future__ import annotations
+
+import time
+from typing import Annotated, Any
+
+from fastapi import APIRouter, Query, Request, Response
+from pydantic import BaseModel, ConfigDict
+
+from pimech.errors import OptionError
+from pimech.io import FORMATS
+from pimech.options import AnalysisOptions
+
+from ...analysis import with_disconnect
+from ..bodies import model_upload, read_limited
+from ..deps import (
+    AnalyzerDep,
+    ObjectId,
+    OptionValues,
+    SettingsDep,
+    TelemetryDep,
+    cached_report,
+    etag_matches,
+    report_headers,
+)
+from ..docs import PROBLEM_RESPONSES, UPLOAD_BODY
+from ..problems import Problem
+
+router = APIRouter(prefix="/v1/objects", tags=["objects"])
+
+
+class ReportModel(BaseModel):
+    """The JSON report (``docs/conventions.md``); more keys may appear."""
+
+    model_config = ConfigDict(extra="allow")
+    object_id: str
+    kind: str
+    inertia: str
+    centroid: list[float]
+    origin: list[float]
+    principal_moments: list[float]
+    rotation: list[list[float]]
+    diameter: float
+    symmetry: dict[str, Any] | None = None
+    bop: dict[str, Any] | None = None
+
+
+@router.post("", operation_id="create_object", status_code=201, response_model=ReportModel,
+             responses={200: {"model": ReportModel, "description": "Already analysed (cached)"},
+                        **PROBLEM_RESPONSES},
+             openapi_extra=UPLOAD_BODY)
+async def create_object(
+    request: Request, settings: SettingsDep, analyzer: AnalyzerDep, telemetry: TelemetryDep,
+    options: OptionValues,
+    format: Annotated[str | None, Query(description="format of a raw or multipart body",
+                                        json_schema_extra={"enum": list(FORMATS)})] = None,
+) -> Response:
+    """Upload a model; analyse it unless its report is cached."""
+    body = await read_limited(request, settings.max_upload_bytes, settings.body_timeout_s)
+    upload = await model_upload(request, body, format)
+    try:
+        AnalysisOptions.from_kwargs(**options)  # refuse bad options before any work
+    except OptionError as exc:
+        raise Problem(422, str(exc)) from None
+    started = time.perf_counter()
+    try:
+        ident = await with_disconnect(request.is_disconnected, analyzer.identify(upload, options))
+        report, computed = await with_disconnect(request.is_disconnected, analyzer.report(ident))
+    except Exception as exc:
+        from ...workers import TaskTimeout
+
+        if isinstance(exc, TaskTimeout):
+            telemetry.timeouts.inc()
+        raise
+    if computed:
+        telemetry.analyses.inc()
+        telemetry.analysis_seconds.observe(time.perf_counter() - started)
+    else:
+        telemetry.cache_hits.inc()
+    request.app.state.reports.put(ident.object_id, report)
+    return Response(report, status_code=201 if computed else 200, media_type="application/json",
+                    headers=report_headers(ident.object_id))
+
+
+@router.get("/{object_id}", operation_id="get_object", response_model=ReportModel,
+            responses={304: {"description": "Not modified"}, **PROBLEM_RESPONSES})
+async def get_object(object_id: ObjectId, request: Request) -> Response:
+    """The report of an analysed object (strong ETag; ``If-None-Match`` answers 304)."""
+    # The hot path of annotation tools: state is read directly rather than
+    # through dependencies, which cost more than the lookup itself.
+    state = request.app.state
+    report = await cached_report(state, object_id)  # 404 first: '*' never matches what does not exist
+    headers = report_headers(object_id)
+    if etag_matches(request.headers.get("if-none-match"), object_id):
+        return Response(status_code=304, headers=headers)
+    state.telemetry.cache_hits.inc()
+    return Response(report, media_type="application/json", headers=headers)

@@ -1,0 +1,229 @@
+"""A pool of analysis processes that can be stopped one task at a time.
+
+``concurrent.futures.ProcessPoolExecutor`` cannot stop a task that runs past
+its budget, nor one whose client went away; here each worker is a spawned
+process (Open3D is not fork-safe) with a pipe, running one task at a time, and
+a task that times out or is cancelled kills its worker, which is replaced.
+Workers die with the server: a parent-death signal (Linux ``prctl``) and a
+watchdog thread that exits when the parent is gone, so a ``kill -9`` of the
+server leaves no orphan computing.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import concurrent.futures
+import contextlib
+import multiprocessing
+import os
+import signal
+import sys
+import threading
+import time
+from dataclasses import dataclass
+from multiprocessing.connection import Connection
+from typing import Any
+
+#: What a worker can run, by name (resolved in the worker: tasks are module-level functions).
+TASKS = ("pimech_service.tasks:identify", "pimech_service.tasks:analyze")
+
+
+class QueueFull(Exception):
+    """More tasks are running and waiting than the service accepts."""
+
+
+class TaskTimeout(Exception):
+    """A task ran past its budget; its worker was stopped."""
+
+    def __init__(self, seconds: float) -> None:
+        self.seconds = seconds
+        super().__init__(f"stopped after {seconds:g} s")
+
+
+class WorkerCrashed(Exception):
+    """A worker died while running a task (e.g. out of memory)."""
+
+
+def _die_with_parent(parent: int) -> None:
+    if sys.platform.startswith("linux"):
+        try:
+            import ctypes
+
+            libc = ctypes.CDLL("libc.so.6", use_errno=True)
+            libc.prctl(1, signal.SIGKILL)  # PR_SET_PDEATHSIG
+        except OSError:
+            pass
+
+    def watch() -> None:
+        while True:
+            if os.getppid() != parent:
+                os._exit(1)
+            time.sleep(1.0)
+
+    threading.Thread(target=watch, daemon=True, name="parent-watchdog").start()
+
+
+def _worker_main(conn: Connection, parent: int) -> None:
+    """Worker process: import once, then answer ``(task, args)`` messages."""
+    import importlib
+
+    _die_with_parent(parent)
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # the server decides when workers stop
+    from pimech.cli import configure_process
+
+    configure_process()
+    import open3d  # noqa: F401  (pay the import before the first request)
+
+    import pimech  # noqa: F401
+
+    resolved: dict[str, Any] = {}
+    conn.send(("ready", None))
+    while True:
+        try:
+            task, args = conn.recv()
+        except (EOFError, OSError):
+            return
+        if task not in resolved:
+            module, name = task.split(":")
+            resolved[task] = getattr(importlib.import_module(module), name)
+        try:
+            conn.send(("ok", resolved[task](*args)))
+        except BaseException as exc:  # pimech errors pickle; others are reduced to their text
+            try:
+                conn.send(("error", exc))
+            except Exception:
+                conn.send(("error", RuntimeError(f"{type(exc).__name__}: {exc}")))
+
+
+@dataclass(eq=False)
+class _Worker:
+    process: Any
+    conn: Connection
+
+
+class WorkerPool:
+    """``size`` worker processes and at most ``max_queue`` tasks waiting for one."""
+
+    def __init__(self, size: int, max_queue: int) -> None:
+        self.size, self.max_queue = size, max_queue
+        self._ctx = multiprocessing.get_context("spawn")
+        self._idle: asyncio.Queue[_Worker] = asyncio.Queue()
+        self._workers: set[_Worker] = set()
+        self._pending = 0
+        self.ready = False
+        self.restarts = 0
+        self._stopping = False
+        self._background: set[asyncio.Future[Any]] = set()  # replacements being started
+        # Threads that wait on worker pipes (one per busy or starting worker),
+        # apart from the default executor the routes use.
+        self._waits = concurrent.futures.ThreadPoolExecutor(max_workers=2 * size + 2,
+                                                            thread_name_prefix="pimech-pipe")
+
+    async def _recv(self, worker: _Worker) -> Any:
+        return await asyncio.get_running_loop().run_in_executor(self._waits, worker.conn.recv)
+
+    def _spawn(self) -> _Worker:
+        parent_conn, child_conn = self._ctx.Pipe()
+        process = self._ctx.Process(target=_worker_main, args=(child_conn, os.getpid()), daemon=True,
+                                    name="pimech-worker")
+        process.start()
+        child_conn.close()
+        worker = _Worker(process, parent_conn)
+        self._workers.add(worker)
+        return worker
+
+    async def _admit(self, worker: _Worker) -> None:
+        """Wait for a fresh worker's import to finish, then make it available."""
+        try:
+            kind, _ = await self._recv(worker)
+        except (EOFError, OSError):
+            kind = "dead"
+        if kind == "ready":
+            self._idle.put_nowait(worker)
+        else:  # it died starting (out of memory?): try once more, later
+            self._discard(worker)
+            if not self._stopping:
+                await asyncio.sleep(1.0)
+                await self._admit(self._spawn())
+
+    async def start(self, wait: bool = False) -> None:
+        """Start the workers; :attr:`ready` turns true once each has imported Open3D."""
+        admitting = [asyncio.ensure_future(self._admit(self._spawn())) for _ in range(self.size)]
+
+        async def mark_ready() -> None:
+            await asyncio.gather(*admitting)
+            self.ready = True
+
+        task = asyncio.ensure_future(mark_ready())
+        if wait:
+            await task
+
+    def _discard(self, worker: _Worker) -> None:
+        self._workers.discard(worker)
+        with contextlib.suppress(Exception):
+            worker.process.kill()
+        with contextlib.suppress(Exception):
+            worker.conn.close()
+        with contextlib.suppress(Exception):
+            worker.process.join(timeout=5)
+
+    def _replace(self, worker: _Worker) -> None:
+        self._discard(worker)
+        self.restarts += 1
+        if not self._stopping:
+            started = asyncio.ensure_future(self._admit(self._spawn()))
+            self._background.add(started)
+            started.add_done_callback(self._background.discard)
+
+    @property
+    def capacity(self) -> int:
+        return self.size + self.max_queue
+
+    async def run(self, task: str, *args: Any, timeout: float) -> Any:
+        """Run ``task(*args)`` in a worker within ``timeout`` seconds.
+
+        Raises :class:`QueueFull` at once when the pool is saturated,
+        :class:`TaskTimeout` or :class:`WorkerCrashed` (the worker is
+        replaced), or whatever the task raised. Cancelling the caller stops
+        the task (its worker is replaced).
+        """
+        if task not in TASKS:
+            raise ValueError(f"unknown task {task!r}")
+        if self._pending >= self.capacity:
+            raise QueueFull()
+        self._pending += 1
+        try:
+            worker = await self._idle.get()
+            try:
+                worker.conn.send((task, args))
+                kind, value = await asyncio.wait_for(self._recv(worker), timeout)
+            except asyncio.TimeoutError:
+                self._replace(worker)
+                raise TaskTimeout(timeout) from None
+            except (EOFError, OSError, BrokenPipeError):
+                self._replace(worker)
+                raise WorkerCrashed() from None
+            except BaseException:  # cancelled: the client is gone; stop the work
+                self._replace(worker)
+                raise
+            self._idle.put_nowait(worker)
+        finally:
+            self._pending -= 1
+        if kind == "error":
+            raise value
+        return value
+
+    async def stop(self) -> None:
+        self._stopping = True
+        self.ready = False
+        for worker in list(self._workers):
+            with contextlib.suppress(Exception):
+                worker.process.terminate()
+        deadline = time.monotonic() + 5
+        for worker in list(self._workers):
+            await asyncio.to_thread(worker.process.join, max(0.1, deadline - time.monotonic()))
+            self._discard(worker)
+        self._waits.shutdown(wait=False, cancel_futures=True)
+
+    def pids(self) -> list[int]:
+        return [w.process.pid for w in self._workers if w.process.pid is not None]

@@ -1,0 +1,1 @@
+"""pimech test suite."""

@@ -1,0 +1,1 @@
+"""Test helpers: analytic shapes, files in every format, real servers."""
