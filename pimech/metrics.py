@@ -101,17 +101,21 @@ def add(r_est: ArrayLike, t_est: ArrayLike, r_gt: ArrayLike, t_gt: ArrayLike,
 
 def adi(r_est: ArrayLike, t_est: ArrayLike, r_gt: ArrayLike, t_gt: ArrayLike,
         pts: ArrayLike) -> NDArray[np.float64]:
-    """ADI / ADD-S: mean distance from each estimated point to the nearest
-    ground-truth point, ``(N,)`` (one KD-tree of the model, batched queries)."""
+    """ADI / ADD-S (Hinterstoisser et al. 2012; BOP's ``pose_error.adi``): over the
+    *ground-truth* points, the mean distance to the nearest *estimated* point, ``(N,)``.
+
+    One KD-tree of the model points serves every pose: the ground-truth points
+    are expressed in the estimated pose's model frame, ``R_eᵀ (R_g x + t_g − t_e)``,
+    where the estimated points are the model points themselves.
+    """
     from scipy.spatial import cKDTree
 
     e, g = _pairs(r_est, r_gt)
     te_, tg = np.asarray(t_est, float).reshape(-1, 3), np.asarray(t_gt, float).reshape(-1, 3)
     p = np.asarray(pts, float)
     tree = cKDTree(p)
-    # Estimated points in the ground-truth model frame: Rgᵀ (Re x + te − tg).
-    rel_r = np.swapaxes(g, 1, 2) @ e
-    rel_t = np.einsum("nji,nj->ni", g, te_ - tg)
+    rel_r = np.swapaxes(e, 1, 2) @ g
+    rel_t = np.einsum("nji,nj->ni", e, tg - te_)
     out = np.empty(len(e))
     step = max(1, CHUNK // max(1, len(p)))
     for s in range(0, len(e), step):

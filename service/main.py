@@ -21,6 +21,7 @@ from .api.deps import LRU
 from .api.routes import health, objects, poses
 from .core.config import Settings
 from .telemetry import Telemetry
+from .workers import Converter
 
 log = logging.getLogger("pimech.service")
 
@@ -64,11 +65,12 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         cache = await asyncio.to_thread(open_settings_cache, settings)
         analyzer = Analyzer(settings, cache)
         app.state.cache, app.state.analyzer = cache, analyzer
-        app.state.pose_slots = asyncio.Semaphore(settings.pose_threads)
+        app.state.converter = Converter(settings.pose_processes, settings.max_queue)
         await analyzer.start()
         try:
             yield
         finally:
+            app.state.converter.stop()
             await analyzer.stop()
             cache.sync.close()
 

@@ -20,6 +20,17 @@ class MalformedBody(PimechError):
     """The request body is not what its media type says (HTTP 400)."""
 
 
+class TooManyPoses(PimechError):
+    """A pose batch over the limit, found before it is materialised (HTTP 413)."""
+
+    def __init__(self, where: str, what: str, limit: int = 0) -> None:
+        self.limit = limit
+        super().__init__(where, what)
+
+    def _extra(self) -> tuple[Any, ...]:
+        return (self.limit,)
+
+
 @dataclass(frozen=True)
 class Upload:
     """An upload as received: a model file's bytes, or a JSON body of points."""
@@ -97,3 +108,95 @@ def analyze(geometry: Geometry, options: AnalysisOptions) -> bytes:
 
     report = analyze_geometry(geometry, options)
     return orjson.dumps(report.to_dict(), option=orjson.OPT_SERIALIZE_NUMPY)
+
+
+# ------------------------------------------------------------------------ poses
+JSON, NPY, ARROW = "application/json", "application/x-npy", "application/vnd.apache.arrow.stream"
+
+
+def _pose_json(body: bytes) -> Any:
+    import orjson
+
+    try:
+        return orjson.loads(body)
+    except orjson.JSONDecodeError:
+        import json
+
+        try:  # orjson refuses NaN/Infinity and nesting past 1024; the stdlib reads NaN, validation names it
+            return json.loads(body)
+        except RecursionError:
+            raise MalformedBody("poses", "the body is nested too deeply") from None
+        except (ValueError, UnicodeDecodeError):
+            raise MalformedBody("poses", "body is not valid JSON") from None
+
+
+def convert_poses(kind: str, body: bytes, report: Any, operation: str, frame: str, limit: int
+                  ) -> tuple[bytes, str, int]:
+    """Parse, convert (:func:`pimech.labels.convert`) and serialise one pose body.
+
+    Returns ``(body, media type, poses)``. The count limit is checked before
+    anything is materialised: from the NPY header, from the Arrow batches read
+    so far, or from a count of the rotation keys in a JSON body.
+    """
+    import io
+
+    import numpy as np
+    import orjson
+
+    from pimech.errors import PoseError
+    from pimech.labels import convert
+    from pimech.posefile import ROTATION_KEY, TRANSLATION_KEY, pose_arrays
+
+    def too_many(count: int | str) -> TooManyPoses:
+        return TooManyPoses("poses", f"{count} poses exceed the limit of {limit}", limit)
+
+    if kind == NPY:
+        from pimech.io.clouds import npy_header
+
+        try:
+            shape, dtype, _ = npy_header(body, "poses")
+        except GeometryError:
+            raise MalformedBody("poses", "body is not a valid .npy array") from None
+        if len(shape) != 2 or shape[1] != 12 or dtype.kind != "f":
+            raise PoseError("poses", f"NPY poses must be float (N, 12) rows [R row-major, t], got {dtype} {shape}")
+        if shape[0] > limit:
+            raise too_many(shape[0])
+        arr = np.load(io.BytesIO(body), allow_pickle=False).astype(np.float64, copy=False)
+        out = convert(report, operation, arr[:, :9].reshape(-1, 3, 3), arr[:, 9:], frame=frame)
+        buf = io.BytesIO()
+        np.save(buf, out.table())
+        return buf.getvalue(), NPY, len(arr)
+    if kind == ARROW:
+        from pimech import arrow
+
+        try:
+            table = arrow.read_stream(body, limit)
+        except PoseError as exc:
+            if exc.what.startswith("more than"):
+                raise too_many(f"more than {limit}") from None
+            raise MalformedBody(exc.where, exc.what) from None
+        rot, tra = arrow.poses_of(table)
+        out = convert(report, operation, rot, tra, frame=frame)
+        result = arrow.with_poses(table, out.rotation, out.translation, out.sym_index, out.sym_angle_deg)
+        return arrow.write_stream(result), ARROW, table.num_rows
+    count = body.count(f'"{ROTATION_KEY}"'.encode())
+    if count > limit:  # refused before the parse
+        raise too_many(count)
+    doc = _pose_json(body)
+    if not isinstance(doc, dict) or not isinstance(doc.get("poses"), list):
+        raise PoseError("poses", 'body must be {"poses": [{"cam_R_m2c": [9], "cam_t_m2c": [3]}, ...]}')
+    records = doc["poses"]
+    if len(records) > limit:
+        raise too_many(len(records))
+    rot, tra = pose_arrays(records, "poses", check_booleans=b"true" in body or b"false" in body)
+    out = convert(report, operation, rot, tra, frame=frame, reference=doc.get("reference"))
+    # Rows of C-contiguous arrays: orjson writes them without Python floats.
+    r_rows, t_rows = np.ascontiguousarray(out.rotation.reshape(-1, 9)), np.ascontiguousarray(out.translation)
+    if out.sym_index is not None and out.sym_angle_deg is not None:
+        idx, ang = out.sym_index.reshape(-1).tolist(), out.sym_angle_deg.reshape(-1).tolist()
+        converted = [{**rec, ROTATION_KEY: rr, TRANSLATION_KEY: tt, "sym_index": k, "sym_angle_deg": a}
+                     for rec, rr, tt, k, a in zip(records, r_rows, t_rows, idx, ang, strict=True)]
+    else:
+        converted = [{**rec, ROTATION_KEY: rr, TRANSLATION_KEY: tt}
+                     for rec, rr, tt in zip(records, r_rows, t_rows, strict=True)]
+    return orjson.dumps({"poses": converted}, option=orjson.OPT_SERIALIZE_NUMPY), JSON, len(records)

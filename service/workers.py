@@ -227,3 +227,54 @@ class WorkerPool:
 
     def pids(self) -> list[int]:
         return [w.process.pid for w in self._workers if w.process.pid is not None]
+
+
+def _converter_init(parent: int) -> None:
+    _die_with_parent(parent)
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    from pimech.cli import configure_process
+
+    configure_process()
+
+
+class Converter:
+    """Pose bodies converted off the event loop: small ones in a thread, large
+    ones in a spawned process — orjson and numpy's list conversions hold the
+    GIL for seconds on a million poses, which a thread would not hide from the
+    event loop."""
+
+    #: Bodies up to this size are converted in a thread (no inter-process copy).
+    SMALL_BODY = 1 << 20
+
+    def __init__(self, processes: int, max_queue: int) -> None:
+        self.processes, self.capacity = processes, processes + max_queue
+        self._pending = 0
+        self._pool = self._new_pool()
+
+    def _new_pool(self) -> concurrent.futures.ProcessPoolExecutor:
+        return concurrent.futures.ProcessPoolExecutor(
+            max_workers=self.processes, mp_context=multiprocessing.get_context("spawn"),
+            initializer=_converter_init, initargs=(os.getpid(),))
+
+    async def run(self, *args: Any) -> Any:
+        """``tasks.convert_poses(*args)``; :class:`QueueFull` when saturated."""
+        from .tasks import convert_poses
+
+        if self._pending >= self.capacity:
+            raise QueueFull()
+        self._pending += 1
+        try:
+            body = args[1]
+            if len(body) <= self.SMALL_BODY:
+                return await asyncio.to_thread(convert_poses, *args)
+            try:
+                return await asyncio.get_running_loop().run_in_executor(self._pool, convert_poses, *args)
+            except concurrent.futures.process.BrokenProcessPool:
+                self._pool.shutdown(wait=False, cancel_futures=True)
+                self._pool = self._new_pool()
+                raise WorkerCrashed() from None
+        finally:
+            self._pending -= 1
+
+    def stop(self) -> None:
+        self._pool.shutdown(wait=False, cancel_futures=True)

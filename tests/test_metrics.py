@@ -33,6 +33,18 @@ def brute_transforms(sym: Symmetries, steps=3600):
     return out
 
 
+def test_adi_direction_matters():
+    """On a lopsided point set the two directions differ; ADD-S is the ground-truth one."""
+    pts = np.concatenate([RNG.normal(size=(300, 3)), RNG.normal(size=(20, 3)) * 0.1 + [8, 0, 0]])
+    r = Rotation.from_rotvec([0, 0, 0.4]).as_matrix()[None]
+    t = np.array([[1.0, 0.0, 0.0]])
+    e, g = pts @ r[0].T + t[0], pts
+    dist = np.sqrt(((e[:, None] - g[None]) ** 2).sum(-1))
+    from_gt, from_est = dist.min(axis=0).mean(), dist.min(axis=1).mean()
+    assert abs(from_gt - from_est) > 1e-3  # far above round-off: the directions are distinct
+    assert metrics.adi(r, t, np.eye(3)[None], np.zeros((1, 3)), pts)[0] == pytest.approx(from_gt)
+
+
 def test_re_te_add_against_loops():
     re_, te_ = poses(30, 1)
     rg, tg = poses(30, 2)
@@ -42,8 +54,9 @@ def test_re_te_add_against_loops():
         assert metrics.re(re_, rg)[i] == pytest.approx(ang, abs=1e-6)
         e, g = pts @ re_[i].T + te_[i], pts @ rg[i].T + tg[i]
         assert metrics.add(re_, te_, rg, tg, pts)[i] == pytest.approx(np.linalg.norm(e - g, axis=1).mean())
-        nn = np.sqrt(((e[:, None] - g[None]) ** 2).sum(-1)).min(axis=1).mean()
-        assert metrics.adi(re_, te_, rg, tg, pts)[i] == pytest.approx(nn)
+        dist = np.sqrt(((e[:, None] - g[None]) ** 2).sum(-1))  # (estimated, ground truth)
+        # BOP's pose_error.adi: for every ground-truth point, its nearest estimated point.
+        assert metrics.adi(re_, te_, rg, tg, pts)[i] == pytest.approx(dist.min(axis=0).mean())
     np.testing.assert_allclose(metrics.te(te_, tg), np.linalg.norm(te_ - tg, axis=1))
 
 

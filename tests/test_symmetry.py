@@ -195,8 +195,9 @@ def isotropic_cylinder():
     return shapes.cylinder(1.0, brentq(gap, 0.1, 5.0), sections=128)
 
 
-@pytest.mark.parametrize("seed", [4, 5])
+@pytest.mark.parametrize("seed", range(8))
 def test_cylinder_with_isotropic_inertia_is_d_inf(seed):
+    """Built in memory and moved by 8 motions (the Newton step once raised LinAlgError here)."""
     q, d = shapes.random_motion(seed)
     moved = shapes.moved(isotropic_cylinder(), q, d)
     report = pimech.analyze(moved)

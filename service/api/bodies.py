@@ -28,11 +28,18 @@ def media_type(request: Request) -> str:
 
 async def read_limited(request: Request, limit: int, idle_timeout_s: float) -> bytes:
     """The whole body; 413 as soon as it exceeds ``limit`` bytes, 408 when the
-    client sends nothing for ``idle_timeout_s``."""
+    client sends nothing for ``idle_timeout_s``.
+
+    With a ``Content-Length``, chunks are copied into one preallocated buffer
+    as they arrive (no final join of hundreds of megabytes on the event loop).
+    """
     declared = request.headers.get("content-length")
-    if declared is not None and declared.isdigit() and int(declared) > limit:
+    expected = int(declared) if declared is not None and declared.isdigit() else None
+    if expected is not None and expected > limit:
         raise Problem(413, f"body of {declared} bytes exceeds the limit of {limit} bytes", limit=limit)
-    chunks, size = [], 0
+    buffer = bytearray(expected) if expected else None
+    chunks: list[bytes] = []
+    size = 0
     stream = request.stream().__aiter__()
     while True:
         try:
@@ -41,10 +48,17 @@ async def read_limited(request: Request, limit: int, idle_timeout_s: float) -> b
             break
         except asyncio.TimeoutError:
             raise Problem(408, f"the request body stalled for {idle_timeout_s:g} s") from None
-        size += len(chunk)
-        if size > limit:
+        if size + len(chunk) > limit:
             raise Problem(413, f"body exceeds the limit of {limit} bytes", limit=limit)
-        chunks.append(chunk)
+        if buffer is not None and size + len(chunk) <= len(buffer):
+            buffer[size:size + len(chunk)] = chunk
+        else:
+            if buffer is not None:  # longer than declared: fall back to joining
+                chunks, buffer = [bytes(buffer[:size])], None
+            chunks.append(chunk)
+        size += len(chunk)
+    if buffer is not None:
+        return buffer if size == len(buffer) else bytes(buffer[:size])  # type: ignore[return-value]
     return b"".join(chunks)
 
 

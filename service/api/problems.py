@@ -22,7 +22,7 @@ from starlette.exceptions import HTTPException as StarletteHTTPException
 from pimech.errors import BudgetError, FormatError, PimechError, PoseError
 
 from ..analysis import CacheUnavailable
-from ..tasks import MalformedBody
+from ..tasks import MalformedBody, TooManyPoses
 from ..workers import QueueFull, TaskTimeout, WorkerCrashed
 
 PROBLEM = "application/problem+json"
@@ -56,6 +56,8 @@ def as_problem(exc: BaseException, retry_after_s: int = 5) -> Problem | None:
         return exc
     if isinstance(exc, MalformedBody):
         return Problem(400, str(exc))
+    if isinstance(exc, TooManyPoses):
+        return Problem(413, str(exc), limit=exc.limit)
     if isinstance(exc, FormatError):
         from pimech.io import FORMATS
 

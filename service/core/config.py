@@ -36,8 +36,9 @@ class Settings(BaseSettings):
     claim_ttl_s: float = Field(10.0, gt=0)
     #: A request body that sends nothing for this long is answered 408.
     body_timeout_s: float = Field(30.0, gt=0)
-    #: Pose batches converted at once (each parses and serialises off the event loop).
-    pose_threads: int = Field(2, gt=0)
+    #: Processes that convert large pose batches (parsing and serialising them
+    #: there, off this process's event loop and GIL).
+    pose_processes: int = Field(1, gt=0)
     #: Seconds a client is told to wait when the service is busy.
     retry_after_s: int = Field(5, gt=0)
 

@@ -11,6 +11,7 @@ from tests.support.servers import Server, ply_bytes, problem
 
 def test_upload_errors(server: Server):
     url = server.url + "/v1/objects"
+    before = server.cached_reports()
     problem(httpx.post(url, content=b"ply\nformat ascii 1.0\nend_header\n",
                        headers={"content-type": "model/ply"}), 422)
     problem(httpx.post(url, content=b"", headers={"content-type": "model/ply"}), 422)
@@ -30,7 +31,7 @@ def test_upload_errors(server: Server):
                        headers={"content-type": "model/ply"}), 422)
     problem(httpx.post(url, content=ply_bytes(v, f), params={"tolerance": "7"},
                        headers={"content-type": "model/ply"}), 422)
-    assert server.metric("pimech_analyses_total") >= 0
+    assert server.cached_reports() == before  # no bad upload wrote the cache
 
 
 def test_too_large_is_refused_while_streaming(server: Server):

@@ -13,30 +13,36 @@ from tests.support import shapes
 from tests.support.formats import textured_glb
 from tests.support.servers import Server, npy_bytes, ply_bytes
 
+FORMS = ["ply", "obj", "stl", "glb", "off", "multipart", "json_points", "npy"]
 
-def upload_forms(tmp_path):
+
+def upload_forms(tmp_path, form):
+    """One upload per form, each of a geometry of its own (equal geometry is one object)."""
+    scale = 1.0 + FORMS.index(form)
     v, f = shapes.prism(5)
+    v = v * scale
     mesh = trimesh.Trimesh(v, f, process=False)
-    glb = textured_glb(v, f, tmp_path / "m.glb").read_bytes()
-    pts = shapes.asymmetric()[0]
-    return {
-        "ply": dict(content=ply_bytes(v, f), headers={"content-type": "model/ply"}),
-        "obj": dict(content=mesh.export(file_type="obj").encode(), headers={"content-type": "model/obj"}),
-        "stl": dict(content=mesh.export(file_type="stl"), headers={"content-type": "model/stl"}),
-        "glb": dict(content=glb, headers={"content-type": "model/gltf-binary"}),
-        "off": dict(content=mesh.export(file_type="off").encode(),
-                    headers={"content-type": "application/octet-stream"}, params={"format": "off"}),
-        "multipart": dict(files={"file": ("obj_000001.ply", ply_bytes(v, f), "application/octet-stream")}),
-        "json_points": dict(json={"points": pts.tolist()}),
-        "npy": dict(content=npy_bytes(pts), headers={"content-type": "application/x-npy"}),
+    pts = shapes.asymmetric()[0] * scale
+    builders = {
+        "ply": lambda: dict(content=ply_bytes(v, f), headers={"content-type": "model/ply"}),
+        "obj": lambda: dict(content=mesh.export(file_type="obj").encode(), headers={"content-type": "model/obj"}),
+        "stl": lambda: dict(content=mesh.export(file_type="stl"), headers={"content-type": "model/stl"}),
+        "glb": lambda: dict(content=textured_glb(v, f, tmp_path / "m.glb").read_bytes(),
+                            headers={"content-type": "model/gltf-binary"}),
+        "off": lambda: dict(content=mesh.export(file_type="off").encode(),
+                            headers={"content-type": "application/octet-stream"}, params={"format": "off"}),
+        "multipart": lambda: dict(files={"file": ("obj_000001.ply", ply_bytes(v, f), "application/octet-stream")}),
+        "json_points": lambda: dict(json={"points": pts.tolist()}),
+        "npy": lambda: dict(content=npy_bytes(pts), headers={"content-type": "application/x-npy"}),
     }
+    return builders[form]()
 
 
-@pytest.mark.parametrize("form", ["ply", "obj", "stl", "glb", "off", "multipart", "json_points", "npy"])
+@pytest.mark.parametrize("form", FORMS)
 def test_upload_then_cache_hit(server: Server, tmp_path, form):
-    kwargs = upload_forms(tmp_path)[form]
+    kwargs = upload_forms(tmp_path, form)
     first = httpx.post(server.url + "/v1/objects", timeout=60, **kwargs)
-    assert first.status_code in (200, 201), first.text  # 200: an earlier form had the same geometry
+    assert first.status_code == 201, first.text
     report = first.json()
     assert first.headers["location"] == f"/v1/objects/{report['object_id']}"
     assert report["symmetry"]["group"] == ("C1" if form in ("json_points", "npy") else "D5")

@@ -27,6 +27,7 @@ def free_port() -> int:
 
 class Server:
     def __init__(self, cache: str, *extra: str, workers: int = 1, env: dict[str, str] | None = None):
+        self.cache_url = cache
         self.port = free_port()
         self.url = f"http://127.0.0.1:{self.port}"
         self.args = [sys.executable, "-m", "pimech.cli", "serve", "--port", str(self.port),
@@ -63,6 +64,14 @@ class Server:
             except subprocess.TimeoutExpired:
                 self.proc.kill()
                 self.proc.wait()
+
+    def cached_reports(self) -> int:
+        """Reports in this server's SQLite cache file (read directly, not through the server)."""
+        import sqlite3
+
+        path = self.cache_url[len("sqlite:///"):]
+        with sqlite3.connect(f"file:{path}?mode=ro", uri=True) as db:
+            return int(db.execute("SELECT COUNT(*) FROM reports").fetchone()[0])
 
     def metric(self, name: str) -> float:
         for line in httpx.get(self.url + "/metrics").text.splitlines():
