@@ -196,7 +196,7 @@ class FrameSelector:
         # Peaks closer than 1e-9 rad are one peak reached twice.
         theta, uniq = np.unique(np.round(np.mod(theta, 2 * np.pi), 9), return_index=True)
         refined = refined[uniq]
-        tied = np.sort(np.mod(theta[refined >= best - 1e-6 * spread], 2 * np.pi))
+        tied = np.sort(np.mod(theta[refined >= best - self.limits.peak_tie * spread], 2 * np.pi))
         if tied.size >= 2:
             # Tied peaks of a mirror-symmetric shape come in mirror pairs, and
             # no geometric quantity can choose between mirror images. The
@@ -231,7 +231,7 @@ class FrameSelector:
         best = vals.max()
         out: list[NDArray[np.float64]] = []
         for i in np.argsort(-vals, kind="stable"):
-            if vals[i] < best - 1e-7 * best:
+            if vals[i] < best - self.limits.peak_tie * best:
                 break
             if all(float(cand[i] @ o) < 1 - 1e-9 for o in out):  # drop duplicates
                 out.append(cand[i])

@@ -5,10 +5,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
-#: Up to this many hull vertices, every pair is compared.
-_EXACT_PAIRS = 3000
-#: Above this many points the double-normal search runs on all of them.
-_HULL_MAX_POINTS = 20_000
+from .thresholds import thresholds
 
 
 def _max_pair_distance(a: NDArray[np.float64], b: NDArray[np.float64]) -> float:
@@ -32,19 +29,19 @@ def diameter(points: NDArray[np.float64]) -> float:
 
     pts = points - points.mean(axis=0)
     hull = pts
-    if pts.shape[0] <= _HULL_MAX_POINTS:  # qhull is slower than the search beyond
+    if pts.shape[0] <= thresholds.hull_max_points:  # qhull is slower than the search beyond
         try:
             hull = pts[ConvexHull(pts).vertices]
         except QhullError:
             pass
-    if hull.shape[0] <= _EXACT_PAIRS:
+    if hull.shape[0] <= thresholds.exact_pairs:
         return _max_pair_distance(hull, hull)
     # Larger hulls: the best pair of a subsample, then a double-normal
     # search from the best candidates (each step moves to the farthest hull
     # point, which never shortens the pair). The farthest pair is a double
     # normal, so this converges onto it; on smooth hulls of 10⁵ vertices it
     # matches the exhaustive answer to 1e-9 relative.
-    step = hull.shape[0] // _EXACT_PAIRS + 1
+    step = hull.shape[0] // thresholds.exact_pairs + 1
     sub = hull[::step]
     best = _max_pair_distance(sub, sub)
     seeds = sub[np.argsort(-np.linalg.norm(sub - sub.mean(axis=0), axis=1))[:4]]

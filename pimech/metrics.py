@@ -25,10 +25,8 @@ from numpy.typing import ArrayLike, NDArray
 from .canonical import best_element
 from .poses import as_rotations
 from .rotations import axis_angle
+from .thresholds import thresholds
 
-#: Grid that brackets the continuous minimum, then golden-section iterations.
-BRACKET_DEG = 5.0
-GOLDEN_ITERATIONS = 60
 #: Points per chunk of the (N, n) distance arrays (bounds memory).
 CHUNK = 4_000_000
 
@@ -139,17 +137,17 @@ def _min_over_angle(cost: Callable[[NDArray[np.float64]], NDArray[np.float64]],
                     n: int) -> NDArray[np.float64]:
     """Per pose, ``min_θ cost(θ)`` where ``cost`` maps (n,) angles to (n,) values:
     bracket on the grid, then golden-section around the best three grid minima."""
-    grid = np.radians(np.arange(0.0, 360.0, BRACKET_DEG))
+    grid = np.radians(np.arange(0.0, 360.0, thresholds.bracket_deg))
     values = np.stack([cost(np.full(n, a)) for a in grid], axis=1)  # (n, G)
     best = values.min(axis=1)
-    half = np.radians(BRACKET_DEG)
+    half = np.radians(thresholds.bracket_deg)
     golden = (np.sqrt(5) - 1) / 2
     for rank in range(3):
         centre = grid[np.argsort(values, axis=1, kind="stable")[:, rank]]
         lo, hi = centre - half, centre + half
         a, b = hi - golden * (hi - lo), lo + golden * (hi - lo)
         fa, fb = cost(a), cost(b)
-        for _ in range(GOLDEN_ITERATIONS):
+        for _ in range(thresholds.golden_iterations):
             left = fa <= fb
             hi = np.where(left, b, hi)
             lo = np.where(left, lo, a)

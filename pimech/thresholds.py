@@ -56,6 +56,9 @@ class Thresholds:
     #: profiles, and for the third and fourth moments.
     profile_points: int = 8_000
     moment_points: int = 200_000
+    #: Peaks of a mass profile within this (relative to its scale) of the
+    #: highest are tied: candidate frames related by a symmetry of the shape.
+    peak_tie: float = 1e-6
     #: Meshes with more faces use one quadrature point per face instead of six.
     fine_rule_max_faces: int = 20_000
 
@@ -80,6 +83,80 @@ class Thresholds:
     #: distinct elements of any group up to 60 elements (or D_n, n ≤ 60) differ
     #: by at least 2 sin(3°) ≈ 0.1 somewhere, estimated axes by ~1e-3.
     group_atol: float = 0.05
+
+    # ------------------------------------------------- symmetry: decision rule
+    #: At most this fraction of the surface beyond a quarter of the tolerance:
+    #: an exact match (see ``symmetry.rule``).
+    exact_area: float = 0.005
+    #: The mean distance limit, as a fraction of the tolerance.
+    mean_ratio: float = 0.5
+    #: Generic angles deciding a continuous symmetry (none within 2° of a
+    #: k·360°/N for N ≤ 24), and the ones its axis is refined on.
+    generic_angles_deg: tuple[float, ...] = (23.0, 67.0, 131.0, 173.0, 229.0, 307.0)
+    refine_angles_deg: tuple[float, ...] = (67.0, 173.0, 229.0)
+    #: Folds refined on their own while screening; higher folds share the
+    #: continuous hypothesis's line (an N ≥ 3-fold axis is a principal axis).
+    own_line_folds: tuple[int, ...] = (2, 3, 4, 5, 6)
+    #: Flip directions screened per π/N about a dihedral main axis.
+    flip_samples: int = 36
+
+    # ---------------------------------------------- symmetry: axis refinement
+    #: Gauss-Newton iterations of a quick (screening) and a full refinement.
+    quick_iterations: int = 4
+    full_iterations: int = 12
+    #: Largest step per iteration: direction (radians), position (diameters).
+    max_turn: float = 0.08
+    max_shift: float = 0.05
+    #: The robust scale: starts at ``scale_start`` diameters, shrinks by
+    #: ``anneal`` per iteration (the first steps see every sample: the broad
+    #: basin), never below ``scale_floor`` diameters (tessellation).
+    scale_start: float = 0.05
+    anneal: float = 0.6
+    scale_floor: float = 0.002
+    #: A refined axis this close to a principal axis through the centroid
+    #: (radians, diameters) *is* it: the float64 eigenvector is more precise
+    #: than a float32 raycast refinement.
+    snap_angle: float = 2e-4
+    snap_offset: float = 2e-5
+
+    # ---------------------------------------------- symmetry: axis hypotheses
+    #: Pairs of moments closer than this (relative to the largest) span a
+    #: plane that is searched for 2-fold axes, every ``plane_step_deg``.
+    plane_gap: float = 0.1
+    plane_step_deg: float = 10.0
+    #: Face-normal clusters considered, the smallest share of the area one
+    #: must hold, and the area ratio above which two may be swapped by a 2-fold axis.
+    normal_clusters: int = 5
+    min_cluster_share: float = 0.03
+    swap_ratio: float = 0.7
+    #: Candidate directions this close (degrees, either sense) are one.
+    same_direction_deg: float = 3.0
+    #: Refined axes this close (degrees, and diameters apart) are one axis;
+    #: 2-fold axes this close to a right angle (degrees) form a D2.
+    same_axis_deg: float = 3.0
+    same_axis_offset: float = 0.02
+    perpendicular_deg: float = 5.0
+
+    # ------------------------------------------------ symmetry: given by people
+    #: A given rotation may be off orthonormal by this (annotations are rounded).
+    given_orthonormal: float = 1e-3
+    #: The given transforms must share a fixed point within this many diameters.
+    given_fixed_point: float = 0.01
+    #: Products of given rotations are one element within this (matrix
+    #: entries): files keep 6-9 digits, so 1 rad does not pass for 360°/N.
+    given_closure_atol: float = 1e-4
+    #: Largest group a given set may generate.
+    given_max_order: int = 240
+
+    # ------------------------------------------------------ sizes and metrics
+    #: Hulls of up to this many vertices are searched exhaustively for the
+    #: diameter; up to ``hull_max_points`` points go through qhull first.
+    exact_pairs: int = 3000
+    hull_max_points: int = 20_000
+    #: Continuous-symmetry metrics: the grid that brackets the minimum over the
+    #: angle (degrees), then golden-section iterations (to ~1e-10 rad).
+    bracket_deg: float = 5.0
+    golden_iterations: int = 60
 
     # ---------------------------------------------------------------- labels
     #: Scores within this of the maximum count as tied (lowest index wins).

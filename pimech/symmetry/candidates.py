@@ -5,7 +5,7 @@
 * A 2-fold axis is an eigenvector of an exactly symmetric shape too, but when
   two moments are close a small detail turns the eigenvectors in their plane
   arbitrarily (on a real T-LESS part, 17° away from the 2-fold axis). So the
-  plane of every pair of moments closer than :data:`PLANE_GAP` is sampled.
+  plane of every pair of moments closer than :data:`thresholds.plane_gap` is sampled.
 * Geometry: the dominant directions of the area-weighted face normals (the
   extended Gaussian image). A 2-fold axis lies along a large flat face's
   normal, or halfway between two large faces it swaps.
@@ -13,7 +13,7 @@
   spherical mass profile (every axis of a finite rotation group is one).
 
 Directions are unit vectors in model coordinates; duplicates (within
-:data:`SAME_DIRECTION`, either sense) are dropped, first kept.
+:data:`np.radians(thresholds.same_direction_deg)`, either sense) are dropped, first kept.
 """
 
 from __future__ import annotations
@@ -23,21 +23,10 @@ from numpy.typing import NDArray
 
 from ..frame import Frame, FrameSelector, fibonacci_sphere
 from ..geometry import Geometry
-
-#: Pairs of moments closer than this (relative to the largest) span a plane that is searched.
-PLANE_GAP = 0.1
-#: Step between the directions sampled in such a plane.
-PLANE_STEP_DEG = 10.0
-#: Normal clusters considered, and the smallest share of the area one must hold.
-NORMAL_CLUSTERS = 5
-MIN_CLUSTER_SHARE = 0.03
-#: Two clusters this close in area may be swapped by a 2-fold axis.
-SWAP_RATIO = 0.7
-#: Directions closer than this (radians, either sense) are one candidate.
-SAME_DIRECTION = np.radians(3.0)
+from ..thresholds import thresholds
 
 
-def unique_directions(directions: list[NDArray[np.float64]], angle: float = SAME_DIRECTION
+def unique_directions(directions: list[NDArray[np.float64]], angle: float = np.radians(thresholds.same_direction_deg)
                       ) -> list[NDArray[np.float64]]:
     out: list[NDArray[np.float64]] = []
     for d in directions:
@@ -56,8 +45,8 @@ def near_degenerate_planes(frame: Frame) -> list[NDArray[np.float64]]:
     top = max(float(m[2]), 1e-300)
     out = []
     for i, j in ((0, 1), (1, 2), (0, 2)):
-        if abs(float(m[j] - m[i])) / top < PLANE_GAP:
-            for t in np.radians(np.arange(PLANE_STEP_DEG, 180.0, PLANE_STEP_DEG)):
+        if abs(float(m[j] - m[i])) / top < thresholds.plane_gap:
+            for t in np.radians(np.arange(thresholds.plane_step_deg, 180.0, thresholds.plane_step_deg)):
                 out.append(np.cos(t) * v[:, i] + np.sin(t) * v[:, j])
     return out
 
@@ -89,7 +78,7 @@ def normal_clusters(geometry: Geometry, normals: NDArray[np.float64] | None = No
     out: list[tuple[NDArray[np.float64], float]] = []
     taken = np.zeros(bins.shape[0], dtype=bool)
     for b in np.argsort(-share):
-        if share[b] < MIN_CLUSTER_SHARE or len(out) >= NORMAL_CLUSTERS:
+        if share[b] < thresholds.min_cluster_share or len(out) >= thresholds.normal_clusters:
             break
         if taken[b]:
             continue
@@ -112,7 +101,7 @@ def twofold_candidates(geometry: Geometry, frame: Frame, normals: NDArray[np.flo
     for i in range(len(clusters)):
         for j in range(i + 1, len(clusters)):
             (a, wa), (b, wb) = clusters[i], clusters[j]
-            if min(wa, wb) >= SWAP_RATIO * max(wa, wb):
+            if min(wa, wb) >= thresholds.swap_ratio * max(wa, wb):
                 dirs += [a + b, a - b]
     return unique_directions(dirs)
 
@@ -153,6 +142,6 @@ def critical_directions(selector: FrameSelector, starts: int = 240) -> NDArray[n
     order = np.argsort(-np.abs(values - values.mean()), kind="stable")
     unique: list[NDArray[np.float64]] = []
     for d in n[order]:
-        if all(abs(float(d @ u)) < np.cos(SAME_DIRECTION) for u in unique):
+        if all(abs(float(d @ u)) < np.cos(np.radians(thresholds.same_direction_deg)) for u in unique):
             unique.append(d)
     return np.array(unique)

@@ -41,16 +41,6 @@ from .result import AxisTest, SymmetryGroup
 from .rule import Rule
 from .search import Search, Verdict
 
-#: Two refined axes closer than this (radians) and this (diameters) are one axis.
-SAME_AXIS_RAD = np.radians(3.0)
-SAME_AXIS_OFFSET = 0.02
-#: A refined axis this close to a principal axis through the centroid *is* it
-#: (the float64 eigenvector is more precise than a float32 raycast refinement).
-SNAP_RAD = 2e-4
-SNAP_OFFSET = 2e-5
-#: Two 2-fold axes this close to a right angle (radians) form a D2.
-PERPENDICULAR_RAD = np.radians(5.0)
-
 
 def _frame_with(columns: dict[int, NDArray[np.float64]]) -> NDArray[np.float64]:
     """A proper frame with two given (orthonormal) columns; the third completes it."""
@@ -99,13 +89,13 @@ class _Detection:
         line = verdict.line
         for i in range(3):
             e = self.v[:, i]
-            if abs(float(e @ line.u)) > np.cos(SNAP_RAD) and \
-                    np.linalg.norm(line.p - (line.p @ line.u) * line.u) < SNAP_OFFSET * self.diameter:
+            if abs(float(e @ line.u)) > np.cos(thresholds.snap_angle) and \
+                    np.linalg.norm(line.p - (line.p @ line.u) * line.u) < thresholds.snap_offset * self.diameter:
                 verdict.line = Line(e * np.sign(float(e @ line.u)), self.zero)
         return verdict
 
     def _same(self, a: Line, b: Line) -> bool:
-        return a.same_as(b, SAME_AXIS_RAD, SAME_AXIS_OFFSET * self.diameter)
+        return a.same_as(b, np.radians(thresholds.same_axis_deg), thresholds.same_axis_offset * self.diameter)
 
     def group(self, name: str, discrete: list[NDArray[np.float64]], axes: list[NDArray[np.float64]],
               rotation: NDArray[np.float64], origin_local: NDArray[np.float64]) -> tuple[SymmetryGroup, Frame]:
@@ -188,7 +178,7 @@ class _Detection:
         for i in range(len(axes)):
             for j in range(i + 1, len(axes)):
                 a, b = axes[i].line, axes[j].line
-                if abs(float(a.u @ b.u)) > np.sin(PERPENDICULAR_RAD):
+                if abs(float(a.u @ b.u)) > np.sin(np.radians(thresholds.perpendicular_deg)):
                     continue
                 origin = _common_point([a, b])
                 third_dir = _unit(np.cross(a.u, b.u))
@@ -218,7 +208,7 @@ class _Detection:
         generators: list[NDArray[np.float64]] = []
         elements = [np.eye(3)]
         for d in critical_directions(self.selector):
-            if any(abs(float(d @ line.u)) > np.cos(SAME_AXIS_RAD) for line in lines):
+            if any(abs(float(d @ line.u)) > np.cos(np.radians(thresholds.same_axis_deg)) for line in lines):
                 continue
             verdict = self.search.axis(d, self.zero, max_fold=5, with_profile=False)
             if verdict.kind == "continuous":
@@ -312,7 +302,7 @@ class _Detection:
             if not twofolds or degenerate:
                 normals = None if self.oracle.is_mesh else getattr(self.oracle, "_normals", None)
                 for d in twofold_candidates(self.geometry, self.frame, normals):
-                    if any(abs(float(d @ t.line.u)) > np.cos(SAME_AXIS_RAD) for t in principal):
+                    if any(abs(float(d @ t.line.u)) > np.cos(np.radians(thresholds.same_axis_deg)) for t in principal):
                         continue
                     verdict = self.search.twofold(d, self.zero)
                     if verdict is None or any(self._same(verdict.line, t.line) for t in twofolds):

@@ -22,6 +22,7 @@ from numpy.typing import NDArray
 
 from ..errors import OptionError
 from ..rotations import axis_angle, nearest_rotation, rotation_angle, rotation_axis
+from ..thresholds import thresholds
 from .groups import close_group, name_of
 
 if TYPE_CHECKING:
@@ -30,16 +31,6 @@ if TYPE_CHECKING:
     from ..options import AnalysisOptions
     from .result import SymmetryGroup
 
-#: A given rotation may be off orthonormal by this much (annotations are rounded).
-ORTHONORMAL = 1e-3
-#: The given transforms must share a fixed point within this fraction of the diameter.
-FIXED_POINT = 0.01
-#: Largest group a given set may generate.
-MAX_ORDER = 240
-#: Products of given rotations are one element when within this (entries):
-#: annotation files keep 6-9 digits, so a rotation by 1 rad does not pass
-#: for a 360°/N one.
-CLOSURE_ATOL = 1e-4
 
 
 def _where(where: str | None) -> str:
@@ -75,7 +66,7 @@ class GivenSymmetries:
             if not np.all(np.isfinite(arr)) or np.abs(arr[3] - [0, 0, 0, 1]).max() > 1e-9:
                 raise OptionError(f"{where}: symmetries_discrete[{k}]", "is not a rigid transform (last row 0 0 0 1)")
             r = arr[:3, :3]
-            if np.abs(r @ r.T - np.eye(3)).max() > ORTHONORMAL or np.linalg.det(r) <= 0:
+            if np.abs(r @ r.T - np.eye(3)).max() > thresholds.given_orthonormal or np.linalg.det(r) <= 0:
                 raise OptionError(f"{where}: symmetries_discrete[{k}]",
                                   "is not a proper rotation (a mirror is not a rigid motion)")
             discrete.append(tuple(float(x) for x in arr.reshape(16)))
@@ -148,7 +139,7 @@ def apply_given(geometry: Geometry, frame: Frame, selector: FrameSelector, diame
 
     from .detect import _Detection
     from .refine import Line
-    from .search import GENERIC_DEG, Verdict
+    from .search import Verdict
 
     given = options.symmetries
     assert given is not None
@@ -171,9 +162,9 @@ def apply_given(geometry: Geometry, frame: Frame, selector: FrameSelector, diame
         a_mat, b_vec = np.concatenate(rows), np.concatenate(rhs)
         delta = np.asarray(np.linalg.lstsq(a_mat, b_vec, rcond=1e-10)[0], dtype=np.float64)
         residual = float(np.abs(a_mat @ delta - b_vec).max())
-        if residual > FIXED_POINT * diameter:
+        if residual > thresholds.given_fixed_point * diameter:
             raise OptionError("symmetries", f"the given transforms share no fixed point (off by {residual:.3g}, "
-                                            f"more than {FIXED_POINT:g} of the diameter)")
+                                            f"more than {thresholds.given_fixed_point:g} of the diameter)")
     else:
         delta = np.zeros(3)
     origin = delta  # local (centred on the centroid), like the detector's lines
@@ -188,9 +179,9 @@ def apply_given(geometry: Geometry, frame: Frame, selector: FrameSelector, diame
             elements = [np.eye(3)] + ([axis_angle(rotation_axis(flips[0]), np.pi)] if flips else [])
             axes = [axis]
         else:
-            closed = close_group(rotations, limit=MAX_ORDER, atol=CLOSURE_ATOL)
+            closed = close_group(rotations, limit=thresholds.given_max_order, atol=thresholds.given_closure_atol)
             if closed is None:
-                raise OptionError("symmetries", f"the given rotations generate more than {MAX_ORDER} "
+                raise OptionError("symmetries", f"the given rotations generate more than {thresholds.given_max_order} "
                                                 "elements: they do not form a finite group")
             elements, axes = closed, []
         name = name_of(elements, axes)
@@ -232,7 +223,7 @@ def apply_given(geometry: Geometry, frame: Frame, selector: FrameSelector, diame
                          "outside": float(stats.outside[0]), "margin": margin, "holds": margin > 0})
     for k, (a, o) in enumerate(conts):
         line = Line(a, o - centroid)
-        rot, cen = line.rotations(np.radians(GENERIC_DEG))
+        rot, cen = line.rotations(np.radians(np.array(thresholds.generic_angles_deg)))
         stats = det.rule.statistics(det.oracle.deviations(rot, cen, "fine"))
         margins = det.rule.margin(stats)
         worst = int(np.argmin(margins))

@@ -30,21 +30,8 @@ from numpy.typing import NDArray
 
 from ..frame import perpendicular_basis
 from ..rotations import axis_angle
+from ..thresholds import thresholds
 from .oracle import SurfaceOracle, move
-
-#: Iterations of a quick (screening) and a full refinement.
-QUICK_ITERATIONS = 4
-FULL_ITERATIONS = 12
-#: Largest step per iteration: direction (radians) and position (diameters).
-MAX_TURN = 0.08
-MAX_SHIFT = 0.05
-#: The robust scale never drops below this fraction of the diameter (tessellation).
-SCALE_FLOOR = 0.002
-#: Graduated scale: it starts at this fraction of the diameter and shrinks by
-#: ANNEAL per iteration, so the first steps see every sample (the broad basin)
-#: and the last only those that fit (details stop pulling).
-SCALE_START = 0.05
-ANNEAL = 0.6
 
 
 @dataclass(frozen=True)
@@ -89,7 +76,7 @@ def _flip(line: Line, main: Line, scale: float) -> Callable[[NDArray[np.float64]
 
 
 def refine(oracle: SurfaceOracle, line: Line, angles: NDArray[np.float64], diameter: float, *,
-           which: str = "refine", iterations: int = FULL_ITERATIONS, main: Line | None = None) -> Line:
+           which: str = "refine", iterations: int = thresholds.full_iterations, main: Line | None = None) -> Line:
     """Refine ``line`` so that rotations by ``angles`` about it fit the shape best.
 
     With ``main`` given, the line is a 2-fold candidate perpendicular to the
@@ -107,8 +94,8 @@ def refine(oracle: SurfaceOracle, line: Line, angles: NDArray[np.float64], diame
         offset = z - near
         residual = np.einsum("ij,ij->i", normal, offset)
         dist = np.linalg.norm(offset, axis=1)
-        scale = max(3.0 * 1.4826 * float(np.median(np.abs(residual))), SCALE_FLOOR * diameter,
-                    SCALE_START * diameter * ANNEAL**it)
+        scale = max(3.0 * 1.4826 * float(np.median(np.abs(residual))), thresholds.scale_floor * diameter,
+                    thresholds.scale_start * diameter * thresholds.anneal**it)
         weight = np.where(dist < scale, (1.0 - (dist / scale) ** 2) ** 2, 0.0)
         if weight.sum() < 6:
             break
@@ -126,7 +113,8 @@ def refine(oracle: SurfaceOracle, line: Line, angles: NDArray[np.float64], diame
             delta = -np.linalg.solve(h + damping * np.eye(n_params), g)
         except np.linalg.LinAlgError:
             break
-        limits = np.array([MAX_TURN, MAX_SHIFT] if main is not None else [MAX_TURN, MAX_TURN, MAX_SHIFT, MAX_SHIFT])
+        turn, shift = thresholds.max_turn, thresholds.max_shift
+        limits = np.array([turn, shift] if main is not None else [turn, turn, shift, shift])
         delta *= min(1.0, float(np.min(limits / np.maximum(np.abs(delta), 1e-300))))
         line = make(delta)
         if np.abs(delta).max() < 1e-10:

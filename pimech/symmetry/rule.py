@@ -21,7 +21,7 @@ The **margin** is how far a decision is from its limits,
 ``min(1 − outside/detail_area, 1 − mean/mean_limit)``: positive when
 accepted, and small when the call was close.
 
-A decision is **exact** when at most :data:`EXACT_AREA` of the surface lies
+A decision is **exact** when at most :data:`thresholds.exact_area` of the surface lies
 beyond a quarter of the tolerance (for a point cloud: no more than its own
 noise floor puts there, plus that). Exactness decides between nested
 hypotheses (see :func:`prefer_exact`): a car rim with five spokes passes a
@@ -36,10 +36,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-#: At most this fraction of the surface beyond ``tolerance / 4``: an exact match.
-EXACT_AREA = 0.005
-#: The mean distance limit, as a fraction of the tolerance.
-MEAN_RATIO = 0.5
+from ..thresholds import thresholds
 
 
 @dataclass(frozen=True)
@@ -63,14 +60,14 @@ class Rule:
         ``tolerance × diameter``.
     detail_area : float
     mean_limit : float
-        ``MEAN_RATIO × distance``.
+        ``thresholds.mean_ratio × distance``.
     """
 
     distance: float
     detail_area: float
     mean_limit: float
     #: Fraction beyond a quarter tolerance that still counts as exact.
-    exact_area: float = EXACT_AREA
+    exact_area: float = thresholds.exact_area
 
     @classmethod
     def for_model(cls, tolerance: float, detail_area: float, diameter: float,
@@ -78,7 +75,7 @@ class Rule:
         """The rule of a model; ``floor`` (clouds) raises the exactness allowance by its noise."""
         distance = tolerance * diameter
         noise = 0.0 if floor is None or floor.size == 0 else float((floor > 0.25 * distance).mean())
-        return cls(distance, detail_area, MEAN_RATIO * distance, EXACT_AREA + 1.5 * noise)
+        return cls(distance, detail_area, thresholds.mean_ratio * distance, thresholds.exact_area + 1.5 * noise)
 
     def statistics(self, distances: NDArray[np.float64]) -> Statistics:
         """From ``(k, 2m)`` distances (forward half, then backward half)."""

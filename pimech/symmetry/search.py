@@ -22,18 +22,9 @@ from ..frame import perpendicular_basis
 from ..rotations import axis_angle
 from ..thresholds import thresholds
 from .oracle import SurfaceOracle
-from .refine import QUICK_ITERATIONS, Line, refine
+from .refine import Line, refine
 from .result import FoldTest
 from .rule import Rule, Statistics, prefer_exact
-
-#: Generic angles deciding a continuous symmetry (none within 2° of k·360°/N, N ≤ 24).
-GENERIC_DEG = np.array([23.0, 67.0, 131.0, 173.0, 229.0, 307.0])
-#: The generic angles a continuous hypothesis is refined on.
-REFINE_GENERIC_DEG = np.array([67.0, 173.0, 229.0])
-#: Folds refined on their own during screening; higher folds share the continuous line.
-OWN_LINE_FOLDS = (2, 3, 4, 5, 6)
-#: Flip directions screened per π/N of a dihedral main axis.
-FLIP_SAMPLES = 36
 
 
 @dataclass
@@ -76,7 +67,7 @@ class Search:
     @staticmethod
     def _angles(fold: int | None) -> NDArray[np.float64]:
         """Degrees that decide ``fold``: every multiple up to a half turn, or the generic angles."""
-        return GENERIC_DEG if fold is None else np.arange(1, fold // 2 + 1) * 360.0 / fold
+        return np.array(thresholds.generic_angles_deg) if fold is None else np.arange(1, fold // 2 + 1) * 360.0 / fold
 
     def decide(self, line: Line, fold: int | None, which: str = "fine") -> tuple[FoldTest, bool]:
         """Decision for ``fold`` (``None``: continuous) about ``line``: the
@@ -118,15 +109,16 @@ class Search:
         max_fold = min(max_fold or self.max_fold, self.max_fold)
         folds = list(range(2, max_fold + 1))
         start = Line(u / np.linalg.norm(u), np.asarray(p, dtype=np.float64))
-        quick = dict(which="coarse", iterations=QUICK_ITERATIONS)
-        lines: dict[int | None, Line] = {None: refine(self.oracle, start, np.radians(REFINE_GENERIC_DEG),
-                                                      self.diameter, **quick)}  # type: ignore[arg-type]
+        quick = dict(which="coarse", iterations=thresholds.quick_iterations)
+        generic = np.radians(np.array(thresholds.refine_angles_deg))
+        lines: dict[int | None, Line] = {None: refine(self.oracle, start, generic, self.diameter,
+                                                      **quick)}  # type: ignore[arg-type]
         for n in folds:
             lines[n] = (refine(self.oracle, start, np.array([2 * np.pi / n]), self.diameter, **quick)  # type: ignore[arg-type]
-                        if n in OWN_LINE_FOLDS else lines[None])
+                        if n in thresholds.own_line_folds else lines[None])
         slack = thresholds.coarse_slack
         rot = [lines[n].rotations(np.array([2 * np.pi / n])) for n in folds]
-        rot.append(lines[None].rotations(np.radians(GENERIC_DEG)))
+        rot.append(lines[None].rotations(np.radians(np.array(thresholds.generic_angles_deg))))
         rotations = np.concatenate([r for r, _ in rot])
         centres = np.concatenate([c for _, c in rot])
         coarse = self.rule.statistics(self.oracle.deviations(rotations, centres, "coarse"))
@@ -140,7 +132,7 @@ class Search:
         accepted: list[tuple[int | None, Line, bool]] = []
         need_exact = False
         if continuous_ok:
-            line = refine(self.oracle, lines[None], np.radians(REFINE_GENERIC_DEG), self.diameter)
+            line = refine(self.oracle, lines[None], np.radians(np.array(thresholds.refine_angles_deg)), self.diameter)
             test, exact = self.decide(line, None)
             if test.passed:
                 prof = self.profile(line)
@@ -160,7 +152,7 @@ class Search:
         for n in sorted((n for n in folds if fold_ok[n]), reverse=True):
             if largest is not None and largest % n:
                 continue  # only divisors of the largest accepted fold can be preferred over it
-            if n not in OWN_LINE_FOLDS:  # it shared the continuous line while screening
+            if n not in thresholds.own_line_folds:  # it shared the continuous line while screening
                 lines[n] = refine(self.oracle, start, np.array([2 * np.pi / n]), self.diameter, **quick)  # type: ignore[arg-type]
             screened, plausible = self.plausible(lines[n], n, exact=need_exact)
             if not plausible:
@@ -182,7 +174,7 @@ class Search:
         if not accepted:
             assert start is not None
             line = refine(self.oracle, start, np.array([np.pi]), self.diameter, which="coarse",
-                          iterations=QUICK_ITERATIONS)
+                          iterations=thresholds.quick_iterations)
             return Verdict(line, "none", None, False, tests, self.profile(line) if with_profile else {})
         choice = prefer_exact([(np.inf if n is None else float(n), exact) for n, _, exact in accepted])
         fold, line, exact = accepted[choice]
@@ -193,7 +185,7 @@ class Search:
         """A 2-fold axis starting from ``u`` through ``p``, or ``None``."""
         half = np.array([np.pi])
         line = refine(self.oracle, Line(u / np.linalg.norm(u), p), half, self.diameter, which="coarse",
-                      iterations=QUICK_ITERATIONS)
+                      iterations=thresholds.quick_iterations)
         coarse = self.statistics(line, half, "coarse")
         if not self.rule.passes(coarse, thresholds.coarse_slack)[0]:
             return None
@@ -211,7 +203,7 @@ class Search:
             starts = [Line(e1, main.p)]
         else:
             span = np.pi / fold
-            phi = np.arange(FLIP_SAMPLES) * span / FLIP_SAMPLES
+            phi = np.arange(thresholds.flip_samples) * span / thresholds.flip_samples
             dirs = axis_angle(main.u, phi) @ e1
             rot = np.stack([axis_angle(d, np.pi) for d in dirs])
             coarse = self.rule.statistics(self.oracle.deviations(rot, np.broadcast_to(main.p, (len(rot), 3)),
@@ -223,7 +215,7 @@ class Search:
             starts = [Line(dirs[i], main.p) for i in minima]
         for start in starts:
             line = refine(self.oracle, start, half, self.diameter, which="coarse",
-                          iterations=QUICK_ITERATIONS, main=main)
+                          iterations=thresholds.quick_iterations, main=main)
             if not self.rule.passes(self.statistics(line, half, "coarse"), thresholds.coarse_slack)[0]:
                 continue
             line = refine(self.oracle, line, half, self.diameter, main=main)
