@@ -29,8 +29,9 @@ def torus(faces, bumpy):
     nv = max(4, int(round(faces / 2 / nu)))
     u, v = np.meshgrid(np.linspace(0, 2 * np.pi, nu, endpoint=False),
                        np.linspace(0, 2 * np.pi, nv, endpoint=False), indexing="ij")
-    tube = 12 + (2.5 * np.sin(3 * u + 0.7) + 1.5 * np.cos(2 * v + u) if bumpy else 0)
-    big = 40 + (4 * np.cos(u + 0.3) if bumpy else 0)
+    # Bumpy: lobes of 5-8 % of the diameter, no symmetry left even up to details.
+    tube = 12 + (6 * np.sin(3 * u + 0.7) + 4 * np.cos(2 * v + u) if bumpy else 0)
+    big = 40 + (9 * np.cos(u + 0.3) if bumpy else 0)
     pts = np.stack([(big + tube * np.cos(v)) * np.cos(u), (big + tube * np.cos(v)) * np.sin(u),
                     tube * np.sin(v) * (1.3 if bumpy else 1.0)], axis=-1).reshape(-1, 3)
     i, j = np.meshgrid(np.arange(nu), np.arange(nv), indexing="ij")

@@ -13,29 +13,18 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from pimech.canonical import canonicalize
-from pimech.rotations import axis_angle, close_group
-from pimech.symmetry import cyclic, dihedral
+from pimech.symmetry import standard_group
 
-X, Y, Z = np.eye(3)
+GROUPS = ["C1", "C2", "D2", "C6", "D12", "T", "O", "I", "C_inf", "D_inf", "SO3"]
 
 
 def groups():
-    g = (1 + np.sqrt(5)) / 2
-    d111 = np.array([1, 1, 1]) / np.sqrt(3)
-    return {
-        "C1": ([np.eye(3)], []),
-        "C2": (cyclic(Z, 2), []),
-        "D2": (dihedral(Z, 2, X), []),
-        "C6": (cyclic(Z, 6), []),
-        "D12 (24)": (dihedral(Z, 12, X), []),
-        "T (12)": (close_group([axis_angle(d111, 2 * np.pi / 3), axis_angle(Z, np.pi)]), []),
-        "O (24)": (close_group([axis_angle(Z, np.pi / 2), axis_angle(d111, 2 * np.pi / 3)]), []),
-        "I (60)": (close_group([axis_angle(np.array([0, 1, g]) / np.hypot(1, g), 2 * np.pi / 5),
-                                axis_angle(d111, 2 * np.pi / 3)]), []),
-        "C_inf": ([np.eye(3)], [Z]),
-        "D_inf": ([np.eye(3), axis_angle(X, np.pi)], [Z]),
-        "SO3": ([np.eye(3)], [X, Y, Z]),
-    }
+    """The standard groups of :func:`pimech.symmetry.standard_group`, labelled with their order."""
+    out = {}
+    for name in GROUPS:
+        discrete, axes = standard_group(name)
+        out[name if axes or len(discrete) < 12 else f"{name} ({len(discrete)})"] = (discrete, axes)
+    return out
 
 
 def best_of(fn, repeats=5):

@@ -32,10 +32,22 @@ class Normalization:
 
 
 def _unique_rows(keys: NDArray[np.int64]) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
-    """``(first index of each distinct row, inverse)`` for an ``(n, k)`` int64 array."""
-    view = np.ascontiguousarray(keys).view(np.dtype((np.void, keys.dtype.itemsize * keys.shape[1])))
-    _, first, inverse = np.unique(view.reshape(-1), return_index=True, return_inverse=True)
-    return first, inverse.reshape(-1)
+    """``(first index of each distinct row, inverse)`` for an ``(n, k)`` int64 array.
+
+    One lexicographic sort and a comparison of neighbours (numpy's ``unique``
+    on rows hashes or sorts byte strings, several times slower at 10⁶ rows).
+    """
+    order = np.lexsort(keys.T[::-1])
+    ordered = keys[order]
+    new = np.empty(len(order), dtype=bool)
+    new[:1] = True
+    new[1:] = np.any(ordered[1:] != ordered[:-1], axis=1)
+    group = np.cumsum(new) - 1
+    inverse = np.empty(len(order), dtype=np.int64)
+    inverse[order] = group
+    # The first occurrence (in input order) of each group: the smallest index
+    # among its members (lexsort is stable, so that is its first member).
+    return order[new], inverse
 
 
 def weld(vertices: NDArray[np.float64], extent: float) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
@@ -73,15 +85,19 @@ def edge_defects(faces: NDArray[np.int64]) -> tuple[int, int]:
     """``(boundary or non-manifold edges, inconsistently oriented edges)``.
 
     A closed, consistently oriented surface uses every directed edge exactly
-    once and its reverse exactly once.
+    once and its reverse exactly once: the sorted directed edges then equal
+    the sorted reversed ones.
     """
-    directed = np.concatenate([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]]])
     n = int(faces.max()) + 1
-    key = directed[:, 0] * n + directed[:, 1]
-    rev = directed[:, 1] * n + directed[:, 0]
-    uniq, counts = np.unique(key, return_counts=True)
-    repeated = int((counts > 1).sum())
-    unmatched = int((~np.isin(rev, uniq)).sum())
+    a = np.concatenate([faces[:, 0], faces[:, 1], faces[:, 2]])
+    b = np.concatenate([faces[:, 1], faces[:, 2], faces[:, 0]])
+    key = np.sort(a * n + b)
+    rev = np.sort(b * n + a)
+    repeated = int(np.count_nonzero(key[1:] == key[:-1]))
+    if repeated == 0 and np.array_equal(key, rev):
+        return 0, 0
+    where = np.minimum(np.searchsorted(key, rev), len(key) - 1)
+    unmatched = int(np.count_nonzero(key[where] != rev))
     return unmatched, repeated
 
 

@@ -65,18 +65,20 @@ class Thresholds:
     # --------------------------------------------------------------- symmetry
     #: Surface samples per deviation measure (coarse screen, refinement, decision).
     coarse_samples: int = 160
+    #: Of those, the first ones measured at every angle of the report's profile.
+    profile_samples: int = 64
     refine_samples: int = 1_000
     fine_samples: int = 4_000
     #: Surface samples indexed (KD-tree) for the coarse screen of a mesh.
     indexed_samples: int = 20_000
     #: Clouds larger than this are indexed through a fixed-stride subset.
-    max_indexed_points: int = 400_000
+    max_indexed_points: int = 100_000
     sampling_seed: int = 20240611
     #: The near-maximum deviation reported beside the mean (99.8th percentile).
     quantile: float = 0.998
     #: The coarse screen keeps a candidate whose statistics are within this
     #: factor of the limits (its axis is not refined yet).
-    coarse_slack: float = 2.0
+    coarse_slack: float = 1.6
     #: Largest eigen-gap for which a shape is also searched as if isotropic.
     near_isotropic: float = 0.05
     #: Two group elements are one when no matrix entry differs by this:
@@ -94,9 +96,10 @@ class Thresholds:
     #: k·360°/N for N ≤ 24), and the ones its axis is refined on.
     generic_angles_deg: tuple[float, ...] = (23.0, 67.0, 131.0, 173.0, 229.0, 307.0)
     refine_angles_deg: tuple[float, ...] = (67.0, 173.0, 229.0)
-    #: Folds refined on their own while screening; higher folds share the
-    #: continuous hypothesis's line (an N ≥ 3-fold axis is a principal axis).
-    own_line_folds: tuple[int, ...] = (2, 3, 4, 5, 6)
+    #: Folds refined on their own while screening; the others share the
+    #: continuous hypothesis's line (an N ≥ 3-fold axis is a principal axis,
+    #: which that refinement finds as well; a 2-fold axis need not be).
+    own_line_folds: tuple[int, ...] = (2,)
     #: Flip directions screened per π/N about a dihedral main axis.
     flip_samples: int = 36
 
@@ -104,6 +107,8 @@ class Thresholds:
     #: Gauss-Newton iterations of a quick (screening) and a full refinement.
     quick_iterations: int = 4
     full_iterations: int = 12
+    #: The last iterations of a full refinement use exact closest points.
+    exact_iterations: int = 5
     #: Largest step per iteration: direction (radians), position (diameters).
     max_turn: float = 0.08
     max_shift: float = 0.05

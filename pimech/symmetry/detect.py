@@ -300,11 +300,13 @@ class _Detection:
             twofolds = [t for t in principal if t.kind == "discrete"]
             degenerate = min(self.frame.eigen_gaps) < 0.1
             if not twofolds or degenerate:
-                normals = None if self.oracle.is_mesh else getattr(self.oracle, "_normals", None)
+                normals = None if self.oracle.is_mesh else self.oracle._normals
+                tested = [t.line for t in principal]
+                same = np.radians(thresholds.same_axis_deg)
                 for d in twofold_candidates(self.geometry, self.frame, normals):
-                    if any(abs(float(d @ t.line.u)) > np.cos(np.radians(thresholds.same_axis_deg)) for t in principal):
+                    if any(abs(float(d @ t.u)) > np.cos(same) for t in tested[:3]):
                         continue
-                    verdict = self.search.twofold(d, self.zero)
+                    verdict = self.search.twofold(d, self.zero, tested, same)
                     if verdict is None or any(self._same(verdict.line, t.line) for t in twofolds):
                         continue
                     twofolds.append(verdict)

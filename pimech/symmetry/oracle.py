@@ -31,8 +31,9 @@ from ..thresholds import thresholds
 
 
 def surface_samples(vertices: NDArray[np.float64], faces: NDArray[np.int64], count: int,
-                    areas: NDArray[np.float64] | None = None, seed: int | None = None) -> NDArray[np.float64]:
-    """``count`` area-uniform samples with a fixed seed.
+                    areas: NDArray[np.float64] | None = None, seed: int | None = None,
+                    return_faces: bool = False) -> Any:
+    """``count`` area-uniform samples with a fixed seed (and, on request, their faces).
 
     The random numbers choose faces (by cumulative area) and barycentric
     coordinates, so the samples of a rigidly moved mesh are the moved samples.
@@ -45,8 +46,9 @@ def surface_samples(vertices: NDArray[np.float64], faces: NDArray[np.int64], cou
     idx = np.minimum(np.searchsorted(cum, rng.random(count) * cum[-1]), len(areas) - 1)
     r1, r2 = np.sqrt(rng.random(count)), rng.random(count)
     tri = faces[idx]
-    return ((1 - r1)[:, None] * vertices[tri[:, 0]] + (r1 * (1 - r2))[:, None] * vertices[tri[:, 1]]
-            + (r1 * r2)[:, None] * vertices[tri[:, 2]])
+    points = ((1 - r1)[:, None] * vertices[tri[:, 0]] + (r1 * (1 - r2))[:, None] * vertices[tri[:, 1]]
+              + (r1 * r2)[:, None] * vertices[tri[:, 2]])
+    return (points, idx) if return_faces else points
 
 
 def move(points: NDArray[np.float64], rotations: NDArray[np.float64],
@@ -92,11 +94,19 @@ class SurfaceOracle:
             areas = geometry.face_areas
             self.samples = {k: surface_samples(local, geometry.faces, n, areas, thresholds.sampling_seed + i)
                             for i, (k, n) in enumerate(counts.items())}
+            self.samples["profile"] = self.samples["coarse"][: thresholds.profile_samples]
             self.scene = o3d.t.geometry.RaycastingScene()
             self.scene.add_triangles(o3d.core.Tensor(local.astype(np.float32)),
                                      o3d.core.Tensor(geometry.faces.astype(np.uint32)))
-            self.spacing = 0.0
-            self.floor = np.zeros(0)
+            # The coarse screen asks the same question of a dense sampling
+            # (KD-tree, point-to-plane against each sample's face): its cost
+            # does not grow with the mesh, while exact queries far from the
+            # surface cost several µs on a large BVH.
+            indexed, face = surface_samples(local, geometry.faces, thresholds.indexed_samples, areas,
+                                            thresholds.sampling_seed + 7, return_faces=True)
+            v, f = local, geometry.faces[face]
+            cross = np.cross(v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]])
+            normals = cross / np.maximum(np.linalg.norm(cross, axis=1, keepdims=True), 1e-300)
         else:
             step = max(1, local.shape[0] // thresholds.max_indexed_points)
             indexed = local[::step]
@@ -105,30 +115,40 @@ class SurfaceOracle:
                 stride = max(1, indexed.shape[0] // n)
                 offset = {"coarse": 0, "refine": stride // 3, "fine": (2 * stride) // 3}[k]
                 self.samples[k] = indexed[offset::stride][:n]
+            self.samples["profile"] = self.samples["coarse"][: thresholds.profile_samples]
             cloud = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(indexed))
             cloud.estimate_normals(o3d.geometry.KDTreeSearchParamKNN(16))
-            self._normals = np.asarray(cloud.normals, dtype=np.float64)
-            self._points = indexed
-            self.index = o3d.core.nns.NearestNeighborSearch(o3d.core.Tensor(indexed.astype(np.float32)))
-            self.index.knn_index()
-            # A point of the surface lies within about the nearest-other-sample
-            # distance of some sample: that much lateral offset is the floor.
-            probe = self.samples["fine"]
-            idx, d2 = self.index.knn_search(o3d.core.Tensor(probe.astype(np.float32)), 2)
-            other = np.sqrt(np.maximum(d2.numpy()[:, 1].astype(np.float64), 0.0))
-            self.spacing = float(np.quantile(other, 0.9)) if other.size else 0.0
+            normals = np.asarray(cloud.normals, dtype=np.float64)
+        self._points, self._normals = indexed, normals
+        self.index = o3d.core.nns.NearestNeighborSearch(o3d.core.Tensor(indexed.astype(np.float32)))
+        self.index.knn_index()
+        # A point of the surface lies within about the nearest-other-sample
+        # distance of some sample: that much lateral offset is the floor.
+        probe = self.samples["fine"] if not self.is_mesh else indexed[:: max(1, indexed.shape[0] // 4000)]
+        idx, d2 = self.index.knn_search(o3d.core.Tensor(probe.astype(np.float32)), 2)
+        other = np.sqrt(np.maximum(d2.numpy()[:, 1].astype(np.float64), 0.0))
+        self.spacing = float(np.quantile(other, 0.9)) if other.size else 0.0
+        if self.is_mesh:
+            self.floor = np.zeros(0)  # exact distances: an exact symmetry measures zero
+        else:
             # The floor: each sample measured against its nearest *other*
             # point, as a symmetry that is exact up to the cloud's noise is.
             j = idx.numpy()[:, 1].astype(np.int64)
-            offset = probe - indexed[j]
-            across = np.abs(np.einsum("ij,ij->i", offset, self._normals[j]))
-            lateral = np.sqrt(np.maximum(np.einsum("ij,ij->i", offset, offset) - across**2, 0.0))
-            self.floor = np.hypot(across, np.maximum(lateral - self.spacing, 0.0))
+            self.floor = self._plane_distance(probe - indexed[j], normals[j])
 
-    def closest(self, points: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-        """Closest surface points and their unit normals for ``(n, 3)`` local points."""
+    @staticmethod
+    def _plane_distance(offset: NDArray[np.float64], normal: NDArray[np.float64], spacing: float = 0.0
+                        ) -> NDArray[np.float64]:
+        across = np.abs(np.einsum("ij,ij->i", offset, normal))
+        lateral = np.sqrt(np.maximum(np.einsum("ij,ij->i", offset, offset) - across**2, 0.0))
+        return np.hypot(across, np.maximum(lateral - spacing, 0.0))
+
+    def closest(self, points: NDArray[np.float64], exact: bool = True
+                ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """Closest surface points and their unit normals for ``(n, 3)`` local points
+        (``exact=False``: the nearest sample of the dense sampling, and its normal)."""
         q = self._o3d.core.Tensor(points.astype(np.float32))
-        if self.is_mesh:
+        if self.is_mesh and exact:
             res = self.scene.compute_closest_points(q)
             return (res["points"].numpy().astype(np.float64),
                     res["primitive_normals"].numpy().astype(np.float64))
@@ -136,23 +156,22 @@ class SurfaceOracle:
         i = idx.numpy()[:, 0].astype(np.int64)
         return self._points[i], self._normals[i]
 
-    def distance(self, points: NDArray[np.float64]) -> NDArray[np.float64]:
-        """Distances of ``(n, 3)`` local points to the shape."""
-        if self.is_mesh:
+    def distance(self, points: NDArray[np.float64], exact: bool = True) -> NDArray[np.float64]:
+        """Distances of ``(n, 3)`` local points to the shape: exact for a mesh
+        (unless ``exact=False``), point-to-plane beyond the spacing otherwise."""
+        if self.is_mesh and exact:
             q = self._o3d.core.Tensor(points.astype(np.float32))
             return self.scene.compute_distance(q).numpy().astype(np.float64)
-        near, normal = self.closest(points)
-        offset = points - near
-        across = np.abs(np.einsum("ij,ij->i", offset, normal))
-        lateral = np.sqrt(np.maximum(np.einsum("ij,ij->i", offset, offset) - across**2, 0.0))
-        return np.hypot(across, np.maximum(lateral - self.spacing, 0.0))
+        near, normal = self.closest(points, exact=False)
+        return self._plane_distance(points - near, normal, self.spacing)
 
     def deviations(self, rotations: NDArray[np.float64], centres: NDArray[np.float64],
-                   which: str = "fine") -> NDArray[np.float64]:
+                   which: str = "fine", exact: bool | None = None) -> NDArray[np.float64]:
         """Per motion, the ``2m`` distances of the moved and inversely moved samples.
 
         ``rotations`` ``(k, 3, 3)`` about ``centres`` ``(k, 3)`` (local coordinates);
-        returns ``(k, 2m)``: forward halves first.
+        returns ``(k, 2m)``: forward halves first. The coarse set is measured
+        against the dense sampling unless ``exact``, the others exactly.
         """
         rot = np.asarray(rotations, dtype=np.float64).reshape(-1, 3, 3)
         cen = np.broadcast_to(np.asarray(centres, dtype=np.float64), (rot.shape[0], 3))
@@ -160,4 +179,5 @@ class SurfaceOracle:
         fwd = move(pts, rot, cen)
         bwd = move(pts, np.swapaxes(rot, 1, 2), cen)
         queries = np.concatenate([fwd, bwd], axis=1).reshape(-1, 3)
-        return self.distance(queries).reshape(rot.shape[0], 2 * pts.shape[0])
+        exact = which not in ("coarse", "profile") if exact is None else exact
+        return self.distance(queries, exact=exact).reshape(rot.shape[0], 2 * pts.shape[0])

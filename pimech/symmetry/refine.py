@@ -90,7 +90,9 @@ def refine(oracle: SurfaceOracle, line: Line, angles: NDArray[np.float64], diame
         n_params = 2 if main is not None else 4
         rot, cen = line.rotations(angles)
         z = move(x_samples, rot, cen).reshape(-1, 3)
-        near, normal = oracle.closest(z)
+        # The last iterations (and only they) ask exact closest points: the
+        # first ones move far and need only the dense sampling's answer.
+        near, normal = oracle.closest(z, exact=which != "coarse" and it >= iterations - thresholds.exact_iterations)
         offset = z - near
         residual = np.einsum("ij,ij->i", normal, offset)
         dist = np.linalg.norm(offset, axis=1)

@@ -53,9 +53,10 @@ class Search:
         self.step_deg, self.max_fold = step_deg, max_fold
 
     # ---------------------------------------------------------------- measures
-    def statistics(self, line: Line, angles: NDArray[np.float64], which: str) -> Statistics:
+    def statistics(self, line: Line, angles: NDArray[np.float64], which: str, exact: bool | None = None
+                   ) -> Statistics:
         rot, cen = line.rotations(angles)
-        return self.rule.statistics(self.oracle.deviations(rot, cen, which))
+        return self.rule.statistics(self.oracle.deviations(rot, cen, which, exact))
 
     def _record(self, fold: int | None, angles_deg: NDArray[np.float64], stats: Statistics) -> FoldTest:
         """The worst of the angles that decide ``fold``."""
@@ -82,11 +83,22 @@ class Search:
         (and, with ``exact``, of exactness): a fold that fails here is not
         refined nor decided finely."""
         angles_deg = self._angles(fold)
-        stats = self.statistics(line, np.radians(angles_deg), "coarse")
+        # Exactness needs exact distances (the dense sampling has a floor on curved parts).
+        stats = self.statistics(line, np.radians(angles_deg), "coarse", exact=exact or None)
         ok = bool(np.all(self.rule.passes(stats, thresholds.coarse_slack)))
         if exact:
             ok = ok and bool(np.all(stats.exact <= self._coarse_exact_allowance()))
         return self._record(fold, angles_deg, stats), ok
+
+    def _exact_on_coarse(self, folds: list[int], lines: dict[int | None, Line]) -> list[int]:
+        """The folds whose basic rotation is exact on the coarse sampling (exact distances)."""
+        if not folds:
+            return []
+        rot = [lines[n].rotations(np.array([2 * np.pi / n])) for n in folds]
+        stats = self.rule.statistics(self.oracle.deviations(np.concatenate([r for r, _ in rot]),
+                                                            np.concatenate([c for _, c in rot]), "coarse", True))
+        allowed = self._coarse_exact_allowance()
+        return [n for n, e in zip(folds, stats.exact, strict=True) if e <= allowed]
 
     def _coarse_exact_allowance(self) -> float:
         # The exactness allowance on the coarse sampling, give or take a sample or two.
@@ -97,7 +109,7 @@ class Search:
         grid = np.arange(self.step_deg, 360.0 - 1e-9, self.step_deg)
         exact = 360.0 / np.arange(2, self.max_fold + 1)
         angles = np.unique(np.round(np.concatenate([grid, exact]), 9))
-        stats = self.statistics(line, np.radians(angles), "coarse")
+        stats = self.statistics(line, np.radians(angles), "profile")
         return {"angles_deg": angles.tolist(), "chamfer": stats.chamfer.tolist(),
                 "mean": stats.mean.tolist(), "outside": stats.outside.tolist(),
                 "margin": self.rule.margin(stats).tolist()}
@@ -124,8 +136,6 @@ class Search:
         coarse = self.rule.statistics(self.oracle.deviations(rotations, centres, "coarse"))
         margins = self.rule.margin(coarse, slack)
         fold_ok = {n: bool(margins[i] > 0) for i, n in enumerate(folds)}
-        allowed = self._coarse_exact_allowance()
-        coarse_exact = {n: bool(coarse.exact[i] <= allowed) for i, n in enumerate(folds)}
         continuous_ok = bool(np.all(margins[len(folds):] > 0))
 
         tests: list[FoldTest] = []
@@ -147,7 +157,7 @@ class Search:
                 # 12-gon passes 360°/13), so only a fold that is exact at every
                 # multiple can be preferred — the details are then its structure.
                 need_exact = True
-                folds = [n for n in folds if coarse_exact[n]]
+                folds = self._exact_on_coarse([n for n in folds if fold_ok[n]], lines)
         largest: int | None = None
         for n in sorted((n for n in folds if fold_ok[n]), reverse=True):
             if largest is not None and largest % n:
@@ -181,11 +191,17 @@ class Search:
         kind = "continuous" if fold is None else "discrete"
         return Verdict(line, kind, fold, exact, tests, self.profile(line) if with_profile else {})
 
-    def twofold(self, u: NDArray[np.float64], p: NDArray[np.float64]) -> Verdict | None:
-        """A 2-fold axis starting from ``u`` through ``p``, or ``None``."""
+    def twofold(self, u: NDArray[np.float64], p: NDArray[np.float64], tested: list[Line] | None = None,
+                same: float = 0.0) -> Verdict | None:
+        """A 2-fold axis starting from ``u`` through ``p``, or ``None`` — also when
+        the quickly refined line is one of ``tested`` (within ``same`` radians)."""
         half = np.array([np.pi])
         line = refine(self.oracle, Line(u / np.linalg.norm(u), p), half, self.diameter, which="coarse",
                       iterations=thresholds.quick_iterations)
+        if tested and any(line.same_as(t, same, thresholds.same_axis_offset * self.diameter) for t in tested):
+            return None
+        if tested is not None:
+            tested.append(line)
         coarse = self.statistics(line, half, "coarse")
         if not self.rule.passes(coarse, thresholds.coarse_slack)[0]:
             return None
