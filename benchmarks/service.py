@@ -4,8 +4,8 @@
   ``GET /healthz`` (a bare FastAPI endpoint on the same server: the
   framework's floor), measured with wrk (Debian package ``wrk``) when present,
   else with a Python keep-alive client;
-* canonicalising 100k poses over HTTP as JSON and as NPY (client-side time,
-  serialisation included).
+* canonicalising 100k poses over HTTP as JSON, NPY and Arrow (client-side
+  time, serialisation included).
 
     python benchmarks/service.py [--seconds 10] [--connections 16]
 """
@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import argparse
 import io
-import json
 import re
 import shutil
 import statistics
@@ -29,7 +28,6 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 ROOT = Path(__file__).resolve().parent.parent
-sys.path.insert(0, str(ROOT / "tests"))
 
 
 def start_server(port: int, cache: str) -> subprocess.Popen[bytes]:
@@ -71,14 +69,58 @@ def python_load(url: str, seconds: int) -> tuple[float, float, float]:
     return len(lat) / seconds, statistics.median(lat) * 1e3, lat[int(0.99 * len(lat))] * 1e3
 
 
+def pose_batches(url: str, n: int, repeats: int = 3) -> tuple[float, float, float]:
+    """Best-of client-side seconds to canonicalise ``n`` poses as JSON, NPY and Arrow."""
+    import orjson
+    import pyarrow as pa
+
+    r = Rotation.random(n, random_state=np.random.default_rng(0)).as_matrix()
+    t = np.random.default_rng(1).normal(size=(n, 3)) * 100
+    records = [{"cam_R_m2c": a.tolist(), "cam_t_m2c": b.tolist()} for a, b in zip(r.reshape(n, 9), t, strict=True)]
+    buf = io.BytesIO()
+    np.save(buf, np.column_stack([r.reshape(n, 9), t]))
+    npy = buf.getvalue()
+    table = pa.table({"cam_R_m2c": pa.FixedSizeListArray.from_arrays(pa.array(r.reshape(-1)), 9),
+                      "cam_t_m2c": pa.FixedSizeListArray.from_arrays(pa.array(t.reshape(-1)), 3)})
+
+    def best(send) -> float:
+        times = []
+        for _ in range(repeats):
+            start = time.perf_counter()
+            send()
+            times.append(time.perf_counter() - start)
+        return min(times)
+
+    with httpx.Client(timeout=300) as client:
+        def as_json() -> None:
+            resp = client.post(url, content=orjson.dumps({"poses": records}),
+                               headers={"content-type": "application/json"})
+            orjson.loads(resp.content)
+
+        def as_npy() -> None:
+            resp = client.post(url, content=npy, headers={"content-type": "application/x-npy"})
+            np.load(io.BytesIO(resp.content))
+
+        def as_arrow() -> None:
+            sink = pa.BufferOutputStream()
+            with pa.ipc.new_stream(sink, table.schema) as writer:
+                writer.write_table(table)
+            resp = client.post(url, content=bytes(sink.getvalue()),
+                               headers={"content-type": "application/vnd.apache.arrow.stream"})
+            pa.ipc.open_stream(resp.content).read_all()
+
+        return best(as_json), best(as_npy), best(as_arrow)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seconds", type=int, default=10)
     parser.add_argument("--connections", type=int, default=16)
     parser.add_argument("--port", type=int, default=8765)
     args = parser.parse_args()
-    import shapes
     import trimesh
+
+    from tests.support import shapes
 
     tmp = tempfile.mkdtemp()
     proc = start_server(args.port, f"sqlite:///{tmp}/bench.sqlite3")
@@ -99,37 +141,8 @@ def main() -> None:
         print(f"{'GET /v1/objects/{id}':<28}{cached[0]:>10.0f}{cached[1]:>9.2f}{cached[2]:>9.2f}")
         print(f"cached GET / floor: throughput {bare[0] / cached[0]:.2f}x, p50 {cached[1] / bare[1]:.2f}x")
 
-        n = 100_000
-        r = Rotation.random(n, random_state=np.random.default_rng(0)).as_matrix()
-        t = np.random.default_rng(1).normal(size=(n, 3)) * 100
-        records = [{"cam_R_m2c": a.tolist(), "cam_t_m2c": b.tolist()}
-                   for a, b in zip(r.reshape(n, 9), t, strict=True)]
-        url = f"{base}/v1/objects/{oid}/poses/canonicalize"
-        with httpx.Client(timeout=120) as client:
-            times = []
-            try:
-                import orjson
-
-                dumps, loads = orjson.dumps, orjson.loads
-            except ImportError:
-                dumps, loads = (lambda x: json.dumps(x).encode()), json.loads
-            for _ in range(3):
-                start = time.perf_counter()
-                body = dumps({"poses": records})
-                resp = client.post(url, content=body, headers={"content-type": "application/json"})
-                loads(resp.content)
-                times.append(time.perf_counter() - start)
-            json_s = min(times)
-            buf = io.BytesIO()
-            np.save(buf, np.column_stack([r.reshape(n, 9), t]))
-            times = []
-            for _ in range(3):
-                start = time.perf_counter()
-                resp = client.post(url, content=buf.getvalue(), headers={"content-type": "application/x-npy"})
-                np.load(io.BytesIO(resp.content))
-                times.append(time.perf_counter() - start)
-            npy_s = min(times)
-        print(f"canonicalize {n} poses over HTTP: JSON {json_s:.3f} s, NPY {npy_s:.3f} s")
+        json_s, npy_s, arrow_s = pose_batches(f"{base}/v1/objects/{oid}/poses/canonicalize", 100_000)
+        print(f"canonicalize 100000 poses over HTTP: JSON {json_s:.3f} s, NPY {npy_s:.3f} s, Arrow {arrow_s:.3f} s")
     finally:
         proc.terminate()
         proc.wait()

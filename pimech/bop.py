@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import sys
 from pathlib import Path
 from typing import Any
 
@@ -10,7 +9,6 @@ from .errors import PimechError
 from .io import FORMATS
 from .options import AnalysisOptions
 from .posefile import object_number
-from .report import analyze
 
 
 def model_info(report: Any) -> dict[str, Any]:
@@ -46,27 +44,23 @@ def model_files(models_dir: str | Path) -> list[tuple[int, Path]]:
     return sorted(found.items())
 
 
-def models_info(models_dir: str | Path, progress: bool = False, options: AnalysisOptions | None = None
-                ) -> dict[str, Any]:
-    """``{"<obj_id>": {...}}`` for every model of a folder (see :func:`model_info`)."""
-    files = model_files(models_dir)
-    bar = None
-    if progress:
-        try:
-            from tqdm import tqdm
+def models_info(models_dir: str | Path, options: AnalysisOptions | None = None, *, engine: Any = None,
+                cache: Any = None, keep_going: bool = False, progress: bool = False) -> tuple[dict[str, Any], Any]:
+    """``({"<obj_id>": {...}}, run result)`` for every model of a folder (see :func:`model_info`).
 
-            bar = tqdm(total=len(files), unit="model", file=sys.stderr, leave=False, disable=None)
-        except ImportError:
-            bar = None
-    out: dict[str, Any] = {}
+    Models run on ``engine`` (default: one local process per core), their
+    reports persisted in ``cache`` as they arrive; the entries are ordered by
+    object number, whatever the engine.
+    """
+    from .datasets.collection import analyze_collection
+    from .datasets.engine import LocalEngine
+
+    files = model_files(models_dir)
+    own = engine is None
+    engine = LocalEngine() if own else engine
     try:
-        for number, path in files:
-            if bar is not None:
-                bar.set_postfix_str(path.name)
-            out[str(number)] = model_info(analyze(path, options=options))
-            if bar is not None:
-                bar.update()
+        result = analyze_collection(files, options or AnalysisOptions(), engine, cache, keep_going, progress)
     finally:
-        if bar is not None:
-            bar.close()
-    return out
+        if own:
+            engine.close()
+    return {str(k): model_info(r) for k, r in sorted(result.reports.items())}, result

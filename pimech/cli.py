@@ -41,6 +41,39 @@ def add_option_flags(p: argparse.ArgumentParser) -> None:
                            help=f"{f.spec.help} (default {f.default:g}, range {f.spec.describe_range()})")
 
 
+def add_engine_flags(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--jobs", type=int, default=None, metavar="N",
+                   help="local worker processes (default: one per core)")
+    p.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                   help="run the models on a Dask cluster, e.g. tcp://host:8786")
+
+
+def add_cache_flag(p: argparse.ArgumentParser) -> None:
+    from .cache import default_cache_url
+
+    p.add_argument("--cache", default=None, metavar="URL",
+                   help=f"report cache shared with the service: sqlite:///path or redis://host:port/db, "
+                        f"or 'off' (default {default_cache_url()})")
+
+
+def _cache(args: argparse.Namespace) -> Any:
+    """The report cache of a command, or ``None``; an unusable default cache is a warning, not an error."""
+    from .cache import CacheError, default_cache_url, open_cache
+
+    url = getattr(args, "cache", None)
+    if url == "off":
+        return None
+    try:
+        cache = open_cache(url or default_cache_url())
+        cache.ping()
+        return cache
+    except CacheError as exc:
+        if url:  # asked for explicitly: an error
+            raise OptionError("--cache", str(exc)) from None
+        sys.stderr.write(f"pimech: warning: working without a report cache ({exc})\n")
+        return None
+
+
 def _options(args: argparse.Namespace, model: str | None = None) -> AnalysisOptions:
     values = {f.name: getattr(args, f.name, None) for f in option_fields()}
     given = getattr(args, "symmetries", None)
@@ -54,6 +87,7 @@ def _options(args: argparse.Namespace, model: str | None = None) -> AnalysisOpti
 
 
 def _parser() -> argparse.ArgumentParser:
+    from .datasets.bop_convert import TARGETS
     from .io import FORMATS
     from .labels import FRAMES, OPERATIONS
 
@@ -71,6 +105,7 @@ def _parser() -> argparse.ArgumentParser:
                    help="use these symmetries (BOP models_info.json or one entry) instead of detecting them")
     a.add_argument("--obj-id", type=int, default=None,
                    help="entry of --symmetries (default: from an obj_NNNNNN file name)")
+    add_cache_flag(a)
 
     p = sub.add_parser("poses", help="convert pose labels")
     psub = p.add_subparsers(dest="operation", required=True, parser_class=_Parser)
@@ -80,11 +115,12 @@ def _parser() -> argparse.ArgumentParser:
     for name in OPERATIONS:
         q = psub.add_parser(name, help=texts[name])
         q.add_argument("model")
-        q.add_argument("--input", required=True, help="POSES.json or scene_gt.json")
-        q.add_argument("--output", help="output file (default: stdout)")
+        q.add_argument("--input", required=True, help="POSES.json, scene_gt.json, or a .parquet/.arrow pose table")
+        q.add_argument("--output", help="output file (default: stdout; a table needs one)")
         q.add_argument("--obj-id", type=int, default=None,
                        help="convert records of this obj_id (default: from obj_NNNNNN file name)")
         add_option_flags(q)
+        add_cache_flag(q)
         if name == "canonicalize":
             q.add_argument("--frame", choices=list(FRAMES), default=FRAMES[0],
                            help="express canonical labels in the PA frame (default) or the model frame")
@@ -93,6 +129,27 @@ def _parser() -> argparse.ArgumentParser:
     m.add_argument("models_dir")
     m.add_argument("--output", help="output file (default: stdout)")
     add_option_flags(m)
+    add_engine_flags(m)
+    add_cache_flag(m)
+    m.add_argument("--keep-going", action="store_true",
+                   help="analyse the other models when one fails (list failures, exit 1)")
+
+    b = sub.add_parser("bop", help="whole BOP datasets")
+    bsub = b.add_subparsers(dest="bop_command", required=True, parser_class=_Parser)
+    c = bsub.add_parser("convert", help="convert every scene_gt.json of a BOP dataset")
+    c.add_argument("dataset_dir")
+    c.add_argument("output_dir")
+    c.add_argument("--to", required=True, choices=list(TARGETS), help="the labels to write")
+    c.add_argument("--frame", choices=list(FRAMES), default=None,
+                   help="frame of canonical labels (default: model, usable with the dataset's models)")
+    c.add_argument("--split", action="append", default=None, metavar="NAME",
+                   help="a split folder to convert (repeatable; default: every split)")
+    c.add_argument("--models", default=None, help="models folder (default: DATASET_DIR/models)")
+    c.add_argument("--resume", action="store_true", help="skip scenes already converted from the same input")
+    c.add_argument("--quiet", action="store_true", help="no progress bar")
+    add_option_flags(c)
+    add_engine_flags(c)
+    add_cache_flag(c)
 
     s = sub.add_parser("serve", help="run the HTTP service")
     s.add_argument("--host", default=None)
@@ -179,7 +236,7 @@ def _cmd_analyze(args: argparse.Namespace) -> None:
 
     if args.obj_id is not None and args.symmetries is None:
         raise OptionError("--obj-id", "selects an entry of --symmetries; give --symmetries FILE too")
-    report = analyze(args.model, options=_options(args, args.model))
+    report = analyze(args.model, options=_options(args, args.model), cache=_cache(args))
     _warn_given(report)
     if args.html:
         from .view import write_html
@@ -194,25 +251,89 @@ def _cmd_analyze(args: argparse.Namespace) -> None:
 
 
 def _cmd_poses(args: argparse.Namespace) -> None:
+    from .arrow import TABLE_SUFFIXES
     from .labels import convert
     from .posefile import object_number, read_pose_document
     from .report import analyze
 
     obj_id = args.obj_id if args.obj_id is not None else object_number(args.model)
+    frame = getattr(args, "frame", "principal")
+    if Path(args.input).suffix.lower() in TABLE_SUFFIXES:
+        _poses_table(args, obj_id, frame)
+        return
     document = read_pose_document(args.input, obj_id)
     rotations, translations = document.arrays()
-    report = analyze(args.model, options=_options(args))
+    report = analyze(args.model, options=_options(args), cache=_cache(args))
     try:
-        out = convert(report, args.operation, rotations, translations, frame=getattr(args, "frame", "principal"))
+        out = convert(report, args.operation, rotations, translations, frame=frame)
     except PimechError as exc:
         raise exc.relocated(args.input) if exc.where.startswith("poses") else exc from None
     _write_json(document.updated(out.rotation, out.translation, out.symmetry_records() or None), args.output)
 
 
+def _poses_table(args: argparse.Namespace, obj_id: int | None, frame: str) -> None:
+    """A Parquet/Arrow pose table: rows of other objects (an ``obj_id`` column) pass through."""
+    import numpy as np
+
+    from . import arrow
+    from .labels import convert
+    from .report import analyze
+
+    if not args.output:
+        raise OptionError("--output", "a pose table is written to a file: give --output OUT.parquet or .arrow")
+    if Path(args.output).suffix.lower() not in arrow.TABLE_SUFFIXES:
+        raise OptionError("--output", f"must end in one of {', '.join(arrow.TABLE_SUFFIXES)}")
+    table = arrow.read_table(args.input)
+    mine = np.ones(table.num_rows, dtype=bool)
+    if "obj_id" in table.column_names and obj_id is not None:
+        mine = table.column("obj_id").to_numpy(zero_copy_only=False) == obj_id
+    rot, tra = arrow.poses_of(table, f"{args.input}: poses")
+    report = analyze(args.model, options=_options(args), cache=_cache(args))
+    try:
+        out = convert(report, args.operation, rot[mine], tra[mine], frame=frame)
+    except PimechError as exc:
+        raise exc.relocated(args.input) if exc.where.startswith("poses") else exc from None
+    rot, tra = rot.copy(), tra.copy()
+    rot[mine], tra[mine] = out.rotation, out.translation
+    index = angle = None
+    if out.sym_index is not None and out.sym_angle_deg is not None:
+        index, angle = np.full(table.num_rows, -1, dtype=np.int64), np.full(table.num_rows, np.nan)
+        index[mine], angle[mine] = out.sym_index.reshape(-1), out.sym_angle_deg.reshape(-1)
+    arrow.write_table(arrow.with_poses(table, rot, tra, index, angle), args.output)
+
+
 def _cmd_models_info(args: argparse.Namespace) -> None:
     from .bop import models_info
+    from .datasets.engine import open_engine
 
-    _write_json(models_info(args.models_dir, progress=True, options=_options(args)), args.output)
+    engine = open_engine(args.jobs, args.scheduler)
+    try:
+        info, result = models_info(args.models_dir, _options(args), engine=engine, cache=_cache(args),
+                                   keep_going=args.keep_going, progress=True)
+    finally:
+        engine.close()
+    _write_json(info, args.output)
+    for path, message in result.failures:
+        sys.stderr.write(f"pimech: failed: {message if message.startswith(path) else f'{path}: {message}'}\n")
+    if result.failures:
+        raise _Failed(f"{len(result.failures)} of {len(result.failures) + len(result.reports)} models failed")
+
+
+def _cmd_bop(args: argparse.Namespace) -> None:
+    from .datasets.bop_convert import convert_dataset
+
+    summary = convert_dataset(Path(args.dataset_dir), Path(args.output_dir), args.to, args.frame, args.split,
+                              Path(args.models) if args.models else None, _options(args), args.jobs,
+                              args.scheduler, _cache(args), args.resume, progress=not args.quiet)
+    for failure in summary.failures:
+        sys.stderr.write(f"pimech: failed: {failure}\n")
+    sys.stdout.write(summary.line() + "\n")
+    if summary.failures:
+        raise _Failed(f"{len(summary.failures)} failures")
+
+
+class _Failed(Exception):
+    """Some items of a batch failed (listed already): exit status 1."""
 
 
 def _cmd_serve(args: argparse.Namespace) -> None:
@@ -226,7 +347,7 @@ def _cmd_serve(args: argparse.Namespace) -> None:
 
 
 HANDLERS = {"analyze": _cmd_analyze, "poses": _cmd_poses, "models-info": _cmd_models_info,
-            "serve": _cmd_serve}
+            "bop": _cmd_bop, "serve": _cmd_serve}
 
 
 def configure_process() -> None:
@@ -250,6 +371,9 @@ def main(argv: list[str] | None = None) -> int:
     except PimechError as exc:
         sys.stderr.write(f"pimech: {exc}\n")
         return EXIT_BAD_INPUT
+    except _Failed as exc:
+        sys.stderr.write(f"pimech: {exc}\n")
+        return EXIT_FAILED
     except KeyboardInterrupt:
         sys.stderr.write("pimech: interrupted\n")
         return 130

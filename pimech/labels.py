@@ -24,6 +24,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from . import poses
 from .errors import OptionError
 from .poses import as_rotations
 
@@ -106,6 +107,6 @@ def convert(report: Report, operation: str, rotation: ArrayLike, translation: Ar
     r_pa, t_pa = report.to_principal(rotation, translation)  # validates the poses
     result = canonicalize(r_pa, sym.discrete, sym.continuous_axes, ref, validate=False)
     r, t = result.rotation, t_pa
-    if frame == "model":
-        r, t = report.to_original(r, t)
+    if frame == "model":  # canonical rotations are proper by construction: not validated again
+        r, t = poses.to_original(r, t, report.rotation, report.origin, validate=False)
     return Converted(r, t, result.index, np.degrees(result.angle))

@@ -44,7 +44,9 @@ def as_rotations(rotations: ArrayLike, where: str = "poses") -> NDArray[np.float
     flat = r.reshape(-1, 3, 3)
     finite: NDArray[np.bool_] = np.asarray(np.isfinite(flat).all(axis=(1, 2)))
     err = np.abs(flat @ np.swapaxes(flat, 1, 2) - np.eye(3)).max(axis=(1, 2))
-    det = np.linalg.det(np.where(finite[:, None, None], flat, 0.0))
+    # The determinant as a triple product of the rows (LAPACK per 3×3 is ten times slower).
+    safe = np.where(finite[:, None, None], flat, 0.0)
+    det = np.einsum("ni,ni->n", safe[:, 0], np.cross(safe[:, 1], safe[:, 2]))
     bad = np.flatnonzero(~finite | ~(err <= thresholds.orthonormal) | ~(det > 0))
     if bad.size:
         i = int(bad[0])
@@ -99,9 +101,14 @@ def to_principal(rotation: ArrayLike, translation: ArrayLike, frame_rotation: ND
 
 def to_original(rotation_pa: ArrayLike, translation_pa: ArrayLike,
                 frame_rotation: NDArray[np.float64],
-                centroid: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-    """PA-frame poses to model-frame poses: ``R = R_pa Vᵀ``, ``t = t_pa − R c``."""
-    r_pa = as_rotations(rotation_pa)
-    t_pa = as_translations(translation_pa, r_pa.shape[:-2])
+                centroid: NDArray[np.float64], validate: bool = True
+                ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """PA-frame poses to model-frame poses: ``R = R_pa Vᵀ``, ``t = t_pa − R c``
+    (``validate=False`` only for poses this library just produced)."""
+    if validate:
+        r_pa = as_rotations(rotation_pa)
+        t_pa = as_translations(translation_pa, r_pa.shape[:-2])
+    else:
+        r_pa, t_pa = np.asarray(rotation_pa, np.float64), np.asarray(translation_pa, np.float64)
     r = r_pa @ frame_rotation.T
     return r, t_pa - r @ centroid

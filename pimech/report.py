@@ -225,7 +225,7 @@ def analyze_geometry(geometry: Geometry, options: AnalysisOptions) -> Report:
 
 
 def analyze(source: Any, inertia: str | None = None, *, format: str | None = None, name: str | None = None,
-            options: AnalysisOptions | None = None, **option_values: Any) -> Report:
+            options: AnalysisOptions | None = None, cache: Any = None, **option_values: Any) -> Report:
     """Analyse a model: principal frame, symmetry group, BOP symmetries.
 
     Parameters
@@ -240,9 +240,13 @@ def analyze(source: Any, inertia: str | None = None, *, format: str | None = Non
         Name used in messages and as the report's ``source``.
     options : AnalysisOptions, optional
         All options at once; or give them as keywords (``symmetry=False``,
-        ``tolerance=0.02``, ``detail_area=0.1``, ``angle_step_deg=5``,
+        ``tolerance=0.02``, ``detail_area=0.15``, ``angle_step_deg=5``,
         ``max_fold=24``, ``symmetries=<BOP entry>``): see
         :class:`~pimech.options.AnalysisOptions`.
+    cache : ReportCache or str, optional
+        A report cache (or its URL, see :func:`pimech.cache.open_cache`): a
+        report found there by object id is returned, a new one is stored
+        (the cache the service and batch jobs share).
 
     Returns
     -------
@@ -253,4 +257,29 @@ def analyze(source: Any, inertia: str | None = None, *, format: str | None = Non
     elif inertia is not None or option_values:
         raise OptionError("options", "give either an AnalysisOptions or keyword options, not both")
     geometry: Geometry = load(source, format=format, name=name)
-    return analyze_geometry(geometry, options)
+    if cache is None:
+        return analyze_geometry(geometry, options)
+    return _through_cache(geometry, options, cache)
+
+
+#: The ``source`` of a report written to a shared cache: names are never shared.
+SHARED_SOURCE = "<upload>"
+
+
+def _through_cache(geometry: Geometry, options: AnalysisOptions, cache: Any) -> Report:
+    import json
+    from dataclasses import replace
+
+    from .cache import open_cache
+
+    store = open_cache(cache) if isinstance(cache, str) else cache
+    opts = options.resolved(geometry)
+    oid = object_id(geometry, opts.key())
+    body = store.get(oid)
+    if body is not None:
+        return replace(Report.from_dict(json.loads(body)), source=geometry.source)
+    report = analyze_geometry(geometry, opts)
+    doc = report.to_dict()
+    doc["source"] = SHARED_SOURCE
+    store.put(oid, json.dumps(doc, separators=(",", ":")).encode())
+    return report

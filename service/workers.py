@@ -238,10 +238,10 @@ def _converter_init(parent: int) -> None:
 
 
 class Converter:
-    """Pose bodies converted off the event loop: small ones in a thread, large
-    ones in a spawned process — orjson and numpy's list conversions hold the
-    GIL for seconds on a million poses, which a thread would not hide from the
-    event loop."""
+    """Pose bodies converted off the event loop: binary and small ones in a
+    thread, large JSON ones in a spawned process — orjson and numpy's list
+    conversions hold the GIL for seconds on a million poses, which a thread
+    would not hide from the event loop."""
 
     #: Bodies up to this size are converted in a thread (no inter-process copy).
     SMALL_BODY = 1 << 20
@@ -264,8 +264,9 @@ class Converter:
             raise QueueFull()
         self._pending += 1
         try:
-            body = args[1]
-            if len(body) <= self.SMALL_BODY:
+            kind, body = args[0], args[1]
+            # NPY and Arrow are parsed in C with the GIL released: a thread will do.
+            if len(body) <= self.SMALL_BODY or kind != "application/json":
                 return await asyncio.to_thread(convert_poses, *args)
             try:
                 return await asyncio.get_running_loop().run_in_executor(self._pool, convert_poses, *args)

@@ -10,7 +10,7 @@ import pytest
 
 import pimech
 from tests.support import shapes
-from tests.support.servers import Server, npy_bytes, ply_bytes, pose_records
+from tests.support.servers import Server, npy_bytes, ply_bytes, pose_records, problem
 
 
 @pytest.fixture(scope="module")
@@ -109,3 +109,62 @@ def test_pose_limits_and_media(server: Server, hexagon):
     assert r.status_code == 422
     r = httpx.post(f"{server.url}/v1/objects/{'0' * 32}/poses/canonicalize", json={"poses": records})
     assert r.status_code == 404 and r.headers["content-type"] == "application/problem+json"
+
+
+def arrow_stream(records, extra=None) -> bytes:
+    import pyarrow as pa
+
+    columns = {"cam_R_m2c": pa.FixedSizeListArray.from_arrays(
+                   pa.array(np.ravel([r["cam_R_m2c"] for r in records]).astype(float)), 9),
+               "cam_t_m2c": pa.FixedSizeListArray.from_arrays(
+                   pa.array(np.ravel([r["cam_t_m2c"] for r in records]).astype(float)), 3),
+               **(extra or {})}
+    table = pa.table(columns)
+    sink = pa.BufferOutputStream()
+    with pa.ipc.new_stream(sink, table.schema) as writer:
+        for batch in table.to_batches(max_chunksize=100):
+            writer.write_batch(batch)
+    return bytes(sink.getvalue())
+
+
+@pytest.mark.parametrize("op", ["to-principal", "to-original", "canonicalize"])
+def test_arrow_agrees_with_json_and_keeps_columns(server: Server, hexagon, op):
+    import pyarrow as pa
+
+    oid, _ = hexagon
+    records, _, _ = pose_records(300, seed=7)
+    labels = [f"image-{i}" for i in range(300)]
+    body = arrow_stream(records, {"label": pa.array(labels), "score": pa.array(np.linspace(0, 1, 300))})
+    r = httpx.post(f"{server.url}/v1/objects/{oid}/poses/{op}", content=body,
+                   headers={"content-type": "application/vnd.apache.arrow.stream"}, timeout=60)
+    assert r.status_code == 200, r.text
+    assert r.headers["content-type"] == "application/vnd.apache.arrow.stream"
+    table = pa.ipc.open_stream(r.content).read_all()
+    assert table.column("label").to_pylist() == labels
+    np.testing.assert_allclose(table.column("score").to_numpy(), np.linspace(0, 1, 300))
+    js = httpx.post(f"{server.url}/v1/objects/{oid}/poses/{op}", json={"poses": records}, timeout=60).json()["poses"]
+    np.testing.assert_allclose(np.asarray(table.column("cam_R_m2c").to_pylist()),
+                               [p["cam_R_m2c"] for p in js], atol=1e-12)
+    np.testing.assert_allclose(np.asarray(table.column("cam_t_m2c").to_pylist()),
+                               [p["cam_t_m2c"] for p in js], atol=1e-12)
+    if op == "canonicalize":
+        assert table.column("sym_index").to_pylist() == [p["sym_index"] for p in js]
+        np.testing.assert_allclose(table.column("sym_angle_deg").to_numpy(), [p["sym_angle_deg"] for p in js])
+
+
+def test_arrow_limits_and_errors(server: Server, hexagon):
+    oid, _ = hexagon
+    url = f"{server.url}/v1/objects/{oid}/poses/to-principal"
+    headers = {"content-type": "application/vnd.apache.arrow.stream"}
+    records, _, _ = pose_records(1200)  # the module server allows 1000 poses
+    p = problem(httpx.post(url, content=arrow_stream(records), headers=headers, timeout=60), 413)
+    assert p["limit"] == 1000
+    problem(httpx.post(url, content=b"not arrow", headers=headers), 400)
+    import pyarrow as pa
+
+    sink = pa.BufferOutputStream()
+    table = pa.table({"x": [1, 2]})
+    with pa.ipc.new_stream(sink, table.schema) as writer:
+        writer.write_table(table)
+    p = problem(httpx.post(url, content=bytes(sink.getvalue()), headers=headers), 422)
+    assert "cam_R_m2c" in p["detail"]

@@ -1,0 +1,254 @@
+"""Converting a whole BOP dataset: ``pimech bop convert``.
+
+Every model of ``models/`` is analysed once (through the report cache and an
+engine, :mod:`pimech.datasets.collection`); then every ``scene_gt.json`` of
+the chosen splits is converted with :func:`pimech.labels.convert`, one scene
+at a time (memory is bounded by the largest scene, not the dataset), keeping
+every other key and every record of objects it does not know. The output
+mirrors the input::
+
+    OUTPUT_DIR/<split>/<scene>/scene_gt.json
+    OUTPUT_DIR/<split>/<scene>/scene_gt_sym.json   (--to canonical: sym_index, sym_angle_deg per record)
+    OUTPUT_DIR/models_info.json                    (pimech's BOP symmetries)
+    OUTPUT_DIR/pimech_frames.json                  (per obj_id: object id, V, origin, group)
+
+Each file is written atomically (temporary file and rename), and each scene
+last writes a manifest of what it was made from (the input's hash, the model
+object ids, the target); ``--resume`` skips the scenes whose manifest
+matches, so a run killed at any moment and started again produces the same
+output as an uninterrupted one.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from ..errors import OptionError, PoseError
+from ..labels import FRAMES, convert
+from ..posefile import ROTATION_KEY, TRANSLATION_KEY, pose_arrays
+from .files import write_atomic
+
+TARGETS = ("principal", "canonical", "original")
+#: The operation of each target, and the frame its labels are in by default.
+OPERATION = {"principal": "to-principal", "canonical": "canonicalize", "original": "to-original"}
+MANIFEST = ".pimech_scene.json"
+SCENE_GT = "scene_gt.json"
+SCENE_SYM = "scene_gt_sym.json"
+
+
+@dataclass
+class SceneResult:
+    """What converting one scene did."""
+
+    scene: str
+    converted: int = 0
+    passed_through: int = 0
+    skipped: bool = False
+    error: str | None = None
+    unknown_objects: set[int] = field(default_factory=set)
+
+
+def find_splits(dataset: Path) -> list[str]:
+    """Sub-folders holding scene folders with a ``scene_gt.json`` (``models*`` excluded)."""
+    out = []
+    for sub in sorted(p for p in dataset.iterdir() if p.is_dir() and not p.name.startswith("models")):
+        if any((scene / SCENE_GT).is_file() for scene in sub.iterdir() if scene.is_dir()):
+            out.append(sub.name)
+    return out
+
+
+def find_scenes(dataset: Path, splits: list[str]) -> list[tuple[str, str]]:
+    """``(split, scene)`` of every scene folder with a ``scene_gt.json``, in order."""
+    out = []
+    for split in splits:
+        folder = dataset / split
+        if not folder.is_dir():
+            raise OptionError("--split", f"{folder} is not a folder")
+        out += [(split, s.name) for s in sorted(folder.iterdir()) if (s / SCENE_GT).is_file()]
+    return out
+
+
+def _manifest(digest: str, models: dict[str, str], target: str, frame: str, outputs: list[str]) -> dict[str, Any]:
+    return {"input_sha256": digest, "models": models, "to": target, "frame": frame, "outputs": outputs}
+
+
+def convert_scene(input_path: str, out_dir: str, reports: dict[int, Any], target: str, frame: str,
+                  resume: bool) -> SceneResult:
+    """Convert one ``scene_gt.json`` (a worker task; writes its outputs, then its manifest)."""
+    import orjson
+
+    src, dst = Path(input_path), Path(out_dir)
+    name = f"{src.parent.parent.name}/{src.parent.name}"
+    result = SceneResult(name)
+    try:
+        raw = src.read_bytes()
+    except OSError as exc:
+        result.error = f"{name}/{SCENE_GT}: cannot read file ({exc.strerror or exc})"
+        return result
+    digest = hashlib.sha256(raw).hexdigest()
+    try:
+        doc = orjson.loads(raw)
+    except orjson.JSONDecodeError as exc:
+        result.error = f"{name}/{SCENE_GT}: invalid JSON ({str(exc)[:80]})"
+        return result
+    if not isinstance(doc, dict) or not all(isinstance(v, list) for v in doc.values()):
+        result.error = f"{name}/{SCENE_GT}: expected a scene_gt.json mapping of image ids to record lists"
+        return result
+    # Which records belong to which known object; everything else passes through.
+    places: dict[int, list[tuple[str, int]]] = {}
+    for image, records in doc.items():
+        for k, rec in enumerate(records):
+            obj = rec.get("obj_id") if isinstance(rec, dict) else None
+            if type(obj) is int and obj in reports:
+                places.setdefault(obj, []).append((image, k))
+            else:
+                result.passed_through += 1
+                if type(obj) is int:
+                    result.unknown_objects.add(obj)
+    models = {str(obj): reports[obj].object_id for obj in sorted(places)}
+    outputs = [SCENE_GT] + ([SCENE_SYM] if target == "canonical" else [])
+    expected = _manifest(digest, models, target, frame, outputs)
+    if resume:
+        try:
+            done = json.loads((dst / MANIFEST).read_text())
+        except (OSError, ValueError):
+            done = None
+        if done == expected and all((dst / o).is_file() for o in outputs):
+            result.skipped = True
+            result.passed_through = 0
+            return result
+    sym: dict[str, list[Any]] = {image: [None] * len(records) for image, records in doc.items()}
+    for obj, where in places.items():
+        records = [doc[image][k] for image, k in where]
+        try:
+            rot, tra = pose_arrays(records, "records", check_booleans=b"true" in raw or b"false" in raw)
+            out = convert(reports[obj], OPERATION[target], rot, tra, frame=frame)
+        except PoseError as exc:
+            bad = where[exc.index] if exc.index is not None and exc.index < len(where) else None
+            place = f"image {bad[0]}, record {bad[1]}" if bad else "records"
+            result.error = f"{name}/{SCENE_GT}: {place} (obj_id {obj}): {exc.what}"
+            return result
+        r_rows = out.rotation.reshape(-1, 9).tolist()
+        t_rows = out.translation.reshape(-1, 3).tolist()
+        idx = None if out.sym_index is None else out.sym_index.reshape(-1).tolist()
+        ang = None if out.sym_angle_deg is None else out.sym_angle_deg.reshape(-1).tolist()
+        for i, (image, k) in enumerate(where):
+            rec = doc[image][k]  # the document is ours: edited in place, not copied
+            rec[ROTATION_KEY], rec[TRANSLATION_KEY] = r_rows[i], t_rows[i]
+            if idx is not None and ang is not None:
+                sym[image][k] = {"sym_index": idx[i], "sym_angle_deg": ang[i]}
+        result.converted += len(where)
+    write_atomic(dst / SCENE_GT, orjson.dumps(doc, option=orjson.OPT_INDENT_2))
+    if target == "canonical":
+        write_atomic(dst / SCENE_SYM, orjson.dumps(sym, option=orjson.OPT_INDENT_2))
+    write_atomic(dst / MANIFEST, json.dumps(expected, sort_keys=True).encode())  # last: the scene is complete
+    return result
+
+
+@dataclass
+class ConvertSummary:
+    scenes: int = 0
+    skipped: int = 0
+    failed_scenes: int = 0
+    converted: int = 0
+    passed_through: int = 0
+    failures: list[str] = field(default_factory=list)
+    seconds: float = 0.0
+
+    def line(self) -> str:
+        done = self.scenes - self.skipped - self.failed_scenes
+        return (f"{self.scenes} scenes ({done} converted, {self.skipped} already done, {self.failed_scenes} "
+                f"failed), {self.converted} records converted, {self.passed_through} passed through, "
+                f"{len(self.failures)} failures, {self.seconds:.1f} s")
+
+
+def _clean_temporaries(root: Path) -> None:
+    """Remove what a killed run's atomic writes left behind (``.name.XXXX.tmp``)."""
+    if root.is_dir():
+        for tmp in root.rglob(".*.tmp"):
+            tmp.unlink(missing_ok=True)
+
+
+def frames_document(reports: dict[int, Any]) -> dict[str, Any]:
+    return {str(obj): {"object_id": r.object_id, "rotation": r.rotation.tolist(), "origin": r.origin.tolist(),
+                       "centroid": r.centroid.tolist(),
+                       "group": None if r.symmetry is None else r.symmetry.name}
+            for obj, r in sorted(reports.items())}
+
+
+def convert_dataset(dataset: Path, output: Path, target: str, frame: str | None, splits: list[str] | None,
+                    models: Path | None, options: Any, jobs: int | None, scheduler: str | None, cache: Any,
+                    resume: bool, progress: bool) -> ConvertSummary:
+    """The whole dataset; see the module text. Raises ``OptionError`` for bad arguments."""
+    from ..bop import model_files, model_info
+    from .collection import analyze_collection
+    from .engine import LocalEngine, open_engine
+
+    if target not in TARGETS:
+        raise OptionError("--to", f"must be one of {', '.join(TARGETS)}, got {target!r}")
+    frame = frame or ("model" if target == "canonical" else "principal")
+    if frame not in FRAMES:
+        raise OptionError("--frame", f"must be one of {', '.join(FRAMES)}")
+    if target != "canonical" and frame != "principal":
+        raise OptionError("--frame", "applies to --to canonical only")
+    if not dataset.is_dir():
+        raise OptionError(str(dataset), "is not a folder")
+    if output.resolve() == dataset.resolve():
+        raise OptionError(str(output), "must not be the dataset folder itself")
+    splits = splits or find_splits(dataset)
+    if not splits:
+        raise OptionError(str(dataset), "holds no split folder of scenes with scene_gt.json")
+    scenes = find_scenes(dataset, splits)
+    files = model_files(models or dataset / "models")
+    started = time.perf_counter()
+    summary = ConvertSummary(scenes=len(scenes))
+    _clean_temporaries(output)
+
+    engine = open_engine(jobs, scheduler)
+    try:
+        result = analyze_collection(files, options, engine, cache, keep_going=True, progress=progress)
+    finally:
+        engine.close()
+    summary.failures += [f"{path}: {message.removeprefix(path + ': ')}" for path, message in result.failures]
+    reports = result.reports
+    write_atomic(output / "models_info.json",
+                 json.dumps({str(k): model_info(r) for k, r in sorted(reports.items())}, indent=2).encode())
+    write_atomic(output / "pimech_frames.json", json.dumps(frames_document(reports), indent=2).encode())
+
+    bar = None
+    if progress:
+        from .collection import _progress
+
+        bar = _progress(len(scenes), "scene")
+    local = LocalEngine(jobs)  # scenes are read and written here: local processes
+    try:
+        work = (((split, scene), (str(dataset / split / scene / SCENE_GT), str(output / split / scene), reports,
+                                  target, frame, resume))
+                for split, scene in scenes)
+        for _, res, error in local.map_unordered(convert_scene, work):
+            if error is not None:
+                summary.failed_scenes += 1
+                summary.failures.append(f"internal error ({type(error).__name__}: {str(error)[:200]})")
+            elif res.error is not None:
+                summary.failed_scenes += 1
+                summary.failures.append(res.error)
+            else:
+                summary.skipped += res.skipped
+                summary.converted += res.converted
+                summary.passed_through += res.passed_through
+            if bar is not None:
+                bar.update()
+                rate = summary.converted / max(time.perf_counter() - started, 1e-9)
+                bar.set_postfix_str(f"{rate:,.0f} poses/s")
+    finally:
+        local.close()
+        if bar is not None:
+            bar.close()
+    summary.seconds = time.perf_counter() - started
+    return summary
+

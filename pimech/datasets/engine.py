@@ -1,0 +1,178 @@
+"""Where batch work runs: local worker processes, or an existing Dask cluster.
+
+Both run module-level functions on picklable arguments and hand back results
+as they complete; at most a bounded number of tasks is in flight, so a
+collection of a million models is never held in memory at once. Tasks carry
+their input bytes, so Dask workers need no shared filesystem.
+"""
+
+from __future__ import annotations
+
+import concurrent.futures
+import multiprocessing
+import os
+from collections.abc import Callable, Iterable, Iterator
+from typing import Any, Protocol
+
+from ..errors import OptionError
+
+#: How long a scheduler may take to answer before it counts as unreachable.
+CONNECT_TIMEOUT_S = 20.0
+
+
+class Engine(Protocol):
+    name: str
+    workers: int
+
+    def map_unordered(self, fn: Callable[..., Any], items: Iterable[tuple[Any, tuple[Any, ...]]]
+                      ) -> Iterator[tuple[Any, Any, BaseException | None]]:
+        """``(key, result, error)`` for each ``(key, args)`` item, in completion order."""
+        ...
+
+    def close(self) -> None: ...
+
+
+def _worker_init() -> None:
+    from ..cli import configure_process
+
+    configure_process()
+
+
+#: The variables that size the thread pools of OpenMP (Open3D), BLAS and numba.
+THREAD_VARIABLES = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "NUMBA_NUM_THREADS")
+
+
+class _LimitedProcess(multiprocessing.get_context("spawn").Process):  # type: ignore[misc]
+    """A spawned process whose interpreter starts with ``threads`` threads per pool."""
+
+    threads = 1
+
+    def start(self) -> None:
+        saved = {name: os.environ.get(name) for name in THREAD_VARIABLES}
+        os.environ.update({name: str(self.threads) for name in THREAD_VARIABLES if saved[name] is None})
+        try:
+            super().start()
+        finally:
+            for name, value in saved.items():
+                if value is None:
+                    os.environ.pop(name, None)
+
+
+class _LimitedContext(type(multiprocessing.get_context("spawn"))):  # type: ignore[misc]
+    """Spawn, with thread limits in each child's environment (see :func:`_spawn_context`)."""
+
+    def __init__(self, threads: int) -> None:
+        super().__init__()
+        self.threads = threads
+
+    def Process(self, *args: Any, **kwargs: Any) -> _LimitedProcess:
+        process = _LimitedProcess(*args, **kwargs)
+        process.threads = self.threads
+        return process
+
+
+def _spawn_context(threads: int) -> Any:
+    """A spawn context whose children start with ``threads`` threads per pool.
+
+    One analysis keeps ~1.7 cores busy through Open3D, BLAS and numba, yet runs
+    faster on one core; several workers each single-threaded (or ``cores /
+    workers``) are what scales. The limits must be in a child's environment
+    before its interpreter starts (BLAS reads them as numpy loads), so they
+    are set around each start only: this process's environment is left as it
+    was, and limits the user set are kept.
+    """
+    return _LimitedContext(threads)
+
+
+class LocalEngine:
+    """``jobs`` spawned worker processes on this machine (1: in this process)."""
+
+    def __init__(self, jobs: int | None = None) -> None:
+        cores = os.cpu_count() or 1
+        self.workers = max(1, jobs or cores)
+        self.name = f"{self.workers} local process{'es' if self.workers > 1 else ''}"
+        self._pool = None if self.workers == 1 else concurrent.futures.ProcessPoolExecutor(
+            max_workers=self.workers, mp_context=_spawn_context(max(1, cores // self.workers)),
+            initializer=_worker_init)
+
+    def map_unordered(self, fn: Callable[..., Any], items: Iterable[tuple[Any, tuple[Any, ...]]]
+                      ) -> Iterator[tuple[Any, Any, BaseException | None]]:
+        if self._pool is None:
+            for key, args in items:
+                try:
+                    yield key, fn(*args), None
+                except Exception as exc:
+                    yield key, None, exc
+            return
+        yield from _bounded(lambda args: self._pool.submit(fn, *args), items, 2 * self.workers,  # type: ignore[union-attr]
+                            concurrent.futures.wait, concurrent.futures.FIRST_COMPLETED)
+
+    def close(self) -> None:
+        if self._pool is not None:
+            self._pool.shutdown(wait=True, cancel_futures=True)
+
+
+class DaskEngine:
+    """An existing Dask distributed cluster (``dask scheduler`` / ``dask worker``)."""
+
+    def __init__(self, address: str) -> None:
+        try:
+            from distributed import Client
+        except ImportError:
+            raise OptionError("--scheduler", "Dask needs the distributed package (pip install 'pimech[dask]')") \
+                from None
+        try:
+            self._client = Client(address, timeout=CONNECT_TIMEOUT_S, set_as_default=False)
+        except (OSError, TimeoutError) as exc:
+            raise OptionError("--scheduler", f"cannot reach the Dask scheduler at {address} "
+                                             f"within {CONNECT_TIMEOUT_S:g} s ({str(exc)[:100]})") from None
+        self.workers = max(1, sum(w.get("nthreads", 1) for w in self._client.scheduler_info()["workers"].values()))
+        self.name = f"Dask at {address} ({self.workers} worker threads)"
+
+    def map_unordered(self, fn: Callable[..., Any], items: Iterable[tuple[Any, tuple[Any, ...]]]
+                      ) -> Iterator[tuple[Any, Any, BaseException | None]]:
+        from distributed import wait
+
+        def dask_wait(futures: set[Any], return_when: str) -> tuple[set[Any], set[Any]]:
+            with self._client.as_current():  # this client, not a process-wide default
+                done, not_done = wait(futures, return_when=return_when)
+            return set(done), set(not_done)
+
+        yield from _bounded(lambda args: self._client.submit(fn, *args, pure=False), items, 4 * self.workers,
+                            dask_wait, "FIRST_COMPLETED")
+
+    def close(self) -> None:
+        self._client.close()
+
+
+def _bounded(submit: Callable[[tuple[Any, ...]], Any], items: Iterable[tuple[Any, tuple[Any, ...]]], limit: int,
+             wait: Callable[..., tuple[set[Any], set[Any]]], first: Any
+             ) -> Iterator[tuple[Any, Any, BaseException | None]]:
+    """Keep at most ``limit`` futures in flight; yield each as it completes."""
+    pending: dict[Any, Any] = {}
+    source = iter(items)
+    exhausted = False
+    while True:
+        while not exhausted and len(pending) < limit:
+            try:
+                key, args = next(source)
+            except StopIteration:
+                exhausted = True
+                break
+            pending[submit(args)] = key
+        if not pending:
+            return
+        done, _ = wait(set(pending), return_when=first)
+        for future in done:
+            key = pending.pop(future)
+            try:
+                yield key, future.result(), None
+            except Exception as exc:
+                yield key, None, exc
+
+
+def open_engine(jobs: int | None = None, scheduler: str | None = None) -> Engine:
+    """Dask when ``scheduler`` is given, else ``jobs`` local processes (default: one per core)."""
+    if scheduler:
+        return DaskEngine(scheduler)
+    return LocalEngine(jobs)
