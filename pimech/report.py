@@ -281,5 +281,8 @@ def _through_cache(geometry: Geometry, options: AnalysisOptions, cache: Any) -> 
     report = analyze_geometry(geometry, opts)
     doc = report.to_dict()
     doc["source"] = SHARED_SOURCE
+    from .view import PREVIEW_KEY, preview
+
+    store.put(PREVIEW_KEY.format(object_id=oid), preview(geometry, report))  # first: a report has its preview
     store.put(oid, json.dumps(doc, separators=(",", ":")).encode())
     return report

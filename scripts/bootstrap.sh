@@ -15,6 +15,11 @@ fi
 if [ "${PIMECH_WITH_REDIS:-0}" = 1 ] && ! command -v redis-server >/dev/null 2>&1; then
     system_packages+=(redis-server redis-tools)
 fi
+# The browser tests drive Debian's chromium (Playwright with executable_path:
+# no browser download); a font so that pages render text.
+if [ "${PIMECH_WITH_BROWSER:-0}" = 1 ]; then
+    system_packages+=(chromium fonts-dejavu-core)
+fi
 missing=()
 for pkg in "${system_packages[@]}"; do
     dpkg-query -W -f='${Status}' "$pkg" 2>/dev/null | grep -q "install ok installed" || missing+=("$pkg")

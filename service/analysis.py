@@ -22,6 +22,13 @@ from .workers import WorkerPool
 T = TypeVar("T")
 
 
+def preview_key(object_id: str) -> str:
+    """Where an object's preview geometry is cached (beside its report)."""
+    from pimech.view import PREVIEW_KEY
+
+    return PREVIEW_KEY.format(object_id=object_id)
+
+
 class CacheUnavailable(Exception):
     """The report cache cannot be reached or written."""
 
@@ -139,8 +146,9 @@ class Analyzer:
                     cached = await self.cache.get(key)  # finished while we were claiming
                     if cached is not None:
                         return cached, False
-                    body = await self.pool.run("pimech_service.tasks:analyze", ident.geometry, ident.options,
-                                               timeout=self.settings.analysis_timeout_s)
+                    body, preview = await self.pool.run("pimech_service.tasks:analyze", ident.geometry,
+                                                        ident.options, timeout=self.settings.analysis_timeout_s)
+                    await self.cache.put(preview_key(key), preview)  # first: a stored report has its preview
                     await self.cache.put(key, body)  # only complete reports are ever written
                     self.computed += 1
                     return body, True

@@ -18,7 +18,7 @@ from pimech.cache import CacheError, open_cache
 from .analysis import Analyzer, AsyncCache
 from .api import problems
 from .api.deps import LRU
-from .api.routes import health, objects, poses
+from .api.routes import health, objects, poses, views
 from .core.config import Settings
 from .telemetry import Telemetry
 from .workers import Converter
@@ -74,7 +74,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
             await analyzer.stop()
             cache.sync.close()
 
-    app = FastAPI(title="pimech", version=__version__, lifespan=lifespan,
+    app = FastAPI(title="pimech", version=__version__, lifespan=lifespan, docs_url=None, redoc_url=None,
                   description="Principal frames, symmetry groups and canonical pose labels of 3D models.")
     app.state.settings, app.state.telemetry = settings, telemetry
     app.state.reports, app.state.objects = LRU(), LRU()
@@ -82,6 +82,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.include_router(objects.router)
     app.include_router(poses.router)
     app.include_router(health.router)
+    app.include_router(views.router)  # also /docs and /redoc, with their assets served here
     app.add_middleware(LatencyMiddleware, telemetry=telemetry)
     return app
 

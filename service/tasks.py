@@ -100,14 +100,15 @@ def identify(upload: Upload, option_values: dict[str, Any]) -> Identified:
     return Identified(object_id(geometry, options.key()), geometry, options)
 
 
-def analyze(geometry: Geometry, options: AnalysisOptions) -> bytes:
-    """The report JSON (compact)."""
+def analyze(geometry: Geometry, options: AnalysisOptions) -> tuple[bytes, bytes]:
+    """The report JSON (compact) and its preview (the page's decimated geometry)."""
     import orjson
 
     from pimech.report import analyze_geometry
+    from pimech.view import preview
 
     report = analyze_geometry(geometry, options)
-    return orjson.dumps(report.to_dict(), option=orjson.OPT_SERIALIZE_NUMPY)
+    return orjson.dumps(report.to_dict(), option=orjson.OPT_SERIALIZE_NUMPY), preview(geometry, report)
 
 
 # ------------------------------------------------------------------------ poses

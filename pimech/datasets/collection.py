@@ -24,17 +24,21 @@ from ..io import read_file
 from ..options import AnalysisOptions
 from ..report import SHARED_SOURCE, Report
 from ..thresholds import ALGORITHM_VERSION
+from ..view import PREVIEW_KEY
 from .engine import Engine
 
 
-def analyze_bytes(data: bytes, fmt: str, name: str, options: AnalysisOptions) -> tuple[str, bytes]:
-    """Worker task: ``(object id, report JSON)`` of one model file's bytes."""
-    from ..report import analyze
+def analyze_bytes(data: bytes, fmt: str, name: str, options: AnalysisOptions) -> tuple[str, bytes, bytes]:
+    """Worker task: ``(object id, report JSON, preview)`` of one model file's bytes."""
+    from ..io import load_bytes
+    from ..report import analyze_geometry
+    from ..view import preview
 
-    report = analyze(data, format=fmt, name=name, options=options)
+    geometry = load_bytes(data, fmt, name)
+    report = analyze_geometry(geometry, options)
     doc = report.to_dict()
     doc["source"] = SHARED_SOURCE
-    return report.object_id, json.dumps(doc, separators=(",", ":")).encode()
+    return report.object_id, json.dumps(doc, separators=(",", ":")).encode(), preview(geometry, report)
 
 
 def content_alias(data: bytes, fmt: str, options: AnalysisOptions) -> str:
@@ -112,9 +116,10 @@ def analyze_collection(files: list[tuple[int, Path]], options: AnalysisOptions, 
             if error is not None:
                 fail(path, _describe(error))
                 continue
-            oid, body = result
-            if cache is not None:
-                cache.put(oid, body)  # persisted as it arrives: a killed run resumes from here
+            oid, body, shown = result
+            if cache is not None:  # persisted as it arrives: a killed run resumes from here
+                cache.put(PREVIEW_KEY.format(object_id=oid), shown)
+                cache.put(oid, body)
                 cache.put(alias, oid.encode())
             out.computed += 1
             finish(number, body)
