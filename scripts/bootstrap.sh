@@ -39,7 +39,7 @@ fi
 stamp="$venv/.pimech-installed"
 if [ ! -f "$stamp" ] || [ pyproject.toml -nt "$stamp" ]; then
     "$venv/bin/python" -m pip install -q --upgrade pip
-    "$venv/bin/python" -m pip install -q -e ".[${PIMECH_EXTRAS:-service,arrow,dask,dev}]"
+    "$venv/bin/python" -m pip install -q -e ".[${PIMECH_EXTRAS:-service,arrow,dask,experiments,dev}]"
     touch "$stamp"
 fi
 export PATH="$PWD/$venv/bin:$PATH"

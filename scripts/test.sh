@@ -11,6 +11,6 @@ if ! redis-cli -h 127.0.0.1 -p 6379 ping >/dev/null 2>&1; then
     for _ in $(seq 50); do redis-cli -h 127.0.0.1 -p 6379 ping >/dev/null 2>&1 && break; sleep 0.1; done
 fi
 
-ruff check pimech service tests benchmarks scripts
+ruff check pimech service tests benchmarks scripts experiments
 mypy
 python -m pytest -n "${PIMECH_TEST_WORKERS:-2}" -q "$@"

@@ -1,0 +1,1 @@
+"""Reproducible experiments built on pimech (run as ``python -m experiments.<name>``)."""
