@@ -10,6 +10,8 @@ services:
     build:
       context: ..
       dockerfile: docker/Dockerfile
+      args:
+        BASE: ${PIMECH_BASE:-python:3.11-slim-bookworm}
     environment:
       PIMECH_CACHE: redis://redis:6379/0
       PIMECH_WORKERS: "2"
@@ -17,6 +19,7 @@ services:
     depends_on:
       redis:
         condition: service_healthy
+    stop_grace_period: 10s
     deploy:
       replicas: 2
     ports:

@@ -1,7 +1,13 @@
 #!/usr/bin/env bash
 # Idempotent set-up on Debian: system packages, a virtual environment in
-# .venv, pimech with its service and dev extras. Sourced by run.sh/test.sh
-# and by docker/Dockerfile, so the tested path is the container's path.
+# .venv, pimech with its extras. Sourced by run.sh/test.sh and run by
+# docker/Dockerfile, so the tested path is the container's path.
+#
+# Environment: PYTHON (interpreter), PIMECH_VENV (default .venv),
+# PIMECH_EXTRAS, PIMECH_EDITABLE=0 (a plain install, for images),
+# PIMECH_OPEN3D=open3d-cpu (Open3D's CPU-only wheel: the same module, a
+# third of the size), PIMECH_WITH_REDIS/BROWSER/CONTAINER=1 (test tools).
+# pip itself honours PIP_CERT (a CA bundle) and PIP_INDEX_URL.
 set -euo pipefail
 cd "$(dirname "${BASH_SOURCE[0]}")/.."
 
@@ -20,6 +26,11 @@ fi
 if [ "${PIMECH_WITH_BROWSER:-0}" = 1 ]; then
     system_packages+=(chromium fonts-dejavu-core)
 fi
+# The container test (scripts/container.sh): Podman with runc, and debootstrap
+# for a local Debian base image where no registry can be reached.
+if [ "${PIMECH_WITH_CONTAINER:-0}" = 1 ] && ! docker info >/dev/null 2>&1; then
+    system_packages+=(podman runc debootstrap)
+fi
 missing=()
 for pkg in "${system_packages[@]}"; do
     dpkg-query -W -f='${Status}' "$pkg" 2>/dev/null | grep -q "install ok installed" || missing+=("$pkg")
@@ -37,9 +48,46 @@ if [ ! -x "$venv/bin/python" ]; then
     "$python" -m venv "$venv"
 fi
 stamp="$venv/.pimech-installed"
+extras="${PIMECH_EXTRAS:-service,arrow,dask,experiments,dev}"
 if [ ! -f "$stamp" ] || [ pyproject.toml -nt "$stamp" ]; then
-    "$venv/bin/python" -m pip install -q --upgrade pip
-    "$venv/bin/python" -m pip install -q -e ".[${PIMECH_EXTRAS:-service,arrow,dask,experiments,dev}]"
+    pip=("$venv/bin/python" -m pip install -q)
+    "${pip[@]}" --upgrade pip
+    editable=(-e)
+    [ "${PIMECH_EDITABLE:-1}" = 1 ] || editable=()
+    if [ "${PIMECH_OPEN3D:-open3d}" = open3d ]; then
+        "${pip[@]}" "${editable[@]}" ".[$extras]"
+    else
+        # Another wheel of the same module: the project's requirements with
+        # open3d replaced; that wheel without the requirements it declares for
+        # Jupyter notebooks (ipywidgets, nbformat: Open3D's notebook viewer,
+        # which pimech never imports); then pimech without re-resolving.
+        mapfile -t requirements < <("$venv/bin/python" - "$extras" "$PIMECH_OPEN3D" <<'PY'
+import re, sys, tomllib
+project = tomllib.load(open("pyproject.toml", "rb"))["project"]
+extras, wheel = sys.argv[1].split(","), sys.argv[2]
+for requirement in project["dependencies"] + [r for e in extras for r in project["optional-dependencies"][e]]:
+    print(re.sub(r"^open3d(?=[<>=!~ ;]|$)", wheel, requirement))
+PY
+        )
+        wheel=() others=()
+        for requirement in "${requirements[@]}"; do
+            case "$requirement" in "$PIMECH_OPEN3D"*) wheel+=("$requirement") ;; *) others+=("$requirement") ;; esac
+        done
+        "${pip[@]}" --no-deps "${wheel[@]}"
+        mapfile -t -O "${#others[@]}" others < <("$venv/bin/python" - "$PIMECH_OPEN3D" <<'PY'
+import sys
+from importlib.metadata import requires
+from pip._vendor.packaging.requirements import Requirement
+for requirement in map(Requirement, requires(sys.argv[1]) or []):
+    if requirement.name not in {"ipywidgets", "nbformat"} and (
+            requirement.marker is None or requirement.marker.evaluate({"extra": ""})):
+        print(requirement)
+PY
+        )
+        "${pip[@]}" "${others[@]}"
+        "${pip[@]}" --no-deps "${editable[@]}" .
+    fi
     touch "$stamp"
 fi
-export PATH="$PWD/$venv/bin:$PATH"
+case "$venv" in /*) ;; *) venv="$PWD/$venv" ;; esac
+export PATH="$venv/bin:$PATH"

@@ -2,7 +2,7 @@
 # Set everything up (first run), then lint, type-check and run the test suite.
 set -euo pipefail
 cd "$(dirname "${BASH_SOURCE[0]}")/.."
-PIMECH_WITH_REDIS=1 PIMECH_WITH_BROWSER=1 source scripts/bootstrap.sh
+PIMECH_WITH_REDIS=1 PIMECH_WITH_BROWSER=1 PIMECH_WITH_CONTAINER=1 source scripts/bootstrap.sh
 
 # The Redis tests talk to a real server on 127.0.0.1:6379; start one if none answers.
 if ! redis-cli -h 127.0.0.1 -p 6379 ping >/dev/null 2>&1; then
