@@ -18,8 +18,8 @@ from pathlib import Path
 import numpy as np
 
 import pimech
+from pimech.symmetry.given import GivenSymmetries
 from pimech.symmetry.oracle import SurfaceOracle
-from pimech.symmetry.refine import Line
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -35,16 +35,7 @@ def main_axis(report):
 def claims_hold(report, geometry) -> tuple[float, float]:
     """Worst mean deviation and worst share within 2 % over the exported transforms (% of the diameter)."""
     oracle = SurfaceOracle(geometry, report.centroid)
-    bop = report.to_dict()["bop"]
-    motions = []
-    for m in bop["symmetries_discrete"]:
-        t = np.asarray(m).reshape(4, 4)
-        fixed = np.linalg.lstsq(np.eye(3) - t[:3, :3], t[:3, 3], rcond=1e-10)[0]
-        motions.append((t[:3, :3], fixed - report.centroid))
-    for c in bop["symmetries_continuous"]:
-        rot, cen = Line(np.asarray(c["axis"]), np.asarray(c["offset"]) - report.centroid).rotations(
-            np.radians([41.0, 137.0, 253.0]))
-        motions += list(zip(rot, cen, strict=True))
+    motions = GivenSymmetries.from_entry(report.to_dict()["bop"]).motions(report.centroid)
     if not motions:
         return 0.0, 100.0
     worst_mean, worst_within = 0.0, 100.0

@@ -86,17 +86,22 @@ def model_points(dataset: Path, obj: int) -> np.ndarray:
     return pimech.load(dataset / "models" / f"obj_{obj:06d}.ply").vertices
 
 
+def assert_same_poses(expected_root, actual_root):
+    """Every record of every scene under ``actual_root`` has the pose of its counterpart."""
+    for src in scene_files(expected_root):
+        a, b = records(src), records(actual_root / src.relative_to(expected_root))
+        for image in a:
+            for ra, rb in zip(a[image], b[image], strict=True):
+                np.testing.assert_allclose(rb["cam_R_m2c"], ra["cam_R_m2c"], atol=1e-9)
+                np.testing.assert_allclose(rb["cam_t_m2c"], ra["cam_t_m2c"], atol=1e-9)
+
+
 def test_principal_round_trip(dataset, converted, tmp_path):
     back = tmp_path / "back"
     code, _, err = run("bop", "convert", str(converted[("principal", None)]), str(back), "--to", "original",
                        "--models", str(dataset / "models"), "--cache", "off", "--quiet", "--jobs", "1")
     assert code == 0, err
-    for src in scene_files(dataset):
-        a, c = records(src), records(back / src.relative_to(dataset))
-        for image in a:
-            for ra, rc in zip(a[image], c[image], strict=True):
-                np.testing.assert_allclose(rc["cam_R_m2c"], ra["cam_R_m2c"], atol=1e-9)
-                np.testing.assert_allclose(rc["cam_t_m2c"], ra["cam_t_m2c"], atol=1e-9)
+    assert_same_poses(dataset, back)
 
 
 def test_canonical_labels_are_the_same_physical_poses_and_idempotent(dataset, converted, tmp_path):
@@ -120,12 +125,7 @@ def test_canonical_labels_are_the_same_physical_poses_and_idempotent(dataset, co
     code, _, err = run("bop", "convert", str(out), str(again), "--to", "canonical", "--models",
                        str(dataset / "models"), "--cache", "off", "--quiet", "--jobs", "1")
     assert code == 0, err
-    for path in scene_files(out):
-        a, b = records(path), records(again / path.relative_to(out))
-        for image in a:
-            for ra, rb in zip(a[image], b[image], strict=True):
-                np.testing.assert_allclose(rb["cam_R_m2c"], ra["cam_R_m2c"], atol=1e-9)
-                np.testing.assert_allclose(rb["cam_t_m2c"], ra["cam_t_m2c"], atol=1e-9)
+    assert_same_poses(out, again)
 
 
 def test_canonical_pa_frame_labels_express_the_model_frame_ones(dataset, converted):

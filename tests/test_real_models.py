@@ -13,8 +13,8 @@ import numpy as np
 import pytest
 
 import pimech
+from pimech.symmetry.given import GivenSymmetries
 from pimech.symmetry.oracle import SurfaceOracle
-from pimech.symmetry.refine import Line
 from pimech.symmetry.rule import Rule
 
 REALDATA = Path(__file__).resolve().parents[2] / "shared" / "realdata"
@@ -63,16 +63,7 @@ def test_claimed_symmetries_hold(name, reports):
     geometry = pimech.load(REALDATA / name)
     oracle = SurfaceOracle(geometry, report.centroid)
     rule = Rule.for_model(0.02, 0.15, report.diameter)
-    bop = report.to_dict()["bop"]
-    motions = []
-    for m in bop["symmetries_discrete"]:
-        t = np.asarray(m).reshape(4, 4)
-        fixed = np.linalg.lstsq(np.eye(3) - t[:3, :3], t[:3, 3], rcond=1e-10)[0]
-        motions.append((t[:3, :3], fixed - report.centroid))
-    for c in bop["symmetries_continuous"]:
-        line = Line(np.asarray(c["axis"]), np.asarray(c["offset"]) - report.centroid)
-        rot, cen = line.rotations(np.radians([41.0, 137.0, 253.0]))
-        motions += list(zip(rot, cen, strict=True))
+    motions = GivenSymmetries.from_entry(report.to_dict()["bop"]).motions(report.centroid)
     for rot, cen in motions:
         stats = rule.statistics(oracle.deviations(rot[None], cen[None], "refine"))
         assert stats.mean[0] <= 0.01 * report.diameter

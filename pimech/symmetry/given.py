@@ -124,6 +124,28 @@ class GivenSymmetries:
     def from_key(cls, d: dict[str, Any]) -> GivenSymmetries:
         return cls.from_entry(d)
 
+    def motions(self, origin: NDArray[np.float64], angles_deg: tuple[float, ...] = (41.0, 137.0, 253.0),
+                ) -> list[tuple[NDArray[np.float64], NDArray[np.float64]]]:
+        """Every element as a rotation about a point, for re-measuring it.
+
+        Returns ``(R, p - origin)`` pairs (``x ↦ R (x - p) + p``): one per
+        discrete transform (``p`` its fixed point nearest the model origin), and
+        one per angle of ``angles_deg`` about each continuous axis (angles that
+        are no divisor of 360°, so no finite subgroup passes for the axis).
+        """
+        from .refine import Line
+
+        origin = np.asarray(origin, dtype=np.float64)
+        out = []
+        for rot, t in self.transforms():
+            fixed = np.linalg.lstsq(np.eye(3) - rot, t, rcond=1e-10)[0]
+            out.append((rot, fixed - origin))
+        for axis, offset in self.continuous:
+            line = Line(np.asarray(axis), np.asarray(offset) - origin)
+            rots, points = line.rotations(np.radians(angles_deg))
+            out += list(zip(rots, points, strict=True))
+        return out
+
     def transforms(self) -> list[tuple[NDArray[np.float64], NDArray[np.float64]]]:
         out = []
         for m in self.discrete:
