@@ -1,0 +1,162 @@
+"""Worst cases of hostile input against a real `pimech serve` (SQLite cache):
+for each attack, the answer, how long it took, and the latency of ``/healthz``
+polled meanwhile (p50 / p95 / max), so a stalled event loop shows.
+
+    python -m benchmarks.hostile [--poses 1000000]
+
+(Run as a module from the repository root: it reuses the test suite's server
+and file helpers.)
+"""
+
+from __future__ import annotations
+
+import argparse
+import signal
+import tempfile
+import threading
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+import httpx
+import numpy as np
+import orjson
+from scipy.spatial.transform import Rotation
+
+from tests.support import shapes
+from tests.support.servers import Server, npy_bytes, ply_bytes
+from tests.test_io import glb
+
+
+class Probe:
+    """``GET /healthz`` every 20 ms in a thread, each latency recorded."""
+
+    def __init__(self, url: str) -> None:
+        self.url, self.latencies = url + "/healthz", []
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, daemon=True)
+
+    def _run(self) -> None:
+        with httpx.Client() as client:
+            while not self._stop.is_set():
+                start = time.perf_counter()
+                client.get(self.url, timeout=60)
+                self.latencies.append(time.perf_counter() - start)
+                time.sleep(0.02)
+
+    def __enter__(self) -> Probe:
+        self._thread.start()
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self._stop.set()
+        self._thread.join()
+
+    def summary(self) -> str:
+        ms = 1000 * np.asarray(self.latencies or [0.0])
+        return f"{np.median(ms):6.1f} / {np.quantile(ms, 0.95):6.1f} / {ms.max():7.1f}"
+
+
+def attack(name: str, server: Server, send: Callable[[httpx.Client], httpx.Response]) -> None:
+    with Probe(server.url) as probe, httpx.Client(timeout=600) as client:
+        start = time.perf_counter()
+        response = send(client)
+        seconds = time.perf_counter() - start
+    print(f"{name:<44} {response.status_code:>4} {seconds:8.2f} s   {probe.summary()}", flush=True)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--poses", type=int, default=1_000_000)
+    args = parser.parse_args()
+    tmp = Path(tempfile.mkdtemp())
+    server = Server(f"sqlite:///{tmp / 'cache.sqlite3'}", "--max-poses", str(args.poses),
+                    "--max-upload-mb", "400", env={"PIMECH_ANALYSIS_TIMEOUT_S": "60"}).start()
+    print(f"{'attack':<44} {'HTTP':>4} {'answered':>10}   /healthz ms p50 / p95 / max")
+    try:
+        def upload(body: bytes, media: str, **params: float) -> Callable[[httpx.Client], httpx.Response]:
+            return lambda c: c.post(server.url + "/v1/objects", content=body, params=params,
+                                    headers={"content-type": media})
+
+        for repeats in (25_000, 250_000):
+            body = b"v 0 0 0\nv 1 0 0\nv 0 1 0\nv 0 0 1\n" + b"f 1 2 3\nf 1 2 4\nf 1 3 4\nf 2 3 4\n" * repeats
+            attack(f"tetrahedron, {4 * repeats} repeated faces ({len(body) >> 20} MB)", server,
+                   upload(body, "model/obj"))
+        v, f = shapes.tetrahedron()
+        attack("angle_step_deg=0.1 on a tetrahedron", server, upload(ply_bytes(v, f), "model/ply", angle_step_deg=0.1))
+        for depth in (250, 1000):
+            chain = [{"children": [i + 1], "mesh": 0, "translation": [2.0, 0, 0]} for i in range(depth)] + [{"mesh": 0}]
+            attack(f"glTF chain of {depth} nested nodes", server, upload(glb(chain), "model/gltf-binary"))
+        cycle = glb([{"children": [1], "mesh": 0}, {"children": [0], "mesh": 0}])
+        attack("glTF node cycle", server, upload(cycle, "model/gltf-binary"))
+        attack("JSON nested 100000 levels", server, upload(b"[" * 100_000 + b"]" * 100_000, "application/json"))
+        cloud = npy_bytes(np.random.default_rng(1).normal(size=(1_000_000, 3)) * [1, 2, 3])
+        attack("10^6-point cloud (NPY, 24 MB)", server, upload(cloud, "application/x-npy"))
+
+        v, f = shapes.prism(6)
+        oid = httpx.post(server.url + "/v1/objects", content=ply_bytes(v, f), headers={"content-type": "model/ply"},
+                         timeout=60).json()["object_id"]
+        n = args.poses
+        rot = Rotation.random(n, random_state=np.random.default_rng(0)).as_matrix().reshape(n, 9)
+        tra = np.random.default_rng(1).normal(size=(n, 3)) * 100
+        poses = orjson.dumps({"poses": [{"cam_R_m2c": a, "cam_t_m2c": b} for a, b in zip(rot, tra, strict=True)]},
+                             option=orjson.OPT_SERIALIZE_NUMPY)
+        url = f"{server.url}/v1/objects/{oid}/poses/canonicalize"
+        attack(f"{n} JSON poses canonicalised ({len(poses) >> 20} MB)", server,
+               lambda c: c.post(url, content=poses, headers={"content-type": "application/json"}))
+        over = poses[:-2] + b',{"cam_R_m2c":[1,0,0,0,1,0,0,0,1],"cam_t_m2c":[0,0,0]}]}'
+        attack(f"{n + 1} JSON poses (one over the limit)", server,
+               lambda c: c.post(url, content=over, headers={"content-type": "application/json"}))
+    finally:
+        server.stop()
+
+    # kill -9 during an analysis, restart on the same cache, upload again.
+    server = Server(f"sqlite:///{tmp / 'crash.sqlite3'}").start()
+    body = npy_bytes(np.random.default_rng(2).normal(size=(1_000_000, 3)) * [1, 2, 3])
+    headers = {"content-type": "application/x-npy"}
+    threading.Thread(target=lambda: _swallow(lambda: httpx.post(server.url + "/v1/objects", content=body,
+                                                                 headers=headers, timeout=120)), daemon=True).start()
+    time.sleep(1.5)
+    assert server.proc is not None
+    workers = [p for p in _processes() if _parent(p) == server.proc.pid]
+    server.kill()
+    start = time.perf_counter()
+    restarted = Server(server.cache_url).start()
+    try:
+        r = httpx.post(restarted.url + "/v1/objects", content=body, headers=headers, timeout=300)
+        orphans = [p for p in workers if _alive(p)]
+        print(f"{'kill -9 mid-analysis, restart, same upload':<44} {r.status_code:>4} "
+              f"{time.perf_counter() - start:8.2f} s   (restart included; the killed server's "
+              f"{len(workers)} children left alive: {len(orphans)})")
+    finally:
+        restarted.stop()
+
+
+def _swallow(call: Callable[[], object]) -> None:
+    try:
+        call()
+    except httpx.HTTPError:
+        pass
+
+
+def _processes() -> list[int]:
+    return [int(p.name) for p in Path("/proc").iterdir() if p.name.isdigit()]
+
+
+def _parent(pid: int) -> int:
+    try:
+        return int((Path("/proc") / str(pid) / "stat").read_text().rsplit(")", 1)[1].split()[1])
+    except (OSError, IndexError, ValueError):
+        return -1
+
+
+def _alive(pid: int) -> bool:
+    try:
+        return (Path("/proc") / str(pid) / "stat").read_text().rsplit(")", 1)[1].split()[0] != "Z"
+    except (OSError, IndexError):
+        return False
+
+
+if __name__ == "__main__":
+    signal.signal(signal.SIGPIPE, signal.SIG_DFL)
+    main()
