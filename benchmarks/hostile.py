@@ -24,41 +24,12 @@ import orjson
 from scipy.spatial.transform import Rotation
 
 from tests.support import shapes
-from tests.support.servers import Server, npy_bytes, ply_bytes
+from tests.support.servers import HealthProbe, Server, alive, children, npy_bytes, ply_bytes
 from tests.test_io import glb
 
 
-class Probe:
-    """``GET /healthz`` every 20 ms in a thread, each latency recorded."""
-
-    def __init__(self, url: str) -> None:
-        self.url, self.latencies = url + "/healthz", []
-        self._stop = threading.Event()
-        self._thread = threading.Thread(target=self._run, daemon=True)
-
-    def _run(self) -> None:
-        with httpx.Client() as client:
-            while not self._stop.is_set():
-                start = time.perf_counter()
-                client.get(self.url, timeout=60)
-                self.latencies.append(time.perf_counter() - start)
-                time.sleep(0.02)
-
-    def __enter__(self) -> Probe:
-        self._thread.start()
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        self._stop.set()
-        self._thread.join()
-
-    def summary(self) -> str:
-        ms = 1000 * np.asarray(self.latencies or [0.0])
-        return f"{np.median(ms):6.1f} / {np.quantile(ms, 0.95):6.1f} / {ms.max():7.1f}"
-
-
 def attack(name: str, server: Server, send: Callable[[httpx.Client], httpx.Response]) -> None:
-    with Probe(server.url) as probe, httpx.Client(timeout=600) as client:
+    with HealthProbe(server.url) as probe, httpx.Client(timeout=600) as client:
         start = time.perf_counter()
         response = send(client)
         seconds = time.perf_counter() - start
@@ -118,13 +89,13 @@ def main() -> None:
                                                                  headers=headers, timeout=120)), daemon=True).start()
     time.sleep(1.5)
     assert server.proc is not None
-    workers = [p for p in _processes() if _parent(p) == server.proc.pid]
+    workers = children(server.proc.pid)
     server.kill()
     start = time.perf_counter()
     restarted = Server(server.cache_url).start()
     try:
         r = httpx.post(restarted.url + "/v1/objects", content=body, headers=headers, timeout=300)
-        orphans = [p for p in workers if _alive(p)]
+        orphans = [p for p in workers if alive(p)]
         print(f"{'kill -9 mid-analysis, restart, same upload':<44} {r.status_code:>4} "
               f"{time.perf_counter() - start:8.2f} s   (restart included; the killed server's "
               f"{len(workers)} children left alive: {len(orphans)})")
@@ -137,24 +108,6 @@ def _swallow(call: Callable[[], object]) -> None:
         call()
     except httpx.HTTPError:
         pass
-
-
-def _processes() -> list[int]:
-    return [int(p.name) for p in Path("/proc").iterdir() if p.name.isdigit()]
-
-
-def _parent(pid: int) -> int:
-    try:
-        return int((Path("/proc") / str(pid) / "stat").read_text().rsplit(")", 1)[1].split()[1])
-    except (OSError, IndexError, ValueError):
-        return -1
-
-
-def _alive(pid: int) -> bool:
-    try:
-        return (Path("/proc") / str(pid) / "stat").read_text().rsplit(")", 1)[1].split()[0] != "Z"
-    except (OSError, IndexError):
-        return False
 
 
 if __name__ == "__main__":

@@ -7,7 +7,6 @@ debootstrap); two replicas of the image share the Redis on 127.0.0.1 (db 13).
 from __future__ import annotations
 
 import shutil
-import socket
 import subprocess
 from pathlib import Path
 
@@ -16,6 +15,7 @@ import pytest
 from pimech_service.core.config import Settings
 from pimech_service.healthcheck import main as healthcheck_main
 from pimech_service.healthcheck import probe_url
+from tests.support.servers import free_port
 
 ROOT = Path(__file__).resolve().parents[1]
 SCRIPT = ROOT / "scripts" / "container.sh"
@@ -26,12 +26,6 @@ def _engine() -> str | None:
     if docker and subprocess.run([docker, "info"], capture_output=True).returncode == 0:
         return "docker"
     return "podman" if shutil.which("podman") else None
-
-
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
 
 
 @pytest.mark.parametrize(("host", "url"), [
@@ -45,7 +39,7 @@ def test_the_probe_follows_the_served_address(host: str, url: str) -> None:
 
 def test_the_probe_fails_where_nothing_listens(monkeypatch: pytest.MonkeyPatch,
                                                capsys: pytest.CaptureFixture[str]) -> None:
-    port = _free_port()
+    port = free_port()
     monkeypatch.setenv("PIMECH_HOST", "127.0.0.1")
     monkeypatch.setenv("PIMECH_PORT", str(port))
     assert healthcheck_main() == 1

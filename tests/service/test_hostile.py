@@ -8,45 +8,26 @@ import os
 import signal
 import threading
 import time
-from pathlib import Path
 
 import httpx
 import numpy as np
 import pytest
 
 from tests.support import shapes
-from tests.support.servers import REDIS_URL, Server, npy_bytes, ply_bytes, pose_records, problem
+from tests.support.servers import (
+    REDIS_URL,
+    HealthProbe,
+    Server,
+    alive,
+    children,
+    npy_bytes,
+    ply_bytes,
+    pose_records,
+    problem,
+)
 from tests.test_io import glb, huge_npy_header
 
 pytestmark = pytest.mark.timeout(300)
-
-
-class Probe:
-    """Polls ``/healthz`` in a thread and records each latency."""
-
-    def __init__(self, url: str) -> None:
-        self.url, self.latencies = url + "/healthz", []
-        self._stop = threading.Event()
-        self._thread = threading.Thread(target=self._run, daemon=True)
-
-    def _run(self) -> None:
-        with httpx.Client() as client:
-            while not self._stop.is_set():
-                start = time.perf_counter()
-                assert client.get(self.url, timeout=30).status_code == 200
-                self.latencies.append(time.perf_counter() - start)
-                time.sleep(0.02)
-
-    def __enter__(self) -> Probe:
-        self._thread.start()
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        self._stop.set()
-        self._thread.join()
-
-    def p95(self) -> float:
-        return float(np.quantile(self.latencies, 0.95))
 
 
 def slow_cloud() -> bytes:
@@ -54,31 +35,10 @@ def slow_cloud() -> bytes:
     return npy_bytes(np.random.default_rng(1).normal(size=(1_000_000, 3)) * [1, 2, 3])
 
 
-def children(pid: int) -> list[int]:
-    out = []
-    for entry in Path("/proc").iterdir():
-        if entry.name.isdigit():
-            try:
-                stat = (entry / "stat").read_text().rsplit(")", 1)[1].split()
-            except OSError:
-                continue
-            if int(stat[1]) == pid:
-                out.append(int(entry.name))
-    return out
-
-
-def alive(pid: int) -> bool:
-    try:
-        state = (Path("/proc") / str(pid) / "stat").read_text().rsplit(")", 1)[1].split()[0]
-    except OSError:
-        return False
-    return state != "Z"
-
-
 # --------------------------------------------------------------------- bounded work
 def test_repeated_faces_cost_what_one_face_costs(server: Server):
     tetra = b"v 0 0 0\nv 1 0 0\nv 0 1 0\nv 0 0 1\n" + b"f 1 2 3\nf 1 2 4\nf 1 3 4\nf 2 3 4\n" * 25_000
-    with Probe(server.url) as probe:
+    with HealthProbe(server.url) as probe:
         r = httpx.post(server.url + "/v1/objects", content=tetra, params={"format": "obj"},
                        headers={"content-type": "application/octet-stream"}, timeout=60)
     assert r.status_code == 201, r.text
@@ -114,7 +74,7 @@ def test_angle_step_and_max_fold_are_bounded(server: Server):
 
 def test_nested_gltf_chain_does_not_stall_the_server(server: Server):
     chain = [{"children": [i + 1], "mesh": 0, "translation": [2.0, 0, 0]} for i in range(300)] + [{"mesh": 0}]
-    with Probe(server.url) as probe:
+    with HealthProbe(server.url) as probe:
         r = httpx.post(server.url + "/v1/objects", content=glb(chain),
                        headers={"content-type": "model/gltf-binary"}, timeout=120)
     assert r.status_code == 201 and r.json()["n_faces"] == 1200
@@ -136,7 +96,7 @@ def test_a_million_json_poses_do_not_stall_the_server(tmp_path):
         body = orjson.dumps({"poses": [{"cam_R_m2c": a, "cam_t_m2c": b} for a, b in zip(rot, tra, strict=True)]},
                             option=orjson.OPT_SERIALIZE_NUMPY)
         url = f"{srv.url}/v1/objects/{oid}/poses/canonicalize"
-        with Probe(srv.url) as probe:
+        with HealthProbe(srv.url) as probe:
             r = httpx.post(url, content=body, headers={"content-type": "application/json"}, timeout=300)
         assert r.status_code == 200 and len(r.json()["poses"]) == n
         assert probe.p95() < 0.1 and max(probe.latencies) < 2.0  # 13.8 s before

@@ -7,6 +7,7 @@ import os
 import socket
 import subprocess
 import sys
+import threading
 import time
 from pathlib import Path
 
@@ -107,3 +108,62 @@ def problem(r: httpx.Response, status: int) -> dict:
     body = r.json()
     assert body["status"] == status and body["title"] and body["detail"] and body["type"]
     return body
+
+
+class HealthProbe:
+    """Polls ``/healthz`` every 20 ms in a thread and records each latency;
+    leaving the block fails if any answer was not 200."""
+
+    def __init__(self, url: str) -> None:
+        self.url, self.latencies, self.statuses = url + "/healthz", [], []
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, daemon=True)
+
+    def _run(self) -> None:
+        with httpx.Client() as client:
+            while not self._stop.is_set():
+                start = time.perf_counter()
+                self.statuses.append(client.get(self.url, timeout=60).status_code)
+                self.latencies.append(time.perf_counter() - start)
+                time.sleep(0.02)
+
+    def __enter__(self) -> HealthProbe:
+        self._thread.start()
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self._stop.set()
+        self._thread.join()
+        bad = [s for s in self.statuses if s != 200]
+        assert not bad, f"/healthz answered {sorted(set(bad))}"
+
+    def p95(self) -> float:
+        return float(np.quantile(self.latencies, 0.95))
+
+    def summary(self) -> str:
+        """p50 / p95 / max in milliseconds."""
+        ms = 1000 * np.asarray(self.latencies or [0.0])
+        return f"{np.median(ms):6.1f} / {np.quantile(ms, 0.95):6.1f} / {ms.max():7.1f}"
+
+
+def children(pid: int) -> list[int]:
+    """The processes whose parent is ``pid`` (read from /proc)."""
+    out = []
+    for entry in Path("/proc").iterdir():
+        if entry.name.isdigit():
+            try:
+                stat = (entry / "stat").read_text().rsplit(")", 1)[1].split()
+            except OSError:
+                continue
+            if int(stat[1]) == pid:
+                out.append(int(entry.name))
+    return out
+
+
+def alive(pid: int) -> bool:
+    """Whether ``pid`` exists and is not a zombie."""
+    try:
+        state = (Path("/proc") / str(pid) / "stat").read_text().rsplit(")", 1)[1].split()[0]
+    except OSError:
+        return False
+    return state != "Z"
