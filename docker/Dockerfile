@@ -4,15 +4,17 @@
 #   docker build -f docker/Dockerfile -t pimech .
 #   podman build --format docker --network host -f docker/Dockerfile -t pimech \
 #       --build-arg BASE=localhost/debian:bookworm-minbase \
-#       -v /etc/ssl/certs/ca-certificates.crt:/opt/host-ca.crt:ro --build-arg PIP_CERT=/opt/host-ca.crt .
+#       --secret id=pip_cert,src=/etc/ssl/certs/ca-certificates.crt --build-arg PIP_CERT=/run/secrets/pip_cert .
 #
 # BASE: any Debian bookworm image. The official Python slim image brings its
 # own Python; on a plain Debian image scripts/bootstrap.sh installs Debian's.
 ARG BASE=python:3.11-slim-bookworm
 FROM ${BASE}
 
-# PIP_CERT: a CA bundle for pip that the build mounts (a TLS-intercepting
-# network's CA); it is used while building and never stored in the image.
+# PIP_CERT: a CA bundle for pip (a TLS-intercepting network's CA), mounted
+# for the install step only, as the build secret pip_cert at
+# /run/secrets/pip_cert (Docker BuildKit and Podman alike), or by any other
+# mount the builder offers; it is never stored in the image.
 ARG PIP_CERT=""
 # SOURCE_DIGEST: a digest of the mounted sources (scripts/container.sh passes
 # it), so that engines which do not hash bind mounts (Podman) rebuild on change.
@@ -26,7 +28,7 @@ ENV DEBIAN_FRONTEND=noninteractive PYTHONDONTWRITEBYTECODE=1 PYTHONUNBUFFERED=1 
 # copy of the sources that is deleted in the same step: the image keeps the
 # installed venv and no sources, build trees, pip or apt caches. Only the
 # service's runtime extras; Open3D's CPU-only wheel (no CUDA: 321 MB, not 907 MB).
-RUN --mount=type=bind,target=/mnt/pimech-src \
+RUN --mount=type=bind,target=/mnt/pimech-src --mount=type=secret,id=pip_cert,required=false \
     set -eu; echo "sources ${SOURCE_DIGEST:-unknown}"; \
     if [ -z "${PIP_CERT}" ]; then unset PIP_CERT; fi; \
     mkdir -p /tmp/pimech-build/scripts; \

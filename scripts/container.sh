@@ -16,7 +16,7 @@ DEFAULT_BASE="python:3.11-slim-bookworm"
 LOCAL_BASE="localhost/debian:bookworm-minbase"
 MIRROR="${PIMECH_DEBIAN_MIRROR:-http://deb.debian.org/debian}"
 HOST_CA=/etc/ssl/certs/ca-certificates.crt
-CA_IN_BUILD=/opt/host-ca.crt
+CA_IN_BUILD=/run/secrets/pip_cert
 tag="localhost/pimech:latest"
 
 die() { echo "container.sh: $*" >&2; exit 2; }
@@ -99,14 +99,8 @@ cmd_build() {
     base="$(resolve_base "$base")"
     local args=(build --network host -f docker/Dockerfile -t "$tag" --build-arg "BASE=$base"
                 --build-arg "SOURCE_DIGEST=$(source_digest)")
-    if [ -n "$ca" ]; then
-        if [ "$engine" = podman ]; then
-            args+=(-v "$(readlink -f "$ca"):$CA_IN_BUILD:ro" --build-arg "PIP_CERT=$CA_IN_BUILD")
-        else
-            args+=(--secret "id=pip_cert,src=$ca")
-            say "docker: pass the CA with a BuildKit secret mount, or build on a network that needs none"
-        fi
-    fi
+    # A build secret: mounted for the one step that runs pip, in no layer.
+    [ -z "$ca" ] || args+=(--secret "id=pip_cert,src=$(readlink -f "$ca")" --build-arg "PIP_CERT=$CA_IN_BUILD")
     # HEALTHCHECK exists only in Docker-format images (OCI drops it).
     [ "$engine" = podman ] && args+=(--format docker)
     say "building $tag on $base with $engine${ca:+ (pip trusts $ca)}"
@@ -213,6 +207,9 @@ cmd_test() {
         [ -n "$uid" ] && [ "$uid" != 0 ] || die "test: $name runs as uid '$uid'"
     done
     say "the server runs as uid $uid, not root"
+    "${ce[@]}" exec "$a" sh -c 'test ! -e /run/secrets/pip_cert && test ! -d /tmp/pimech-build && test ! -d /var/lib/apt/lists/partial' \
+        || die "test: the image keeps build leftovers (a CA bundle, sources or package lists)"
+    say "no CA bundle, sources or package lists in the image"
 
     local t0 code
     t0=$(date +%s.%N)

@@ -65,5 +65,6 @@ def test_two_replicas_share_redis_run_unprivileged_and_stop_on_sigterm() -> None
     assert done.returncode == 0, log
     # What the script checked, each on its own line.
     for line in ("upload: 201 on A, 200 from the shared Redis cache on B", "not root",
-                 "health check probes PIMECH_PORT", "stopped cleanly", "test passed"):
+                 "health check probes PIMECH_PORT", "no CA bundle, sources or package lists",
+                 "stopped cleanly", "test passed"):
         assert line in done.stderr, log
