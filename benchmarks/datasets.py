@@ -9,7 +9,10 @@
   local Dask cluster of 2 workers (the scaling ratio);
 * 100k poses canonicalised over HTTP as Arrow, beside JSON and NPY.
 
-    python benchmarks/datasets.py [--records 1000000] [--scenes 100] [--models 16]
+    python -m benchmarks.datasets [--records 1000000] [--scenes 100] [--models 16]
+
+(Run as a module from the repository root: it reuses the test suite's dataset
+and shape generators.)
 """
 
 from __future__ import annotations

@@ -7,7 +7,9 @@
 * canonicalising 100k poses over HTTP as JSON, NPY and Arrow (client-side
   time, serialisation included).
 
-    python benchmarks/service.py [--seconds 10] [--connections 16]
+    python -m benchmarks.service [--seconds 10] [--connections 16]
+
+(Run as a module from the repository root: it reuses the test suite's shapes.)
 """
 
 from __future__ import annotations

@@ -2,7 +2,7 @@
 
 One template (``page.html``) and one script (``page.js``), filled from a
 report and a *preview* — the model decimated to at most
-:data:`PREVIEW_FACES` triangles (Open3D's quadric decimation) or
+:data:`PREVIEW_FACES` triangles (quadric edge collapse) or
 :data:`PREVIEW_POINTS` points, in the PA frame, as binary PLY. The service
 serves the page with its scripts from its own ``/static`` (Plotly's bundle
 comes from the ``plotly`` package: nothing is fetched from a CDN);
@@ -22,6 +22,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..geometry import Geometry
+from ..normalize import drop_degenerate, drop_duplicates
 from ..rotations import rotation_angle, rotation_axis
 
 PREVIEW_FACES = 20_000
@@ -41,12 +42,64 @@ def preview(geometry: Geometry, report: Any) -> bytes:
         return ply_bytes(pa[::step][:PREVIEW_POINTS], None)
     faces = geometry.faces
     if faces.shape[0] > PREVIEW_FACES:
-        import open3d as o3d
-
-        mesh = o3d.geometry.TriangleMesh(o3d.utility.Vector3dVector(pa), o3d.utility.Vector3iVector(faces))
-        mesh = mesh.simplify_quadric_decimation(target_number_of_triangles=PREVIEW_FACES)
-        pa, faces = np.asarray(mesh.vertices), np.asarray(mesh.triangles)
+        pa, faces = _decimate(pa, faces)
     return ply_bytes(pa, faces)
+
+
+def _decimate(vertices: NDArray[np.float64], faces: NDArray[np.int64]) -> tuple[NDArray[np.float64], NDArray[np.int64]]:
+    """At most :data:`PREVIEW_FACES` triangles, faithfully and in bounded time.
+
+    Quadric edge collapse (``fast-simplification``) keeps a CAD part's area
+    and mass to 1e-4; vertex clustering alone adds ~10 % of spurious area on
+    such parts (thin triangles fold). Open3D's own edge collapse is not used:
+    its time depends on the mesh (34 s for a subdivided 65k-face cone, 0.1 s
+    for a 25k-face prism), and the preview is made with every analysis.
+    Clustering, which is linear, first thins very large meshes and finishes
+    what edge collapse cannot reduce (it stalls on that cone at 58k faces).
+    """
+    import fast_simplification
+    import open3d as o3d
+
+    extent = float(np.ptp(vertices, axis=0).max())
+    v, f = vertices, faces
+    if len(f) > 8 * PREVIEW_FACES:
+        # Edge collapse costs ~2 µs per face; averaging cells first is 6x cheaper.
+        v, f = _cluster(v, f, 4 * PREVIEW_FACES, extent, o3d.geometry.SimplificationContraction.Average,
+                        passes=1)
+    v, f = fast_simplification.simplify(v, f.astype(np.int32), target_count=PREVIEW_FACES)
+    v, f = _clean(np.asarray(v, dtype=np.float64), np.asarray(f, dtype=np.int64), extent)
+    if len(f) > PREVIEW_FACES:
+        v, f = _cluster(v, f, PREVIEW_FACES, extent, o3d.geometry.SimplificationContraction.Quadric)
+    return v, f
+
+
+def _cluster(vertices: NDArray[np.float64], faces: NDArray[np.int64], target: int, extent: float,
+             contraction: Any, passes: int = 10) -> tuple[NDArray[np.float64], NDArray[np.int64]]:
+    """Open3D's vertex clustering with cells just large enough for ``target`` faces
+    (``passes=1``: about ``target``, from the first estimate of the cell size)."""
+    import open3d as o3d
+
+    mesh = o3d.geometry.TriangleMesh(o3d.utility.Vector3dVector(vertices), o3d.utility.Vector3iVector(faces))
+    # About two triangles per cell of a surface grid: start where the count is
+    # about the target, then coarser until it fits (it falls as the cell's square).
+    voxel = float(np.sqrt(2 * mesh.get_surface_area() / target))
+    for _ in range(passes):
+        out = mesh.simplify_vertex_clustering(voxel_size=voxel, contraction=contraction)
+        v, f = _clean(np.asarray(out.vertices), np.asarray(out.triangles, dtype=np.int64), extent)
+        if len(f) <= target:
+            break
+        voxel *= 1.05 * float(np.sqrt(len(f) / target))
+    return v, f
+
+
+def _clean(vertices: NDArray[np.float64], faces: NDArray[np.int64],
+           extent: float) -> tuple[NDArray[np.float64], NDArray[np.int64]]:
+    """What the loader would drop from the float32 preview, dropped here, so both see the same faces."""
+    v = vertices.astype(np.float32).astype(np.float64)
+    f = faces[drop_degenerate(v, faces, extent)]
+    f = f[drop_duplicates(f)]
+    used, inverse = np.unique(f, return_inverse=True)
+    return v[used], inverse.reshape(-1, 3).astype(np.int64)
 
 
 def ply_bytes(vertices: NDArray[np.float64], faces: NDArray[np.int64] | None) -> bytes:

@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 import pimech
-from pimech.view import AXIS_COLOURS, PREVIEW_FACES, read_preview
+from pimech.view import AXIS_COLOURS, PREVIEW_FACES, preview, read_preview
 from tests.support import shapes
 from tests.support.png import pixel_stats
 from tests.support.servers import ROOT, Server, ply_bytes, problem
@@ -155,6 +155,40 @@ def test_preview_is_small_and_in_the_pa_frame(server: Server, objects):
         assert glb.headers["content-type"] == "model/gltf-binary"
         g = pimech.load(glb.content, format="glb")
         assert g.faces.shape[0] == len(f)
+
+
+def _area(v, f):
+    return 0.5 * float(np.linalg.norm(np.cross(v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]]), axis=1).sum())
+
+
+REAL_PART = ROOT.parent / "shared" / "realdata" / "tless" / "obj_11.stl"
+
+
+@pytest.mark.parametrize("name", ["cone", "asymmetric", "real part"])
+def test_preview_keeps_the_surface(name):
+    """Decimated, the preview keeps the area and the centroid: also on a subdivided
+    cone (which stalls quadric edge collapse) and on a CAD part's thin triangles
+    (which vertex clustering alone folds into ~10 % of spurious area)."""
+    import trimesh
+
+    if name == "real part":
+        if not REAL_PART.is_file():
+            pytest.skip(f"no real model at {REAL_PART}")
+        geometry = pimech.load(REAL_PART)
+    else:
+        v, f = shapes.cone() if name == "cone" else shapes.asymmetric()
+        while len(f) < 3 * PREVIEW_FACES:
+            v, f = trimesh.remesh.subdivide(v, f)
+        geometry = pimech.load((v, f))
+    report = pimech.analyze(geometry, symmetry=False)
+    v, f = read_preview(preview(geometry, report))
+    assert f is not None and len(f) <= PREVIEW_FACES < len(geometry.faces)
+    full = (geometry.vertices - report.origin) @ report.rotation
+    # Edge collapse alone (the real part) keeps the area closely; clustering,
+    # which thins the large subdivided shapes first or finishes the cone, adds a little.
+    bound = {"real part": 0.001, "asymmetric": 0.01, "cone": 0.02}[name]
+    assert abs(_area(v, f) / _area(full, geometry.faces) - 1) < bound
+    assert np.linalg.norm(pimech.analyze((v, f), symmetry=False).centroid) < 0.005 * report.diameter
 
 
 def test_unknown_object_pages_are_problems(server: Server):
