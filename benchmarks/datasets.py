@@ -164,8 +164,7 @@ def main() -> None:
             print(f"  {label:<16} {seconds:6.1f} s  {args.models / seconds:5.2f} models/s  "
                   f"({timings['1 local worker'] / seconds:.2f}x one worker)")
 
-        sys.path.insert(0, str(ROOT / "benchmarks"))
-        from service import pose_batches, start_server
+        from benchmarks.service import pose_batches, start_server
 
         port = free_port()
         proc = start_server(port, f"sqlite:///{tmp}/svc.sqlite3")

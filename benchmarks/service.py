@@ -29,6 +29,8 @@ import httpx
 import numpy as np
 from scipy.spatial.transform import Rotation
 
+from benchmarks.canonicalize import best_of
+
 ROOT = Path(__file__).resolve().parent.parent
 
 
@@ -85,14 +87,6 @@ def pose_batches(url: str, n: int, repeats: int = 3) -> tuple[float, float, floa
     table = pa.table({"cam_R_m2c": pa.FixedSizeListArray.from_arrays(pa.array(r.reshape(-1)), 9),
                       "cam_t_m2c": pa.FixedSizeListArray.from_arrays(pa.array(t.reshape(-1)), 3)})
 
-    def best(send) -> float:
-        times = []
-        for _ in range(repeats):
-            start = time.perf_counter()
-            send()
-            times.append(time.perf_counter() - start)
-        return min(times)
-
     with httpx.Client(timeout=300) as client:
         def as_json() -> None:
             resp = client.post(url, content=orjson.dumps({"poses": records}),
@@ -111,7 +105,7 @@ def pose_batches(url: str, n: int, repeats: int = 3) -> tuple[float, float, floa
                                headers={"content-type": "application/vnd.apache.arrow.stream"})
             pa.ipc.open_stream(resp.content).read_all()
 
-        return best(as_json), best(as_npy), best(as_arrow)
+        return best_of(as_json, repeats), best_of(as_npy, repeats), best_of(as_arrow, repeats)
 
 
 def main() -> None:

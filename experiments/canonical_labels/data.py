@@ -25,7 +25,9 @@ import trimesh
 from numpy.typing import NDArray
 from scipy.spatial.transform import Rotation
 
+from pimech.io import MESH_FORMATS
 from pimech.metrics import Symmetries
+from pimech.posefile import object_number
 from pimech.rotations import axis_angle
 from pimech.symmetry.groups import close_group, cyclic, dihedral
 
@@ -152,14 +154,11 @@ def _diameter(points: NDArray[np.float64]) -> float:
     return float(diameter(points))
 
 
-MESH_SUFFIXES = ("ply", "stl", "obj", "off", "glb", "gltf")
-
-
 def model_paths(folder: Path) -> list[Path]:
     """Every mesh file under ``folder``, sorted."""
-    paths = sorted(p for p in folder.rglob("*") if p.is_file() and p.suffix.lower().lstrip(".") in MESH_SUFFIXES)
+    paths = sorted(p for p in folder.rglob("*") if p.is_file() and p.suffix.lower().lstrip(".") in MESH_FORMATS)
     if not paths:
-        raise ValueError(f"--models {folder}: no mesh files ({', '.join(MESH_SUFFIXES)}) found")
+        raise ValueError(f"--models {folder}: no mesh files ({', '.join(MESH_FORMATS)}) found")
     return paths
 
 
@@ -188,8 +187,8 @@ def _models_info(path: Path) -> dict | None:
     if not info_path.is_file():
         return None
     table = json.loads(info_path.read_text())
-    digits = "".join(ch for ch in path.stem if ch.isdigit())
-    return table.get(str(int(digits))) if digits else None
+    number = object_number(path)
+    return table.get(str(number)) if number is not None else None
 
 
 # ---------------------------------------------------------------- the clouds
