@@ -131,7 +131,7 @@ def read_table(path: str | Path) -> Any:
 def write_table(table: Any, path: str | Path) -> None:
     """Write atomically as Parquet or as an Arrow IPC file, by suffix."""
     pa = _pa()
-    from .datasets.files import write_atomic
+    from .files import write_atomic
 
     path = Path(path)
     if path.suffix.lower() == ".parquet":

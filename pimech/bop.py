@@ -45,7 +45,8 @@ def model_files(models_dir: str | Path) -> list[tuple[int, Path]]:
 
 
 def models_info(models_dir: str | Path, options: AnalysisOptions | None = None, *, engine: Any = None,
-                cache: Any = None, keep_going: bool = False, progress: bool = False) -> tuple[dict[str, Any], Any]:
+                cache: Any = None, keep_going: bool = False, progress: bool = False,
+                overrides: dict[str, Any] | None = None) -> tuple[dict[str, Any], Any]:
     """``({"<obj_id>": {...}}, run result)`` for every model of a folder (see :func:`model_info`).
 
     Models run on ``engine`` (default: one local process per core), their
@@ -59,7 +60,8 @@ def models_info(models_dir: str | Path, options: AnalysisOptions | None = None, 
     own = engine is None
     engine = LocalEngine() if own else engine
     try:
-        result = analyze_collection(files, options or AnalysisOptions(), engine, cache, keep_going, progress)
+        result = analyze_collection(files, options or AnalysisOptions(), engine, cache, keep_going, progress,
+                                    overrides=overrides)
     finally:
         if own:
             engine.close()

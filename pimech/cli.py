@@ -75,15 +75,41 @@ def _cache(args: argparse.Namespace) -> Any:
 
 
 def _options(args: argparse.Namespace, model: str | None = None) -> AnalysisOptions:
+    """The analysis options of a command; for one ``model``, with its entry of ``--symmetries``."""
     values = {f.name: getattr(args, f.name, None) for f in option_fields()}
-    given = getattr(args, "symmetries", None)
+    given = getattr(args, "symmetries", None) if model else None
     if given is not None:
         from .posefile import object_number
         from .symmetry.given import GivenSymmetries
 
         obj_id = args.obj_id if args.obj_id is not None else (object_number(model) if model else None)
-        values["symmetries"] = GivenSymmetries.from_file(given, obj_id)
+        values["symmetries"] = GivenSymmetries.from_file(given, obj_id, Path(model).stem if model else None)
     return AnalysisOptions.from_kwargs(**values)
+
+
+def _overrides(args: argparse.Namespace) -> dict[str, Any] | None:
+    """A person's choices for a folder of models (``--symmetries``), by obj id or file stem."""
+    from .symmetry.given import GivenSymmetries
+
+    return None if args.symmetries is None else GivenSymmetries.table_from_file(args.symmetries)
+
+
+def add_review_flags(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--symmetries", metavar="FILE",
+                   help="symmetries a person chose (a models_info.json subset keyed by obj id, e.g. from "
+                        "'pimech review'); the other models are detected")
+    p.add_argument("--review-out", metavar="FILE",
+                   help="write the models flagged for review, with their alternatives, as JSON")
+
+
+def _report_review(flagged: list[dict[str, Any]], review_out: str | None) -> None:
+    """Say which models need review (a flag is not an error) and, on request, write the list."""
+    if flagged:
+        names = ", ".join(f"{Path(m['file']).name} ({m['group']}; or "
+                          f"{', '.join(a['group'] for a in m['alternatives'])})" for m in flagged)
+        sys.stderr.write(f"pimech: {len(flagged)} models need review: {names}\n")
+    if review_out:
+        _write_json(flagged, review_out)
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -102,7 +128,8 @@ def _parser() -> argparse.ArgumentParser:
     a.add_argument("--explain", action="store_true", help="print every symmetry decision with its margin")
     a.add_argument("--html", metavar="OUT.html", help="write the interactive report page (one file)")
     a.add_argument("--symmetries", metavar="FILE",
-                   help="use these symmetries (BOP models_info.json or one entry) instead of detecting them")
+                   help="use these symmetries (BOP models_info.json: this model's entry by obj id or file "
+                        "stem; or one entry) instead of detecting them")
     a.add_argument("--obj-id", type=int, default=None,
                    help="entry of --symmetries (default: from an obj_NNNNNN file name)")
     add_cache_flag(a)
@@ -119,6 +146,9 @@ def _parser() -> argparse.ArgumentParser:
         q.add_argument("--output", help="output file (default: stdout; a table needs one)")
         q.add_argument("--obj-id", type=int, default=None,
                        help="convert records of this obj_id (default: from obj_NNNNNN file name)")
+        q.add_argument("--symmetries", metavar="FILE",
+                       help="use these symmetries (BOP models_info.json, its entry for this model by obj id or "
+                            "file stem, or one entry) instead of detecting them")
         add_option_flags(q)
         add_cache_flag(q)
         if name == "canonicalize":
@@ -133,6 +163,7 @@ def _parser() -> argparse.ArgumentParser:
     add_cache_flag(m)
     m.add_argument("--keep-going", action="store_true",
                    help="analyse the other models when one fails (list failures, exit 1)")
+    add_review_flags(m)
 
     b = sub.add_parser("bop", help="whole BOP datasets")
     bsub = b.add_subparsers(dest="bop_command", required=True, parser_class=_Parser)
@@ -147,9 +178,18 @@ def _parser() -> argparse.ArgumentParser:
     c.add_argument("--models", default=None, help="models folder (default: DATASET_DIR/models)")
     c.add_argument("--resume", action="store_true", help="skip scenes already converted from the same input")
     c.add_argument("--quiet", action="store_true", help="no progress bar")
+    add_review_flags(c)
     add_option_flags(c)
     add_engine_flags(c)
     add_cache_flag(c)
+
+    r = sub.add_parser("review", help="one offline page of the models whose symmetry is a close call")
+    r.add_argument("models", nargs="+", help="model files or folders of them")
+    r.add_argument("--out", required=True, metavar="REVIEW.html", help="the page to write")
+    r.add_argument("--all", action="store_true", help="every model, flagged first (default: the flagged ones)")
+    add_option_flags(r)
+    add_engine_flags(r)
+    add_cache_flag(r)
 
     s = sub.add_parser("serve", help="run the HTTP service")
     s.add_argument("--host", default=None)
@@ -163,7 +203,7 @@ def _parser() -> argparse.ArgumentParser:
 
 def _write_text(text: str, output: str | None) -> None:
     if output:
-        from .datasets.files import write_atomic
+        from .files import write_atomic
 
         try:
             write_atomic(Path(output), text.encode())
@@ -192,6 +232,11 @@ def _summary(report: Any) -> str:
         sym = d["symmetry"]
         order = "infinite" if sym["order"] is None else sym["order"]
         lines.append(f"symmetry   {sym['group']} (order {order}, {sym['source']})")
+        if sym.get("review"):
+            offered = ", ".join(a["group"] for a in sym["alternatives"])
+            lines.append(f"review     yes: a close call; also consider {offered}")
+        if sym.get("reason"):
+            lines.append(f"reason     {sym['reason']}")
     return "\n".join(lines)
 
 
@@ -202,10 +247,11 @@ def explain(report: Any) -> str:
     d = report.diameter
     out = [f"decision rule: a rotated copy within {rule['distance']:.4g} ({100 * rule['tolerance']:.3g} % of the "
            f"diameter) of the surface on all but {100 * rule['detail_area']:.3g} % of it, mean within "
-           f"{rule['mean_limit']:.4g}; exact: at most {100 * rule['exact_area']:.2g} % beyond "
-           f"{rule['exact_distance']:.4g}",
+           f"{rule['mean_limit']:.4g}, details at most {rule.get('depth_limit', 0.0):.4g} deep; exact: at most "
+           f"{100 * rule['exact_area']:.2g} % beyond {rule['exact_distance']:.4g}; firm (no judgement call): at "
+           f"most {100 * rule.get('firm_area', 0.0):.3g} % outside and {rule.get('firm_depth', 0.0):.4g} deep",
            f"{'axis (model frame)':>26}  {'found':>9}  {'tested':>10} {'angle':>7} {'outside':>8} "
-           f"{'mean %D':>8} {'margin':>7}  verdict"]
+           f"{'mean %D':>8} {'depth %D':>8} {'margin':>7}  verdict"]
     for axis in sym.axes:
         direction = report.rotation @ axis.axis
         found = {"continuous": "inf", "discrete": f"{axis.fold}-fold", "none": "none"}[axis.kind]
@@ -215,10 +261,14 @@ def explain(report: Any) -> str:
             out.append(f"{head:>26}  {found:>9}  (screened out on the coarse sampling)")
         for i, t in enumerate(tests):
             tested = "continuous" if t.fold is None else f"{t.fold}-fold"
-            verdict = "holds" if t.passed else "fails"
+            verdict = ("holds" if t.firm else "holds up to a judgement") if t.passed else (
+                "fails narrowly" if t.margin > -rule.get("close_margin", 0.0) else "fails")
             out.append(f"{head if i == 0 else '':>26}  {found if i == 0 else '':>9}  {tested:>10} "
-                       f"{t.angle_deg:6.1f}° {100 * t.outside:7.2f}% {100 * t.mean / d:8.3f} {t.margin:7.2f}  "
-                       f"{verdict}")
+                       f"{t.angle_deg:6.1f}° {100 * t.outside:7.2f}% {100 * t.mean / d:8.3f} "
+                       f"{100 * t.depth / d:8.2f} {t.margin:7.2f}  {verdict}")
+    out.append(f"decision: {sym.name}{' (flagged for review)' if sym.review else ''}: {sym.reason}")
+    for alt in sym.alternatives:
+        out.append(f"  alternative {alt['group']}: {alt['reason']} (margin {alt['margin']:.2f})")
     return "\n".join(out)
 
 
@@ -263,7 +313,7 @@ def _cmd_poses(args: argparse.Namespace) -> None:
         return
     document = read_pose_document(args.input, obj_id)
     rotations, translations = document.arrays()
-    report = analyze(args.model, options=_options(args), cache=_cache(args))
+    report = analyze(args.model, options=_options(args, args.model), cache=_cache(args))
     try:
         out = convert(report, args.operation, rotations, translations, frame=frame)
     except PimechError as exc:
@@ -288,7 +338,7 @@ def _poses_table(args: argparse.Namespace, obj_id: int | None, frame: str) -> No
     if "obj_id" in table.column_names and obj_id is not None:
         mine = table.column("obj_id").to_numpy(zero_copy_only=False) == obj_id
     rot, tra = arrow.poses_of(table, f"{args.input}: poses")
-    report = analyze(args.model, options=_options(args), cache=_cache(args))
+    report = analyze(args.model, options=_options(args, args.model), cache=_cache(args))
     try:
         out = convert(report, args.operation, rot[mine], tra[mine], frame=frame)
     except PimechError as exc:
@@ -309,10 +359,11 @@ def _cmd_models_info(args: argparse.Namespace) -> None:
     engine = open_engine(args.jobs, args.scheduler)
     try:
         info, result = models_info(args.models_dir, _options(args), engine=engine, cache=_cache(args),
-                                   keep_going=args.keep_going, progress=True)
+                                   keep_going=args.keep_going, progress=True, overrides=_overrides(args))
     finally:
         engine.close()
     _write_json(info, args.output)
+    _report_review(result.flagged(), args.review_out)
     for path, message in result.failures:
         sys.stderr.write(f"pimech: failed: {message if message.startswith(path) else f'{path}: {message}'}\n")
     if result.failures:
@@ -324,12 +375,56 @@ def _cmd_bop(args: argparse.Namespace) -> None:
 
     summary = convert_dataset(Path(args.dataset_dir), Path(args.output_dir), args.to, args.frame, args.split,
                               Path(args.models) if args.models else None, _options(args), args.jobs,
-                              args.scheduler, _cache(args), args.resume, progress=not args.quiet)
+                              args.scheduler, _cache(args), args.resume, progress=not args.quiet,
+                              overrides=_overrides(args))
     for failure in summary.failures:
         sys.stderr.write(f"pimech: failed: {failure}\n")
     sys.stdout.write(summary.line() + "\n")
+    _report_review(summary.flagged, args.review_out)
     if summary.failures:
         raise _Failed(f"{len(summary.failures)} failures")
+
+
+def _model_paths(items: list[str]) -> list[Path]:
+    """Model files named, and the model files of folders named (sorted), each once."""
+    from .io import FORMATS
+
+    out: list[Path] = []
+    for item in map(Path, items):
+        if item.is_dir():
+            out += sorted(p for p in item.iterdir() if p.is_file() and p.suffix.lower().lstrip(".") in FORMATS)
+        elif item.exists():
+            out.append(item)
+        else:
+            raise OptionError(str(item), "no such file or folder")
+    unique = list(dict.fromkeys(out))
+    if not unique:
+        raise OptionError(items[0], "holds no model files")
+    return unique
+
+
+def _cmd_review(args: argparse.Namespace) -> None:
+    from .datasets.collection import analyze_collection
+    from .datasets.engine import open_engine
+    from .io import load
+    from .view.review import review_entry, write_review
+
+    paths = _model_paths(args.models)
+    engine = open_engine(args.jobs, args.scheduler)
+    try:
+        result = analyze_collection(list(enumerate(paths)), _options(args), engine, _cache(args), keep_going=True,
+                                    progress=True)
+    finally:
+        engine.close()
+    for path, message in result.failures:
+        sys.stderr.write(f"pimech: failed: {message if message.startswith(path) else f'{path}: {message}'}\n")
+    shown = [(paths[i], r) for i, r in sorted(result.reports.items())
+             if args.all or (r.symmetry is not None and r.symmetry.review)]
+    write_review([review_entry(r, load(path), path) for path, r in shown], args.out)
+    flagged = sum(1 for r in result.reports.values() if r.symmetry is not None and r.symmetry.review)
+    sys.stdout.write(f"{flagged} of {len(result.reports)} models flagged for review; {len(shown)} on {args.out}\n")
+    if result.failures:
+        raise _Failed(f"{len(result.failures)} of {len(paths)} models failed")
 
 
 class _Failed(Exception):
@@ -346,7 +441,7 @@ def _cmd_serve(args: argparse.Namespace) -> None:
           max_poses=args.max_poses, workers=args.workers)
 
 
-HANDLERS = {"analyze": _cmd_analyze, "poses": _cmd_poses, "models-info": _cmd_models_info,
+HANDLERS = {"analyze": _cmd_analyze, "poses": _cmd_poses, "models-info": _cmd_models_info, "review": _cmd_review,
             "bop": _cmd_bop, "serve": _cmd_serve}
 
 

@@ -74,11 +74,11 @@ class Thresholds:
     #: Clouds larger than this are indexed through a fixed-stride subset.
     max_indexed_points: int = 100_000
     sampling_seed: int = 20240611
-    #: The near-maximum deviation reported beside the mean (99.8th percentile).
-    quantile: float = 0.998
     #: The coarse screen keeps a candidate whose statistics are within this
     #: factor of the limits (its axis is not refined yet).
     coarse_slack: float = 1.6
+    #: ... and the second screen, on the refinement sampling, within this.
+    screen_slack: float = 1.1
     #: Largest eigen-gap for which a shape is also searched as if isotropic.
     near_isotropic: float = 0.05
     #: Two group elements are one when no matrix entry differs by this:
@@ -87,11 +87,18 @@ class Thresholds:
     group_atol: float = 0.05
 
     # ------------------------------------------------- symmetry: decision rule
-    #: At most this fraction of the surface beyond a quarter of the tolerance:
-    #: an exact match (see ``symmetry.rule``).
+    #: At most this fraction of the surface beyond ``exact_distance`` times
+    #: the tolerance: an exact match (see ``symmetry.rule``); for a cloud,
+    #: plus ``noise_allowance`` times the share its own noise puts there.
     exact_area: float = 0.005
+    exact_distance: float = 0.25
+    noise_allowance: float = 1.5
     #: The mean distance limit, as a fraction of the tolerance.
     mean_ratio: float = 0.5
+    #: Details are at most this many tolerances deep (at the
+    #: ``depth_quantile``; 13 % of the diameter by default): annotated details
+    #: of real parts reach 8 %, a watering can's spout or a mug's wide handle 13–22 %.
+    depth_ratio: float = 6.5
     #: Generic angles deciding a continuous symmetry (none within 2° of a
     #: k·360°/N for N ≤ 24), and the ones its axis is refined on.
     generic_angles_deg: tuple[float, ...] = (23.0, 67.0, 131.0, 173.0, 229.0, 307.0)
@@ -102,6 +109,45 @@ class Thresholds:
     own_line_folds: tuple[int, ...] = (2,)
     #: Flip directions screened per π/N about a dihedral main axis.
     flip_samples: int = 36
+
+    # ------------------------------------------- symmetry: judgement calls
+    #: A symmetry that holds only up to details is *firm* (no person need
+    #: look) when the details are small on every count; otherwise it is a
+    #: judgement call, reported for review, and the conservative group is
+    #: kept. Measured with exact distances on 12 annotated-symmetric T-LESS
+    #: and ITODD parts and a labelled corpus of 16 synthetic families (meshes,
+    #: 0.3 %-noise clouds, scan-like meshes): the details annotators ignore
+    #: (holes, notches, lettering, grooves, threads, seams; T-LESS parts whose
+    #: details are small) leave ≤ 4.2 % of the surface beyond the tolerance,
+    #: ≤ 5.9 % of the diameter deep at the 99th percentile and ≤ 0.22 % of
+    #: the diameter of mean deviation above the noise; the features they do
+    #: not ignore (handles, spouts, off-axis caps, grips, end plates, unequal
+    #: sides, scissor grips) exceed one of these in every case: 2.3–14 % of
+    #: the surface and 7.7–22 % of the diameter deep, or a whole surface that
+    #: is off by more than noise (a box with sides 6 % apart). The limits sit
+    #: between the two, inside the plateau where the cross-validated counts
+    #: do not change (docs/conventions.md, "Close calls"). With the default
+    #: options (2 %, 15 %) these are 5 % of the surface, 6.5 % and 0.25 % of
+    #: the diameter; they scale with the options, so that one knob moves all.
+    firm_area_ratio: float = 1 / 3  # of the detail area
+    firm_depth_ratio: float = 3.25  # tolerances
+    firm_excess_ratio: float = 0.125  # tolerances
+    #: How far a coarse screen relaxes the firm limits (see ``Rule.accepts``).
+    firm_slack: float = 1.6
+    #: The percentile of the deviations that measures a detail's depth.
+    depth_quantile: float = 0.99
+    #: A decision rejected with a margin above ``-close_margin`` is a close
+    #: call too: the group it would add is offered for review.
+    close_margin: float = 0.1
+    #: A smaller group that fits exactly wins over a larger one that fits up
+    #: to details (a rim's five spokes) only when the larger group's mean
+    #: deviation is clearly worse: above ``subgroup_ratio`` times the
+    #: subgroup's and by more than ``subgroup_gap`` of the tolerance (so that
+    #: two round-off-sized means are not told apart). Scan
+    #: noise can make one fold of a can "exact" by chance; it cannot make
+    #: the continuous test twice as bad.
+    subgroup_ratio: float = 2.0
+    subgroup_gap: float = 0.02
 
     # ---------------------------------------------- symmetry: axis refinement
     #: Gauss-Newton iterations of a quick (screening) and a full refinement.

@@ -13,6 +13,8 @@ import numpy as np
 import pytest
 
 import pimech
+from pimech.rotations import rotation_angle, rotation_axis
+from pimech.symmetry import can_contain
 from pimech.symmetry.given import GivenSymmetries
 from pimech.symmetry.oracle import SurfaceOracle
 from pimech.symmetry.rule import Rule
@@ -20,13 +22,6 @@ from pimech.symmetry.rule import Rule
 REALDATA = Path(__file__).resolve().parents[2] / "shared" / "realdata"
 ANNOTATIONS = json.loads((REALDATA / "annotations.json").read_text()) if REALDATA.is_dir() else {}
 pytestmark = pytest.mark.skipif(not ANNOTATIONS, reason=f"no real models at {REALDATA}")
-
-#: tless/obj_11 ("symmetric up to small details") and tless/obj_21 (annotated
-#: asymmetric) deviate alike under their 2-fold rotation (15 % and 16 % of the
-#: surface beyond 2 % of the diameter); the default rule puts obj_11 on the
-#: line (margin ~0.01), so either verdict is accepted for it — nothing else.
-ON_THE_LINE = {"tless/obj_11.stl": {"C2", "C1"}}
-
 
 @pytest.fixture(scope="module")
 def reports():
@@ -39,20 +34,29 @@ def report_of(name, reports):
     return reports[name]
 
 
+def main_axis(entry):
+    """The main axis of a BOP symmetry entry (model frame): the continuous one, or the smallest turn's."""
+    if entry["symmetries_continuous"]:
+        return np.asarray(entry["symmetries_continuous"][0]["axis"], float)
+    rotations = [np.asarray(m).reshape(4, 4)[:3, :3] for m in entry["symmetries_discrete"]]
+    return rotation_axis(min(rotations, key=rotation_angle))
+
+
 @pytest.mark.parametrize("name", sorted(ANNOTATIONS))
-def test_classified_as_annotated(name, reports):
+def test_resolved_as_annotated(name, reports):
+    """The group is the annotated one, or the model is flagged for review with
+    the annotated group offered (and then the reported group is a subgroup:
+    the conservative one); the annotated group's main axis is where annotated."""
     want = ANNOTATIONS[name]["group"]
-    report = report_of(name, reports)
-    assert report.symmetry.name in ON_THE_LINE.get(name, {want})
-    if report.symmetry.name == "C1" or ANNOTATIONS[name]["axis_model_frame"] is None:
+    sym = report_of(name, reports).symmetry
+    offered = {a["group"]: a["symmetries"] for a in sym.alternatives}
+    assert sym.name == want or (sym.review and want in offered), (sym.name, sym.reason)
+    assert can_contain(want, sym.name)  # no over-claim, flagged or not
+    if want == "C1":
         return
-    # The main axis lies along the annotated one (model frame).
-    main = max((a for a in report.symmetry.axes if a.kind != "none"),
-               key=lambda a: np.inf if a.kind == "continuous" else a.fold)
-    axis = report.rotation @ main.axis
+    entry = report_of(name, reports).bop_symmetries() if sym.name == want else offered[want]
     annotated = np.asarray(ANNOTATIONS[name]["axis_model_frame"], float)
-    assert np.degrees(np.arccos(min(1.0, abs(float(axis @ annotated))))) < 1.0
-    assert main.margin > 0
+    assert np.degrees(np.arccos(min(1.0, abs(float(main_axis(entry) @ annotated))))) < 1.0
 
 
 @pytest.mark.parametrize("name", sorted(ANNOTATIONS))
@@ -82,6 +86,10 @@ def test_axis_position_off_the_centre(name, axis_point, reports):
     assert np.linalg.norm(report.centroid[:2] - origin[:2]) > 0.001 * report.diameter
 
 
-def test_agreement_count(reports):
-    agree = sum(report_of(n, reports).symmetry.name == a["group"] for n, a in ANNOTATIONS.items())
-    assert agree >= len(ANNOTATIONS) - 1
+def test_resolved_count_and_review_rate(reports):
+    """Every model resolved; the close calls flagged are the ones whose details matter (3 of 15 today)."""
+    syms = {n: report_of(n, reports).symmetry for n in ANNOTATIONS}
+    resolved = sum(s.name == a["group"] or a["group"] in [x["group"] for x in s.alternatives]
+                   for s, a in zip(syms.values(), ANNOTATIONS.values(), strict=True))
+    assert resolved == len(ANNOTATIONS)
+    assert sum(s.review for s in syms.values()) <= 4

@@ -10,6 +10,7 @@ from scipy.spatial import cKDTree
 
 import pimech
 from pimech.rotations import axis_angle
+from pimech.symmetry import can_contain
 from pimech.symmetry.oracle import surface_samples
 from tests.support import shapes
 from tests.support.formats import MESH_FORMATS, write_cloud, write_mesh
@@ -134,7 +135,12 @@ def test_large_feature_breaks_symmetry():
 
 def test_tolerance_options_change_the_decision():
     shape = cylinder_with_knob(0.25)
-    assert pimech.analyze(shape, tolerance=0.2, detail_area=0.3).symmetry.name == "D_inf"
+    assert not pimech.analyze(shape).symmetry.alternatives
+    # Loose limits accept the block as a detail: a judgement call (17.8 % of
+    # the surface), so D_inf is offered and the conservative group reported.
+    loose = pimech.analyze(shape, tolerance=0.2, detail_area=0.3).symmetry
+    assert loose.review and [a["group"] for a in loose.alternatives] == ["D_inf"]
+    assert can_contain("D_inf", loose.name) and loose.name != "D_inf"
     # Strict: no detail area at all, and the 5 % knob breaks the symmetry.
     assert pimech.analyze(cylinder_with_knob(0.05), detail_area=0.0).symmetry.name != "D_inf"
 

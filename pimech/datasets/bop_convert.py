@@ -29,9 +29,9 @@ from pathlib import Path
 from typing import Any
 
 from ..errors import OptionError, PoseError
+from ..files import write_atomic
 from ..labels import FRAMES, convert
 from ..posefile import ROTATION_KEY, TRANSLATION_KEY, pose_arrays
-from .files import write_atomic
 
 TARGETS = ("principal", "canonical", "original")
 #: The operation of each target, and the frame its labels are in by default.
@@ -159,6 +159,7 @@ class ConvertSummary:
     passed_through: int = 0
     failures: list[str] = field(default_factory=list)
     seconds: float = 0.0
+    flagged: list[dict[str, Any]] = field(default_factory=list)
 
     def line(self) -> str:
         done = self.scenes - self.skipped - self.failed_scenes
@@ -183,7 +184,7 @@ def frames_document(reports: dict[int, Any]) -> dict[str, Any]:
 
 def convert_dataset(dataset: Path, output: Path, target: str, frame: str | None, splits: list[str] | None,
                     models: Path | None, options: Any, jobs: int | None, scheduler: str | None, cache: Any,
-                    resume: bool, progress: bool) -> ConvertSummary:
+                    resume: bool, progress: bool, overrides: dict[str, Any] | None = None) -> ConvertSummary:
     """The whole dataset; see the module text. Raises ``OptionError`` for bad arguments."""
     from ..bop import model_files, model_info
     from .collection import analyze_collection
@@ -211,10 +212,12 @@ def convert_dataset(dataset: Path, output: Path, target: str, frame: str | None,
 
     engine = open_engine(jobs, scheduler)
     try:
-        result = analyze_collection(files, options, engine, cache, keep_going=True, progress=progress)
+        result = analyze_collection(files, options, engine, cache, keep_going=True, progress=progress,
+                                    overrides=overrides)
     finally:
         engine.close()
     summary.failures += [f"{path}: {message.removeprefix(path + ': ')}" for path, message in result.failures]
+    summary.flagged = result.flagged()
     reports = result.reports
     write_atomic(output / "models_info.json",
                  json.dumps({str(k): model_info(r) for k, r in sorted(reports.items())}, indent=2).encode())

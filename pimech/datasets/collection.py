@@ -14,7 +14,7 @@ import hashlib
 import json
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -23,6 +23,7 @@ from ..errors import PimechError
 from ..io import read_file
 from ..options import AnalysisOptions
 from ..report import SHARED_SOURCE, Report
+from ..symmetry.given import GivenSymmetries, override_for
 from ..thresholds import ALGORITHM_VERSION
 from ..view import PREVIEW_KEY
 from .engine import Engine
@@ -60,6 +61,18 @@ class CollectionResult:
     computed: int = 0
     cached: int = 0
     seconds: float = 0.0
+    paths: dict[int, str] = field(default_factory=dict)
+
+    def flagged(self) -> list[dict[str, Any]]:
+        """The models whose symmetry a person should review, with the alternatives (by obj id)."""
+        out = []
+        for number, report in sorted(self.reports.items()):
+            sym = report.symmetry
+            if sym is not None and sym.review:
+                out.append({"obj_id": number, "file": self.paths.get(number, report.source),
+                            "object_id": report.object_id, "group": sym.name, "reason": sym.reason,
+                            "alternatives": sym.alternatives})
+        return out
 
 
 class StopOnFailure(PimechError):
@@ -68,11 +81,14 @@ class StopOnFailure(PimechError):
 
 def analyze_collection(files: list[tuple[int, Path]], options: AnalysisOptions, engine: Engine,
                        cache: ReportCache | None = None, keep_going: bool = False, progress: bool = False,
-                       on_report: Callable[[int, Report], None] | None = None) -> CollectionResult:
+                       on_report: Callable[[int, Report], None] | None = None,
+                       overrides: dict[str, GivenSymmetries] | None = None) -> CollectionResult:
     """Reports of ``(obj_id, path)`` models, from the cache or computed by ``engine``.
 
     Without ``keep_going`` the first failure raises :class:`StopOnFailure`;
     with it, failures are collected in the result and the others go on.
+    ``overrides``: symmetries a person chose, by obj id or file stem
+    (:func:`pimech.symmetry.given.override_for`); the other models are detected.
     """
     started = time.perf_counter()
     out = CollectionResult()
@@ -95,13 +111,16 @@ def analyze_collection(files: list[tuple[int, Path]], options: AnalysisOptions, 
 
     def pending():
         for number, path in files:
+            out.paths[number] = str(path)
+            given = override_for(overrides, number, path.stem)
+            opts = options if given is None else replace(options, symmetries=given)
             fmt = path.suffix.lower().lstrip(".")
             try:
                 data = read_file(path)
             except PimechError as exc:
                 fail(path, str(exc))
                 continue
-            alias = content_alias(data, fmt, options)
+            alias = content_alias(data, fmt, opts)
             if cache is not None:
                 oid = cache.get(alias)
                 body = cache.get(oid.decode()) if oid is not None else None
@@ -109,7 +128,7 @@ def analyze_collection(files: list[tuple[int, Path]], options: AnalysisOptions, 
                     out.cached += 1
                     finish(number, body)
                     continue
-            yield (number, path, alias), (data, fmt, str(path), options)
+            yield (number, path, alias), (data, fmt, str(path), opts)
 
     try:
         for (number, path, alias), result, error in engine.map_unordered(analyze_bytes, pending()):

@@ -9,6 +9,7 @@ one concern each (``groups``, ``oracle``, ``rule``, ``refine``,
 from .detect import detect
 from .groups import (
            GROUP_TYPES,
+           can_contain,
            close_group,
            cyclic,
            dihedral,
@@ -20,5 +21,6 @@ from .groups import (
 from .result import AxisTest, FoldTest, SymmetryGroup
 from .rule import Rule
 
-__all__ = ["GROUP_TYPES", "AxisTest", "FoldTest", "Rule", "SymmetryGroup", "close_group", "cyclic", "detect",
+__all__ = ["GROUP_TYPES", "AxisTest", "FoldTest", "Rule", "SymmetryGroup", "can_contain", "close_group", "cyclic",
+           "detect",
            "dihedral", "group_order", "name_of", "parse_group", "standard_group"]

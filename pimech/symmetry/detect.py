@@ -24,6 +24,7 @@ of :mod:`pimech.frame` makes it, as for asymmetric shapes.
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from itertools import permutations
 
 import numpy as np
@@ -38,6 +39,7 @@ from .groups import close_group, cyclic, dihedral, name_of
 from .oracle import SurfaceOracle
 from .refine import Line
 from .result import AxisTest, SymmetryGroup
+from .review import decide
 from .rule import Rule
 from .search import Search, Verdict
 
@@ -69,15 +71,38 @@ def _common_point(lines: list[Line]) -> NDArray[np.float64]:
     return point
 
 
+@dataclass(frozen=True)
+class Problem:
+    """What every detection run on one model shares: the shape, its frame of
+    inertia, its distance oracle and the search settings."""
+
+    geometry: Geometry
+    frame: Frame
+    selector: FrameSelector
+    diameter: float
+    oracle: SurfaceOracle
+    tolerance: float
+    angle_step_deg: float
+    max_fold: int
+
+    @classmethod
+    def create(cls, geometry: Geometry, frame: Frame, selector: FrameSelector, diameter: float, tolerance: float,
+               angle_step_deg: float, max_fold: int) -> Problem:
+        return cls(geometry, frame, selector, diameter, SurfaceOracle(geometry, frame.centroid), tolerance,
+                   angle_step_deg, max_fold)
+
+    def rule(self, detail_area: float) -> Rule:
+        return Rule.for_model(self.tolerance, detail_area, self.diameter, self.oracle.floor)
+
+
 class _Detection:
-    def __init__(self, geometry: Geometry, frame: Frame, selector: FrameSelector, diameter: float,
-                 tolerance: float, detail_area: float, angle_step_deg: float, max_fold: int) -> None:
-        self.geometry, self.frame, self.selector, self.diameter = geometry, frame, selector, diameter
-        self.oracle = SurfaceOracle(geometry, frame.centroid)
-        self.rule = Rule.for_model(tolerance, detail_area, diameter, self.oracle.floor)
-        self.tolerance = tolerance
-        self.search = Search(self.oracle, self.rule, diameter, angle_step_deg, max_fold)
-        self.v = frame.rotation
+    def __init__(self, problem: Problem, rule: Rule) -> None:
+        self.geometry, self.frame, self.selector = problem.geometry, problem.frame, problem.selector
+        self.diameter, self.oracle, self.tolerance = problem.diameter, problem.oracle, problem.tolerance
+        self.rule = rule
+        angle_step_deg, max_fold = problem.angle_step_deg, problem.max_fold
+        self.search = Search(self.oracle, self.rule, self.diameter, angle_step_deg, max_fold)
+        self.v = self.frame.rotation
         self.zero = np.zeros(3)
         self.tests: list[Verdict] = []
 
@@ -103,6 +128,8 @@ class _Detection:
         vt = rotation.T
         pa_tests = []
         for t in self.tests:
+            if not t.profile:  # polyhedral and SO3 axes are decided without one: every axis shows its profile
+                t.profile = self.search.profile(t.line)
             pa_tests.append(AxisTest(vt @ t.line.u, vt @ (t.line.p - origin_local), t.kind, t.fold,
                                      t.profile, t.tests))
         group = SymmetryGroup(name, [nearest_rotation(vt @ s @ rotation) for s in discrete],
@@ -328,8 +355,11 @@ def detect(geometry: Geometry, frame: Frame, selector: FrameSelector, diameter: 
 
     ``frame`` is the principal frame of inertia; the returned frame has the
     same moments and centroid, its axes on the symmetry axes and its origin
-    at the group's fixed point (see the module text).
+    at the group's fixed point (see the module text). Where a decision that
+    changes the group is a judgement call, the conservative group is
+    returned, flagged for review with the alternatives
+    (:func:`pimech.symmetry.review.decide`).
     """
-    return _Detection(geometry, frame, selector, diameter, tolerance, detail_area, angle_step_deg,
-                      max_fold).run()
+    problem = Problem.create(geometry, frame, selector, diameter, tolerance, angle_step_deg, max_fold)
+    return decide(lambda rule: _Detection(problem, rule).run(), problem.rule(detail_area), diameter)
 

@@ -85,34 +85,33 @@ class GivenSymmetries:
         return cls(tuple(discrete), tuple(continuous))
 
     @classmethod
-    def from_file(cls, path: str | Path, obj_id: int | None = None) -> GivenSymmetries:
-        """From a BOP ``models_info.json`` (entry ``obj_id``) or a single-entry file."""
-        from ..io import read_file
-
+    def from_file(cls, path: str | Path, obj_id: int | None = None, stem: str | None = None) -> GivenSymmetries:
+        """From a BOP ``models_info.json`` (entry ``obj_id``, else ``stem``) or a single-entry file."""
         where = str(path)
-        text = read_file(path, limit=64 * 1024 * 1024, where=where, error=OptionError)
-        try:
-            doc = json.loads(text)
-        except RecursionError:
-            raise OptionError(where, "JSON is nested too deeply") from None
-        except (ValueError, UnicodeDecodeError) as exc:
-            raise OptionError(where, f"invalid JSON ({str(exc)[:80]})") from None
-        return cls.from_document(doc, where, obj_id)
+        return cls.from_document(_read_json(path), where, obj_id, stem)
 
     @classmethod
-    def from_document(cls, doc: Any, where: str, obj_id: int | None = None) -> GivenSymmetries:
+    def from_document(cls, doc: Any, where: str, obj_id: int | None = None, stem: str | None = None
+                      ) -> GivenSymmetries:
         if isinstance(doc, dict) and ("symmetries_discrete" in doc or "symmetries_continuous" in doc):
             return cls.from_entry(doc, where)
-        if not isinstance(doc, dict) or not all(isinstance(v, dict) for v in doc.values()):
-            raise OptionError(where, "expected a models_info.json mapping or one entry with "
-                                     "symmetries_discrete / symmetries_continuous")
-        if obj_id is None:
-            if len(doc) != 1:
-                raise OptionError(where, f"holds {len(doc)} objects; pass --obj-id")
-            return cls.from_entry(next(iter(doc.values())), f"{where}: {next(iter(doc))}")
-        if str(obj_id) not in doc:
-            raise OptionError(where, f"has no entry for object {obj_id} (found {', '.join(sorted(doc))})")
-        return cls.from_entry(doc[str(obj_id)], f"{where}: {obj_id}")
+        table = _entries(doc, where)
+        for key in (None if obj_id is None else str(obj_id), stem):
+            if key is not None and key in table:
+                return cls.from_entry(table[key], f"{where}: {key}")
+        if obj_id is None and stem is None:
+            if len(table) != 1:
+                raise OptionError(where, f"holds {len(table)} objects; name the object (obj_id)")
+            return cls.from_entry(next(iter(table.values())), f"{where}: {next(iter(table))}")
+        wanted = " or ".join(repr(k) for k in (None if obj_id is None else str(obj_id), stem) if k is not None)
+        raise OptionError(where, f"has no entry for object {wanted} (found {', '.join(sorted(table)[:20])})")
+
+    @staticmethod
+    def table_from_file(path: str | Path) -> dict[str, GivenSymmetries]:
+        """Every entry of a ``models_info.json`` subset (keys: obj ids or file stems), validated."""
+        where = str(path)
+        table = _entries(_read_json(path), where)
+        return {key: GivenSymmetries.from_entry(entry, f"{where}: {key}") for key, entry in table.items()}
 
     def key(self) -> dict[str, Any]:
         """JSON form, rounded to 1e-9 so that re-serialised files keep their id."""
@@ -154,19 +153,51 @@ class GivenSymmetries:
         return out
 
 
+def _read_json(path: str | Path) -> Any:
+    from ..io import read_file
+
+    where = str(path)
+    text = read_file(path, limit=64 * 1024 * 1024, where=where, error=OptionError)
+    try:
+        return json.loads(text)
+    except RecursionError:
+        raise OptionError(where, "JSON is nested too deeply") from None
+    except (ValueError, UnicodeDecodeError) as exc:
+        raise OptionError(where, f"invalid JSON ({str(exc)[:80]})") from None
+
+
+def _entries(doc: Any, where: str) -> dict[str, Any]:
+    """A ``models_info.json`` mapping's entries; an entry without symmetries is no symmetry (``C1``)."""
+    if not isinstance(doc, dict) or not all(isinstance(v, dict) for v in doc.values()):
+        raise OptionError(where, "expected a models_info.json mapping or one entry with "
+                                 "symmetries_discrete / symmetries_continuous")
+    return doc
+
+
+def override_for(table: dict[str, GivenSymmetries] | None, obj_id: int | None, stem: str) -> GivenSymmetries | None:
+    """The entry of ``table`` for a model: by obj id, else by file stem; ``None`` when it has none."""
+    if not table:
+        return None
+    for key in (None if obj_id is None else str(obj_id), stem):
+        if key is not None and key in table:
+            return table[key]
+    return None
+
+
 def apply_given(geometry: Geometry, frame: Frame, selector: FrameSelector, diameter: float,
                 options: AnalysisOptions) -> tuple[SymmetryGroup, Frame]:
     """The given group in the PA frame that follows it, with each element measured."""
     from dataclasses import replace
 
-    from .detect import _Detection
+    from .detect import Problem, _Detection
     from .refine import Line
     from .search import Verdict
 
     given = options.symmetries
     assert given is not None
-    det = _Detection(geometry, frame, selector, diameter, options.tolerance, options.detail_area,
-                     options.angle_step_deg, options.max_fold)
+    problem = Problem.create(geometry, frame, selector, diameter, options.tolerance, options.angle_step_deg,
+                             options.max_fold)
+    det = _Detection(problem, problem.rule(options.detail_area))
     centroid = frame.centroid
     transforms = given.transforms()
     conts = [(np.asarray(a, dtype=np.float64), np.asarray(o, dtype=np.float64)) for a, o in given.continuous]
@@ -252,4 +283,4 @@ def apply_given(geometry: Geometry, frame: Frame, selector: FrameSelector, diame
         measured.append({"element": f"symmetries_continuous[{k}]", "mean": float(stats.mean[worst]),
                          "outside": float(stats.outside[worst]), "margin": float(margins[worst]),
                          "holds": bool(margins.min() > 0)})
-    return replace(group, source="given", given=measured), new_frame
+    return replace(group, source="given", given=measured, reason="given by a person"), new_frame

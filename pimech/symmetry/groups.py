@@ -58,6 +58,32 @@ def group_order(name: str) -> int | None:
     return {"T": 12, "O": 24, "I": 60}.get(family)
 
 
+#: The proper subgroups of each polyhedral group, by name.
+_POLYHEDRAL_PARTS = {"T": {"C2", "C3", "D2"}, "O": {"C2", "C3", "C4", "D2", "D3", "D4", "T"},
+                     "I": {"C2", "C3", "C5", "D2", "D3", "D5", "T"}}
+
+
+def can_contain(group: str, part: str) -> bool:
+    """Can a group of type ``group`` contain one of type ``part`` (by type alone)?
+
+    Where a detector's answer is not a subgroup of an annotation, it claims a
+    symmetry that is not there: an over-claim (``C4`` over ``C2`` is not one,
+    ``D4`` over ``C4`` is).
+    """
+    g, n = parse_group(group)
+    p, m = parse_group(part)
+    if part == "C1" or group == part or group == "SO3":
+        return True
+    if g in ("C", "D") and p in ("C", "D"):
+        assert n is not None and m is not None
+        if p == "C":
+            return n % m == 0 or (g == "D" and m == 2)
+        return g == "D" and n % m == 0
+    if g in ("C_inf", "D_inf"):
+        return p == "C" or (g == "D_inf" and p in ("D", "C_inf"))
+    return part in _POLYHEDRAL_PARTS.get(g, set())
+
+
 def cyclic(axis: NDArray[np.float64], n: int) -> Rotations:
     """``C_n`` about ``axis``: rotations by ``2πk/n``, identity first."""
     return list(axis_angle(np.asarray(axis, dtype=np.float64), 2 * np.pi * np.arange(n) / n))

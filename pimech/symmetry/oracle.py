@@ -21,6 +21,8 @@ All rotations of a batch are stacked into one query.
 
 from __future__ import annotations
 
+import hashlib
+from collections import OrderedDict
 from typing import Any
 
 import numpy as np
@@ -28,6 +30,13 @@ from numpy.typing import NDArray
 
 from ..geometry import Geometry
 from ..thresholds import thresholds
+
+#: Bytes of query results an oracle remembers (one model's runs need ~10-40 MB).
+_MEMO_BYTES = 64 * 1024 * 1024
+
+
+def _nbytes(value: Any) -> int:
+    return sum(a.nbytes for a in value) if isinstance(value, tuple) else int(value.nbytes)
 
 
 def surface_samples(vertices: NDArray[np.float64], faces: NDArray[np.int64], count: int,
@@ -120,6 +129,8 @@ class SurfaceOracle:
             cloud.estimate_normals(o3d.geometry.KDTreeSearchParamKNN(16))
             normals = np.asarray(cloud.normals, dtype=np.float64)
         self._points, self._normals = indexed, normals
+        self._memo: OrderedDict[tuple[str, bool, bytes], Any] = OrderedDict()
+        self._memo_bytes = 0
         self.index = o3d.core.nns.NearestNeighborSearch(o3d.core.Tensor(indexed.astype(np.float32)))
         self.index.knn_index()
         # A point of the surface lies within about the nearest-other-sample
@@ -143,10 +154,31 @@ class SurfaceOracle:
         lateral = np.sqrt(np.maximum(np.einsum("ij,ij->i", offset, offset) - across**2, 0.0))
         return np.hypot(across, np.maximum(lateral - spacing, 0.0))
 
+    def _remembered(self, kind: str, flag: bool, arrays: tuple[NDArray[np.float64], ...], compute: Any) -> Any:
+        """``compute()``, or what it gave for the same inputs before: the
+        conservative and relaxed runs of a close call (:mod:`.review`) repeat
+        the standard run's refinements query for query."""
+        digest = hashlib.blake2b(digest_size=16)
+        for a in arrays:
+            digest.update(np.ascontiguousarray(a).view(np.uint8).data)
+        key = (kind, flag, digest.digest())
+        if key in self._memo:
+            self._memo.move_to_end(key)
+            return self._memo[key]
+        value = compute()
+        self._memo[key] = value
+        self._memo_bytes += _nbytes(value)
+        while self._memo_bytes > _MEMO_BYTES and len(self._memo) > 1:
+            self._memo_bytes -= _nbytes(self._memo.popitem(last=False)[1])
+        return value
+
     def closest(self, points: NDArray[np.float64], exact: bool = True
                 ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         """Closest surface points and their unit normals for ``(n, 3)`` local points
         (``exact=False``: the nearest sample of the dense sampling, and its normal)."""
+        return self._remembered("closest", exact, (points,), lambda: self._closest(points, exact))
+
+    def _closest(self, points: NDArray[np.float64], exact: bool) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         q = self._o3d.core.Tensor(points.astype(np.float32))
         if self.is_mesh and exact:
             res = self.scene.compute_closest_points(q)
@@ -175,9 +207,14 @@ class SurfaceOracle:
         """
         rot = np.asarray(rotations, dtype=np.float64).reshape(-1, 3, 3)
         cen = np.broadcast_to(np.asarray(centres, dtype=np.float64), (rot.shape[0], 3))
+        exact = which not in ("coarse", "profile") if exact is None else exact
+        return self._remembered(f"deviations:{which}", exact, (rot, np.ascontiguousarray(cen)),
+                                lambda: self._deviations(rot, cen, which, exact))
+
+    def _deviations(self, rot: NDArray[np.float64], cen: NDArray[np.float64], which: str, exact: bool
+                    ) -> NDArray[np.float64]:
         pts = self.samples[which]
         fwd = move(pts, rot, cen)
         bwd = move(pts, np.swapaxes(rot, 1, 2), cen)
         queries = np.concatenate([fwd, bwd], axis=1).reshape(-1, 3)
-        exact = which not in ("coarse", "profile") if exact is None else exact
         return self.distance(queries, exact=exact).reshape(rot.shape[0], 2 * pts.shape[0])

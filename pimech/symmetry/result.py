@@ -23,8 +23,12 @@ class FoldTest:
     ``fold`` is N for the rotation by 360°/N, ``None`` for the worst of the
     generic angles that test a continuous symmetry. ``mean`` and ``outside``
     are the decision statistics (model units, and the fraction of the surface
-    beyond the tolerance), ``exact`` the fraction beyond a quarter of it;
-    ``margin`` > 0 means accepted, and how far from the limits.
+    beyond the tolerance), ``exact`` the fraction beyond a quarter of it,
+    ``median`` the median deviation and ``depth`` the deviation at the
+    ``depth_quantile`` (model units); ``margin`` > 0 means within the limits,
+    and how far from them. ``firm``: the details, if any, are small on every
+    count (:meth:`pimech.symmetry.rule.Rule.firm`); a passed test that is not
+    firm is a judgement call.
     """
 
     fold: int | None
@@ -34,14 +38,19 @@ class FoldTest:
     exact: float
     margin: float
     passed: bool
+    median: float = 0.0
+    depth: float = 0.0
+    firm: bool = True
 
     def to_dict(self) -> dict[str, Any]:
         return {"fold": self.fold, "angle_deg": self.angle_deg, "mean": self.mean, "outside": self.outside,
-                "exact": self.exact, "margin": self.margin, "passed": self.passed}
+                "exact": self.exact, "median": self.median, "depth": self.depth, "margin": self.margin,
+                "passed": self.passed, "firm": self.firm}
 
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> FoldTest:
-        return cls(d["fold"], d["angle_deg"], d["mean"], d["outside"], d["exact"], d["margin"], d["passed"])
+        return cls(d["fold"], d["angle_deg"], d["mean"], d["outside"], d["exact"], d["margin"], d["passed"],
+                   d.get("median", 0.0), d.get("depth", 0.0), d.get("firm", True))
 
 
 @dataclass(frozen=True)
@@ -118,6 +127,17 @@ class SymmetryGroup:
     source : {"detected", "given"}
     given : list of dict
         For a given set: per element, its measured deviation.
+    review : bool
+        A decision that changes the group was a close call: a person should
+        look (:mod:`pimech.symmetry.review`). The group is the conservative one.
+    alternatives : list of dict
+        The other groups to consider, nearest first: ``group``, ``order``,
+        ``kind`` (``"detail"``: holds only if the deviations are details;
+        ``"near_miss"``: misses the limits narrowly), ``margin``,
+        ``outside``, ``mean``, ``depth``, ``reason`` and ``symmetries`` (its
+        BOP entry in the model frame, ready to be given back).
+    reason : str
+        One sentence on the decision.
     """
 
     name: str
@@ -128,6 +148,9 @@ class SymmetryGroup:
     rule: dict[str, float] = field(default_factory=dict)
     source: str = "detected"
     given: list[dict[str, Any]] = field(default_factory=list)
+    review: bool = False
+    alternatives: list[dict[str, Any]] = field(default_factory=list)
+    reason: str = ""
 
     @property
     def order(self) -> int | None:
@@ -138,6 +161,9 @@ class SymmetryGroup:
             "group": self.name,
             "order": self.order,
             "source": self.source,
+            "review": self.review,
+            "alternatives": self.alternatives,
+            "reason": self.reason,
             "discrete": [s.tolist() for s in self.discrete],
             "continuous_axes": [a.tolist() for a in self.continuous_axes],
             "tolerance": self.tolerance,
@@ -153,7 +179,8 @@ class SymmetryGroup:
         return cls(d["group"], [np.asarray(s, float) for s in d["discrete"]],
                    [np.asarray(a, float) for a in d["continuous_axes"]],
                    [AxisTest.from_dict(a) for a in d.get("axes", [])], float(d.get("tolerance", 0.0)),
-                   dict(d.get("rule", {})), d.get("source", "detected"), list(d.get("given", [])))
+                   dict(d.get("rule", {})), d.get("source", "detected"), list(d.get("given", [])),
+                   bool(d.get("review", False)), list(d.get("alternatives", [])), str(d.get("reason", "")))
 
     def bop(self, rotation: NDArray[np.float64], origin: NDArray[np.float64]) -> dict[str, Any]:
         """BOP ``models_info.json`` symmetries, model frame: ``x ↦ R_s x + o`` with

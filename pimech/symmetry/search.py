@@ -13,7 +13,7 @@ angles and its whole coarse profile must pass.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 from numpy.typing import NDArray
@@ -24,7 +24,7 @@ from ..thresholds import thresholds
 from .oracle import SurfaceOracle
 from .refine import Line, refine
 from .result import FoldTest
-from .rule import Rule, Statistics, prefer_exact
+from .rule import Rule, Statistics, prefer_subgroup
 
 
 @dataclass
@@ -63,17 +63,20 @@ class Search:
         margins = self.rule.margin(stats)
         worst = int(np.argmin(margins))
         return FoldTest(fold, float(angles_deg[worst]), float(stats.mean[worst]), float(stats.outside[worst]),
-                        float(stats.exact.max()), float(margins[worst]), bool(np.all(margins > 0)))
+                        float(stats.exact.max()), float(margins[worst]), bool(np.all(self.rule.accepts(stats))),
+                        float(stats.median[worst]), float(stats.depth.max()), bool(np.all(self.rule.firm(stats))))
 
     @staticmethod
     def _angles(fold: int | None) -> NDArray[np.float64]:
         """Degrees that decide ``fold``: every multiple up to a half turn, or the generic angles."""
         return np.array(thresholds.generic_angles_deg) if fold is None else np.arange(1, fold // 2 + 1) * 360.0 / fold
 
-    def decide(self, line: Line, fold: int | None, which: str = "fine") -> tuple[FoldTest, bool]:
+    def decide(self, line: Line, fold: int | None, which: str = "fine", basic: bool = False
+               ) -> tuple[FoldTest, bool]:
         """Decision for ``fold`` (``None``: continuous) about ``line``: the
-        recorded test and whether it is exact."""
-        angles_deg = self._angles(fold)
+        recorded test and whether it is exact. ``basic``: the rotation by
+        360°/N only (it must hold for the fold to hold; a cheap first look)."""
+        angles_deg = self._angles(fold)[:1] if basic else self._angles(fold)
         stats = self.statistics(line, np.radians(angles_deg), which)
         exact = bool(np.all(self.rule.is_exact(stats)))
         return self._record(fold, angles_deg, stats), exact
@@ -85,9 +88,16 @@ class Search:
         angles_deg = self._angles(fold)
         # Exactness needs exact distances (the dense sampling has a floor on curved parts).
         stats = self.statistics(line, np.radians(angles_deg), "coarse", exact=exact or None)
-        ok = bool(np.all(self.rule.passes(stats, thresholds.coarse_slack)))
+        ok = bool(np.all(self.rule.accepts(stats, thresholds.coarse_slack)))
         if exact:
             ok = ok and bool(np.all(stats.exact <= self._coarse_exact_allowance()))
+        if ok:
+            # The coarse set is too small to see a feature's depth: a second
+            # look at the basic rotation on the refinement set, nearly at the
+            # limits, before paying for a full refinement.
+            angles_deg = angles_deg[:1]
+            stats = self.statistics(line, np.radians(angles_deg), "refine")
+            ok = bool(np.all(self.rule.accepts(stats, thresholds.screen_slack)))
         return self._record(fold, angles_deg, stats), ok
 
     def _exact_on_coarse(self, folds: list[int], lines: dict[int | None, Line]) -> list[int]:
@@ -134,23 +144,24 @@ class Search:
         rotations = np.concatenate([r for r, _ in rot])
         centres = np.concatenate([c for _, c in rot])
         coarse = self.rule.statistics(self.oracle.deviations(rotations, centres, "coarse"))
-        margins = self.rule.margin(coarse, slack)
-        fold_ok = {n: bool(margins[i] > 0) for i, n in enumerate(folds)}
-        continuous_ok = bool(np.all(margins[len(folds):] > 0))
+        kept = self.rule.accepts(coarse, slack)
+        fold_ok = {n: bool(kept[i]) for i, n in enumerate(folds)}
+        continuous_ok = bool(np.all(kept[len(folds):]))
 
         tests: list[FoldTest] = []
-        accepted: list[tuple[int | None, Line, bool]] = []
+        accepted: list[tuple[int | None, Line, FoldTest, bool]] = []
         need_exact = False
+        shared: Line | None = None  # the fully refined continuous line, which N ≥ 3 folds share
         if continuous_ok:
-            line = refine(self.oracle, lines[None], np.radians(np.array(thresholds.refine_angles_deg)), self.diameter)
+            line = shared = refine(self.oracle, lines[None], np.radians(np.array(thresholds.refine_angles_deg)),
+                                   self.diameter)
             test, exact = self.decide(line, None)
             if test.passed:
                 prof = self.profile(line)
-                test = FoldTest(None, test.angle_deg, test.mean, test.outside, test.exact, test.margin,
-                                bool(np.all(np.asarray(prof["margin"]) > 1.0 - slack)))
+                test = replace(test, passed=bool(np.all(np.asarray(prof["margin"]) > 1.0 - slack)))
             tests.append(test)
             if test.passed:
-                accepted.append((None, line, exact))
+                accepted.append((None, line, test, exact))
                 if exact:
                     return self._verdict(accepted, tests, with_profile)
                 # Continuous up to details: every rotation passes roughly (a
@@ -162,32 +173,41 @@ class Search:
         for n in sorted((n for n in folds if fold_ok[n]), reverse=True):
             if largest is not None and largest % n:
                 continue  # only divisors of the largest accepted fold can be preferred over it
-            if n not in thresholds.own_line_folds:  # it shared the continuous line while screening
+            on_shared = shared is not None and n not in thresholds.own_line_folds
+            if on_shared:
+                lines[n] = shared  # type: ignore[assignment]
+            elif n not in thresholds.own_line_folds:  # it shared the continuous line while screening
                 lines[n] = refine(self.oracle, start, np.array([2 * np.pi / n]), self.diameter, **quick)  # type: ignore[arg-type]
             screened, plausible = self.plausible(lines[n], n, exact=need_exact)
             if not plausible:
                 tests.append(screened)
                 continue
+            if on_shared:  # its basic rotation first, on the refined line: only a fold that holds is refined
+                test, _ = self.decide(lines[n], n, basic=True)
+                if not test.passed:
+                    tests.append(test)
+                    continue
             line = refine(self.oracle, lines[n], np.array([2 * np.pi / n]), self.diameter)
             test, exact = self.decide(line, n)
             tests.append(test)
             if not test.passed or (need_exact and not exact):
                 continue
-            accepted.append((n, line, exact))
+            accepted.append((n, line, test, exact))
             if exact:
                 break
             largest = largest or n
         return self._verdict(accepted, tests, with_profile, start)
 
-    def _verdict(self, accepted: list[tuple[int | None, Line, bool]], tests: list[FoldTest],
+    def _verdict(self, accepted: list[tuple[int | None, Line, FoldTest, bool]], tests: list[FoldTest],
                  with_profile: bool, start: Line | None = None) -> Verdict:
         if not accepted:
             assert start is not None
             line = refine(self.oracle, start, np.array([np.pi]), self.diameter, which="coarse",
                           iterations=thresholds.quick_iterations)
             return Verdict(line, "none", None, False, tests, self.profile(line) if with_profile else {})
-        choice = prefer_exact([(np.inf if n is None else float(n), exact) for n, _, exact in accepted])
-        fold, line, exact = accepted[choice]
+        choice = prefer_subgroup([(np.inf if n is None else float(n), exact, test.mean)
+                                  for n, _, test, exact in accepted], self.rule.distance)
+        fold, line, _, exact = accepted[choice]
         kind = "continuous" if fold is None else "discrete"
         return Verdict(line, kind, fold, exact, tests, self.profile(line) if with_profile else {})
 
@@ -203,7 +223,7 @@ class Search:
         if tested is not None:
             tested.append(line)
         coarse = self.statistics(line, half, "coarse")
-        if not self.rule.passes(coarse, thresholds.coarse_slack)[0]:
+        if not self.rule.accepts(coarse, thresholds.coarse_slack)[0]:
             return None
         line = refine(self.oracle, line, half, self.diameter)
         test, exact = self.decide(line, 2)
@@ -232,7 +252,7 @@ class Search:
         for start in starts:
             line = refine(self.oracle, start, half, self.diameter, which="coarse",
                           iterations=thresholds.quick_iterations, main=main)
-            if not self.rule.passes(self.statistics(line, half, "coarse"), thresholds.coarse_slack)[0]:
+            if not self.rule.accepts(self.statistics(line, half, "coarse"), thresholds.coarse_slack)[0]:
                 continue
             line = refine(self.oracle, line, half, self.diameter, main=main)
             test, exact = self.decide(line, 2)
@@ -247,7 +267,7 @@ class Search:
         probes = Rotation.random(3, random_state=np.random.default_rng(7)).as_matrix()
         centre = np.zeros((3, 3))
         coarse = self.rule.statistics(self.oracle.deviations(probes, centre, "coarse"))
-        if not np.all(self.rule.passes(coarse, thresholds.coarse_slack)):
+        if not np.all(self.rule.accepts(coarse, thresholds.coarse_slack)):
             return False
         fine = self.rule.statistics(self.oracle.deviations(probes, centre, "fine"))
-        return bool(np.all(self.rule.passes(fine)))
+        return bool(np.all(self.rule.accepts(fine)))

@@ -34,20 +34,21 @@ AXIS_COLOURS = ("#d62728", "#2ca02c", "#1f77b4")
 SYMMETRY_COLOURS = {"discrete": "#ff7f0e", "continuous": "#9467bd"}
 
 
-def preview(geometry: Geometry, report: Any) -> bytes:
-    """The model in the PA frame, decimated, as binary little-endian PLY."""
+def preview(geometry: Geometry, report: Any, size: int = PREVIEW_FACES) -> bytes:
+    """The model in the PA frame, decimated to ``size`` faces (or points), as binary little-endian PLY."""
     pa = (geometry.vertices - report.origin) @ report.rotation
     if geometry.faces is None:
-        step = max(1, pa.shape[0] // PREVIEW_POINTS)
-        return ply_bytes(pa[::step][:PREVIEW_POINTS], None)
+        step = max(1, pa.shape[0] // size)
+        return ply_bytes(pa[::step][:size], None)
     faces = geometry.faces
-    if faces.shape[0] > PREVIEW_FACES:
-        pa, faces = _decimate(pa, faces)
+    if faces.shape[0] > size:
+        pa, faces = _decimate(pa, faces, size)
     return ply_bytes(pa, faces)
 
 
-def _decimate(vertices: NDArray[np.float64], faces: NDArray[np.int64]) -> tuple[NDArray[np.float64], NDArray[np.int64]]:
-    """At most :data:`PREVIEW_FACES` triangles, faithfully and in bounded time.
+def _decimate(vertices: NDArray[np.float64], faces: NDArray[np.int64], size: int = PREVIEW_FACES
+              ) -> tuple[NDArray[np.float64], NDArray[np.int64]]:
+    """At most ``size`` triangles, faithfully and in bounded time.
 
     Quadric edge collapse (``fast-simplification``) keeps a CAD part's area
     and mass to 1e-4; vertex clustering alone adds ~10 % of spurious area on
@@ -62,14 +63,13 @@ def _decimate(vertices: NDArray[np.float64], faces: NDArray[np.int64]) -> tuple[
 
     extent = float(np.ptp(vertices, axis=0).max())
     v, f = vertices, faces
-    if len(f) > 8 * PREVIEW_FACES:
+    if len(f) > 8 * size:
         # Edge collapse costs ~2 µs per face; averaging cells first is 6x cheaper.
-        v, f = _cluster(v, f, 4 * PREVIEW_FACES, extent, o3d.geometry.SimplificationContraction.Average,
-                        passes=1)
-    v, f = fast_simplification.simplify(v, f.astype(np.int32), target_count=PREVIEW_FACES)
+        v, f = _cluster(v, f, 4 * size, extent, o3d.geometry.SimplificationContraction.Average, passes=1)
+    v, f = fast_simplification.simplify(v, f.astype(np.int32), target_count=size)
     v, f = _clean(np.asarray(v, dtype=np.float64), np.asarray(f, dtype=np.int64), extent)
-    if len(f) > PREVIEW_FACES:
-        v, f = _cluster(v, f, PREVIEW_FACES, extent, o3d.geometry.SimplificationContraction.Quadric)
+    if len(f) > size:
+        v, f = _cluster(v, f, size, extent, o3d.geometry.SimplificationContraction.Quadric)
     return v, f
 
 
@@ -170,6 +170,10 @@ def page_data(report: Any) -> dict[str, Any]:
     rule = None if sym is None else sym["rule"]
     return {
         "object_id": report.object_id,
+        "review": bool(sym and sym.get("review")),
+        "reason": None if sym is None else sym.get("reason"),
+        "alternatives": [] if sym is None else [{k: a[k] for k in ("group", "kind", "margin", "reason")}
+                                                for a in sym.get("alternatives", [])],
         "report": {k: d[k] for k in ("kind", "inertia", "centroid", "origin", "principal_moments", "diameter",
                                      "n_vertices", "n_faces", "source")},
         "group": None if sym is None else sym["group"],
@@ -214,24 +218,30 @@ def render(report: Any, preview_ply: bytes | None, *, plotly_src: str | None = N
     data["report_href"] = report_href or as_data + base64.b64encode(report_json.encode()).decode()
     data["bop_href"] = bop_href or as_data + base64.b64encode(json.dumps(data["models_info"]).encode()).decode()
 
+    title = f"{data['group'] or 'report'} · {report.object_id}"
+    return fill("page", title, data, plotly_src, script_src)
+
+
+def fill(name: str, title: str, data: Any, plotly_src: str | None = None, script_src: str | None = None) -> str:
+    """Template ``<name>.html`` with its data, Plotly and its script ``<name>.js`` (linked or inlined)."""
     def tag(src: str | None, inline: Any) -> str:
         if src is not None:
             return f'<script src="{html.escape(src)}"></script>'
         return "<script>" + inline().replace("</script", "<\\/script") + "</script>"
 
-    page = _asset("page.html")
-    payload = json.dumps(data).replace("</", "<\\/")
-    title = f"{data['group'] or 'report'} · {report.object_id}"
-    return (page.replace("{{title}}", html.escape(title))
-                .replace("{{plotly}}", tag(plotly_src, lambda: plotly_js_path().read_text(encoding="utf-8")))
-                .replace("{{script}}", tag(script_src, script_text))
-                .replace("{{data}}", payload))
+    # In a script element only "</" could end it early, and "<!--" could start
+    # a comment that swallows the scripts after it: both are escaped.
+    payload = json.dumps(data).replace("<", "\\u003c")
+    return (_asset(f"{name}.html").replace("{{title}}", html.escape(title))
+            .replace("{{plotly}}", tag(plotly_src, lambda: plotly_js_path().read_text(encoding="utf-8")))
+            .replace("{{script}}", tag(script_src, lambda: _asset(f"{name}.js")))
+            .replace("{{data}}", payload))
 
 
 def write_html(report: Any, path: str | Path, geometry: Geometry | None = None) -> None:
     """Write the page as one self-contained file (scripts and preview inlined)."""
-    from ..datasets.files import write_atomic
     from ..errors import PimechError
+    from ..files import write_atomic
     from ..io import load
 
     geometry = geometry if geometry is not None else load(report.source)

@@ -213,8 +213,8 @@ def turned_twofold(bump: float = 0.12, seed: int = 7):
     return with_parts((w, f), block((bump, bump, bump), top - 0.4 * bump * np.sign(top)))
 
 
-def off_centre_axis(knob: float = 0.22):
-    """A cylinder with a block on one side: still C_inf up to a detail, but its
-    axis no longer passes through the centroid."""
+def off_centre_axis(knob: float = 0.18):
+    """A cylinder with a block on one side: still C_inf up to a detail (8 % of
+    the diameter deep, a firm call), but its axis no longer passes through the centroid."""
     v, f = tube(r=0.5, h=2.0)
     return with_parts((v, f), block((knob, knob, knob), (0.5 + knob / 2 - 0.01, 0.0, 0.0)))

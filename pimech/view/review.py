@@ -1,0 +1,110 @@
+"""The review page: the models whose symmetry is a judgement call, and a person's decision.
+
+One offline page for many models (``pimech review``). Per model it shows the
+model (preview, PA frame) coloured by how far each point of the moved copy
+lands from the surface under the group on offer — the "details" that group
+ignores, in % of the diameter — with the moved copy beside it, the
+statistics and margin of each choice, and one button per group offered
+(``button[data-group]`` in an element with ``data-object-id``).
+``#save-overrides`` downloads the choices as a BOP ``models_info.json``
+subset keyed by obj id (or by file stem for names that are not
+``obj_NNNNNN``): give it back with ``--symmetries FILE``.
+"""
+
+from __future__ import annotations
+
+import base64
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import trimesh
+from numpy.typing import NDArray
+
+from ..files import write_atomic
+from ..geometry import Geometry
+from ..posefile import object_number
+from ..symmetry.given import GivenSymmetries
+from . import fill, preview, read_preview
+
+#: Faces (or points) of a model on the review page: enough to see a handle,
+#: light enough for a page of dozens of models.
+REVIEW_FACES = 4000
+
+
+def override_key(path: str | Path) -> str:
+    """The key of a model in an overrides file: its obj id, else its file stem."""
+    number = object_number(path)
+    return str(number) if number is not None else Path(path).stem
+
+
+def _b64(array: NDArray[Any], dtype: str) -> str:
+    return base64.b64encode(np.ascontiguousarray(array, dtype=dtype).tobytes()).decode()
+
+
+def _distances(vertices: NDArray[np.float64], faces: NDArray[np.int64] | None,
+               queries: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Distances of ``queries`` to the preview surface (or to its points)."""
+    import open3d
+    from scipy.spatial import cKDTree
+
+    o3d: Any = open3d
+
+    if faces is None:
+        return np.asarray(cKDTree(vertices).query(queries)[0], dtype=np.float64)
+    scene = o3d.t.geometry.RaycastingScene()
+    scene.add_triangles(o3d.core.Tensor(vertices.astype(np.float32)), o3d.core.Tensor(faces.astype(np.uint32)))
+    return scene.compute_distance(o3d.core.Tensor(queries.astype(np.float32))).numpy().astype(np.float64)
+
+
+def _choice(report: Any, group: str, symmetries: dict[str, Any], vertices: NDArray[np.float64],
+            faces: NDArray[np.int64] | None, **extra: Any) -> dict[str, Any]:
+    """One group on offer: its BOP entry and the worst of its motions, drawn on the preview."""
+    v, c = report.rotation, report.origin
+    out: dict[str, Any] = {"group": group, "symmetries": symmetries, **extra}
+    worst, moved_worst, deviation = -1.0, None, np.zeros(len(vertices))
+    for rot, point in GivenSymmetries.from_entry(symmetries).motions(c):
+        r_pa, p_pa = v.T @ rot @ v, v.T @ point  # the motion in the PA frame (origin at c)
+        moved = (vertices - p_pa) @ r_pa.T + p_pa
+        d = _distances(vertices, faces, moved)
+        if d.mean() > worst:
+            worst, moved_worst, deviation = float(d.mean()), moved, d
+    out["deviation"] = _b64(deviation / report.diameter, "<f4")
+    out["moved"] = None if moved_worst is None else _b64(moved_worst, "<f4")
+    out["mean"] = max(worst, 0.0) / report.diameter
+    return out
+
+
+def _longest_edge(vertices: NDArray[np.float64], faces: NDArray[np.int64]) -> float:
+    corners = vertices[faces]
+    return float(np.linalg.norm(corners - np.roll(corners, 1, axis=1), axis=2).max())
+
+
+def review_entry(report: Any, geometry: Geometry, path: str | Path) -> dict[str, Any]:
+    """What the page draws for one model."""
+    sym = report.require_symmetry()
+    vertices, faces = read_preview(preview(geometry, report, REVIEW_FACES))
+    # The colours are per vertex: long CAD triangles would smear a detail over a face.
+    while faces is not None and 4 * len(faces) <= REVIEW_FACES and _longest_edge(vertices, faces) > \
+            report.diameter / 30:
+        vertices, faces = (np.asarray(a) for a in trimesh.remesh.subdivide(vertices, faces))
+    choices = [_choice(report, sym.name, report.bop_symmetries(), vertices, faces, kind="reported",
+                       reason=sym.reason)]
+    choices += [_choice(report, a["group"], a["symmetries"], vertices, faces, kind=a["kind"], reason=a["reason"],
+                        margin=a["margin"], outside=a["outside"], depth=a["depth"] / report.diameter)
+                for a in sym.alternatives]
+    return {"object_id": report.object_id, "key": override_key(path), "name": Path(path).name,
+            "group": sym.name, "review": sym.review, "reason": sym.reason, "source": sym.source,
+            "diameter": report.diameter, "vertices": _b64(vertices, "<f4"),
+            "faces": None if faces is None else _b64(faces, "<i4"), "choices": choices}
+
+
+def render_review(entries: list[dict[str, Any]]) -> str:
+    """The page, self-contained (scripts and data inlined); flagged models first."""
+    ordered = sorted(entries, key=lambda e: (not e["review"], e["name"]))
+    flagged = sum(e["review"] for e in ordered)
+    return fill("review", f"pimech review · {flagged} of {len(ordered)} flagged", {"models": ordered})
+
+
+def write_review(entries: list[dict[str, Any]], path: str | Path) -> None:
+    write_atomic(Path(path), render_review(entries).encode("utf-8"))
