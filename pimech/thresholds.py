@@ -115,23 +115,27 @@ class Thresholds:
     #: look) when the details are small on every count; otherwise it is a
     #: judgement call, reported for review, and the conservative group is
     #: kept. Measured with exact distances on 12 annotated-symmetric T-LESS
-    #: and ITODD parts and a labelled corpus of 16 synthetic families (meshes,
-    #: 0.3 %-noise clouds, scan-like meshes): the details annotators ignore
-    #: (holes, notches, lettering, grooves, threads, seams; T-LESS parts whose
-    #: details are small) leave ≤ 4.2 % of the surface beyond the tolerance,
-    #: ≤ 5.9 % of the diameter deep at the 99th percentile and ≤ 0.22 % of
-    #: the diameter of mean deviation above the noise; the features they do
-    #: not ignore (handles, spouts, off-axis caps, grips, end plates, unequal
-    #: sides, scissor grips) exceed one of these in every case: 2.3–14 % of
-    #: the surface and 7.7–22 % of the diameter deep, or a whole surface that
-    #: is off by more than noise (a box with sides 6 % apart). The limits sit
-    #: between the two, inside the plateau where the cross-validated counts
-    #: do not change (docs/conventions.md, "Close calls"). With the default
-    #: options (2 %, 15 %) these are 5 % of the surface, 6.5 % and 0.25 % of
-    #: the diameter; they scale with the options, so that one knob moves all.
+    #: and ITODD parts and a labelled corpus of 16 synthetic kinds (meshes,
+    #: 0.3 %-noise clouds, scan-like meshes, moved at random): the details
+    #: annotators ignore (holes, notches, lettering, grooves, threads, seams;
+    #: the T-LESS parts whose details are small) leave ≤ 4.2 % of the surface
+    #: beyond the tolerance, ≤ 5.9 % of the diameter deep at the 99th
+    #: percentile and ≤ 0.22 % of the diameter of mean deviation above the
+    #: median; the features they do not ignore (handles, spouts, off-axis
+    #: caps, grips, end plates, unequal sides, scissor grips) go beyond at
+    #: least one of these: 2.3–14 % of the surface, 7.7–22 % of the diameter
+    #: deep, a whole surface off by more than noise (a box with sides 6 %
+    #: apart), or — a screw's head flipped onto its tip — all three at once
+    #: just below the first two and 0.24 % above the median. No limits
+    #: separate the two sets with room to spare: where they meet the rule
+    #: errs towards a flag (a screw is worse silently wrong than flagged, a
+    #: T-LESS part with 0.22 % is flagged). With the default options (2 %,
+    #: 15 %) the limits are 5 % of the surface, 6.5 % and 0.2 % of the
+    #: diameter; they scale with the options, so that one knob moves all.
+    #: ``python -m benchmarks.real_models`` cross-validates them by kind.
     firm_area_ratio: float = 1 / 3  # of the detail area
     firm_depth_ratio: float = 3.25  # tolerances
-    firm_excess_ratio: float = 0.125  # tolerances
+    firm_excess_ratio: float = 0.1  # tolerances
     #: How far a coarse screen relaxes the firm limits (see ``Rule.accepts``).
     firm_slack: float = 1.6
     #: The percentile of the deviations that measures a detail's depth.

@@ -34,11 +34,11 @@ rotation is exact — the spokes are structure, not details.
 annotated T-LESS parts whose details matter and household objects whose
 handle, spout or grip does not (a mug, a watering can) deviate alike. A
 passing decision is *firm* when its details are small on every count
-(:attr:`Rule.firm`): little area (``firm_area`` of the surface beyond the
-tolerance), shallow (the ``depth_quantile`` deviation within ``firm_depth``
-of the diameter) and no more spread than noise (the mean at most
-``firm_excess`` of the diameter above the median, the median at most that
-above the noise floor). A :meth:`Rule.strict` rule accepts firm decisions
+(:meth:`Rule.firm`): little area (``firm_area`` of the surface beyond the
+tolerance), shallow (the ``depth_quantile`` deviation within ``firm_depth``)
+and no more spread than noise (the mean at most ``firm_excess`` above the
+median, the median at most that above the noise floor). The rule of
+:meth:`Rule.conservative` accepts firm decisions
 only: it gives the *conservative* group, which calls nothing a detail.
 """
 

@@ -5,7 +5,6 @@ opened from disk; the preview geometry."""
 from __future__ import annotations
 
 import os
-import shutil
 import subprocess
 import sys
 
@@ -16,25 +15,11 @@ import pytest
 import pimech
 from pimech.view import AXIS_COLOURS, PREVIEW_FACES, preview, read_preview
 from tests.support import shapes
+from tests.support.browser import open_page
 from tests.support.png import pixel_stats
 from tests.support.servers import ROOT, Server, ply_bytes, problem
 
 pytestmark = pytest.mark.timeout(300)
-CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
-
-
-@pytest.fixture(scope="module")
-def browser():
-    if CHROMIUM is None:
-        pytest.fail("Debian's chromium must be installed (scripts/test.sh installs it)")
-    from playwright.sync_api import sync_playwright
-
-    with sync_playwright() as p:
-        # SwiftShader gives headless Chromium a software WebGL for the 3D view.
-        b = p.chromium.launch(executable_path=CHROMIUM,
-                              args=["--use-angle=swiftshader", "--enable-unsafe-swiftshader", "--no-sandbox"])
-        yield b
-        b.close()
 
 
 @pytest.fixture(scope="module")
@@ -51,18 +36,6 @@ def objects(server: Server):
                     timeout=120).json()
     assert d6["symmetry"]["group"] == "D6" and c1["symmetry"]["group"] == "C1"
     return {"D6": d6, "C1": c1}
-
-
-def open_page(browser, url: str, allowed: tuple[str, ...]):
-    """Load ``url``; return the page, its console errors and its requests outside ``allowed``."""
-    page = browser.new_page(viewport={"width": 1400, "height": 1000})
-    errors: list[str] = []
-    outside: list[str] = []
-    page.on("console", lambda m: errors.append(m.text) if m.type == "error" else None)
-    page.on("pageerror", lambda e: errors.append(str(e)))
-    page.on("request", lambda r: outside.append(r.url) if not r.url.startswith(allowed) else None)
-    page.goto(url)
-    return page, errors, outside
 
 
 def check_report_page(browser, page, errors, outside, report, tmp_path, name):

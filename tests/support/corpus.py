@@ -20,6 +20,7 @@ from __future__ import annotations
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 
+import fast_simplification
 import numpy as np
 import trimesh
 from scipy.spatial.transform import Rotation
@@ -222,6 +223,25 @@ def diameter_of(m: trimesh.Trimesh) -> float:
     return float(np.linalg.norm(m.bounds[1] - m.bounds[0]))
 
 
+def _scan_mesh(m: trimesh.Trimesh, d: float) -> trimesh.Trimesh:
+    """The surface with even triangles, 10–20k of them (edge collapse stalls on a CAD model's fans,
+    so the edge length is chosen instead)."""
+    faces = 0
+    for k in (40, 34, 29, 25, 21, 18, 15, 13, 11, 9, 7):
+        v, f = trimesh.remesh.subdivide_to_size(m.vertices, m.faces, max_edge=d / k, max_iter=16)
+        faces = len(f)
+        if faces <= 20_000:
+            break
+    while len(f) < 10_000:
+        v, f = trimesh.remesh.subdivide(v, f)
+    scan = trimesh.Trimesh(v, f, process=True)
+    if len(scan.faces) > 20_000:
+        v, f = fast_simplification.simplify(np.asarray(scan.vertices), np.asarray(scan.faces, dtype=np.int32),
+                                            target_count=16_000)
+        scan = trimesh.Trimesh(v, f, process=True)
+    return scan
+
+
 def represent(m: trimesh.Trimesh, representation: str, seed: int = 0):
     """``(vertices, faces)`` of a mesh or scan, or ``(n, 3)`` points of a cloud."""
     rng = np.random.default_rng(seed)
@@ -232,12 +252,7 @@ def represent(m: trimesh.Trimesh, representation: str, seed: int = 0):
         points, _ = trimesh.sample.sample_surface(m, 20_000, seed=seed)
         return np.asarray(points) + rng.normal(scale=CLOUD_NOISE * d, size=points.shape)
     if representation == "scan":
-        v, f = trimesh.remesh.subdivide_to_size(m.vertices, m.faces, max_edge=d / 25, max_iter=12)
-        while len(f) < 10_000:
-            v, f = trimesh.remesh.subdivide(v, f)
-        scan = trimesh.Trimesh(v, f, process=True)
-        if len(scan.faces) > 20_000:
-            scan = scan.simplify_quadric_decimation(face_count=18_000)
+        scan = _scan_mesh(m, d)
         noise = rng.normal(scale=SCAN_NOISE * d, size=len(scan.vertices))
         vertices = scan.vertices + scan.vertex_normals * noise[:, None]
         return np.asarray(vertices, float), np.asarray(scan.faces, np.int64)

@@ -18,6 +18,7 @@ def write_mesh(v, f, path_stem: Path, fmt: str) -> Path:
     m = trimesh.Trimesh(v, f, process=False)
     ext = fmt.split("_")[0]
     path = path_stem.with_suffix("." + ext)
+    path.parent.mkdir(parents=True, exist_ok=True)
     if fmt == "ply_ascii":
         path.write_bytes(m.export(file_type="ply", encoding="ascii"))
     elif fmt == "stl_ascii":

@@ -1,0 +1,35 @@
+"""Debian's headless chromium, driven by Playwright through ``executable_path`` (no browser download)."""
+
+from __future__ import annotations
+
+import shutil
+
+import pytest
+
+CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
+
+
+@pytest.fixture(scope="module")
+def browser():
+    if CHROMIUM is None:
+        pytest.fail("Debian's chromium must be installed (scripts/test.sh installs it)")
+    from playwright.sync_api import sync_playwright
+
+    with sync_playwright() as p:
+        # SwiftShader gives headless Chromium a software WebGL for the 3D views.
+        b = p.chromium.launch(executable_path=CHROMIUM,
+                              args=["--use-angle=swiftshader", "--enable-unsafe-swiftshader", "--no-sandbox"])
+        yield b
+        b.close()
+
+
+def open_page(browser, url: str, allowed: tuple[str, ...]):
+    """Load ``url``; return the page, its console errors and its requests outside ``allowed``."""
+    page = browser.new_page(viewport={"width": 1400, "height": 1000}, accept_downloads=True)
+    errors: list[str] = []
+    outside: list[str] = []
+    page.on("console", lambda m: errors.append(m.text) if m.type == "error" else None)
+    page.on("pageerror", lambda e: errors.append(str(e)))
+    page.on("request", lambda r: outside.append(r.url) if not r.url.startswith(allowed) else None)
+    page.goto(url)
+    return page, errors, outside

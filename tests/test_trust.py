@@ -1,0 +1,186 @@
+"""Symmetry you can trust: no silent over-claims, a review flag on close calls,
+the conservative group by default, and a person's choice applied.
+
+The labelled corpus (``tests.support.corpus``) holds kinds of objects with
+the annotation people give them, as meshes, noisy clouds and scan-like
+meshes, each moved rigidly at random: what must hold is a property of the
+kind of object, not of one file.
+"""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+import trimesh
+
+import pimech
+from pimech.symmetry import can_contain
+from pimech.symmetry.rule import prefer_subgroup
+from tests.support import corpus, shapes
+from tests.support.formats import write_mesh
+
+FAMILIES = {f.name: f for f in corpus.FAMILIES}
+
+
+def resolved(sym, want: str) -> bool:
+    return sym.name == want or (sym.review and want in [a["group"] for a in sym.alternatives])
+
+
+def moved_sample(sample: corpus.Sample, seed: int):
+    q, d = shapes.random_motion(seed, shift=20.0 * sample.scale)
+    shape = sample.shape(seed)
+    if isinstance(shape, tuple):
+        return shapes.moved(shape, q, d)
+    return shape @ q.T + d
+
+
+# Every family as a clean mesh in both proportions, and as a noisy cloud and a
+# scan-like mesh in one; sizes from 1 to 30 model units across families.
+CASES = [corpus.Sample(f, v, 1.0 if i % 2 else 30.0, "mesh") for i, f in enumerate(corpus.FAMILIES) for v in (0, 1)]
+CASES += [corpus.Sample(f, 0, 1.0, rep) for f in corpus.FAMILIES for rep in ("cloud", "scan")]
+
+
+@pytest.mark.parametrize("sample", CASES, ids=[s.name for s in CASES])
+def test_corpus_is_resolved_without_over_claims(sample):
+    sym = pimech.analyze(moved_sample(sample, CASES.index(sample))).symmetry
+    want = sample.family.group
+    # Never more than the annotation, flagged or not: the reported group is the conservative one.
+    assert can_contain(want, sym.name), (sym.name, sym.reason)
+    assert resolved(sym, want), (sym.name, sym.reason, sym.alternatives)
+    assert sym.review == bool(sym.alternatives)
+    for alt in sym.alternatives:  # offered groups are larger, and ready to be given back
+        assert alt["group"] != sym.name and can_contain(alt["group"], sym.name)
+        assert set(alt["symmetries"]) == {"symmetries_discrete", "symmetries_continuous"}
+
+
+def test_the_mug_is_a_close_call():
+    # Cylinder r 20, h 50, foot r 23, a box handle 8 x 6 x 26 on the side: C1, flagged, C_inf offered.
+    sym = pimech.analyze(corpus.Sample(FAMILIES["mug"], 0, 1.0, "mesh").shape()).symmetry
+    assert sym.name == "C1" and sym.review
+    assert [a["group"] for a in sym.alternatives][:1] == ["C_inf"]
+    assert "C_inf holds only if" in sym.reason and "C1 is reported" in sym.reason
+
+
+@pytest.mark.parametrize("representation, scale", [("mesh", 1.0), ("cloud", 1.0), ("mesh", 10.0)])
+def test_the_twisted_plate_is_c4(representation, scale):
+    # A 12 x 12 x 30 bar with a 10 x 10 x 3 plate on top turned 20°: C4, never D4 silently.
+    sample = corpus.Sample(FAMILIES["box_with_end_plate"], 0, scale, representation)
+    sym = pimech.analyze(sample.shape()).symmetry
+    assert sym.name == "C4", (sym.name, sym.reason)
+
+
+def test_a_scanned_can_is_d_inf():
+    # A closed can scanned: 10-20k faces with vertex noise. Every fold passes as
+    # well as the continuous test does; noise must not make one fold win.
+    can = trimesh.creation.cylinder(radius=33.0, height=100.0, sections=96)
+    v, f = corpus.represent(can, "scan", seed=3)
+    assert 10_000 <= len(f) <= 20_000
+    sym = pimech.analyze((v, f)).symmetry
+    assert resolved(sym, "D_inf"), (sym.name, sym.reason)
+
+
+def test_exact_shapes_raise_no_flag():
+    for shape, group in [(shapes.prism(6), "D6"), (shapes.box(), "D2"), (shapes.cylinder(), "D_inf"),
+                         (shapes.cone(), "C_inf"), (shapes.pyramid(4), "C4"), (shapes.asymmetric(), "C1"),
+                         (shapes.cube(), "O"), (shapes.icosahedron(), "I")]:
+        sym = pimech.analyze(shape).symmetry
+        assert (sym.name, sym.review, sym.alternatives) == (group, False, []), (group, sym.reason)
+
+
+def test_every_axis_has_its_profile():
+    for shape in (shapes.cube(), shapes.tetrahedron(), shapes.icosahedron(), shapes.sphere()):
+        axes = pimech.analyze(shape).symmetry.axes
+        assert axes and all(a.profile and len(a.profile["angles_deg"]) == len(a.profile["margin"]) for a in axes)
+
+
+def test_a_subgroup_wins_only_on_clearly_better_evidence():
+    distance = 1.0
+    # A rim: its 5-fold rotation is exact, a generic one deviates by the spokes.
+    assert prefer_subgroup([(np.inf, False, 0.3), (5.0, True, 0.001)], distance) == 1
+    # A scanned can: noise made the 3-fold test "exact", its evidence is no better.
+    assert prefer_subgroup([(np.inf, False, 0.17), (3.0, True, 0.16)], distance) == 0
+    # Nothing exact: the largest.
+    assert prefer_subgroup([(4.0, False, 0.2), (2.0, False, 0.1)], distance) == 0
+
+
+def run_cli(*args, timeout=300):
+    return subprocess.run([sys.executable, "-m", "pimech.cli", *map(str, args)], capture_output=True, text=True,
+                          timeout=timeout)
+
+
+def test_a_persons_choice_is_one_override_away(tmp_path):
+    v, f = corpus.Sample(FAMILIES["mug"], 0, 1.0, "mesh").shape()
+    model = write_mesh(v, f, tmp_path / "mug", "ply")
+    first = run_cli("analyze", model, "--json", "--cache", "off")
+    assert first.returncode == 0, first.stderr
+    sym = json.loads(first.stdout)["symmetry"]
+    assert sym["group"] == "C1" and sym["review"]
+    # Keyed by file stem (not an obj_NNNNNN name), as the review page saves it.
+    overrides = tmp_path / "overrides.json"
+    overrides.write_text(json.dumps({"mug": sym["alternatives"][0]["symmetries"]}))
+    second = run_cli("analyze", model, "--json", "--cache", "off", "--symmetries", overrides)
+    assert second.returncode == 0, second.stderr
+    given = json.loads(second.stdout)["symmetry"]
+    assert (given["group"], given["source"], given["review"]) == ("C_inf", "given", False)
+
+
+def test_collections_say_which_models_need_review(tmp_path):
+    models = tmp_path / "models"
+    for number, (family, variant) in enumerate([("mug", 0), ("can_with_seam", 0)], start=1):
+        v, f = corpus.Sample(FAMILIES[family], variant, 1.0, "mesh").shape()
+        write_mesh(v, f, models / f"obj_{number:06d}", "ply")
+    review = tmp_path / "review.json"
+    out = run_cli("models-info", models, "--cache", "off", "--jobs", "1", "--review-out", review,
+                  "--output", tmp_path / "models_info.json")
+    assert out.returncode == 0, out.stderr  # a flag is not an error
+    assert "1 models need review: obj_000001.ply (C1; or C_inf)" in out.stderr
+    flagged = json.loads(review.read_text())
+    assert [(m["obj_id"], m["group"], [a["group"] for a in m["alternatives"]]) for m in flagged] == \
+        [(1, "C1", ["C_inf"])]
+    info = json.loads((tmp_path / "models_info.json").read_text())
+    assert set(info["1"]) == {"diameter", "min_x", "min_y", "min_z", "size_x", "size_y", "size_z"}  # plain BOP
+    # The person's choice, by obj id, for that model only; the other is still detected.
+    (tmp_path / "choice.json").write_text(json.dumps({"1": flagged[0]["alternatives"][0]["symmetries"]}))
+    again = run_cli("models-info", models, "--cache", "off", "--jobs", "1", "--symmetries", tmp_path / "choice.json")
+    assert again.returncode == 0, again.stderr
+    assert "need review" not in again.stderr
+    chosen = json.loads(again.stdout)
+    assert chosen["1"]["symmetries_continuous"] and chosen["2"]["symmetries_continuous"]
+
+
+def test_the_review_page_in_a_browser(browser, tmp_path):
+    from tests.support.browser import open_page
+
+    folder = tmp_path / "models"
+    for name, family in [("mug", "mug"), ("plate", "box_with_end_plate"), ("obj_000003", "can_with_seam")]:
+        v, f = corpus.Sample(FAMILIES[family], 0, 1.0, "mesh").shape()
+        write_mesh(v, f, folder / name, "ply")
+    page_file = tmp_path / "review.html"
+    made = run_cli("review", folder, "--out", page_file, "--all", "--cache", "off", "--jobs", "1")
+    assert made.returncode == 0, made.stderr
+    assert "2 of 3 models flagged" in made.stdout
+    page, errors, outside = open_page(browser, page_file.as_uri(), ("file:", "data:", "blob:"))
+    try:
+        page.wait_for_selector("body[data-ready]", timeout=120_000)
+        assert page.get_attribute("body", "data-ready") == "true" and errors == [] and outside == []
+        articles = page.locator("article[data-object-id]")
+        assert articles.count() == 3
+        assert articles.nth(2).get_attribute("data-key") == "3"  # unflagged last, keyed by obj id
+        mug = page.locator("article[data-key='mug']")
+        mug.locator("button[data-group='C_inf']").click()
+        assert mug.get_attribute("data-chosen") == "C_inf"
+        with page.expect_download() as download:
+            page.click("#save-overrides")
+        saved = tmp_path / "overrides.json"
+        download.value.save_as(saved)
+    finally:
+        page.close()
+    assert list(json.loads(saved.read_text())) == ["mug"]
+    again = run_cli("analyze", folder / "mug.ply", "--json", "--cache", "off", "--symmetries", saved)
+    assert again.returncode == 0, again.stderr
+    sym = json.loads(again.stdout)["symmetry"]
+    assert (sym["group"], sym["source"]) == ("C_inf", "given")
