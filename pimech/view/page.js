@@ -67,6 +67,10 @@
     const rows = [
       ["group", data.group ? data.group + (data.order === null ? " (infinite)" : " (order " + data.order + ")") : "not analysed"],
       ["source of the group", data.source || "—"],
+      ["review", data.review ? "flagged — a close call: " + data.reason : (data.reason || "—")],
+      ["alternatives", data.alternatives.length ? data.alternatives.map(function (a) {
+        return a.group + " (" + a.reason + ")";
+      }).join("; ") : "—"],
       ["kind", r.kind + " (" + r.n_vertices + " vertices, " + r.n_faces + " faces)"],
       ["mass model", r.inertia],
       ["diameter", num(D)],
@@ -170,6 +174,7 @@
   }
 
   document.getElementById("group").textContent = data.group || "no symmetry analysis";
+  document.getElementById("review-flag").hidden = !data.review;
   document.getElementById("object-id").textContent = data.object_id;
   document.getElementById("report-link").href = data.report_href;
   document.getElementById("bop-link").href = data.bop_href;

@@ -3,10 +3,10 @@
 from __future__ import annotations
 
 import time
-from typing import Annotated, Any
+from typing import Annotated, Any, Literal
 
 from fastapi import APIRouter, Query, Request, Response
-from pydantic import BaseModel, ConfigDict
+from pydantic import BaseModel, ConfigDict, Field
 
 from pimech.errors import OptionError
 from pimech.io import FORMATS
@@ -30,6 +30,36 @@ from ..problems import Problem
 router = APIRouter(prefix="/v1/objects", tags=["objects"])
 
 
+class AlternativeModel(BaseModel):
+    """A group a person should consider for a flagged model (``docs/conventions.md`` §4, close calls)."""
+
+    model_config = ConfigDict(extra="allow")
+    group: str
+    order: int | None
+    kind: Literal["detail", "near_miss"]
+    margin: float
+    outside: float
+    mean: float
+    depth: float
+    reason: str
+    symmetries: dict[str, Any] = Field(description="its BOP entry (model frame), ready to be given back")
+
+
+class SymmetryModel(BaseModel):
+    """The symmetry decision; more keys may appear (``axes``, ``rule``, ``given``)."""
+
+    model_config = ConfigDict(extra="allow")
+    group: str
+    order: int | None
+    source: Literal["detected", "given"]
+    review: bool = Field(description="a decision that changes the group was a close call: the group is the "
+                                     "conservative one, the alternatives are for a person to decide")
+    alternatives: list[AlternativeModel]
+    reason: str = Field(description="one sentence on the decision")
+    discrete: list[list[list[float]]]
+    continuous_axes: list[list[float]]
+
+
 class ReportModel(BaseModel):
     """The JSON report (``docs/conventions.md``); more keys may appear."""
 
@@ -42,7 +72,7 @@ class ReportModel(BaseModel):
     principal_moments: list[float]
     rotation: list[list[float]]
     diameter: float
-    symmetry: dict[str, Any] | None = None
+    symmetry: SymmetryModel | None = None
     bop: dict[str, Any] | None = None
 
 
