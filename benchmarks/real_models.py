@@ -1,43 +1,163 @@
-"""Symmetry detection on real T-LESS and MVTec ITODD models against their
-published annotations: group found, axis error, margin, origin and time per
-model, the agreement count, and the time for a real model of 100k+ faces.
+"""Can the symmetry decision be trusted? Real T-LESS and MVTec ITODD models
+against their published annotations, and the labelled synthetic corpus
+(``tests.support.corpus``: 16 kinds of objects as meshes, noisy clouds and
+scan-like meshes, each moved at random), with cross-validated figures.
 
-    python benchmarks/real_models.py [--realdata ../shared/realdata] [--repeats 3]
+    python -m benchmarks.real_models [--realdata ../shared/realdata] [--repeats 3] [--jobs 2] [--no-corpus]
 
-Every claimed symmetry is also re-measured (mean deviation and the share of the
-surface within 2 % of the diameter) on an independent sample set.
+Per set: **agreement** (the group is the annotation), **resolved** (agrees,
+or flagged with the annotation among the alternatives), the **review rate**
+and the **silent over-claims** (a group that is not a subgroup of the
+annotation, unflagged), and the time per model. Every claimed symmetry of a
+real model is re-measured (mean deviation, share of the surface within 2 % of
+the diameter) on an independent sample set.
+
+**Cross-validation.** The firm limits (share of the surface beyond the
+tolerance, 99th-percentile depth, mean above the median) were chosen on
+these sets. Leave one kind of object out (each corpus family, and T-LESS and
+ITODD each as one kind), choose the limits on the rest from a grid (no silent
+over-claim even with limits ``SAFETY`` times looser, then the fewest
+unresolved models, then the fewest flags), apply them to the kind left out:
+the summed counts say how the rule does on kinds of objects it was not chosen on. The grid search replays each model's
+standard-rule decisions (statistics recorded once), so a cross-validated
+figure costs no re-analysis.
 """
 
 from __future__ import annotations
 
 import argparse
+import itertools
 import json
+import sys
 import time
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
 import pimech
+from pimech.symmetry import can_contain
 from pimech.symmetry.given import GivenSymmetries
 from pimech.symmetry.oracle import SurfaceOracle
+from pimech.thresholds import thresholds
+from tests.support import corpus, shapes
 
 ROOT = Path(__file__).resolve().parents[1]
+DETECT = sys.modules["pimech.symmetry.detect"]
+#: The grid of firm limits searched: surface share, depth (diameters), mean above median (diameters).
+GRID = list(itertools.product((0.03, 0.04, 0.05, 0.06, 0.08), (0.04, 0.05, 0.065, 0.08, 0.10),
+                              (0.0015, 0.0025, 0.004)))
 
 
-def main_axis(report):
-    tests = [a for a in report.symmetry.axes if a.kind != "none"]
-    if not tests:
-        return None
-    best = max(tests, key=lambda a: np.inf if a.kind == "continuous" else a.fold)
-    return best, report.rotation @ best.axis
+@dataclass
+class Outcome:
+    name: str
+    kind: str  # the family (cross-validation unit)
+    representation: str
+    want: str
+    found: str
+    review: bool
+    offered: list[str]
+    seconds: float
+    standard: str  # the standard rule's group, before any judgement is withheld
+    decisions: list[tuple[float, float, float, float]]  # passed decisions: outside, depth, mean - median, median (÷ D)
+    noise: float
+
+    @property
+    def agree(self) -> bool:
+        return self.found == self.want
+
+    @property
+    def resolved(self) -> bool:
+        return self.agree or (self.review and self.want in self.offered)
+
+    @property
+    def silent_over_claim(self) -> bool:
+        return not can_contain(self.want, self.found) and not self.review
+
+
+def run_one(item: tuple[str, str, str, str, Any]) -> Outcome:
+    """Analyse one model, recording the standard rule's group and passed decisions for the grid search
+    (the standard run is repeated once inside, answered from the oracle's memory: the time is ~2 % high)."""
+    name, kind, representation, want, source = item
+    recorded: dict[str, Any] = {}
+    decide = DETECT.decide
+
+    def spy(run, rule, diameter):
+        recorded["group"], _ = run(rule)
+        recorded["noise"], recorded["d"] = rule.noise / diameter, diameter
+        return decide(run, rule, diameter)
+
+    DETECT.decide = spy
+    try:
+        start = time.perf_counter()
+        report = pimech.analyze(Path(source) if isinstance(source, str) else source)
+        seconds = time.perf_counter() - start
+    finally:
+        DETECT.decide = decide
+    sym, d = report.symmetry, recorded["d"]
+    decisions = [(t.outside, t.depth / d, (t.mean - t.median) / d, t.median / d)
+                 for a in recorded["group"].axes for t in a.folds if t.passed]
+    return Outcome(name, kind, representation, want, sym.name, sym.review, [a["group"] for a in sym.alternatives],
+                   seconds, recorded["group"].name, decisions, recorded["noise"])
+
+
+def replay(o: Outcome, limits: tuple[float, float, float]) -> tuple[bool, bool, bool]:
+    """(flagged, resolved, silent over-claim) of a model under other firm limits."""
+    area, depth, excess = limits
+    flagged = any(not (out <= area and dep <= depth and spread <= excess and med <= o.noise + excess)
+                  for out, dep, spread, med in o.decisions)
+    over = not can_contain(o.want, o.standard)
+    resolved = (o.standard == o.want) or (flagged and over) or (flagged and o.want in o.offered + [o.standard])
+    return flagged, resolved, over and not flagged
+
+
+#: Limits are chosen so that the training kinds stay free of silent over-claims
+#: even with every limit this much looser: a model that only just escapes a
+#: flag on the kinds seen says nothing for a kind not seen.
+SAFETY = 1.25
+
+
+def cost(outcomes: list[Outcome], limits: tuple[float, float, float]) -> float:
+    """What the limits are chosen by: silent over-claims (with the safety factor) first, then
+    unresolved models, then flags."""
+    rows = [replay(o, limits) for o in outcomes]
+    unsafe = sum(replay(o, tuple(SAFETY * x for x in limits))[2] for o in outcomes)  # type: ignore[arg-type]
+    return 100.0 * unsafe + 10.0 * sum(not r for _, r, _ in rows) + sum(f for f, _, _ in rows)
+
+
+def cross_validate(outcomes: list[Outcome]) -> tuple[dict[str, int], list[tuple[str, tuple[float, float, float]]]]:
+    totals = {"models": 0, "resolved": 0, "flagged": 0, "silent_over_claims": 0}
+    chosen = []
+    for kind in sorted({o.kind for o in outcomes}):
+        train = [o for o in outcomes if o.kind != kind]
+        best = min(GRID, key=lambda g: (cost(train, g), -g[0]))
+        chosen.append((kind, best))
+        for o in (o for o in outcomes if o.kind == kind):
+            flagged, resolved, silent = replay(o, best)
+            totals["models"] += 1
+            totals["resolved"] += resolved
+            totals["flagged"] += flagged
+            totals["silent_over_claims"] += silent
+    return totals, chosen
+
+
+def summary(label: str, outcomes: list[Outcome]) -> str:
+    n = len(outcomes)
+    times = [o.seconds for o in outcomes]
+    return (f"{label:<34} {n:>4} models: agreement {sum(o.agree for o in outcomes):>3}, resolved "
+            f"{sum(o.resolved for o in outcomes):>3} ({100 * sum(o.resolved for o in outcomes) / n:.0f} %), flagged "
+            f"{sum(o.review for o in outcomes):>3} ({100 * sum(o.review for o in outcomes) / n:.0f} %), silent "
+            f"over-claims {sum(o.silent_over_claim for o in outcomes)}; median {np.median(times):.2f} s, "
+            f"max {max(times):.2f} s per model")
 
 
 def claims_hold(report, geometry) -> tuple[float, float]:
     """Worst mean deviation and worst share within 2 % over the exported transforms (% of the diameter)."""
     oracle = SurfaceOracle(geometry, report.centroid)
     motions = GivenSymmetries.from_entry(report.to_dict()["bop"]).motions(report.centroid)
-    if not motions:
-        return 0.0, 100.0
     worst_mean, worst_within = 0.0, 100.0
     for rot, cen in motions:
         d = oracle.deviations(rot[None], cen[None], "refine")[0] / report.diameter
@@ -46,46 +166,72 @@ def claims_hold(report, geometry) -> tuple[float, float]:
     return worst_mean, worst_within
 
 
-def timed(source, repeats: int):
-    times, report = [], None
-    for _ in range(repeats):
-        start = time.perf_counter()
-        report = pimech.analyze(source)
-        times.append(time.perf_counter() - start)
-    return report, float(np.median(times))
+def real_items(realdata: Path) -> list[tuple[str, str, str, str, Any]]:
+    annotations = json.loads((realdata / "annotations.json").read_text())
+    return [(name, name.split("/")[0], "real", a["group"], str(realdata / name)) for name, a in annotations.items()]
+
+
+def corpus_items() -> list[tuple[str, str, str, str, Any]]:
+    items = []
+    for k, sample in enumerate(corpus.samples()):
+        q, d = shapes.random_motion(1000 + k, shift=20.0)
+        shape = sample.shape(k)
+        moved = shapes.moved(shape, q, d) if isinstance(shape, tuple) else shape @ q.T + d
+        items.append((sample.name, sample.family.name, sample.representation, sample.family.group, moved))
+    return items
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--realdata", type=Path, default=ROOT.parent / "shared" / "realdata")
-    parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--repeats", type=int, default=3, help="timing repeats per real model (one process)")
+    parser.add_argument("--jobs", type=int, default=2, help="processes for the corpus")
+    parser.add_argument("--no-corpus", action="store_true")
     args = parser.parse_args()
-    annotations = json.loads((args.realdata / "annotations.json").read_text())
     pimech.analyze(next(iter(args.realdata.glob("*/*.stl"))))  # imports and caches warm
-    print(f"{'model':<18}{'faces':>7}{'want':>7}{'found':>7}{'axis err°':>10}{'margin':>8}"
-          f"{'mean %D':>9}{'≤2 % D':>8}{'origin (model frame)':>28}{'s':>7}")
-    agree = 0
-    for name, ann in annotations.items():
-        path = args.realdata / name
-        report, seconds = timed(path, args.repeats)
-        found = report.symmetry.name
-        agree += found == ann["group"]
-        err, margin = "", ""
-        axis = main_axis(report)
-        if axis is not None:
-            test, direction = axis
-            margin = f"{test.margin:.2f}"
-            if ann["axis_model_frame"] is not None:
-                want = np.asarray(ann["axis_model_frame"], float)
-                err = f"{np.degrees(np.arccos(min(1.0, abs(float(direction @ want))))):.2f}"
-        else:  # the margin of the best rejected candidate
-            rejected = [t.margin for a in report.symmetry.axes for t in a.folds]
-            margin = f"{max(rejected):.2f}" if rejected else ""
-        mean, within = claims_hold(report, pimech.load(path))
-        origin = " ".join(f"{x:7.2f}" for x in report.origin)
-        print(f"{name:<18}{report.n_faces:>7}{ann['group']:>7}{found:>7}{err:>10}{margin:>8}"
-              f"{mean:>9.3f}{within:>8.1f}{origin:>28}{seconds:>7.2f}")
-    print(f"agreement: {agree} of {len(annotations)}")
+
+    print(f"{'model':<18}{'faces':>7}{'want':>7}{'found':>7}{'review':>8}  {'offered':<12}{'mean %D':>9}"
+          f"{'≤2 % D':>8}{'s':>7}   reason")
+    real = []
+    for item in real_items(args.realdata):
+        outcome = run_one(item)
+        times = [outcome.seconds]
+        for _ in range(args.repeats - 1):
+            start = time.perf_counter()
+            report = pimech.analyze(Path(item[4]))
+            times.append(time.perf_counter() - start)
+        outcome.seconds = float(np.median(times))
+        report = pimech.analyze(Path(item[4]))
+        mean, within = claims_hold(report, pimech.load(Path(item[4])))
+        real.append(outcome)
+        print(f"{outcome.name:<18}{report.n_faces:>7}{outcome.want:>7}{outcome.found:>7}"
+              f"{'yes' if outcome.review else '':>8}  {','.join(outcome.offered):<12}{mean:>9.3f}{within:>8.1f}"
+              f"{outcome.seconds:>7.2f}   {report.symmetry.reason}")
+    print(summary("development set (real models)", real))
+
+    outcomes = list(real)
+    if not args.no_corpus:
+        with ProcessPoolExecutor(args.jobs) as pool:
+            synthetic = list(pool.map(run_one, corpus_items()))
+        for o in synthetic:
+            if not o.agree:
+                print(f"  {o.name:<40} want {o.want:<6} found {o.found:<6} review {o.review} offered {o.offered}")
+        print(summary("synthetic corpus", synthetic))
+        for role in ("detail", "feature"):
+            kinds = {f.name for f in corpus.FAMILIES if f.role == role}
+            print(summary(f"  {role}s ({len(kinds)} kinds)", [o for o in synthetic if o.kind in kinds]))
+        for rep in ("mesh", "cloud", "scan"):
+            print(summary(f"  {rep}es" if rep == "mesh" else f"  {rep}s", [o for o in synthetic
+                                                                          if o.representation == rep]))
+        outcomes += synthetic
+    totals, chosen = cross_validate(outcomes)
+    used = (thresholds.firm_area_ratio * 0.15, thresholds.firm_depth_ratio * 0.02, thresholds.firm_excess_ratio * 0.02)
+    print(f"cross-validated (leave one kind out, {len(chosen)} kinds): {totals['models']} models, resolved "
+          f"{totals['resolved']} ({100 * totals['resolved'] / totals['models']:.0f} %), flagged {totals['flagged']} "
+          f"({100 * totals['flagged'] / totals['models']:.0f} %), silent over-claims {totals['silent_over_claims']}")
+    spread = {k: sorted({c[1][k] for c in chosen}) for k in range(3)}
+    print(f"limits chosen per fold: area {spread[0]}, depth {spread[1]}, mean above median {spread[2]}; "
+          f"in use: {used[0]:.3g}, {used[1]:.3g}, {used[2]:.3g}")
 
     # A real model of more than 100k faces: itodd/obj_09 (44,802 faces), each
     # triangle split in four (the same surface, four times the faces).
@@ -95,9 +241,10 @@ def main() -> None:
     v, f = trimesh.remesh.subdivide(g.vertices, g.faces)
     if len(f) < 100_000:
         v, f = trimesh.remesh.subdivide(v, f)
-    report, seconds = timed((v, f), args.repeats)
-    print(f"itodd/obj_09 subdivided: {len(f)} faces, {report.symmetry.name}, {seconds:.2f} s (median of "
-          f"{args.repeats}, load and clean-up included)")
+    start = time.perf_counter()
+    report = pimech.analyze((v, f))
+    print(f"itodd/obj_09 subdivided: {len(f)} faces, {report.symmetry.name}, {time.perf_counter() - start:.2f} s "
+          "(load and clean-up included)")
 
 
 if __name__ == "__main__":
