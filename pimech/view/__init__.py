@@ -187,6 +187,9 @@ def page_data(report: Any) -> dict[str, Any]:
             {"axis": a["axis"], "point": a["point"], "type": a["type"], "fold": a["fold"], "margin": a["margin"],
              "profile": a["profile"], "decisions": a["decisions"]} for a in sym["axes"] if a.get("profile")],
         "models_info": model_info(report),
+        "choices": [] if sym is None else (
+            [{"group": sym["group"], "symmetries": d["bop"]}]
+            + [{"group": a["group"], "symmetries": a["symmetries"]} for a in sym.get("alternatives", [])]),
     }
 
 
@@ -206,11 +209,14 @@ def script_text() -> str:
 
 
 def render(report: Any, preview_ply: bytes | None, *, plotly_src: str | None = None, script_src: str | None = None,
-           preview_src: str | None = None, report_href: str | None = None, bop_href: str | None = None) -> str:
+           preview_src: str | None = None, report_href: str | None = None, bop_href: str | None = None,
+           upload_href: str | None = None) -> str:
     """The page. With ``*_src`` the scripts and the preview are linked (the service);
-    without, they are inlined (a self-contained file)."""
+    without, they are inlined (a self-contained file). With ``upload_href`` a
+    person's choice of group is posted there with the model file, as given symmetries."""
     data = page_data(report)
     data["preview_src"] = preview_src
+    data["upload_href"] = upload_href
     if preview_src is None and preview_ply is not None:
         data["preview_base64"] = base64.b64encode(preview_ply).decode()
     report_json = json.dumps(report.to_dict())

@@ -173,7 +173,51 @@
     });
   }
 
+  function decide() {
+    // A person's choice among the reported group and its alternatives, posted with the model file.
+    if (!data.choices.length || !data.upload_href) return;
+    const box = document.getElementById("decide");
+    box.hidden = false;
+    let picked = null;
+    const apply = document.getElementById("apply-choice");
+    const file = document.getElementById("model-file");
+    const status = document.getElementById("decide-status");
+    function ready() { apply.disabled = !(picked && file.files.length); }
+    data.choices.forEach(function (choice, n) {
+      const b = document.createElement("button");
+      b.type = "button";
+      b.textContent = choice.group + (n === 0 ? " (reported)" : "");
+      b.setAttribute("data-group", choice.group);
+      b.setAttribute("aria-pressed", "false");
+      b.addEventListener("click", function () {
+        document.querySelectorAll("#choices button").forEach(function (o) { o.setAttribute("aria-pressed", "false"); });
+        b.setAttribute("aria-pressed", "true");
+        picked = choice;
+        ready();
+      });
+      document.getElementById("choices").appendChild(b);
+    });
+    file.addEventListener("change", ready);
+    apply.addEventListener("click", function () {
+      const form = new FormData();
+      form.append("file", file.files[0], file.files[0].name);
+      form.append("symmetries", new Blob([JSON.stringify(picked.symmetries)], { type: "application/json" }));
+      status.textContent = "analysing…";
+      fetch(data.upload_href, { method: "POST", body: form }).then(function (r) {
+        return r.json().then(function (body) {
+          if (!r.ok) throw new Error(body.detail || body.title || String(r.status));
+          return body;
+        });
+      }).then(function (report) {
+        status.textContent = report.symmetry.group + " (" + report.symmetry.source + ")";
+        document.body.setAttribute("data-applied", report.object_id);
+        window.location.href = data.upload_href + "/" + report.object_id + "/view";
+      }).catch(function (err) { status.textContent = "not applied: " + err.message; });
+    });
+  }
+
   document.getElementById("group").textContent = data.group || "no symmetry analysis";
+  decide();
   document.getElementById("review-flag").hidden = !data.review;
   document.getElementById("object-id").textContent = data.object_id;
   document.getElementById("report-link").href = data.report_href;

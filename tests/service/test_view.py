@@ -178,3 +178,32 @@ def test_a_point_cloud_preview_is_points(server: Server):
                                   params={"format": "ply"}).content)
     assert f is None and len(v) <= 20_000
     assert np.abs(v.mean(axis=0)).max() < 0.05 * r.json()["diameter"]
+
+
+def test_a_persons_choice_on_the_report_page(browser, server: Server, tmp_path):
+    """A flagged model's page offers its groups; the chosen one is posted with the model file as given symmetries."""
+    from tests.support import corpus
+    from tests.support.formats import write_mesh
+
+    mug = next(f for f in corpus.FAMILIES if f.name == "mug")
+    v, f = corpus.Sample(mug, 0, 1.0, "mesh").shape()
+    model = write_mesh(v, f, tmp_path / "mug", "ply")
+    report = httpx.post(server.url + "/v1/objects", content=model.read_bytes(),
+                        headers={"content-type": "model/ply"}, timeout=120).json()
+    assert report["symmetry"]["group"] == "C1" and report["symmetry"]["review"]
+    page, errors, outside = open_page(browser, f"{server.url}/v1/objects/{report['object_id']}/view",
+                                      (server.url, "data:", "blob:"))
+    try:
+        page.wait_for_selector("body[data-ready]", timeout=60_000)
+        assert page.is_visible("#review-flag") and page.is_visible("#decide")
+        assert page.locator("#choices button[data-group]").count() == 1 + len(report["symmetry"]["alternatives"])
+        page.click("#choices button[data-group='C_inf']")
+        page.set_input_files("#model-file", str(model))
+        with page.expect_navigation(timeout=120_000):
+            page.click("#apply-choice")
+        page.wait_for_selector("body[data-ready]", timeout=60_000)
+        assert page.inner_text("#group") == "C_inf"
+        assert "given" in page.inner_text("#summary") and not page.is_visible("#review-flag")
+        assert errors == [] and outside == []
+    finally:
+        page.close()

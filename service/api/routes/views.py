@@ -46,7 +46,8 @@ async def view_object(object_id: ObjectId, request: Request) -> HTMLResponse:
     report = await report_object(request.app.state, object_id)
     page = view.render(report, None, plotly_src="/static/plotly.min.js", script_src="/static/pimech/page.js",
                        preview_src=f"/v1/objects/{object_id}/preview?format=ply",
-                       report_href=f"/v1/objects/{object_id}", bop_href=f"/v1/objects/{object_id}/bop")
+                       report_href=f"/v1/objects/{object_id}", bop_href=f"/v1/objects/{object_id}/bop",
+                       upload_href="/v1/objects")
     return HTMLResponse(page, headers=IMMUTABLE)
 
 
