@@ -137,6 +137,10 @@ def cross_validate(outcomes: list[Outcome]) -> tuple[dict[str, int], list[tuple[
         chosen.append((kind, best))
         for o in (o for o in outcomes if o.kind == kind):
             flagged, resolved, silent = replay(o, best)
+            if silent or not resolved:
+                verdict = "a silent over-claim" if silent else "unresolved"
+                print(f"  held out: {o.name} ({o.standard} for {o.want}) is {verdict} with the limits chosen "
+                      f"without {kind}: {best}")
             totals["models"] += 1
             totals["resolved"] += resolved
             totals["flagged"] += flagged
