@@ -184,3 +184,24 @@ def test_the_review_page_in_a_browser(browser, tmp_path):
     assert again.returncode == 0, again.stderr
     sym = json.loads(again.stdout)["symmetry"]
     assert (sym["group"], sym["source"]) == ("C_inf", "given")
+
+
+def test_an_isotropic_cylinder_is_equivariant(tmp_path):
+    # h = √3 r makes a closed cylinder isotropic as a solid; 256 sections. Its
+    # PA-frame shape must not depend on how the file was placed, up to the
+    # group: radius and |height| along the axis of every vertex agree.
+    from scipy.spatial import cKDTree
+
+    m = trimesh.creation.cylinder(radius=1.0, height=np.sqrt(3.0), sections=256)
+    v, f = np.asarray(m.vertices), np.asarray(m.faces)
+    q, d = shapes.random_motion(2, shift=5.0)
+    profiles = []
+    for name, vertices in (("placed", v), ("moved", v @ q.T + d)):
+        path = write_mesh(vertices, f, tmp_path / name, "ply")
+        report = pimech.analyze(path)
+        assert report.symmetry.name == "D_inf"
+        pa = (pimech.load(path).vertices - report.origin) @ report.rotation
+        axis = report.symmetry.continuous_axes[0]
+        height = pa @ axis
+        profiles.append(np.stack([np.linalg.norm(pa - np.outer(height, axis), axis=1), np.abs(height)], axis=1))
+    assert cKDTree(profiles[0]).query(profiles[1])[0].max() < 1e-6 * report.diameter
