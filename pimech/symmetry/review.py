@@ -40,11 +40,15 @@ def _size(group: SymmetryGroup) -> tuple[int, int]:
     return len(group.continuous_axes), len(group.discrete)
 
 
-def _alternative(group: SymmetryGroup, frame: Frame, test: FoldTest, kind: str, diameter: float) -> dict[str, Any]:
+def _alternative(group: SymmetryGroup, frame: Frame, test: FoldTest, kind: str, rule: Rule,
+                 diameter: float) -> dict[str, Any]:
     scale = max(diameter, 1e-300)
     if kind == "detail":
         why = (f"{group.name} holds only if {test.outside:.1%} of the surface, up to {test.depth / scale:.1%} "
                f"of the diameter deep, is a detail")
+        spread = test.mean - test.median
+        if test.outside <= rule.firm_area and test.depth <= rule.firm_depth and spread > rule.firm_excess:
+            why += f" and deviations spread {spread / scale:.2%} of the diameter above the median are noise"
     else:
         why = (f"{group.name} misses the limits narrowly (margin {test.margin:.2f}, {test.outside:.1%} of the "
                f"surface beyond the tolerance)")
@@ -66,13 +70,14 @@ def decide(run: Run, rule: Rule, diameter: float) -> tuple[SymmetryGroup, Frame]
     if judged:
         conservative, conservative_frame = run(rule.conservative())
         if conservative.name != group.name:
-            offered.append(_alternative(group, frame, min(judged, key=lambda t: t.margin), "detail", diameter))
+            offered.append(_alternative(group, frame, min(judged, key=lambda t: t.margin), "detail", rule,
+                                        diameter))
             group, frame = conservative, conservative_frame
     if close:
         relaxed, relaxed_frame = run(rule.relaxed())
         if _size(relaxed) > _size(group) and relaxed.name not in {group.name, *(a["group"] for a in offered)}:
             offered.append(_alternative(relaxed, relaxed_frame, max(close, key=lambda t: t.margin), "near_miss",
-                                        diameter))
+                                        rule, diameter))
     if offered:
         reason = f"{offered[0]['reason']}; {group.name} is reported until a person decides"
     else:
