@@ -24,6 +24,8 @@ from dataclasses import dataclass
 from multiprocessing.connection import Connection
 from typing import Any
 
+import numpy as np
+
 #: What a worker can run, by name (resolved in the worker: tasks are module-level functions).
 TASKS = ("pimech_service.tasks:identify", "pimech_service.tasks:analyze")
 
@@ -74,9 +76,17 @@ def _worker_main(conn: Connection, parent: int) -> None:
     configure_process()
     import open3d  # noqa: F401  (pay the import before the first request)
 
-    import pimech  # noqa: F401
+    import pimech
 
+    # Everything a first task would pay once (task modules, lazy imports,
+    # Open3D's scenes) is paid before the worker counts as ready: a task's
+    # budget measures the task, not a fresh worker's start-up.
     resolved: dict[str, Any] = {}
+    for task in TASKS:
+        module, name = task.split(":")
+        resolved[task] = getattr(importlib.import_module(module), name)
+    pimech.analyze((np.array([[0.0, 0, 0], [1, 0, 0], [0, 2, 0], [0, 0, 3]]),
+                    np.array([[0, 2, 1], [0, 1, 3], [0, 3, 2], [1, 2, 3]])))
     conn.send(("ready", None))
     while True:
         try:

@@ -49,12 +49,15 @@ def test_repeated_faces_cost_what_one_face_costs(server: Server):
 
 
 def test_analysis_budget_stops_the_worker_and_caches_nothing(tmp_path):
-    srv = Server(f"sqlite:///{tmp_path / 'b.sqlite3'}", env={"PIMECH_ANALYSIS_TIMEOUT_S": "1"}).start()
+    # 2 s: half of what the cloud takes on an idle machine (a busy one only
+    # makes it slower), several times what a box takes on a busy one. A fresh
+    # worker pays its start-up before it counts as ready, not in a budget.
+    srv = Server(f"sqlite:///{tmp_path / 'b.sqlite3'}", env={"PIMECH_ANALYSIS_TIMEOUT_S": "2"}).start()
     try:
         body = dict(content=slow_cloud(), headers={"content-type": "application/x-npy"}, timeout=120)
         for _ in range(2):  # the second time too: nothing was cached
             p = problem(httpx.post(srv.url + "/v1/objects", **body), 422)
-            assert "budget" in p["detail"] and p["limit"] == 1
+            assert "budget" in p["detail"] and p["limit"] == 2
         assert srv.metric("pimech_analyses_total") == 0 and srv.metric("pimech_analysis_timeouts_total") == 2
         # The stopped worker was replaced: a small model still goes through.
         v, f = shapes.box()
