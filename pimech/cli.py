@@ -77,13 +77,13 @@ def _cache(args: argparse.Namespace) -> Any:
 def _options(args: argparse.Namespace, model: str | None = None) -> AnalysisOptions:
     """The analysis options of a command; for one ``model``, with its entry of ``--symmetries``."""
     values = {f.name: getattr(args, f.name, None) for f in option_fields()}
-    given = getattr(args, "symmetries", None) if model else None
-    if given is not None:
+    given = getattr(args, "symmetries", None)
+    if given is not None and model:
         from .posefile import object_number
         from .symmetry.given import GivenSymmetries
 
-        obj_id = args.obj_id if args.obj_id is not None else (object_number(model) if model else None)
-        values["symmetries"] = GivenSymmetries.from_file(given, obj_id, Path(model).stem if model else None)
+        obj_id = args.obj_id if args.obj_id is not None else object_number(model)
+        values["symmetries"] = GivenSymmetries.from_file(given, obj_id, Path(model).stem)
     return AnalysisOptions.from_kwargs(**values)
 
 
@@ -100,6 +100,11 @@ def add_review_flags(p: argparse.ArgumentParser) -> None:
                         "'pimech review'); the other models are detected")
     p.add_argument("--review-out", metavar="FILE",
                    help="write the models flagged for review, with their alternatives, as JSON")
+
+
+def _report_failures(failures: list[tuple[str, str]]) -> None:
+    for path, message in failures:
+        sys.stderr.write(f"pimech: failed: {message if message.startswith(path) else f'{path}: {message}'}\n")
 
 
 def _report_review(flagged: list[dict[str, Any]], review_out: str | None) -> None:
@@ -364,8 +369,7 @@ def _cmd_models_info(args: argparse.Namespace) -> None:
         engine.close()
     _write_json(info, args.output)
     _report_review(result.flagged(), args.review_out)
-    for path, message in result.failures:
-        sys.stderr.write(f"pimech: failed: {message if message.startswith(path) else f'{path}: {message}'}\n")
+    _report_failures(result.failures)
     if result.failures:
         raise _Failed(f"{len(result.failures)} of {len(result.failures) + len(result.reports)} models failed")
 
@@ -416,13 +420,12 @@ def _cmd_review(args: argparse.Namespace) -> None:
                                     progress=True)
     finally:
         engine.close()
-    for path, message in result.failures:
-        sys.stderr.write(f"pimech: failed: {message if message.startswith(path) else f'{path}: {message}'}\n")
-    shown = [(paths[i], r) for i, r in sorted(result.reports.items())
-             if args.all or (r.symmetry is not None and r.symmetry.review)]
+    _report_failures(result.failures)
+    flagged = {m["obj_id"] for m in result.flagged()}  # the index into paths, here
+    shown = [(paths[i], r) for i, r in sorted(result.reports.items()) if args.all or i in flagged]
     write_review([review_entry(r, load(path), path) for path, r in shown], args.out)
-    flagged = sum(1 for r in result.reports.values() if r.symmetry is not None and r.symmetry.review)
-    sys.stdout.write(f"{flagged} of {len(result.reports)} models flagged for review; {len(shown)} on {args.out}\n")
+    sys.stdout.write(f"{len(flagged)} of {len(result.reports)} models flagged for review; {len(shown)} on "
+                     f"{args.out}\n")
     if result.failures:
         raise _Failed(f"{len(result.failures)} of {len(paths)} models failed")
 

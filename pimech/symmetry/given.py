@@ -96,9 +96,9 @@ class GivenSymmetries:
         if isinstance(doc, dict) and ("symmetries_discrete" in doc or "symmetries_continuous" in doc):
             return cls.from_entry(doc, where)
         table = _entries(doc, where)
-        for key in (None if obj_id is None else str(obj_id), stem):
-            if key is not None and key in table:
-                return cls.from_entry(table[key], f"{where}: {key}")
+        key = _key_of(table, obj_id, stem)
+        if key is not None:
+            return cls.from_entry(table[key], f"{where}: {key}")
         if obj_id is None and stem is None:
             if len(table) != 1:
                 raise OptionError(where, f"holds {len(table)} objects; name the object (obj_id)")
@@ -174,14 +174,18 @@ def _entries(doc: Any, where: str) -> dict[str, Any]:
     return doc
 
 
-def override_for(table: dict[str, GivenSymmetries] | None, obj_id: int | None, stem: str) -> GivenSymmetries | None:
-    """The entry of ``table`` for a model: by obj id, else by file stem; ``None`` when it has none."""
-    if not table:
-        return None
+def _key_of(table: dict[str, Any], obj_id: int | None, stem: str | None) -> str | None:
+    """The key of a model's entry in ``table``: its obj id, else its file stem; ``None`` when it has none."""
     for key in (None if obj_id is None else str(obj_id), stem):
         if key is not None and key in table:
-            return table[key]
+            return key
     return None
+
+
+def override_for(table: dict[str, GivenSymmetries] | None, obj_id: int | None, stem: str) -> GivenSymmetries | None:
+    """The entry of ``table`` for a model: by obj id, else by file stem; ``None`` when it has none."""
+    key = _key_of(table or {}, obj_id, stem)
+    return None if key is None else (table or {})[key]
 
 
 def apply_given(geometry: Geometry, frame: Frame, selector: FrameSelector, diameter: float,

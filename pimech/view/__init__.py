@@ -34,12 +34,15 @@ AXIS_COLOURS = ("#d62728", "#2ca02c", "#1f77b4")
 SYMMETRY_COLOURS = {"discrete": "#ff7f0e", "continuous": "#9467bd"}
 
 
-def preview(geometry: Geometry, report: Any, size: int = PREVIEW_FACES) -> bytes:
-    """The model in the PA frame, decimated to ``size`` faces (or points), as binary little-endian PLY."""
+def preview(geometry: Geometry, report: Any, size: int | None = None) -> bytes:
+    """The model in the PA frame, decimated to ``size`` faces or points (default
+    :data:`PREVIEW_FACES`, :data:`PREVIEW_POINTS`), as binary little-endian PLY."""
     pa = (geometry.vertices - report.origin) @ report.rotation
     if geometry.faces is None:
+        size = size or PREVIEW_POINTS
         step = max(1, pa.shape[0] // size)
         return ply_bytes(pa[::step][:size], None)
+    size = size or PREVIEW_FACES
     faces = geometry.faces
     if faces.shape[0] > size:
         pa, faces = _decimate(pa, faces, size)
