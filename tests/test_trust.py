@@ -153,7 +153,7 @@ def test_collections_say_which_models_need_review(tmp_path):
 
 
 def test_the_review_page_in_a_browser(browser, tmp_path):
-    from tests.support.browser import open_page
+    from tests.support.browser import PAGE_TIMEOUT_MS, open_page
 
     folder = tmp_path / "models"
     for name, family in [("mug", "mug"), ("plate", "box_with_end_plate"), ("obj_000003", "can_with_seam")]:
@@ -165,7 +165,7 @@ def test_the_review_page_in_a_browser(browser, tmp_path):
     assert "2 of 3 models flagged" in made.stdout
     page, errors, outside = open_page(browser, page_file.as_uri(), ("file:", "data:", "blob:"))
     try:
-        page.wait_for_selector("body[data-ready]", timeout=120_000)
+        page.wait_for_selector("body[data-ready]", timeout=PAGE_TIMEOUT_MS)
         assert page.get_attribute("body", "data-ready") == "true" and errors == [] and outside == []
         articles = page.locator("article[data-object-id]")
         assert articles.count() == 3

@@ -15,7 +15,7 @@ import pytest
 import pimech
 from pimech.view import AXIS_COLOURS, PREVIEW_FACES, preview, read_preview
 from tests.support import shapes
-from tests.support.browser import open_page
+from tests.support.browser import PAGE_TIMEOUT_MS, open_page
 from tests.support.png import pixel_stats
 from tests.support.servers import ROOT, Server, ply_bytes, problem
 
@@ -39,7 +39,7 @@ def objects(server: Server):
 
 
 def check_report_page(browser, page, errors, outside, report, tmp_path, name):
-    page.wait_for_selector("body[data-ready]", timeout=60_000)
+    page.wait_for_selector("body[data-ready]", timeout=PAGE_TIMEOUT_MS)
     assert page.get_attribute("body", "data-ready") == "true", page.inner_text("#status")
     page.wait_for_timeout(300)
     assert errors == [] and outside == []
@@ -102,7 +102,7 @@ def test_api_docs_work_offline(browser, server: Server, path):
     try:
         # An operation, rendered: Swagger UI's blocks, ReDoc's headings.
         selector = ".opblock-summary" if path == "/docs" else "h2:has-text('Create Object')"
-        page.locator(selector).first.wait_for(timeout=60_000)
+        page.locator(selector).first.wait_for(timeout=PAGE_TIMEOUT_MS)
         page.wait_for_timeout(500)
         assert errors == [] and outside == []
         if path == "/docs":
@@ -194,14 +194,14 @@ def test_a_persons_choice_on_the_report_page(browser, server: Server, tmp_path):
     page, errors, outside = open_page(browser, f"{server.url}/v1/objects/{report['object_id']}/view",
                                       (server.url, "data:", "blob:"))
     try:
-        page.wait_for_selector("body[data-ready]", timeout=60_000)
+        page.wait_for_selector("body[data-ready]", timeout=PAGE_TIMEOUT_MS)
         assert page.is_visible("#review-flag") and page.is_visible("#decide")
         assert page.locator("#choices button[data-group]").count() == 1 + len(report["symmetry"]["alternatives"])
         page.click("#choices button[data-group='C_inf']")
         page.set_input_files("#model-file", str(model))
-        with page.expect_navigation(timeout=120_000):
+        with page.expect_navigation(timeout=PAGE_TIMEOUT_MS):
             page.click("#apply-choice")
-        page.wait_for_selector("body[data-ready]", timeout=60_000)
+        page.wait_for_selector("body[data-ready]", timeout=PAGE_TIMEOUT_MS)
         assert page.inner_text("#group") == "C_inf"
         assert "given" in page.inner_text("#summary") and not page.is_visible("#review-flag")
         assert errors == [] and outside == []

@@ -7,6 +7,8 @@ import shutil
 import pytest
 
 CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
+# A generous bound for a page to come up under load: a limit, not a timing.
+PAGE_TIMEOUT_MS = 180_000
 
 
 @pytest.fixture(scope="module")
@@ -31,5 +33,7 @@ def open_page(browser, url: str, allowed: tuple[str, ...]):
     page.on("console", lambda m: errors.append(m.text) if m.type == "error" else None)
     page.on("pageerror", lambda e: errors.append(str(e)))
     page.on("request", lambda r: outside.append(r.url) if not r.url.startswith(allowed) else None)
-    page.goto(url)
+    # A busy machine can take tens of seconds to parse a page with Plotly inline and to
+    # start SwiftShader; the tests then wait on the page's own ready flag, not on "load".
+    page.goto(url, wait_until="domcontentloaded", timeout=PAGE_TIMEOUT_MS)
     return page, errors, outside
