@@ -72,3 +72,8 @@ class OptionError(PimechError):
 
 class BudgetError(PimechError):
     """An analysis that would exceed its work budget (HTTP 422, CLI exit 2)."""
+
+
+class OutputError(PimechError):
+    """An output a batch job must not write: inside one of its inputs, or over
+    a file it did not write (CLI exit 2, or a listed failure)."""

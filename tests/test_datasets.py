@@ -4,6 +4,7 @@ on a real Dask cluster, the shared cache, Parquet and Arrow pose tables."""
 from __future__ import annotations
 
 import json
+import os
 import signal
 import socket
 import subprocess
@@ -190,6 +191,96 @@ def test_killed_conversion_resumes_to_the_same_output(tmp_path):
     assert code == 0, err
     assert f"{done_before} already done" in stdout or f"{done_before - 1} already done" in stdout
     assert tree(part) == tree(whole)
+
+
+def digest_tree(root: Path) -> dict[str, str]:
+    """Every entry under ``root`` (links not followed): a file's hash, a link's target, a folder."""
+    import hashlib
+    import os
+
+    out = {}
+    for p in sorted(root.rglob("*")):
+        key = str(p.relative_to(root))
+        if p.is_symlink():
+            out[key] = "-> " + os.readlink(p)
+        elif p.is_file():
+            out[key] = hashlib.sha256(p.read_bytes()).hexdigest()
+        else:
+            out[key] = "dir" if p.is_dir() else "special"
+    return out
+
+
+def test_bop_convert_never_writes_inside_its_input_nor_over_files_it_did_not_write(tmp_path):
+    ds = write_dataset(tmp_path / "ds", splits={"train": 2, "test": 1}, images=2, per_image=2)
+    before = digest_tree(ds)
+    base = ["--to", "canonical", "--cache", "off", "--quiet", "--jobs", "1"]
+    # OUT/train is a link into the dataset's own split (linked splits are common).
+    linked = tmp_path / "linked"
+    linked.mkdir()
+    (linked / "train").symlink_to(ds / "train")
+    for out in (linked, ds / "models", ds / "train" / "000000"):
+        code, _, err = run("bop", "convert", str(ds), str(out), *base)
+        assert code == 2 and err.count("\n") == 1 and "inside the input" in err, err
+    assert digest_tree(ds) == before
+    assert sorted(p.name for p in linked.iterdir()) == ["train"]
+
+    # Other programs' temporary files, and a hand-made models_info.json, are left alone.
+    out = tmp_path / "out"
+    (out / ".cache").mkdir(parents=True)
+    foreign = {out / ".other.tmp": b"a", out / ".cache" / ".x.tmp": b"b",
+               out / ".models_info.json.abc.tmp": b"c"}
+    for path, data in foreign.items():
+        path.write_bytes(data)
+    (out / "models_info.json").write_text('{"1": {"diameter": 1.0}}')
+    code, _, err = run("bop", "convert", str(ds), str(out), *base)
+    assert code == 2 and "models_info.json: exists and is not what pimech wrote" in err, err
+    assert (out / "models_info.json").read_text() == '{"1": {"diameter": 1.0}}'
+    assert not (out / "train").exists()
+    (out / "models_info.json").unlink()
+    code, stdout, err = run("bop", "convert", str(ds), str(out), *base)
+    assert code == 0 and "3 scenes (3 converted" in stdout, err
+    assert all(path.read_bytes() == data for path, data in foreign.items())
+    assert not list(out.rglob("*.pimech.tmp"))
+    assert digest_tree(ds) == before
+    mask = os.umask(0)
+    os.umask(mask)
+    assert (out / "train" / "000000" / "scene_gt.json").stat().st_mode & 0o777 == 0o666 & ~mask
+
+    # A second run replaces its own outputs; a hand-edited output is never replaced, not even on --resume.
+    code, stdout, err = run("bop", "convert", str(ds), str(out), *base)
+    assert code == 0 and "3 scenes (3 converted" in stdout, err
+    edited = out / "train" / "000001" / "scene_gt.json"
+    edited.write_text(edited.read_text().replace("[", "[ ", 1))
+    kept = edited.read_bytes()
+    for extra in ([], ["--resume"]):
+        code, stdout, err = run("bop", "convert", str(ds), str(out), *base, *extra)
+        assert code == 1 and "train/000001/scene_gt.json: exists and is not what pimech wrote" in err, err
+        assert edited.read_bytes() == kept
+    assert "2 already done" in stdout
+    assert digest_tree(ds) == before
+
+
+def test_bop_convert_lists_odd_scene_files_and_refuses_odd_outputs(tmp_path):
+    import os
+
+    ds = write_dataset(tmp_path / "ds", splits={"test": 3}, images=2, per_image=2)
+    os.unlink(ds / "test" / "000000" / "scene_gt.json")
+    os.mkfifo(ds / "test" / "000000" / "scene_gt.json")
+    os.unlink(ds / "test" / "000001" / "scene_gt.json")
+    (ds / "test" / "000001" / "scene_gt.json").symlink_to(tmp_path / "nowhere.json")
+    out = tmp_path / "out"
+    (out / "test" / "000002").mkdir(parents=True)
+    os.mkfifo(out / "test" / "000002" / ".pimech_scene.json")  # a manifest that would hang a reader
+    code, stdout, err = run("bop", "convert", str(ds), str(out), "--to", "principal", "--cache", "off",
+                            "--quiet", "--resume", timeout=120)
+    assert code == 1, err
+    assert "test/000000/scene_gt.json: is a FIFO, not a regular file" in err
+    assert "test/000001/scene_gt.json: cannot read file (No such file or directory)" in err
+    assert ".pimech_scene.json: is a FIFO, not a regular file" in err
+    assert "3 scenes (0 converted, 0 already done, 3 failed)" in stdout
+    (tmp_path / "file").write_text("x")
+    code, _, err = run("bop", "convert", str(ds), str(tmp_path / "file"), "--to", "principal", "--cache", "off")
+    assert code == 2 and "exists and is not a folder" in err and err.count("\n") == 1, err
 
 
 # ------------------------------------------------------------------ model collections

@@ -21,24 +21,33 @@ output as an uninterrupted one.
 
 from __future__ import annotations
 
+import fcntl
 import hashlib
 import json
+import os
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from ..errors import OptionError, PoseError
-from ..files import write_atomic
+from ..errors import OptionError, OutputError, PoseError
+from ..files import read_regular
 from ..labels import FRAMES, convert
 from ..posefile import ROTATION_KEY, TRANSLATION_KEY, pose_arrays
+from .engine import LocalEngine, open_engine
+from .outputs import check_replaceable, is_complete, refuse_inside, write_owned
 
 TARGETS = ("principal", "canonical", "original")
 #: The operation of each target, and the frame its labels are in by default.
 OPERATION = {"principal": "to-principal", "canonical": "canonicalize", "original": "to-original"}
 MANIFEST = ".pimech_scene.json"
+RUN_MANIFEST = ".pimech_run.json"
 SCENE_GT = "scene_gt.json"
 SCENE_SYM = "scene_gt_sym.json"
+MODELS_INFO = "models_info.json"
+FRAMES_FILE = "pimech_frames.json"
+#: A scene_gt.json is read whole; this bounds one (BOP's largest are tens of MB).
+SCENE_LIMIT = 2 << 30
 
 
 @dataclass
@@ -53,28 +62,57 @@ class SceneResult:
     unknown_objects: set[int] = field(default_factory=set)
 
 
+def _has_scene(folder: Path) -> bool:
+    """Whether ``folder`` names a ``scene_gt.json`` (of any kind: a bad one is a listed failure).
+    A folder that cannot be searched counts, so that its failure is listed, not dropped."""
+    try:
+        os.lstat(folder / SCENE_GT)
+    except FileNotFoundError:
+        return False
+    except NotADirectoryError:
+        return False
+    except OSError:
+        return True
+    return True
+
+
+def _folders(folder: Path) -> list[Path]:
+    return sorted(p for p in folder.iterdir() if p.is_dir())
+
+
 def find_splits(dataset: Path) -> list[str]:
     """Sub-folders holding scene folders with a ``scene_gt.json`` (``models*`` excluded)."""
     out = []
-    for sub in sorted(p for p in dataset.iterdir() if p.is_dir() and not p.name.startswith("models")):
-        if any((scene / SCENE_GT).is_file() for scene in sub.iterdir() if scene.is_dir()):
+    for sub in _folders(dataset):
+        if sub.name.startswith("models"):
+            continue
+        try:
+            scenes = _folders(sub)
+        except OSError:
+            out.append(sub.name)  # unreadable: listed as a failure by find_scenes
+            continue
+        if any(_has_scene(scene) for scene in scenes):
             out.append(sub.name)
     return out
 
 
-def find_scenes(dataset: Path, splits: list[str]) -> list[tuple[str, str]]:
-    """``(split, scene)`` of every scene folder with a ``scene_gt.json``, in order."""
-    out = []
+def find_scenes(dataset: Path, splits: list[str]) -> tuple[list[tuple[str, str]], list[str]]:
+    """``(split, scene)`` of every scene folder with a ``scene_gt.json``, in order, and the
+    splits that could not be read."""
+    out, failures = [], []
     for split in splits:
         folder = dataset / split
         if not folder.is_dir():
-            raise OptionError("--split", f"{folder} is not a folder")
-        out += [(split, s.name) for s in sorted(folder.iterdir()) if (s / SCENE_GT).is_file()]
-    return out
+            raise OptionError("split", f"{folder} is not a folder")
+        try:
+            out += [(split, s.name) for s in _folders(folder) if _has_scene(s)]
+        except OSError as exc:
+            failures.append(f"{split}: cannot read folder ({exc.strerror or exc})")
+    return out, failures
 
 
-def _manifest(digest: str, models: dict[str, str], target: str, frame: str, outputs: list[str]) -> dict[str, Any]:
-    return {"input_sha256": digest, "models": models, "to": target, "frame": frame, "outputs": outputs}
+def _manifest(digest: str, models: dict[str, str], target: str, frame: str) -> dict[str, Any]:
+    return {"input_sha256": digest, "models": models, "to": target, "frame": frame}
 
 
 def convert_scene(input_path: str, out_dir: str, reports: dict[int, Any], target: str, frame: str,
@@ -86,9 +124,9 @@ def convert_scene(input_path: str, out_dir: str, reports: dict[int, Any], target
     name = f"{src.parent.parent.name}/{src.parent.name}"
     result = SceneResult(name)
     try:
-        raw = src.read_bytes()
-    except OSError as exc:
-        result.error = f"{name}/{SCENE_GT}: cannot read file ({exc.strerror or exc})"
+        raw = read_regular(src, SCENE_LIMIT, f"{name}/{SCENE_GT}", error=PoseError)
+    except PoseError as exc:
+        result.error = str(exc)
         return result
     digest = hashlib.sha256(raw).hexdigest()
     try:
@@ -111,17 +149,11 @@ def convert_scene(input_path: str, out_dir: str, reports: dict[int, Any], target
                 if type(obj) is int:
                     result.unknown_objects.add(obj)
     models = {str(obj): reports[obj].object_id for obj in sorted(places)}
-    outputs = [SCENE_GT] + ([SCENE_SYM] if target == "canonical" else [])
-    expected = _manifest(digest, models, target, frame, outputs)
-    if resume:
-        try:
-            done = json.loads((dst / MANIFEST).read_text())
-        except (OSError, ValueError):
-            done = None
-        if done == expected and all((dst / o).is_file() for o in outputs):
-            result.skipped = True
-            result.passed_through = 0
-            return result
+    expected = _manifest(digest, models, target, frame)
+    if resume and is_complete(dst, MANIFEST, expected):
+        result.skipped = True
+        result.passed_through = 0
+        return result
     sym: dict[str, list[Any]] = {image: [None] * len(records) for image, records in doc.items()}
     for obj, where in places.items():
         records = [doc[image][k] for image, k in where]
@@ -143,10 +175,13 @@ def convert_scene(input_path: str, out_dir: str, reports: dict[int, Any], target
             if idx is not None and ang is not None:
                 sym[image][k] = {"sym_index": idx[i], "sym_angle_deg": ang[i]}
         result.converted += len(where)
-    write_atomic(dst / SCENE_GT, orjson.dumps(doc, option=orjson.OPT_INDENT_2))
+    files = {SCENE_GT: orjson.dumps(doc, option=orjson.OPT_INDENT_2)}
     if target == "canonical":
-        write_atomic(dst / SCENE_SYM, orjson.dumps(sym, option=orjson.OPT_INDENT_2))
-    write_atomic(dst / MANIFEST, json.dumps(expected, sort_keys=True).encode())  # last: the scene is complete
+        files[SCENE_SYM] = orjson.dumps(sym, option=orjson.OPT_INDENT_2)
+    try:
+        write_owned(dst, MANIFEST, expected, files)
+    except OutputError as exc:
+        result.error, result.converted = str(exc), 0
     return result
 
 
@@ -168,13 +203,6 @@ class ConvertSummary:
                 f"{len(self.failures)} failures, {self.seconds:.1f} s")
 
 
-def _clean_temporaries(root: Path) -> None:
-    """Remove what a killed run's atomic writes left behind (``.name.XXXX.tmp``)."""
-    if root.is_dir():
-        for tmp in root.rglob(".*.tmp"):
-            tmp.unlink(missing_ok=True)
-
-
 def frames_document(reports: dict[int, Any]) -> dict[str, Any]:
     return {str(obj): {"object_id": r.object_id, "rotation": r.rotation.tolist(), "origin": r.origin.tolist(),
                        "centroid": r.centroid.tolist(),
@@ -182,14 +210,7 @@ def frames_document(reports: dict[int, Any]) -> dict[str, Any]:
             for obj, r in sorted(reports.items())}
 
 
-def convert_dataset(dataset: Path, output: Path, target: str, frame: str | None, splits: list[str] | None,
-                    models: Path | None, options: Any, jobs: int | None, scheduler: str | None, cache: Any,
-                    resume: bool, progress: bool, overrides: dict[str, Any] | None = None) -> ConvertSummary:
-    """The whole dataset; see the module text. Raises ``OptionError`` for bad arguments."""
-    from ..bop import model_files, model_info
-    from .collection import analyze_collection
-    from .engine import LocalEngine, open_engine
-
+def _check_targets(target: str, frame: str | None) -> str:
     if target not in TARGETS:
         raise OptionError("--to", f"must be one of {', '.join(TARGETS)}, got {target!r}")
     frame = frame or ("model" if target == "canonical" else "principal")
@@ -197,42 +218,51 @@ def convert_dataset(dataset: Path, output: Path, target: str, frame: str | None,
         raise OptionError("--frame", f"must be one of {', '.join(FRAMES)}")
     if target != "canonical" and frame != "principal":
         raise OptionError("--frame", "applies to --to canonical only")
-    if not dataset.is_dir():
-        raise OptionError(str(dataset), "is not a folder")
-    if output.resolve() == dataset.resolve():
-        raise OptionError(str(output), "must not be the dataset folder itself")
-    splits = splits or find_splits(dataset)
-    if not splits:
-        raise OptionError(str(dataset), "holds no split folder of scenes with scene_gt.json")
-    scenes = find_scenes(dataset, splits)
-    files = model_files(models or dataset / "models")
-    started = time.perf_counter()
-    summary = ConvertSummary(scenes=len(scenes))
-    _clean_temporaries(output)
+    return frame
 
-    engine = open_engine(jobs, scheduler)
+
+def _claim_output(output: Path, inputs: list[Path], scenes: list[tuple[str, str]]) -> int:
+    """Check, before any analysis, every place the run will write; create and lock ``output``.
+
+    Returns the descriptor holding the lock (one run per output folder at a time).
+    """
+    if output.exists() and not output.is_dir():
+        raise OutputError(str(output), "exists and is not a folder")
+    refuse_inside(output, inputs)
+    for name in (MODELS_INFO, FRAMES_FILE):
+        refuse_inside(output / name, inputs)
+    for split, scene in scenes:
+        refuse_inside(output / split / scene, inputs)
+    output.mkdir(parents=True, exist_ok=True)
+    fd = os.open(output, os.O_RDONLY | os.O_DIRECTORY)
     try:
-        result = analyze_collection(files, options, engine, cache, keep_going=True, progress=progress,
-                                    overrides=overrides)
-    finally:
-        engine.close()
-    summary.failures += [f"{path}: {message.removeprefix(path + ': ')}" for path, message in result.failures]
-    summary.flagged = result.flagged()
-    reports = result.reports
-    write_atomic(output / "models_info.json",
-                 json.dumps({str(k): model_info(r) for k, r in sorted(reports.items())}, indent=2).encode())
-    write_atomic(output / "pimech_frames.json", json.dumps(frames_document(reports), indent=2).encode())
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        check_replaceable(output, RUN_MANIFEST, [MODELS_INFO, FRAMES_FILE])
+    except BlockingIOError:
+        os.close(fd)
+        raise OutputError(str(output), "another pimech bop convert is writing this folder") from None
+    except BaseException:
+        os.close(fd)
+        raise
+    return fd
 
+
+def _write_models_info(output: Path, reports: dict[int, Any]) -> None:
+    from ..bop import model_info
+
+    info = json.dumps({str(k): model_info(r) for k, r in sorted(reports.items())}, indent=2).encode()
+    frames = json.dumps(frames_document(reports), indent=2).encode()
+    write_owned(output, RUN_MANIFEST, {"written_by": "pimech bop convert"}, {MODELS_INFO: info, FRAMES_FILE: frames})
+
+
+def _convert_scenes(work: Any, jobs: int | None, summary: ConvertSummary, progress: bool, started: float) -> None:
     bar = None
     if progress:
         from .collection import _progress
 
-        bar = _progress(len(scenes), "scene")
+        bar = _progress(summary.scenes, "scene")
     local = LocalEngine(jobs)  # scenes are read and written here: local processes
     try:
-        work = (((split, scene), (str(dataset / split / scene / SCENE_GT), str(output / split / scene), reports,
-                                  target, frame, resume))
-                for split, scene in scenes)
         for _, res, error in local.map_unordered(convert_scene, work):
             if error is not None:
                 summary.failed_scenes += 1
@@ -252,6 +282,47 @@ def convert_dataset(dataset: Path, output: Path, target: str, frame: str | None,
         local.close()
         if bar is not None:
             bar.close()
-    summary.seconds = time.perf_counter() - started
-    return summary
 
+
+def convert_dataset(dataset: Path, output: Path, target: str, frame: str | None, splits: list[str] | None,
+                    models: Path | None, options: Any, jobs: int | None, scheduler: str | None, cache: Any,
+                    resume: bool, progress: bool, overrides: dict[str, Any] | None = None) -> ConvertSummary:
+    """The whole dataset; see the module text.
+
+    Raises ``OptionError`` for bad arguments and ``OutputError`` for an output
+    that would write inside the dataset or the models, or over files this
+    command did not write, before anything is analysed.
+    """
+    from ..bop import model_files
+    from .collection import analyze_collection
+
+    frame = _check_targets(target, frame)
+    if not dataset.is_dir():
+        raise OptionError(str(dataset), "is not a folder")
+    models = models or dataset / "models"
+    splits = splits or find_splits(dataset)
+    if not splits:
+        raise OptionError(str(dataset), "holds no split folder of scenes with scene_gt.json")
+    scenes, unreadable = find_scenes(dataset, splits)
+    files = model_files(models)
+    lock = _claim_output(output, [dataset, models], scenes)
+    try:
+        started = time.perf_counter()
+        summary = ConvertSummary(scenes=len(scenes), failures=unreadable)
+        engine = open_engine(jobs, scheduler)
+        try:
+            result = analyze_collection(files, options, engine, cache, keep_going=True, progress=progress,
+                                        overrides=overrides)
+        finally:
+            engine.close()
+        summary.failures += [f"{path}: {message.removeprefix(path + ': ')}" for path, message in result.failures]
+        summary.flagged = result.flagged()
+        _write_models_info(output, result.reports)
+        work = (((split, scene), (str(dataset / split / scene / SCENE_GT), str(output / split / scene),
+                                  result.reports, target, frame, resume))
+                for split, scene in scenes)
+        _convert_scenes(work, jobs, summary, progress, started)
+        summary.seconds = time.perf_counter() - started
+        return summary
+    finally:
+        os.close(lock)

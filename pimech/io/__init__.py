@@ -16,13 +16,13 @@ Every loaded model is validated and normalised by
 from __future__ import annotations
 
 import os
-import stat
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from ..errors import FormatError, GeometryError
+from ..files import read_regular
 from ..geometry import Geometry, make_geometry
 from . import clouds, gltf, meshes
 from ._format import FileFormat, RawModel
@@ -55,31 +55,8 @@ def format_of(name: str, where: str | None = None) -> str:
 
 def read_file(path: str | os.PathLike[str], limit: int = MAX_FILE_BYTES, where: str | None = None,
               error: type[GeometryError] | Any = GeometryError) -> bytes:
-    """The bytes of a *regular* file of at most ``limit`` bytes.
-
-    FIFOs, devices and directories (also behind a symbolic link, e.g. a
-    ``model.ply`` pointing at ``/dev/zero``) are refused before reading, and
-    the read stops at ``limit + 1`` bytes whatever the size claimed.
-    """
-    where = where or str(path)
-    try:
-        info = os.stat(path)
-    except OSError as exc:
-        raise error(where, f"cannot read file ({exc.strerror or exc})") from None
-    if not stat.S_ISREG(info.st_mode):
-        kind = ("a folder" if stat.S_ISDIR(info.st_mode) else "a FIFO" if stat.S_ISFIFO(info.st_mode)
-                else "a device" if stat.S_ISCHR(info.st_mode) or stat.S_ISBLK(info.st_mode) else "a socket")
-        raise error(where, f"is {kind}, not a regular file")
-    if info.st_size > limit:
-        raise error(where, f"file of {info.st_size} bytes exceeds the limit of {limit} bytes")
-    try:
-        with open(path, "rb") as fh:
-            data = fh.read(limit + 1)
-    except OSError as exc:
-        raise error(where, f"cannot read file ({exc.strerror or exc})") from None
-    if len(data) > limit:
-        raise error(where, f"file exceeds the limit of {limit} bytes")
-    return data
+    """The bytes of a regular model file of at most ``limit`` bytes (:func:`pimech.files.read_regular`)."""
+    return read_regular(path, limit, where, error)
 
 
 def load(source: Any, format: str | None = None, name: str | None = None) -> Geometry:
