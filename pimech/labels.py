@@ -25,7 +25,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from . import poses
-from .errors import OptionError
+from .errors import OptionError, PoseError
 from .poses import as_rotations
 
 if TYPE_CHECKING:
@@ -91,6 +91,22 @@ def convert(report: Report, operation: str, rotation: ArrayLike, translation: Ar
         For an unknown operation or frame, or a report without symmetry.
     """
     check_operation(operation, frame)
+    return _finite(_convert(report, operation, rotation, translation, frame, reference))
+
+
+def _finite(out: Converted) -> Converted:
+    """The converted poses, refused when one overflowed (a translation near the float range)."""
+    finite = np.isfinite(out.rotation.reshape(-1, 9)).all(axis=1) & np.isfinite(out.translation.reshape(-1, 3)).all(1)
+    bad = ~finite
+    if bad.any():
+        k = int(np.argmax(bad))
+        raise PoseError(f"poses[{k}]", "the converted pose is not finite (a translation near the float range?)",
+                        index=k)
+    return out
+
+
+def _convert(report: Report, operation: str, rotation: ArrayLike, translation: ArrayLike, frame: str,
+             reference: ArrayLike | None) -> Converted:
     if operation == "to-principal":
         return Converted(*report.to_principal(rotation, translation))
     if operation == "to-original":

@@ -202,6 +202,11 @@ class Thresholds:
     given_closure_atol: float = 1e-4
     #: Largest group a given set may generate.
     given_max_order: int = 240
+    #: Every given axis (a transform's, a continuous one) must pass within this
+    #: many diameters of the centroid: a symmetry of the model goes through it
+    #: (its fixed point is the centroid), so an axis far away is a wrong unit
+    #: or frame, and numbers near the float range would overflow the frame.
+    given_max_offset: float = 1.0
 
     # ------------------------------------------------------ sizes and metrics
     #: Hulls of up to this many vertices are searched exhaustively for the

@@ -76,12 +76,32 @@ def test_continuous_given_symmetry_with_offset():
     ([1, 2], "must be an object"),
     ({"symmetries_discrete": [[np.cos(1.0), -np.sin(1.0), 0, 0, np.sin(1.0), np.cos(1.0), 0, 0, 0, 0, 1, 0,
                                0, 0, 0, 1]]}, "do not form a finite group"),
-    ({"symmetries_discrete": [[-1, 0, 0, 10, 0, -1, 0, 0, 0, 0, 1, 0, 0, 0, 0, 1],
+    ({"symmetries_discrete": [[-1, 0, 0, 2, 0, -1, 0, 0, 0, 0, 1, 0, 0, 0, 0, 1],
                               [-1, 0, 0, 0, 0, 1, 0, 0, 0, 0, -1, 0, 0, 0, 0, 1]]}, "no fixed point"),
+    # Axes far from the model (1e200: overflowed frames; 1e300: a LinAlgError before), a wrong unit.
+    ({"symmetries_continuous": [{"axis": [0, 0, 1], "offset": [1e200, 1e200, 0]}]}, "beyond 1e\\+100"),
+    ({"symmetries_discrete": [[-1, 0, 0, 1e300, 0, -1, 0, 1e300, 0, 0, 1, 0, 0, 0, 0, 1]]}, "beyond 1e\\+100"),
+    ({"symmetries_continuous": [{"axis": [1e300, 1e300, 0], "offset": [0, 0, 0]}]}, "beyond 1e\\+100"),
+    ({"symmetries_continuous": [{"axis": [0, 0, 1], "offset": [1e20, 0, 0]}]}, "passes 1e\\+20 from the model"),
+    ({"symmetries_discrete": [[-1, 0, 0, 30, 0, -1, 0, 0, 0, 0, 1, 0, 0, 0, 0, 1]]}, "passes 15 from the model"),
+    # A misspelt key or a whole mapping would otherwise mean "no symmetry" (C1), silently.
+    ({"symmetries_discret": [[-1, 0, 0, 0, 0, -1, 0, 0, 0, 0, 1, 0, 0, 0, 0, 1]]},
+     "unknown key 'symmetries_discret' \\(did you mean 'symmetries_discrete'\\?\\)"),
+    ({"1": {"symmetries_discrete": []}, "2": {}}, "a mapping of 2 entries"),
+    ({"symmetries_continuous": [{"axis": [0, 0, 1], "ofset": [0, 0, 0]}]}, "unknown key 'ofset'"),
+    ({"symmetries_discrete": [[1, 0, 0, 0, 0, 1, 0, 0, 0, 0, 1, 0, 0, 0, 0, float("nan")]]}, "not finite"),
+    ({"symmetries_discrete": [[1, 0.1, 0, 0, 0, 1, 0, 0, 0, 0, 1, 0, 0, 0, 0, 1]]}, "3x3 part is not a rotation"),
+    ({"symmetries_discrete": [[-1, 0, 0, 0, 0, -1, 0, 0, 0, 0, 1, 0, 0, 0, 0, 1]] * 1000}, "at most 240"),
 ])
 def test_bad_given_symmetries(entry, message):
     with pytest.raises(pimech.OptionError, match=message):
         pimech.analyze(shapes.box(1, 2, 3), symmetries=entry)
+
+
+def test_repeated_given_elements_are_measured_once():
+    half_turn = [-1, 0, 0, 0, 0, -1, 0, 0, 0, 0, 1, 0, 0, 0, 0, 1]
+    report = pimech.analyze(shapes.box(1, 2, 3), symmetries={"symmetries_discrete": [half_turn] * 200})
+    assert report.symmetry.name == "C2" and len(report.symmetry.given) == 1
 
 
 def run(*args):
@@ -107,12 +127,12 @@ def test_cli_symmetries_from_models_info_and_single_entry(tmp_path):
     code, out, err = run("analyze", str(model), "--symmetries", str(tmp_path / "models_info.json"),
                          "--obj-id", "6")
     assert code == 0 and "C1" in out
-    # A half-turn about the PA x axis, but through a point 5 units off the origin: it does not hold.
+    # A half-turn about the PA x axis, but through a point 0.3 diameters off the origin: it does not hold.
     report = pimech.analyze(model)
     x, y = report.rotation[:, 0], report.rotation[:, 1]
     r = np.eye(4)
     r[:3, :3] = 2 * np.outer(x, x) - np.eye(3)
-    point = report.origin + 5.0 * y
+    point = report.origin + 0.3 * report.diameter * y
     r[:3, 3] = point - r[:3, :3] @ point
     (tmp_path / "wrong.json").write_text(json.dumps({"symmetries_discrete": [r.reshape(16).tolist()]}))
     code, out, err = run("analyze", str(model), "--symmetries", str(tmp_path / "wrong.json"))

@@ -12,6 +12,7 @@ how well each given element holds (``symmetry.given`` in the report).
 
 from __future__ import annotations
 
+import difflib
 import json
 from dataclasses import dataclass
 from pathlib import Path
@@ -37,6 +38,65 @@ def _where(where: str | None) -> str:
     return where or "symmetries"
 
 
+#: The keys of a BOP models_info.json entry; any other is refused.
+ENTRY_KEYS = ("symmetries_discrete", "symmetries_continuous", "diameter", "min_x", "min_y", "min_z",
+              "size_x", "size_y", "size_z")
+#: More continuous axes than this mean nothing more (two already give SO3).
+MAX_CONTINUOUS = 16
+#: Given numbers beyond this are no model's (its square must stay finite).
+MAX_COORDINATE = 1e100
+
+
+def _check_keys(entry: dict[str, Any], where: str) -> None:
+    unknown = [k for k in entry if k not in ENTRY_KEYS]
+    if not unknown:
+        return
+    if all(isinstance(v, dict) for v in entry.values()):
+        raise OptionError(where, f"is a mapping of {len(entry)} entries (keys {', '.join(list(entry)[:5])}), "
+                                 "not one entry; give one entry, or name the object (obj_id)")
+    close = difflib.get_close_matches(str(unknown[0]), ENTRY_KEYS, n=1)
+    hint = f" (did you mean {close[0]!r}?)" if close else ""
+    raise OptionError(where, f"unknown key {str(unknown[0])!r}{hint}; known: {', '.join(ENTRY_KEYS)}")
+
+
+def _transform(m: Any, where: str) -> tuple[float, ...]:
+    """A 4x4 rigid transform, row-major: a proper rotation and a finite translation."""
+    try:
+        arr = np.asarray(m, dtype=np.float64).reshape(4, 4)
+    except (TypeError, ValueError):
+        raise OptionError(where, "must be 16 numbers (a 4x4 transform)") from None
+    if not np.all(np.isfinite(arr)) or np.abs(arr).max() > MAX_COORDINATE:
+        raise OptionError(where, f"holds a number that is not finite or beyond {MAX_COORDINATE:g}")
+    if np.abs(arr[3] - [0, 0, 0, 1]).max() > 1e-9:
+        raise OptionError(where, "is not a rigid transform (its last row must be 0 0 0 1)")
+    r = arr[:3, :3]
+    off = float(np.abs(r @ r.T - np.eye(3)).max())
+    if off > thresholds.given_orthonormal:
+        raise OptionError(where, f"its 3x3 part is not a rotation (R R^T differs from I by {off:.3g}, more than "
+                                 f"{thresholds.given_orthonormal:g})")
+    if np.linalg.det(r) <= 0:
+        raise OptionError(where, "is not a proper rotation (a mirror is not a rigid motion)")
+    return tuple(float(x) for x in arr.reshape(16))
+
+
+def _axis(c: Any, where: str) -> tuple[tuple[float, ...], tuple[float, ...]]:
+    """A continuous symmetry: a unit axis and a point on it."""
+    try:
+        axis = np.asarray(c["axis"], dtype=np.float64).reshape(3)
+        offset = np.asarray(c.get("offset", [0, 0, 0]), dtype=np.float64).reshape(3)
+    except (TypeError, ValueError, KeyError, AttributeError):
+        raise OptionError(where, 'must be {"axis": [3 numbers], "offset": [3 numbers]}') from None
+    extra = sorted(set(c) - {"axis", "offset"})
+    if extra:
+        raise OptionError(where, f"unknown key {extra[0]!r}; known: axis, offset")
+    values = np.concatenate([axis, offset])
+    if not np.all(np.isfinite(values)) or np.abs(values).max() > MAX_COORDINATE:
+        raise OptionError(where, f"holds a number that is not finite or beyond {MAX_COORDINATE:g}")
+    if np.linalg.norm(axis) < 1e-9:
+        raise OptionError(where, "needs a non-zero axis")
+    return (tuple(float(x) for x in axis / np.linalg.norm(axis)), tuple(float(x) for x in offset))
+
+
 @dataclass(frozen=True)
 class GivenSymmetries:
     """A parsed, validated symmetry set (model frame)."""
@@ -46,43 +106,30 @@ class GivenSymmetries:
 
     @classmethod
     def from_entry(cls, entry: Any, where: str | None = None) -> GivenSymmetries:
-        """From one ``models_info.json`` / ``model_info.json`` entry."""
+        """From one ``models_info.json`` / ``model_info.json`` entry.
+
+        Keys other than BOP's are refused (a misspelt key would silently mean
+        "no symmetry"), and so is a whole mapping of entries. At most
+        ``given_max_order`` discrete and :data:`MAX_CONTINUOUS` continuous
+        elements are read; each distinct one is kept once, in order.
+        """
         where = _where(where)
         if isinstance(entry, GivenSymmetries):
             return entry
         if not isinstance(entry, dict):
             raise OptionError(where, "must be an object with symmetries_discrete and/or symmetries_continuous")
+        _check_keys(entry, where)
         disc_raw = entry.get("symmetries_discrete", []) or []
         cont_raw = entry.get("symmetries_continuous", []) or []
         if not isinstance(disc_raw, list) or not isinstance(cont_raw, list):
             raise OptionError(where, "symmetries_discrete and symmetries_continuous must be lists")
-        discrete = []
-        for k, m in enumerate(disc_raw):
-            try:
-                arr = np.asarray(m, dtype=np.float64).reshape(4, 4)
-            except (TypeError, ValueError):
-                raise OptionError(f"{where}: symmetries_discrete[{k}]",
-                                  "must be 16 numbers (a 4x4 transform)") from None
-            if not np.all(np.isfinite(arr)) or np.abs(arr[3] - [0, 0, 0, 1]).max() > 1e-9:
-                raise OptionError(f"{where}: symmetries_discrete[{k}]", "is not a rigid transform (last row 0 0 0 1)")
-            r = arr[:3, :3]
-            if np.abs(r @ r.T - np.eye(3)).max() > thresholds.given_orthonormal or np.linalg.det(r) <= 0:
-                raise OptionError(f"{where}: symmetries_discrete[{k}]",
-                                  "is not a proper rotation (a mirror is not a rigid motion)")
-            discrete.append(tuple(float(x) for x in arr.reshape(16)))
-        continuous = []
-        for k, c in enumerate(cont_raw):
-            try:
-                axis = np.asarray(c["axis"], dtype=np.float64).reshape(3)
-                offset = np.asarray(c.get("offset", [0, 0, 0]), dtype=np.float64).reshape(3)
-            except (TypeError, ValueError, KeyError, AttributeError):
-                raise OptionError(f"{where}: symmetries_continuous[{k}]",
-                                  'must be {"axis": [3 numbers], "offset": [3 numbers]}') from None
-            if not np.all(np.isfinite(axis)) or not np.all(np.isfinite(offset)) or np.linalg.norm(axis) < 1e-9:
-                raise OptionError(f"{where}: symmetries_continuous[{k}]", "needs a finite, non-zero axis")
-            continuous.append((tuple(float(x) for x in axis / np.linalg.norm(axis)),
-                               tuple(float(x) for x in offset)))
-        return cls(tuple(discrete), tuple(continuous))
+        for name, raw, limit in (("symmetries_discrete", disc_raw, thresholds.given_max_order),
+                                 ("symmetries_continuous", cont_raw, MAX_CONTINUOUS)):
+            if len(raw) > limit:
+                raise OptionError(f"{where}: {name}", f"has {len(raw)} elements; at most {limit} are read")
+        discrete = [_transform(m, f"{where}: symmetries_discrete[{k}]") for k, m in enumerate(disc_raw)]
+        continuous = [_axis(c, f"{where}: symmetries_continuous[{k}]") for k, c in enumerate(cont_raw)]
+        return cls(tuple(dict.fromkeys(discrete)), tuple(dict.fromkeys(continuous)))
 
     @classmethod
     def from_file(cls, path: str | Path, obj_id: int | None = None, stem: str | None = None) -> GivenSymmetries:
@@ -188,6 +235,30 @@ def override_for(table: dict[str, GivenSymmetries] | None, obj_id: int | None, s
     return None if key is None else (table or {})[key]
 
 
+def _check_near(transforms: list[tuple[NDArray[np.float64], NDArray[np.float64]]],
+                conts: list[tuple[NDArray[np.float64], NDArray[np.float64]]], centroid: NDArray[np.float64],
+                diameter: float) -> None:
+    """Refuse a given axis that passes farther than ``given_max_offset`` diameters from the centroid."""
+    limit = thresholds.given_max_offset * diameter
+    for k, (r, t) in enumerate(transforms):
+        # The point of the transform's axis nearest the centroid (minimum-norm least squares).
+        local = t - (np.eye(3) - r) @ centroid
+        if np.allclose(r, np.eye(3), atol=thresholds.given_closure_atol):
+            far = float(np.linalg.norm(local))  # a pure translation moves every point by |t|
+        else:
+            far = float(np.linalg.norm(np.linalg.lstsq(np.eye(3) - r, local, rcond=1e-10)[0]))
+        if not far <= limit:
+            raise OptionError(f"symmetries: symmetries_discrete[{k}]",
+                              f"its axis passes {far:.3g} from the model's centroid, more than "
+                              f"{thresholds.given_max_offset:g} diameter ({limit:.3g}): wrong units or frame?")
+    for k, (a, o) in enumerate(conts):
+        far = float(np.linalg.norm((np.eye(3) - np.outer(a, a)) @ (o - centroid)))
+        if not far <= limit:
+            raise OptionError(f"symmetries: symmetries_continuous[{k}]",
+                              f"its axis passes {far:.3g} from the model's centroid, more than "
+                              f"{thresholds.given_max_offset:g} diameter ({limit:.3g}): wrong units or frame?")
+
+
 def apply_given(geometry: Geometry, frame: Frame, selector: FrameSelector, diameter: float,
                 options: AnalysisOptions) -> tuple[SymmetryGroup, Frame]:
     """The given group in the PA frame that follows it, with each element measured."""
@@ -205,6 +276,7 @@ def apply_given(geometry: Geometry, frame: Frame, selector: FrameSelector, diame
     centroid = frame.centroid
     transforms = given.transforms()
     conts = [(np.asarray(a, dtype=np.float64), np.asarray(o, dtype=np.float64)) for a, o in given.continuous]
+    _check_near(transforms, conts, centroid, diameter)
     # The fixed point nearest the centroid: (I − R) p = t for every transform,
     # p on every continuous axis; least squares in p − c, minimum norm.
     rows, rhs = [], []
