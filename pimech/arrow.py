@@ -8,14 +8,15 @@ adds ``sym_index`` (int64) and ``sym_angle_deg`` (float64).
 
 from __future__ import annotations
 
-import io
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
-from .errors import OptionError, PoseError
+from ._ipc import batch_rows, decoded_size
+from .errors import OptionError, PimechError, PoseError, TooLarge
+from .files import require_regular, write_atomic
 from .posefile import ROTATION_KEY, TRANSLATION_KEY
 
 #: File suffixes read and written as pose tables.
@@ -58,6 +59,17 @@ def _column(table: Any, name: str, width: int, where: str) -> NDArray[np.float64
     return values.to_numpy(zero_copy_only=False).astype(np.float64).reshape(len(col), width)
 
 
+def rows_of(table: Any, obj_id: int | None, where: str = "poses") -> NDArray[np.bool_]:
+    """Which rows are object ``obj_id``'s (all without an ``obj_id`` column or an object)."""
+    pa = _pa()
+    if obj_id is None or "obj_id" not in table.column_names:
+        return np.ones(table.num_rows, dtype=bool)
+    column = table.column("obj_id")
+    if not pa.types.is_integer(column.type):
+        raise PoseError(where, f"the obj_id column must hold integers, not {column.type}")
+    return np.asarray(column.fill_null(-1).to_numpy(zero_copy_only=False) == obj_id)
+
+
 def poses_of(table: Any, where: str = "poses") -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """``(N, 3, 3)`` rotations and ``(N, 3)`` translations of a pose table."""
     rot = _column(table, ROTATION_KEY, 9, where)
@@ -82,23 +94,53 @@ def with_poses(table: Any, rotation: NDArray[np.float64], translation: NDArray[n
     return out
 
 
-def read_stream(data: bytes, limit: int | None = None, where: str = "poses") -> Any:
-    """A table from Arrow IPC stream bytes, refusing more than ``limit`` rows
-    as soon as the batches read so far exceed it."""
+def _check_decoded(pa: Any, data: bytes, limit: int | None, max_bytes: int | None, where: str) -> None:
+    """Refuse, from the messages' metadata alone, a stream that decodes past ``max_bytes``
+    or holds more than ``limit`` rows: nothing is decompressed yet."""
+    decoded, rows = 0, 0
+    for message in pa.ipc.MessageReader.open_stream(pa.py_buffer(data)):
+        decoded += decoded_size(message)
+        if max_bytes is not None and decoded > max_bytes:
+            raise TooLarge(where, f"the Arrow stream decodes to more than {max_bytes} bytes", limit=max_bytes)
+        rows += batch_rows(message)
+        if limit is not None and rows > limit:
+            raise TooLarge(where, f"more than {limit} poses", limit=limit)
+
+
+def _checked_names(schema: Any, where: str) -> None:
+    try:
+        names = list(schema.names)
+    except UnicodeDecodeError:
+        raise PoseError(where, "a column name is not UTF-8") from None
+    for name in (ROTATION_KEY, TRANSLATION_KEY, "sym_index", "sym_angle_deg"):
+        if names.count(name) > 1:
+            raise PoseError(where, f"the column {name} appears {names.count(name)} times")
+
+
+def read_stream(data: bytes, limit: int | None = None, where: str = "poses", max_bytes: int | None = None) -> Any:
+    """A validated table from Arrow IPC stream bytes.
+
+    More than ``limit`` rows, or more than ``max_bytes`` once decoded
+    (compression included), is a :class:`~pimech.errors.TooLarge` found from
+    the stream's metadata before anything is decoded. Every batch is then
+    validated in full (offsets within their values, UTF-8 strings), so a
+    malformed stream is a :class:`~pimech.errors.PoseError`, never a crash
+    later on.
+    """
     pa = _pa()
     try:
-        reader = pa.ipc.open_stream(io.BytesIO(data))
-        batches, rows = [], 0
+        _check_decoded(pa, data, limit, max_bytes, where)
+        reader = pa.ipc.open_stream(pa.py_buffer(data))
+        _checked_names(reader.schema, where)
+        batches = []
         for batch in reader:
-            rows += batch.num_rows
-            if limit is not None and rows > limit:
-                raise PoseError(where, f"more than {limit} poses", index=None)
+            batch.validate(full=True)
             batches.append(batch)
         return pa.Table.from_batches(batches, schema=reader.schema)
-    except PoseError:
+    except PimechError:
         raise
-    except (pa.ArrowException, OSError, ValueError) as exc:
-        raise PoseError(where, f"not an Arrow IPC stream ({str(exc)[:80]})") from None
+    except (pa.ArrowException, OSError, ValueError, IndexError, UnicodeDecodeError) as exc:
+        raise PoseError(where, f"not a valid Arrow IPC stream ({str(exc)[:80]})") from None
 
 
 def write_stream(table: Any) -> bytes:
@@ -110,29 +152,34 @@ def write_stream(table: Any) -> bytes:
 
 
 def read_table(path: str | Path) -> Any:
-    """A pose table from a ``.parquet`` or ``.arrow``/``.feather`` (IPC file) file."""
+    """A validated pose table from a ``.parquet`` or ``.arrow``/``.feather`` (IPC file or stream) file."""
     pa = _pa()
     path = Path(path)
+    require_regular(path, error=PoseError)
     try:
         if path.suffix.lower() == ".parquet":
             import pyarrow.parquet as pq
 
-            return pq.read_table(path)
-        with pa.memory_map(str(path)) as source:
-            try:
-                return pa.ipc.open_file(source).read_all()
-            except pa.ArrowInvalid:
-                source.seek(0)
-                return pa.ipc.open_stream(source).read_all()
-    except (pa.ArrowException, OSError) as exc:
+            table = pq.read_table(path)
+        else:
+            with pa.memory_map(str(path)) as source:
+                try:
+                    table = pa.ipc.open_file(source).read_all()
+                except pa.ArrowInvalid:
+                    source.seek(0)
+                    table = pa.ipc.open_stream(source).read_all()
+        _checked_names(table.schema, str(path))
+        table.validate(full=True)
+        return table
+    except PimechError:
+        raise
+    except (pa.ArrowException, OSError, ValueError, IndexError, UnicodeDecodeError) as exc:
         raise PoseError(str(path), f"cannot read the pose table ({str(exc)[:80]})") from None
 
 
 def write_table(table: Any, path: str | Path) -> None:
     """Write atomically as Parquet or as an Arrow IPC file, by suffix."""
     pa = _pa()
-    from .files import write_atomic
-
     path = Path(path)
     if path.suffix.lower() == ".parquet":
         import pyarrow.parquet as pq

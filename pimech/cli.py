@@ -339,9 +339,10 @@ def _poses_table(args: argparse.Namespace, obj_id: int | None, frame: str) -> No
     if Path(args.output).suffix.lower() not in arrow.TABLE_SUFFIXES:
         raise OptionError("--output", f"must end in one of {', '.join(arrow.TABLE_SUFFIXES)}")
     table = arrow.read_table(args.input)
-    mine = np.ones(table.num_rows, dtype=bool)
-    if "obj_id" in table.column_names and obj_id is not None:
-        mine = table.column("obj_id").to_numpy(zero_copy_only=False) == obj_id
+    mine = arrow.rows_of(table, obj_id, args.input)
+    if table.num_rows and not mine.any():
+        sys.stderr.write(f"pimech: warning: {args.input}: no row has obj_id {obj_id}; the table is written "
+                         "unchanged\n")
     rot, tra = arrow.poses_of(table, f"{args.input}: poses")
     report = analyze(args.model, options=_options(args, args.model), cache=_cache(args))
     try:

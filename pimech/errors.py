@@ -77,3 +77,14 @@ class BudgetError(PimechError):
 class OutputError(PimechError):
     """An output a batch job must not write: inside one of its inputs, or over
     a file it did not write (CLI exit 2, or a listed failure)."""
+
+
+class TooLarge(PimechError):
+    """Input over a size limit, found before it is materialised (HTTP 413, CLI exit 2)."""
+
+    def __init__(self, where: str, what: str, limit: int = 0) -> None:
+        self.limit = limit
+        super().__init__(where, what)
+
+    def _extra(self) -> tuple[Any, ...]:
+        return (self.limit,)

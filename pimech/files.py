@@ -89,6 +89,24 @@ def _read_at_most(fh: Any, limit: int, expected: int) -> bytes:
     return b"".join(chunks)
 
 
+def require_regular(path: str | os.PathLike[str], where: str | None = None,
+                    error: type[GeometryError] | Any = GeometryError) -> int:
+    """The size of ``path``, a regular file (checked without blocking on a FIFO), for readers
+    that open it themselves (memory maps, Parquet)."""
+    where = where or str(path)
+    try:
+        fd = os.open(path, os.O_RDONLY | os.O_NONBLOCK | getattr(os, "O_CLOEXEC", 0))
+    except OSError as exc:
+        raise error(where, f"cannot read file ({exc.strerror or exc})") from None
+    try:
+        info = os.fstat(fd)
+    finally:
+        os.close(fd)
+    if not stat.S_ISREG(info.st_mode):
+        raise error(where, f"is {_kind(info.st_mode)}, not a regular file")
+    return int(info.st_size)
+
+
 def read_regular(path: str | os.PathLike[str], limit: int, where: str | None = None,
                  error: type[GeometryError] | Any = GeometryError) -> bytes:
     """The bytes of a *regular* file of at most ``limit`` bytes.

@@ -5,7 +5,6 @@ from __future__ import annotations
 import asyncio
 import logging
 import sys
-import time
 from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
 from typing import Any
@@ -17,36 +16,16 @@ from pimech.cache import CacheError, open_cache
 
 from .analysis import Analyzer, AsyncCache
 from .api import problems
+from .api.bodies import BodyMemory
 from .api.deps import LRU
 from .api.routes import health, objects, poses, views
 from .core.config import Settings
+from .middleware import LatencyMiddleware, NoSniff
+from .protocol import protocol_with
 from .telemetry import Telemetry
 from .workers import Converter
 
 log = logging.getLogger("pimech.service")
-
-
-class LatencyMiddleware:
-    """Pure ASGI (no per-request task): observes the latency histogram."""
-
-    def __init__(self, app: Any, telemetry: Telemetry) -> None:
-        self.app, self.telemetry = app, telemetry
-
-    async def __call__(self, scope: Any, receive: Any, send: Any) -> None:
-        if scope["type"] != "http":
-            await self.app(scope, receive, send)
-            return
-        start, status = time.perf_counter(), [500]
-
-        async def send_wrapper(message: Any) -> None:
-            if message["type"] == "http.response.start":
-                status[0] = message["status"]
-            await send(message)
-
-        await self.app(scope, receive, send_wrapper)
-        route = scope.get("route")
-        path = getattr(route, "path", "unmatched")
-        self.telemetry.requests.labels(path, scope["method"], str(status[0])).observe(time.perf_counter() - start)
 
 
 def open_settings_cache(settings: Settings) -> AsyncCache:
@@ -78,11 +57,13 @@ def create_app(settings: Settings | None = None) -> FastAPI:
                   description="Principal frames, symmetry groups and canonical pose labels of 3D models.")
     app.state.settings, app.state.telemetry = settings, telemetry
     app.state.reports, app.state.objects = LRU(), LRU()
+    app.state.body_memory = BodyMemory(settings.max_body_memory_bytes)
     problems.install(app, telemetry, settings.retry_after_s)
     app.include_router(objects.router)
     app.include_router(poses.router)
     app.include_router(health.router)
     app.include_router(views.router)  # also /docs and /redoc, with their assets served here
+    app.add_middleware(NoSniff)
     app.add_middleware(LatencyMiddleware, telemetry=telemetry)
     return app
 
@@ -101,4 +82,5 @@ def serve(host: str | None = None, port: int | None = None, cache: str | None = 
         sys.stderr.write(f"pimech: cannot start: {exc}\n")
         raise SystemExit(2) from None
     uvicorn.run(create_app(settings), host=settings.host, port=settings.port, log_level="info",
-                access_log=False, timeout_graceful_shutdown=8)
+                access_log=False, timeout_graceful_shutdown=8, http=protocol_with(settings.header_timeout_s),
+                limit_concurrency=settings.max_connections)

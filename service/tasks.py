@@ -11,7 +11,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any
 
-from pimech.errors import GeometryError, PimechError
+from pimech.errors import GeometryError, PimechError, TooLarge
 from pimech.geometry import Geometry
 from pimech.options import AnalysisOptions
 
@@ -20,15 +20,8 @@ class MalformedBody(PimechError):
     """The request body is not what its media type says (HTTP 400)."""
 
 
-class TooManyPoses(PimechError):
+class TooManyPoses(TooLarge):
     """A pose batch over the limit, found before it is materialised (HTTP 413)."""
-
-    def __init__(self, where: str, what: str, limit: int = 0) -> None:
-        self.limit = limit
-        super().__init__(where, what)
-
-    def _extra(self) -> tuple[Any, ...]:
-        return (self.limit,)
 
 
 @dataclass(frozen=True)
@@ -131,13 +124,14 @@ def _pose_json(body: bytes) -> Any:
             raise MalformedBody("poses", "body is not valid JSON") from None
 
 
-def convert_poses(kind: str, body: bytes, report: Any, operation: str, frame: str, limit: int
-                  ) -> tuple[bytes, str, int]:
+def convert_poses(kind: str, body: bytes, report: Any, operation: str, frame: str, limit: int,
+                  max_bytes: int | None = None) -> tuple[bytes, str, int]:
     """Parse, convert (:func:`pimech.labels.convert`) and serialise one pose body.
 
     Returns ``(body, media type, poses)``. The count limit is checked before
-    anything is materialised: from the NPY header, from the Arrow batches read
-    so far, or from a count of the rotation keys in a JSON body.
+    anything is materialised: from the NPY header, from the Arrow stream's
+    metadata (rows, and ``max_bytes`` decoded), or from a count of the rotation
+    keys in a JSON body.
     """
     import io
 
@@ -171,10 +165,10 @@ def convert_poses(kind: str, body: bytes, report: Any, operation: str, frame: st
         from pimech import arrow
 
         try:
-            table = arrow.read_stream(body, limit)
+            table = arrow.read_stream(body, limit, max_bytes=max_bytes)
+        except TooLarge as exc:
+            raise (too_many(f"more than {limit}") if exc.limit == limit else exc) from None
         except PoseError as exc:
-            if exc.what.startswith("more than"):
-                raise too_many(f"more than {limit}") from None
             raise MalformedBody(exc.where, exc.what) from None
         rot, tra = arrow.poses_of(table)
         out = convert(report, operation, rot, tra, frame=frame)

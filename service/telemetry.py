@@ -21,5 +21,7 @@ class Telemetry:
         self.poses = Counter("pimech_poses", "Poses converted", ["operation"], registry=self.registry)
         self.timeouts = Counter("pimech_analysis_timeouts", "Analyses stopped at their time budget",
                                 registry=self.registry)
+        self.disconnects = Counter("pimech_client_disconnects", "Clients that left before their request was "
+                                   "read or answered", registry=self.registry)
         self.errors = Counter("pimech_internal_errors", "Unexpected errors answered with a 500",
                               registry=self.registry)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import asyncio
+import time
 from dataclasses import dataclass
 from typing import Any
 
@@ -11,7 +12,7 @@ from fastapi import Request
 from pimech.io import FORMATS, LOADERS, MEDIA_TYPES
 
 from ..tasks import Upload
-from .problems import Problem
+from .problems import BodiesBusy, Problem
 
 #: Media types that carry a file of any format (``?format=`` or a multipart filename says which).
 GENERIC_TYPES = ("application/octet-stream", "text/plain")
@@ -26,40 +27,65 @@ def media_type(request: Request) -> str:
     return request.headers.get("content-type", "").split(";")[0].strip().lower()
 
 
-async def read_limited(request: Request, limit: int, idle_timeout_s: float) -> bytes:
-    """The whole body; 413 as soon as it exceeds ``limit`` bytes, 408 when the
-    client sends nothing for ``idle_timeout_s``.
+class BodyMemory:
+    """The bytes held by request bodies still being received, across all requests.
 
-    With a ``Content-Length``, chunks are copied into one preallocated buffer
-    as they arrive (no final join of hundreds of megabytes on the event loop).
+    Buffers grow as bytes arrive (a declared ``Content-Length`` reserves
+    nothing), and all of them together stay under ``limit``: past it a new
+    chunk gets a 503, so idle or slow uploads cannot add up to the process's
+    memory.
+    """
+
+    def __init__(self, limit: int) -> None:
+        self.limit, self.held = limit, 0
+
+    def take(self, n: int) -> None:
+        if self.held + n > self.limit:
+            raise BodiesBusy()
+        self.held += n
+
+    def give(self, n: int) -> None:
+        self.held -= n
+
+
+async def read_limited(request: Request, limit: int, settings: Any) -> bytes:
+    """The whole body, within its limits.
+
+    413 as soon as it exceeds ``limit`` bytes; 408 when the client sends
+    nothing for ``body_timeout_s`` or the whole body takes longer than
+    ``body_deadline_s``; 503 when bodies being received hold the service's
+    body memory. A client that leaves raises ``ClientDisconnect`` with the
+    buffer already freed (a traceback would keep it alive until the cyclic GC).
     """
     declared = request.headers.get("content-length")
-    expected = int(declared) if declared is not None and declared.isdigit() else None
-    if expected is not None and expected > limit:
+    if declared is not None and declared.isdigit() and int(declared) > limit:
         raise Problem(413, f"body of {declared} bytes exceeds the limit of {limit} bytes", limit=limit)
-    buffer = bytearray(expected) if expected else None
-    chunks: list[bytes] = []
-    size = 0
+    memory: BodyMemory = request.app.state.body_memory
+    buffer, taken = bytearray(), 0
+    deadline = time.monotonic() + settings.body_deadline_s
     stream = request.stream().__aiter__()
-    while True:
-        try:
-            chunk = await asyncio.wait_for(stream.__anext__(), idle_timeout_s)
-        except StopAsyncIteration:
-            break
-        except asyncio.TimeoutError:
-            raise Problem(408, f"the request body stalled for {idle_timeout_s:g} s") from None
-        if size + len(chunk) > limit:
-            raise Problem(413, f"body exceeds the limit of {limit} bytes", limit=limit)
-        if buffer is not None and size + len(chunk) <= len(buffer):
-            buffer[size:size + len(chunk)] = chunk
-        else:
-            if buffer is not None:  # longer than declared: fall back to joining
-                chunks, buffer = [bytes(buffer[:size])], None
-            chunks.append(chunk)
-        size += len(chunk)
-    if buffer is not None:
-        return buffer if size == len(buffer) else bytes(buffer[:size])  # type: ignore[return-value]
-    return b"".join(chunks)
+    try:
+        while True:
+            wait = min(settings.body_timeout_s, deadline - time.monotonic())
+            try:
+                chunk = await asyncio.wait_for(stream.__anext__(), max(wait, 0.0))
+            except StopAsyncIteration:
+                # A bytearray reads like bytes everywhere below; converting would copy it.
+                return buffer  # type: ignore[return-value]
+            except asyncio.TimeoutError:
+                late = time.monotonic() >= deadline
+                raise Problem(408, f"the request body took longer than {settings.body_deadline_s:g} s" if late
+                              else f"the request body stalled for {settings.body_timeout_s:g} s") from None
+            if len(buffer) + len(chunk) > limit:
+                raise Problem(413, f"body exceeds the limit of {limit} bytes", limit=limit)
+            memory.take(len(chunk))
+            taken += len(chunk)
+            buffer += chunk
+    except BaseException:
+        buffer.clear()  # freed now, whoever still holds the frame
+        raise
+    finally:
+        memory.give(taken)
 
 
 def check_format(fmt: str | None) -> str | None:
@@ -139,30 +165,41 @@ def _json_part(data: bytes, what: str) -> Any:
         raise Problem(400, f"the {what} part is not valid JSON") from None
 
 
+#: A symmetries part is one BOP entry: 240 transforms of 16 numbers fit in 100 KB.
+MAX_SYMMETRIES_BYTES = 1 << 20
+
+
+def _multipart_upload(content_type: str, body: bytes, fmt: str | None) -> Upload:
+    """The ``file`` [+ ``symmetries``] of a multipart body (runs in a thread: parsing is Python per run)."""
+    parts = parse_multipart(content_type, body)
+    files = [p for p in parts if p.name == "file"]
+    if len(files) != 1:
+        raise Problem(400, f"multipart body needs exactly one part named 'file' (found {len(files)})")
+    given = None
+    sym = [p for p in parts if p.name == "symmetries"]
+    if len(sym) > 1:
+        raise Problem(400, "multipart body has more than one 'symmetries' part")
+    if sym:
+        if len(sym[0].data) > MAX_SYMMETRIES_BYTES:
+            raise Problem(413, f"the symmetries part exceeds {MAX_SYMMETRIES_BYTES} bytes (one BOP entry is "
+                               "far smaller)", limit=MAX_SYMMETRIES_BYTES)
+        given = _json_part(sym[0].data, "symmetries")
+    upload = files[0]
+    if fmt is None and upload.filename and "." in upload.filename:
+        suffix = upload.filename.rsplit(".", 1)[-1].lower()
+        fmt = suffix if suffix in LOADERS else None
+    if fmt is None:
+        raise Problem(415, "cannot tell the format of the 'file' part; pass ?format= or a filename "
+                           f"with one of {', '.join(FORMATS)}", supported_formats=list(FORMATS))
+    return Upload("file", upload.data, fmt, given)
+
+
 async def model_upload(request: Request, body: bytes, fmt: str | None) -> Upload:
     """The upload in any accepted form (raw body, multipart ``file`` [+ ``symmetries``], JSON points)."""
     kind = media_type(request)
     fmt = check_format(fmt)
     if kind == MULTIPART:
-        parts = await asyncio.to_thread(parse_multipart, request.headers["content-type"], body)
-        files = [p for p in parts if p.name == "file"]
-        if len(files) != 1:
-            raise Problem(400, "multipart body needs exactly one part named 'file'"
-                               f" (found {len(files)})")
-        given = None
-        sym = [p for p in parts if p.name == "symmetries"]
-        if len(sym) > 1:
-            raise Problem(400, "multipart body has more than one 'symmetries' part")
-        if sym:
-            given = _json_part(sym[0].data, "symmetries")
-        upload = files[0]
-        if fmt is None and upload.filename and "." in upload.filename:
-            suffix = upload.filename.rsplit(".", 1)[-1].lower()
-            fmt = suffix if suffix in LOADERS else None
-        if fmt is None:
-            raise Problem(415, "cannot tell the format of the 'file' part; pass ?format= or a filename "
-                               f"with one of {', '.join(FORMATS)}", supported_formats=list(FORMATS))
-        return Upload("file", upload.data, fmt, given)
+        return await asyncio.to_thread(_multipart_upload, request.headers["content-type"], body, fmt)
     if kind == JSON:
         return Upload("points", body)
     if kind in MEDIA_TYPES or kind in GENERIC_TYPES:

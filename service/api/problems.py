@@ -18,11 +18,12 @@ from fastapi import FastAPI, Request
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
 from starlette.exceptions import HTTPException as StarletteHTTPException
+from starlette.requests import ClientDisconnect
 
-from pimech.errors import BudgetError, FormatError, PimechError, PoseError
+from pimech.errors import BudgetError, FormatError, PimechError, PoseError, TooLarge
 
 from ..analysis import CacheUnavailable
-from ..tasks import MalformedBody, TooManyPoses
+from ..tasks import MalformedBody
 from ..workers import QueueFull, TaskTimeout, WorkerCrashed
 
 PROBLEM = "application/problem+json"
@@ -41,6 +42,10 @@ class Problem(Exception):
         super().__init__(detail)
 
 
+class BodiesBusy(Exception):
+    """The bodies being received already hold the service's body memory (HTTP 503)."""
+
+
 def problem_response(status: int, detail: str, headers: dict[str, str] | None = None,
                      **extensions: Any) -> JSONResponse:
     title = HTTPStatus(status).phrase
@@ -56,7 +61,7 @@ def as_problem(exc: BaseException, retry_after_s: int = 5) -> Problem | None:
         return exc
     if isinstance(exc, MalformedBody):
         return Problem(400, str(exc))
-    if isinstance(exc, TooManyPoses):
+    if isinstance(exc, TooLarge):
         return Problem(413, str(exc), limit=exc.limit)
     if isinstance(exc, FormatError):
         from pimech.io import FORMATS
@@ -71,6 +76,8 @@ def as_problem(exc: BaseException, retry_after_s: int = 5) -> Problem | None:
     if isinstance(exc, TaskTimeout):
         return Problem(422, f"the analysis exceeded its budget of {exc.seconds:g} s and was stopped",
                        limit=exc.seconds)
+    if isinstance(exc, BodiesBusy):
+        return Problem(503, "the service is receiving too many uploads at once; retry later", headers=busy)
     if isinstance(exc, QueueFull):
         return Problem(503, "the analysis queue is full; retry later", headers=busy)
     if isinstance(exc, WorkerCrashed):
@@ -105,6 +112,10 @@ class LastResort:
 
         try:
             await self.app(scope, receive, tracking_send)
+        except ClientDisconnect:
+            # The client left mid-body: nobody to answer, nothing wrong here.
+            self.telemetry.disconnects.inc()
+            log.info("client left during %s %s", scope.get("method"), scope.get("path"))
         except Exception as exc:
             problem = as_problem(exc)
             if problem is None:
@@ -129,7 +140,7 @@ def install(app: FastAPI, telemetry: Any, retry_after_s: int) -> None:
         assert p is not None
         return problem_response(p.status, p.detail, p.headers, **p.extensions)
 
-    for kind in (QueueFull, TaskTimeout, WorkerCrashed, CacheUnavailable):
+    for kind in (QueueFull, TaskTimeout, WorkerCrashed, CacheUnavailable, BodiesBusy):
         @app.exception_handler(kind)
         async def _backend(request: Request, exc: Exception) -> JSONResponse:
             p = as_problem(exc, retry_after_s)

@@ -19,7 +19,7 @@ class Settings(BaseSettings):
     #: ``redis://host:port/db`` (shared by replicas and batch jobs).
     cache: str = "sqlite:///var/pimech-cache.sqlite3"
     #: Reports kept at most (oldest dropped first; SQLite) and at most this old (both backends).
-    cache_max_mb: float | None = Field(None, gt=0)
+    cache_max_mb: float | None = Field(1024.0, gt=0)
     cache_max_age_days: float | None = Field(None, gt=0)
     max_upload_mb: float = Field(256.0, gt=0)
     max_poses: int = Field(1_000_000, gt=0)
@@ -36,6 +36,16 @@ class Settings(BaseSettings):
     claim_ttl_s: float = Field(10.0, gt=0)
     #: A request body that sends nothing for this long is answered 408.
     body_timeout_s: float = Field(30.0, gt=0)
+    #: A whole request body must arrive within this (a byte every few seconds
+    #: would otherwise hold a connection and its buffer for ever).
+    body_deadline_s: float = Field(600.0, gt=0)
+    #: A request's headers must arrive within this, or the connection is closed.
+    header_timeout_s: float = Field(10.0, gt=0)
+    #: Open connections at most; past it new requests get 503 (uvicorn's limit).
+    max_connections: int = Field(256, gt=0)
+    #: Memory all request bodies being received may hold together (at least one
+    #: largest upload); past it a new chunk gets 503.
+    max_body_memory_mb: float = Field(512.0, gt=0)
     #: Processes that convert large pose batches (parsing and serialising them
     #: there, off this process's event loop and GIL).
     pose_processes: int = Field(1, gt=0)
@@ -45,6 +55,10 @@ class Settings(BaseSettings):
     @property
     def max_upload_bytes(self) -> int:
         return int(self.max_upload_mb * 1024 * 1024)
+
+    @property
+    def max_body_memory_bytes(self) -> int:
+        return max(int(self.max_body_memory_mb * 1024 * 1024), self.max_upload_bytes)
 
     @property
     def cache_max_bytes(self) -> int | None:

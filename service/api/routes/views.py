@@ -22,6 +22,13 @@ from ..problems import Problem
 
 router = APIRouter(tags=["views"])
 IMMUTABLE = {"Cache-Control": "public, max-age=31536000, immutable"}
+#: The report page runs only this service's scripts, talks only to it and is
+#: framed by nobody; Plotly sets inline styles, and downloads are blob: links.
+PAGE_POLICY = {"Content-Security-Policy": "default-src 'none'; script-src 'self'; style-src 'self' "
+                                          "'unsafe-inline'; img-src 'self' data: blob:; connect-src 'self'; "
+                                          "font-src 'self' data:; form-action 'self'; base-uri 'none'; "
+                                          "frame-ancestors 'none'",
+               "X-Frame-Options": "DENY"}
 ASSET_CACHE = {"Cache-Control": "public, max-age=86400"}
 
 
@@ -48,7 +55,7 @@ async def view_object(object_id: ObjectId, request: Request) -> HTMLResponse:
                        preview_src=f"/v1/objects/{object_id}/preview?format=ply",
                        report_href=f"/v1/objects/{object_id}", bop_href=f"/v1/objects/{object_id}/bop",
                        upload_href="/v1/objects")
-    return HTMLResponse(page, headers=IMMUTABLE)
+    return HTMLResponse(page, headers={**IMMUTABLE, **PAGE_POLICY})
 
 
 @router.get("/v1/objects/{object_id}/preview", operation_id="get_preview", response_class=Response,
