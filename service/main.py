@@ -57,7 +57,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
                   description="Principal frames, symmetry groups and canonical pose labels of 3D models.")
     app.state.settings, app.state.telemetry = settings, telemetry
     app.state.reports, app.state.objects = LRU(), LRU()
-    app.state.body_memory = BodyMemory(settings.max_body_memory_bytes)
+    app.state.body_memory = BodyMemory(settings.max_body_memory_bytes, telemetry.body_bytes)
     problems.install(app, telemetry, settings.retry_after_s)
     app.include_router(objects.router)
     app.include_router(poses.router)

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from prometheus_client import CollectorRegistry, Counter, Histogram
+from prometheus_client import CollectorRegistry, Counter, Gauge, Histogram
 
 
 class Telemetry:
@@ -23,5 +23,7 @@ class Telemetry:
                                 registry=self.registry)
         self.disconnects = Counter("pimech_client_disconnects", "Clients that left before their request was "
                                    "read or answered", registry=self.registry)
+        self.body_bytes = Gauge("pimech_request_body_bytes", "Bytes held by request bodies being received",
+                                registry=self.registry)
         self.errors = Counter("pimech_internal_errors", "Unexpected errors answered with a 500",
                               registry=self.registry)

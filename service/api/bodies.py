@@ -36,16 +36,21 @@ class BodyMemory:
     memory.
     """
 
-    def __init__(self, limit: int) -> None:
-        self.limit, self.held = limit, 0
+    def __init__(self, limit: int, gauge: Any = None) -> None:
+        self.limit, self.held, self.gauge = limit, 0, gauge
 
     def take(self, n: int) -> None:
         if self.held + n > self.limit:
             raise BodiesBusy()
-        self.held += n
+        self._set(self.held + n)
 
     def give(self, n: int) -> None:
-        self.held -= n
+        self._set(self.held - n)
+
+    def _set(self, held: int) -> None:
+        self.held = held
+        if self.gauge is not None:
+            self.gauge.set(held)
 
 
 async def read_limited(request: Request, limit: int, settings: Any) -> bytes:

@@ -1,0 +1,255 @@
+"""Hostile input, round 2: bounded memory and time for every body, against a real uvicorn.
+
+Memory is asserted as generous bounds on the growth of the server's resident
+set (the server and its worker processes, read from /proc); time as deadlines
+the tests set themselves. No assertion is a timing.
+"""
+
+from __future__ import annotations
+
+import json
+import socket
+import time
+from pathlib import Path
+
+import httpx
+import numpy as np
+import pytest
+
+from tests.support import shapes
+from tests.support.servers import HealthProbe, Server, children, ply_bytes, problem
+
+pytestmark = pytest.mark.timeout(300)
+
+ARROW = "application/vnd.apache.arrow.stream"
+MB = 1 << 20
+#: Growth of the server's memory that an attack must stay under (the issue's bound).
+RSS_BOUND = 300 * MB
+
+
+def rss(pid: int) -> int:
+    """Resident bytes of ``pid`` and its children."""
+    total = 0
+    for p in [pid, *children(pid)]:
+        try:
+            for line in (Path("/proc") / str(p) / "status").read_text().splitlines():
+                if line.startswith("VmRSS:"):
+                    total += int(line.split()[1]) * 1024
+        except OSError:
+            pass
+    return total
+
+
+def answer_of(sock: socket.socket) -> bytes:
+    """One whole HTTP response from ``sock`` (headers and ``content-length`` bytes of body)."""
+    sock.settimeout(30)
+    data = b""
+    while b"\r\n\r\n" not in data:
+        more = sock.recv(65536)
+        if not more:
+            return data
+        data += more
+    head, _, body = data.partition(b"\r\n\r\n")
+    length = next((int(line.split(b":")[1]) for line in head.split(b"\r\n")
+                   if line.lower().startswith(b"content-length:")), 0)
+    while len(body) < length:
+        more = sock.recv(65536)
+        if not more:
+            break
+        body += more
+    return head + b"\r\n\r\n" + body
+
+
+def wait_until(condition, limit_s: float = 60.0, what: str = "condition") -> None:
+    deadline = time.monotonic() + limit_s
+    while not condition():
+        assert time.monotonic() < deadline, f"{what} did not hold within {limit_s:g} s"
+        time.sleep(0.05)
+
+
+@pytest.fixture(scope="module")
+def srv(tmp_path_factory):
+    cache = tmp_path_factory.mktemp("bodies") / "cache.sqlite3"
+    env = {"PIMECH_HEADER_TIMEOUT_S": "1", "PIMECH_BODY_DEADLINE_S": "3", "PIMECH_MAX_BODY_MEMORY_MB": "64"}
+    server = Server(f"sqlite:///{cache}", "--max-upload-mb", "64", env=env).start()
+    yield server
+    server.stop()
+
+
+@pytest.fixture(scope="module")
+def box_id(srv):
+    v, f = shapes.box(1, 2, 3)
+    r = httpx.post(srv.url + "/v1/objects", content=ply_bytes(v * 10, f), headers={"content-type": "model/ply"},
+                   timeout=120)
+    assert r.status_code in (200, 201), r.text
+    return r.json()["object_id"]
+
+
+def pose_columns(pa, n: int):
+    rot = pa.FixedSizeListArray.from_arrays(pa.array(np.tile(np.eye(3).reshape(9), n)), 9)
+    tra = pa.FixedSizeListArray.from_arrays(pa.array(np.tile([0.0, 0.0, 100.0], n)), 3)
+    return rot, tra
+
+
+def stream(pa, table_or_batches, schema=None, compression=None) -> bytes:
+    batches = table_or_batches if isinstance(table_or_batches, list) else table_or_batches.to_batches()
+    sink = pa.BufferOutputStream()
+    options = pa.ipc.IpcWriteOptions(compression=compression)
+    with pa.ipc.new_stream(sink, schema or batches[0].schema, options=options) as writer:
+        for batch in batches:
+            writer.write_batch(batch)
+    return sink.getvalue().to_pybytes()
+
+
+def test_arrow_decompression_bomb_is_refused_before_decoding(srv, box_id):
+    pa = pytest.importorskip("pyarrow")
+    rot, tra = pose_columns(pa, 1)
+    zeros = pa.array([b"\0" * (64 * MB)], pa.binary())
+    batch = pa.RecordBatch.from_arrays([rot, tra, zeros], names=["cam_R_m2c", "cam_t_m2c", "padding"])
+    bomb = stream(pa, [batch] * 16, compression="zstd")  # 1 GB decoded, a few hundred KB sent
+    assert len(bomb) < 2 * MB
+    before = rss(srv.proc.pid)
+    with HealthProbe(srv.url) as probe:
+        for _ in range(3):
+            r = httpx.post(f"{srv.url}/v1/objects/{box_id}/poses/to-principal", content=bomb,
+                           headers={"content-type": ARROW}, timeout=120)
+            assert "decodes to more than" in problem(r, 413)["detail"]
+    assert probe.latencies  # answered while the attack ran
+    assert rss(srv.proc.pid) - before < RSS_BOUND
+
+
+def test_malformed_arrow_bodies_are_4xx(srv, box_id):
+    pa = pytest.importorskip("pyarrow")
+    rot, tra = pose_columns(pa, 2)
+    url = f"{srv.url}/v1/objects/{box_id}/poses/to-principal"
+
+    def post(body: bytes) -> httpx.Response:
+        return httpx.post(url, content=body, headers={"content-type": ARROW}, timeout=60)
+
+    dup = pa.Table.from_arrays([rot, tra, rot], names=["cam_R_m2c", "cam_t_m2c", "cam_R_m2c"])
+    assert "appears 2 times" in problem(post(stream(pa, dup)), 400)["detail"]
+    named = stream(pa, pa.Table.from_arrays([rot, tra, pa.array([1, 2])], names=["cam_R_m2c", "cam_t_m2c", "zz"]))
+    assert "not UTF-8" in problem(post(named.replace(b"zz", b"z\xff")), 400)["detail"]
+    good = stream(pa, pa.Table.from_arrays([pa.array([list(np.eye(3).reshape(9))] * 2), tra],
+                                           names=["cam_R_m2c", "cam_t_m2c"]))
+    assert post(good).status_code == 200
+    rng = np.random.default_rng(7)
+    statuses = set()
+    for _ in range(150):  # offsets past their values, short buffers, bad lengths: 4xx, never 500
+        body = bytearray(good)
+        for k in rng.integers(0, len(body), size=3):
+            body[k] = int(rng.integers(0, 256))
+        statuses.add(post(bytes(body)).status_code)
+    assert statuses <= {200, 400, 413, 422}, statuses
+
+
+def held(srv) -> float:
+    return srv.metric("pimech_request_body_bytes")
+
+
+def test_declared_lengths_reserve_no_memory(srv):
+    before = rss(srv.proc.pid)
+    sockets = []
+    with HealthProbe(srv.url) as probe:
+        for _ in range(8):
+            s = socket.create_connection(("127.0.0.1", srv.port))
+            s.sendall(b"POST /v1/objects HTTP/1.1\r\nHost: x\r\nContent-Type: model/ply\r\n"
+                      b"Content-Length: 60000000\r\n\r\nply\n")
+            sockets.append(s)
+        wait_until(lambda: held(srv) == 8 * 4, what="8 bodies begun")
+        grown = rss(srv.proc.pid) - before
+        for s in sockets:
+            s.close()
+    assert probe.latencies
+    assert grown < 100 * MB, grown  # 8 x 60 MB were reserved up front before
+    wait_until(lambda: held(srv) == 0, what="the bodies freed")
+
+
+def test_aborted_uploads_are_freed_at_once_and_quiet(srv):
+    errors_before = srv.metric("pimech_internal_errors_total")
+    left_before = srv.metric("pimech_client_disconnects_total")
+    before = rss(srv.proc.pid)
+    chunk = b"\0" * MB
+    for _ in range(6):
+        with socket.create_connection(("127.0.0.1", srv.port)) as s:
+            s.sendall(b"POST /v1/objects HTTP/1.1\r\nHost: x\r\nContent-Type: model/ply\r\n"
+                      b"Content-Length: 60000000\r\n\r\n")
+            for _ in range(40):
+                s.sendall(chunk)
+    wait_until(lambda: srv.metric("pimech_client_disconnects_total") >= left_before + 6, what="6 disconnects")
+    assert held(srv) == 0
+    assert srv.metric("pimech_internal_errors_total") == errors_before  # not an unexpected error
+    assert rss(srv.proc.pid) - before < 150 * MB  # 6 x 40 MB stayed held before
+
+
+def test_bodies_together_stay_within_the_body_memory(srv):
+    budget = 64 * MB
+    with socket.create_connection(("127.0.0.1", srv.port)) as first:
+        first.sendall(b"POST /v1/objects HTTP/1.1\r\nHost: x\r\nContent-Type: model/ply\r\n"
+                      b"Content-Length: %d\r\n\r\n" % budget + b"\0" * (budget - 5))
+        wait_until(lambda: held(srv) == budget - 5, what="the first body received")
+        with socket.create_connection(("127.0.0.1", srv.port)) as second:
+            second.sendall(b"POST /v1/objects HTTP/1.1\r\nHost: x\r\nContent-Type: model/ply\r\n"
+                           b"Content-Length: 10\r\n\r\n0123456789")
+            answer = answer_of(second)
+    assert answer.startswith(b"HTTP/1.1 503") and b"too many uploads" in answer and b"retry-after: " in answer
+    wait_until(lambda: held(srv) == 0, what="the bodies freed")
+
+
+def test_dripped_headers_and_slow_bodies_meet_their_deadlines(srv):
+    with socket.create_connection(("127.0.0.1", srv.port)) as s:
+        s.sendall(b"POST /v1/objects HTTP/1.1\r\nHost: x\r\n")
+        s.settimeout(0.05)
+        for _ in range(400):  # a byte at a time: each would reset uvicorn's keep-alive timer
+            try:
+                s.sendall(b"X")
+                if s.recv(1, socket.MSG_PEEK):
+                    break
+            except TimeoutError:
+                continue
+            except OSError:
+                break
+        answer = answer_of(s)
+        assert answer.startswith(b"HTTP/1.1 408") and b"headers did not arrive" in answer, answer[:300]
+    with socket.create_connection(("127.0.0.1", srv.port)) as s:
+        s.sendall(b"POST /v1/objects HTTP/1.1\r\nHost: x\r\nContent-Type: model/ply\r\nContent-Length: 100\r\n\r\n")
+        s.settimeout(0.1)
+        for _ in range(99):  # a byte every 0.1 s never stalls, but the whole body has 3 s
+            try:
+                s.sendall(b"p")
+                if s.recv(1, socket.MSG_PEEK):
+                    break
+            except TimeoutError:
+                continue
+            except OSError:
+                break
+        answer = answer_of(s)
+        assert answer.startswith(b"HTTP/1.1 408") and b"took longer than 3 s" in answer, answer[:300]
+
+
+def test_symmetries_parts_are_bounded_and_strict(srv):
+    v, f = shapes.prism(6)
+    model = ply_bytes(v * 10, f)
+
+    def post(symmetries: str) -> httpx.Response:
+        return httpx.post(srv.url + "/v1/objects", files={"file": ("m.ply", model), "symmetries": (None, symmetries)},
+                          timeout=120)
+
+    half_turn = [-1, 0, 0, 0, 0, -1, 0, 0, 0, 0, 1, 0, 0, 0, 0, 1]
+    huge = json.dumps({"symmetries_discrete": [half_turn] * 40_000})
+    assert "exceeds" in problem(post(huge), 413)["detail"]
+    assert "at most 240" in problem(post(json.dumps({"symmetries_discrete": [half_turn] * 1000})), 422)["detail"]
+    mapping = json.dumps({"1": {"symmetries_discrete": [half_turn]}, "2": {}})
+    assert "mapping of 2 entries" in problem(post(mapping), 422)["detail"]
+    assert "did you mean" in problem(post(json.dumps({"symmetries_discret": [half_turn]})), 422)["detail"]
+    far = json.dumps({"symmetries_continuous": [{"axis": [0, 0, 1], "offset": [1e200, 1e200, 0]}]})
+    assert "beyond 1e+100" in problem(post(far), 422)["detail"]
+
+
+def test_report_page_sends_its_policy(srv, box_id):
+    r = httpx.get(f"{srv.url}/v1/objects/{box_id}/view")
+    assert r.status_code == 200
+    policy = r.headers["content-security-policy"]
+    assert "frame-ancestors 'none'" in policy and "script-src 'self'" in policy and "default-src 'none'" in policy
+    assert r.headers["x-content-type-options"] == "nosniff"
+    assert httpx.get(srv.url + "/healthz").headers["x-content-type-options"] == "nosniff"
