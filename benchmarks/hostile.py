@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import argparse
 import signal
+import socket
 import tempfile
 import threading
 import time
@@ -24,16 +25,66 @@ import orjson
 from scipy.spatial.transform import Rotation
 
 from tests.support import shapes
-from tests.support.servers import HealthProbe, Server, alive, children, npy_bytes, ply_bytes
-from tests.test_io import glb
+from tests.support.formats import glb
+from tests.support.servers import HealthProbe, Server, alive, children, npy_bytes, ply_bytes, rss
 
 
-def attack(name: str, server: Server, send: Callable[[httpx.Client], httpx.Response]) -> None:
+def attack(name: str, server: Server, send: Callable[[httpx.Client], httpx.Response | int]) -> None:
+    assert server.proc is not None
+    before = rss(server.proc.pid)
     with HealthProbe(server.url) as probe, httpx.Client(timeout=600) as client:
         start = time.perf_counter()
         response = send(client)
         seconds = time.perf_counter() - start
-    print(f"{name:<44} {response.status_code:>4} {seconds:8.2f} s   {probe.summary()}", flush=True)
+        grown = (rss(server.proc.pid) - before) / 2**20
+    status = response if isinstance(response, int) else response.status_code
+    print(f"{name:<44} {status:>4} {seconds:8.2f} s   {probe.summary()}   {grown:+7.0f} MB", flush=True)
+
+
+def _arrow_bomb() -> bytes:
+    """1 GB of zeros in 16 zstd batches beside one pose each: about 100 KB sent."""
+    import pyarrow as pa
+
+    rot = pa.FixedSizeListArray.from_arrays(pa.array(np.eye(3).reshape(9)), 9)
+    tra = pa.FixedSizeListArray.from_arrays(pa.array([0.0, 0.0, 1.0]), 3)
+    batch = pa.RecordBatch.from_arrays([rot, tra, pa.array([b"\0" * (64 << 20)], pa.binary())],
+                                       names=["cam_R_m2c", "cam_t_m2c", "padding"])
+    sink = pa.BufferOutputStream()
+    with pa.ipc.new_stream(sink, batch.schema, options=pa.ipc.IpcWriteOptions(compression="zstd")) as writer:
+        for _ in range(16):
+            writer.write_batch(batch)
+    return bytes(sink.getvalue().to_pybytes())
+
+
+def _idle_bodies(server: Server, count: int, sent_mb: int) -> int:
+    """``count`` uploads declaring 250 MB that send ``sent_mb`` MB, then wait (0) or leave (sent_mb > 0)."""
+    sockets = []
+    for _ in range(count):
+        s = socket.create_connection(("127.0.0.1", server.port))
+        s.sendall(b"POST /v1/objects HTTP/1.1\r\nHost: x\r\nContent-Type: model/ply\r\n"
+                  b"Content-Length: 262144000\r\n\r\n" + b"\0" * (sent_mb << 20))
+        sockets.append(s)
+    httpx.get(server.url + "/healthz")
+    for s in sockets:
+        s.close()
+    return 0
+
+
+def round_two(server: Server, oid: str) -> None:
+    """The attacks of the second hostile-input round."""
+    bomb = _arrow_bomb()
+    url = f"{server.url}/v1/objects/{oid}/poses/to-principal"
+    attack(f"Arrow zstd bomb: 1 GB decoded, {len(bomb) >> 10} KB sent", server,
+           lambda c: c.post(url, content=bomb, headers={"content-type": "application/vnd.apache.arrow.stream"}))
+    attack("8 sockets: headers of 250 MB bodies, no body", server, lambda c: _idle_bodies(server, 8, 0))
+    attack("12 uploads of 250 MB that leave after 20 MB", server, lambda c: _idle_bodies(server, 12, 20))
+    v, f = shapes.prism(6)
+    half_turn = [-1, 0, 0, 0, 0, -1, 0, 0, 0, 0, 1, 0, 0, 0, 0, 1]
+    for count in (1000, 1_000_000):
+        part = orjson.dumps({"symmetries_discrete": [half_turn] * count})
+        attack(f"symmetries part: {count} half-turns ({len(part) >> 10} KB)", server,
+               lambda c, part=part: c.post(server.url + "/v1/objects",
+                                            files={"file": ("m.ply", ply_bytes(v, f)), "symmetries": (None, part)}))
 
 
 def main() -> None:
@@ -43,7 +94,7 @@ def main() -> None:
     tmp = Path(tempfile.mkdtemp())
     server = Server(f"sqlite:///{tmp / 'cache.sqlite3'}", "--max-poses", str(args.poses),
                     "--max-upload-mb", "400", env={"PIMECH_ANALYSIS_TIMEOUT_S": "60"}).start()
-    print(f"{'attack':<44} {'HTTP':>4} {'answered':>10}   /healthz ms p50 / p95 / max")
+    print(f"{'attack':<44} {'HTTP':>4} {'answered':>10}   /healthz ms p50 / p95 / max   server RSS")
     try:
         def upload(body: bytes, media: str, **params: float) -> Callable[[httpx.Client], httpx.Response]:
             return lambda c: c.post(server.url + "/v1/objects", content=body, params=params,
@@ -78,6 +129,7 @@ def main() -> None:
         over = poses[:-2] + b',{"cam_R_m2c":[1,0,0,0,1,0,0,0,1],"cam_t_m2c":[0,0,0]}]}'
         attack(f"{n + 1} JSON poses (one over the limit)", server,
                lambda c: c.post(url, content=over, headers={"content-type": "application/json"}))
+        round_two(server, oid)
     finally:
         server.stop()
 

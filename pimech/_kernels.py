@@ -11,6 +11,9 @@ the maximum), so both give the same labels.
 from __future__ import annotations
 
 import math
+import os
+import tempfile
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -19,9 +22,34 @@ njit: Any
 try:
     # numba's threading layer is the host application's choice
     # (NUMBA_THREADING_LAYER): pimech does not set process-wide configuration.
+    import numba
     from numba import njit, prange
 except ImportError:  # pragma: no cover - exercised where numba is missing
     njit = None
+
+
+def _writable(folder: Path) -> bool:
+    """Whether ``folder`` can be written, or created in its nearest existing parent."""
+    while not folder.exists() and folder != folder.parent:
+        folder = folder.parent
+    return os.access(folder, os.W_OK)
+
+
+def _cache_dir() -> str | None:
+    """Where numba can cache these kernels when neither its defaults can: an install
+    that is read-only (next to this file) and a HOME that is not writable (its
+    ``~/.cache/numba``). ``None`` when a default works or NUMBA_CACHE_DIR is set."""
+    if os.environ.get("NUMBA_CACHE_DIR") or _writable(Path(__file__).parent / "__pycache__"):
+        return None
+    user = Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "numba"
+    if _writable(user):
+        return None
+    return str(Path(tempfile.gettempdir()) / f"pimech-numba-{os.getuid() if hasattr(os, 'getuid') else 0}")
+
+
+if njit is not None and (_fallback := _cache_dir()) is not None:
+    # Read by numba's cache locators when a function is first cached.
+    numba.config.CACHE_DIR = _fallback  # type: ignore[attr-defined]
 
 if njit is not None:
 

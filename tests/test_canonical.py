@@ -1,5 +1,8 @@
 """Canonical labels: invariance, membership, idempotence, for every group type."""
 
+import tempfile
+from pathlib import Path
+
 import numpy as np
 import pytest
 from scipy.spatial import cKDTree
@@ -193,3 +196,18 @@ def test_invariance_property(q, name, pick, theta):
     np.testing.assert_allclose(c2, c, atol=1e-7)
     np.testing.assert_allclose(canonicalize(c, discrete, axes).rotation, c, atol=1e-9)
     assert in_group(name, np.swapaxes(r, 1, 2) @ c).all()
+
+
+def test_numba_caches_in_a_private_temporary_folder_when_no_default_is_writable(monkeypatch, tmp_path):
+    """A read-only install and an unwritable HOME: numba's two defaults fail, a temporary folder works."""
+    from pimech import _kernels
+
+    monkeypatch.delenv("NUMBA_CACHE_DIR", raising=False)
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "home" / ".cache"))
+    assert _kernels._cache_dir() is None  # the install here is writable
+    assert _kernels._writable(tmp_path / "not" / "yet" / "made")
+    monkeypatch.setattr(_kernels, "_writable", lambda folder: False)
+    fallback = _kernels._cache_dir()
+    assert fallback is not None and Path(fallback).parent == Path(tempfile.gettempdir())
+    monkeypatch.setenv("NUMBA_CACHE_DIR", str(tmp_path / "chosen"))
+    assert _kernels._cache_dir() is None  # the user's choice stands

@@ -9,6 +9,8 @@ from tests.support.bad_files import BAD_FILES
 from tests.support.formats import (
     CLOUD_FORMATS,
     MESH_FORMATS,
+    glb,
+    huge_npy_header,
     textured_glb,
     textured_obj,
     write_cloud,
@@ -199,38 +201,11 @@ def test_coordinates_must_be_numbers():
         pimech.load(np.zeros((5, 3), dtype="timedelta64[s]"))
 
 
-def huge_npy_header() -> bytes:
-    """An NPY file whose header declares 10¹² × 3 doubles over 96 bytes of data."""
-    head = b"{'descr': '<f8', 'fortran_order': False, 'shape': (1000000000000, 3), }"
-    head += b" " * (-(len(head) + 11) % 64) + b"\n"
-    return b"\x93NUMPY\x01\x00" + len(head).to_bytes(2, "little") + head + b"\0" * 96
-
-
 def test_npy_header_is_checked_before_allocating(tmp_path):
     path = tmp_path / "huge.npy"
     path.write_bytes(huge_npy_header())
     with pytest.raises(pimech.GeometryError, match="declares shape"):
         pimech.load(path)
-
-
-def glb(nodes, scene_nodes=(0,)):
-    """A GLB of one tetrahedron mesh instanced by ``nodes``."""
-    import json
-    import struct
-
-    pos = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1]], "<f4").tobytes()
-    idx = np.array([0, 1, 2, 0, 1, 3, 0, 2, 3, 1, 2, 3], "<u4").tobytes()
-    doc = {"asset": {"version": "2.0"}, "scene": 0, "scenes": [{"nodes": list(scene_nodes)}], "nodes": nodes,
-           "meshes": [{"primitives": [{"attributes": {"POSITION": 0}, "indices": 1}]}],
-           "buffers": [{"byteLength": len(pos + idx)}],
-           "bufferViews": [{"buffer": 0, "byteOffset": 0, "byteLength": len(pos)},
-                           {"buffer": 0, "byteOffset": len(pos), "byteLength": len(idx)}],
-           "accessors": [{"bufferView": 0, "componentType": 5126, "count": 4, "type": "VEC3"},
-                         {"bufferView": 1, "componentType": 5125, "count": 12, "type": "SCALAR"}]}
-    js = json.dumps(doc).encode()
-    js += b" " * (-len(js) % 4)
-    body = struct.pack("<II", len(js), 0x4E4F534A) + js + struct.pack("<II", len(pos + idx), 0x004E4942) + pos + idx
-    return struct.pack("<III", 0x46546C67, 2, 12 + len(body)) + body
 
 
 @pytest.mark.timeout(20)

@@ -14,6 +14,7 @@ import numpy as np
 import pytest
 
 from tests.support import shapes
+from tests.support.formats import glb, huge_npy_header
 from tests.support.servers import (
     REDIS_URL,
     HealthProbe,
@@ -25,7 +26,6 @@ from tests.support.servers import (
     pose_records,
     problem,
 )
-from tests.test_io import glb, huge_npy_header
 
 pytestmark = pytest.mark.timeout(300)
 

@@ -10,14 +10,13 @@ from __future__ import annotations
 import json
 import socket
 import time
-from pathlib import Path
 
 import httpx
 import numpy as np
 import pytest
 
 from tests.support import shapes
-from tests.support.servers import HealthProbe, Server, children, ply_bytes, problem
+from tests.support.servers import HealthProbe, Server, ply_bytes, problem, rss
 
 pytestmark = pytest.mark.timeout(300)
 
@@ -25,19 +24,6 @@ ARROW = "application/vnd.apache.arrow.stream"
 MB = 1 << 20
 #: Growth of the server's memory that an attack must stay under (the issue's bound).
 RSS_BOUND = 300 * MB
-
-
-def rss(pid: int) -> int:
-    """Resident bytes of ``pid`` and its children."""
-    total = 0
-    for p in [pid, *children(pid)]:
-        try:
-            for line in (Path("/proc") / str(p) / "status").read_text().splitlines():
-                if line.startswith("VmRSS:"):
-                    total += int(line.split()[1]) * 1024
-        except OSError:
-            pass
-    return total
 
 
 def answer_of(sock: socket.socket) -> bytes:

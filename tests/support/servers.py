@@ -167,3 +167,16 @@ def alive(pid: int) -> bool:
     except OSError:
         return False
     return state != "Z"
+
+
+def rss(pid: int) -> int:
+    """Resident bytes of ``pid`` and its children."""
+    total = 0
+    for p in [pid, *children(pid)]:
+        try:
+            for line in (Path("/proc") / str(p) / "status").read_text().splitlines():
+                if line.startswith("VmRSS:"):
+                    total += int(line.split()[1]) * 1024
+        except OSError:
+            pass
+    return total
