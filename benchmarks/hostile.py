@@ -67,6 +67,9 @@ def _idle_bodies(server: Server, count: int, sent_mb: int) -> int:
     httpx.get(server.url + "/healthz")
     for s in sockets:
         s.close()
+    deadline = time.monotonic() + 60
+    while server.metric("pimech_request_body_bytes") > 0 and time.monotonic() < deadline:
+        time.sleep(0.05)  # until the server has seen every client leave
     return 0
 
 
