@@ -20,7 +20,6 @@ from __future__ import annotations
 import argparse
 import resource
 import shutil
-import socket
 import subprocess
 import sys
 import tempfile
@@ -28,6 +27,8 @@ import time
 from pathlib import Path
 
 import orjson
+
+from tests.support.servers import free_port
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -66,12 +67,6 @@ def conversion_core(dataset: Path) -> tuple[int, float, float, float]:
         t3 = time.perf_counter()
         parse, materialise, conv = parse + t1 - t0, materialise + t2 - t1, conv + t3 - t2
     return count, parse, materialise, conv
-
-
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 def dask_cluster(workers: int) -> tuple[str, list[subprocess.Popen[bytes]]]:

@@ -27,6 +27,23 @@ class _Parser(argparse.ArgumentParser):
         raise SystemExit(EXIT_BAD_INPUT)
 
 
+def flag_of(field: str) -> str:
+    """The flag of a field the library names in an error (``detail_area`` -> ``--detail-area``)."""
+    booleans = {f.name for f in option_fields() if f.kind is bool}
+    return f"--no-{field.replace('_', '-')}" if field in booleans else "--" + field.replace("_", "-")
+
+
+#: Fields that library errors name and that are this CLI's flags (analysis options come from their table).
+FLAG_FIELDS = {"to", "frame", "scheduler", "obj_id", "split", "symmetries", "jobs"}
+
+
+def _message(exc: PimechError) -> str:
+    """An error as the CLI says it: fields become the flags that set them."""
+    if exc.where in FLAG_FIELDS or exc.where in {f.name for f in option_fields()}:
+        return f"{flag_of(exc.where)}: {exc.what}"
+    return str(exc)
+
+
 def add_option_flags(p: argparse.ArgumentParser) -> None:
     """One flag per analysis option; unset flags leave the option's own default."""
     for f in option_fields():
@@ -468,7 +485,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         HANDLERS[args.command](args)
     except PimechError as exc:
-        sys.stderr.write(f"pimech: {exc}\n")
+        sys.stderr.write(f"pimech: {_message(exc)}\n")
         return EXIT_BAD_INPUT
     except _Failed as exc:
         sys.stderr.write(f"pimech: {exc}\n")

@@ -146,7 +146,7 @@ def volume_mass_properties(vertices: NDArray[np.float64], faces: NDArray[np.int6
             source,
             f"the volume mass model needs a closed, consistently oriented mesh; this one has "
             f"{boundary} boundary edges and {flipped} inconsistently oriented or non-manifold "
-            f"edges (use --inertia surface)",
+            f"edges (use the surface mass model, inertia: surface)",
         )
     origin, a, b, c = _corners(vertices, faces)
     signed = np.einsum("ij,ij->i", a, np.cross(b, c)) / 6.0

@@ -120,7 +120,7 @@ class AnalysisOptions:
                     raise OptionError(f.name, f"must be true or false, got {value!r}")
             spec.check(f.name, getattr(self, f.name))
         if self.symmetries is not None and not self.symmetry:
-            raise OptionError("symmetries", "given symmetries need symmetry analysis (not --no-symmetry)")
+            raise OptionError("symmetries", "given symmetries need symmetry analysis (symmetry: true)")
 
     @classmethod
     def from_kwargs(cls, **kwargs: Any) -> AnalysisOptions:

@@ -167,6 +167,6 @@ def pose_document(data: Any, where: str, obj_id: int | None = None) -> PoseDocum
     if obj_id is not None and ids and obj_id not in ids:
         raise PoseError(where, f"no record has obj_id {obj_id} (found {sorted(map(str, ids))})")
     if obj_id is None and len(ids) > 1:
-        raise PoseError(where, f"records name several objects {sorted(map(str, ids))}; pass --obj-id")
+        raise PoseError(where, f"records name several objects {sorted(map(str, ids))}; name the object (obj_id)")
     selected = [r for r in everything if obj_id is None or r.get("obj_id", obj_id) == obj_id]
     return PoseDocument(data, selected, where)

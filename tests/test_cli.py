@@ -180,6 +180,8 @@ def test_non_regular_and_hostile_inputs_exit_2(model, tmp_path):
     listed = tmp_path / "list_id.json"
     listed.write_text(json.dumps([{"cam_R_m2c": np.eye(3).reshape(9).tolist(), "cam_t_m2c": [0, 0, 1],
                                    "obj_id": [1]}]))
+    fifo_table = tmp_path / "poses.arrow"
+    os.mkfifo(fifo_table)
     nested = tmp_path / "nested.json"
     nested.write_text("[" * 100_000 + "]" * 100_000)
     bools = tmp_path / "bools.json"
@@ -191,8 +193,10 @@ def test_non_regular_and_hostile_inputs_exit_2(model, tmp_path):
         (["poses", "to-principal", str(model), "--input", str(listed), "--no-symmetry"], "obj_id must be"),
         (["poses", "to-principal", str(model), "--input", str(nested), "--no-symmetry"], "nested too deeply"),
         (["poses", "to-principal", str(model), "--input", str(bools), "--no-symmetry"], "poses[0]: needs"),
-        (["analyze", str(model), "--max-fold", "1000"], "max_fold: must be in [2, 60]"),
-        (["analyze", str(model), "--angle-step-deg", "0.01"], "angle_step_deg: must be in [1, 90]"),
+        (["analyze", str(model), "--max-fold", "1000"], "--max-fold: must be in [2, 60]"),  # fields become flags
+        (["analyze", str(model), "--angle-step-deg", "0.01"], "--angle-step-deg: must be in [1, 90]"),
+        (["poses", "to-principal", str(model), "--input", str(fifo_table), "--output", str(tmp_path / "o.arrow"),
+          "--no-symmetry"], "a FIFO, not a regular file"),
     ]
     for args, message in cases:
         code, _out, err = run(*args)

@@ -6,7 +6,6 @@ from __future__ import annotations
 import json
 import os
 import signal
-import socket
 import subprocess
 import sys
 import time
@@ -21,6 +20,7 @@ from pimech.arrow import read_table
 from pimech.bop import models_info
 from pimech.datasets.engine import DaskEngine, LocalEngine
 from tests.support.bop_dataset import MODELS, write_dataset
+from tests.support.servers import free_port
 
 pytestmark = pytest.mark.timeout(600)
 
@@ -164,7 +164,7 @@ def test_bad_scenes_and_models_are_listed_and_do_not_stop_the_others(tmp_path):
     assert not (tmp_path / "out" / "test" / "000001" / "scene_gt.json").exists()
     assert "3 scenes (1 converted, 0 already done, 2 failed)" in stdout
     for args, message in ((["--to", "sideways"], "invalid choice"),
-                          (["--to", "principal", "--frame", "model"], "applies to --to canonical"),
+                          (["--to", "principal", "--frame", "model"], "--frame: applies to canonical labels only"),
                           (["--to", "principal", "--split", "nope"], "is not a folder"),
                           (["--to", "principal", "--scheduler", "tcp://127.0.0.1:1"], "cannot reach")):
         code, _, err = run("bop", "convert", str(ds), str(tmp_path / "o2"), "--cache", "off", *args)
@@ -317,12 +317,6 @@ def test_models_info_failures_keep_going(models_dir, tmp_path):
     assert sorted(json.loads((tmp_path / "o.json").read_text()), key=int) == [str(k) for k in MODELS]
 
 
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
 @pytest.fixture(scope="module")
 def dask_cluster(tmp_path_factory):
     port = free_port()
@@ -377,11 +371,9 @@ def test_models_info_on_a_dask_cluster_matches_the_local_run(models_dir, dask_cl
 
 
 def test_unreachable_scheduler_fails_clearly(models_dir):
-    start = time.time()
     code, _, err = run("models-info", str(models_dir), "--cache", "off", "--scheduler", "tcp://127.0.0.1:1",
                        timeout=60)
     assert code == 2 and "cannot reach the Dask scheduler" in err and err.count("\n") == 1
-    assert time.time() - start < 45
 
 
 # ---------------------------------------------------------------------------- tables

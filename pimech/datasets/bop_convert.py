@@ -8,13 +8,13 @@ every other key and every record of objects it does not know. The output
 mirrors the input::
 
     OUTPUT_DIR/<split>/<scene>/scene_gt.json
-    OUTPUT_DIR/<split>/<scene>/scene_gt_sym.json   (--to canonical: sym_index, sym_angle_deg per record)
+    OUTPUT_DIR/<split>/<scene>/scene_gt_sym.json   (canonical labels: sym_index, sym_angle_deg per record)
     OUTPUT_DIR/models_info.json                    (pimech's BOP symmetries)
     OUTPUT_DIR/pimech_frames.json                  (per obj_id: object id, V, origin, group)
 
 Each file is written atomically (temporary file and rename), and each scene
 last writes a manifest of what it was made from (the input's hash, the model
-object ids, the target); ``--resume`` skips the scenes whose manifest
+object ids, the target); ``resume`` skips the scenes whose manifest
 matches, so a run killed at any moment and started again produces the same
 output as an uninterrupted one.
 """
@@ -212,12 +212,12 @@ def frames_document(reports: dict[int, Any]) -> dict[str, Any]:
 
 def _check_targets(target: str, frame: str | None) -> str:
     if target not in TARGETS:
-        raise OptionError("--to", f"must be one of {', '.join(TARGETS)}, got {target!r}")
+        raise OptionError("to", f"must be one of {', '.join(TARGETS)}, got {target!r}")
     frame = frame or ("model" if target == "canonical" else "principal")
     if frame not in FRAMES:
-        raise OptionError("--frame", f"must be one of {', '.join(FRAMES)}")
+        raise OptionError("frame", f"must be one of {', '.join(FRAMES)}")
     if target != "canonical" and frame != "principal":
-        raise OptionError("--frame", "applies to --to canonical only")
+        raise OptionError("frame", "applies to canonical labels only (to: canonical)")
     return frame
 
 

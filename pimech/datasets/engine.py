@@ -119,12 +119,12 @@ class DaskEngine:
         try:
             from distributed import Client
         except ImportError:
-            raise OptionError("--scheduler", "Dask needs the distributed package (pip install 'pimech[dask]')") \
+            raise OptionError("scheduler", "Dask needs the distributed package (pip install 'pimech[dask]')") \
                 from None
         try:
             self._client = Client(address, timeout=CONNECT_TIMEOUT_S, set_as_default=False)
         except (OSError, TimeoutError) as exc:
-            raise OptionError("--scheduler", f"cannot reach the Dask scheduler at {address} "
+            raise OptionError("scheduler", f"cannot reach the Dask scheduler at {address} "
                                              f"within {CONNECT_TIMEOUT_S:g} s ({str(exc)[:100]})") from None
         self.workers = max(1, sum(w.get("nthreads", 1) for w in self._client.scheduler_info()["workers"].values()))
         self.name = f"Dask at {address} ({self.workers} worker threads)"

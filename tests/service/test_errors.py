@@ -55,11 +55,12 @@ def test_routing_errors(server: Server):
 
 
 def test_bad_input_leaves_cache_untouched(server: Server):
-    before = server.metric("pimech_analyses_total")
+    before = server.cached_reports()
     for _ in range(3):
-        httpx.post(server.url + "/v1/objects", content=b"solid x\nendsolid x\n",
-                   headers={"content-type": "model/stl"})
-    assert server.metric("pimech_analyses_total") == before
+        r = httpx.post(server.url + "/v1/objects", content=b"solid x\nendsolid x\n",
+                       headers={"content-type": "model/stl"})
+        problem(r, 422)
+    assert server.cached_reports() == before  # read from the cache file itself, not from a success counter
 
 
 def test_queue_limit_gives_503_with_retry_after(tmp_path):

@@ -80,7 +80,8 @@ def test_html_file_from_disk(browser, tmp_path):
     v, f = shapes.prism(6)
     from tests.support.formats import write_mesh
 
-    model = write_mesh(v * 30 + [5, 6, 7], f, tmp_path / "obj_000001", "ply")
+    # A file name that opens an HTML comment and a script: embedded as data, it must stay data.
+    model = write_mesh(v * 30 + [5, 6, 7], f, tmp_path / "obj_000001<!--<script>", "ply")
     out = tmp_path / "report.html"
     proc = subprocess.run([sys.executable, "-m", "pimech.cli", "analyze", str(model), "--html", str(out),
                            "--json", "--cache", "off"], capture_output=True, text=True, timeout=120)
@@ -88,6 +89,8 @@ def test_html_file_from_disk(browser, tmp_path):
     import json
 
     report = json.loads(proc.stdout)
+    data_block = out.read_text().split('id="pimech-data">', 1)[1].split("</script>", 1)[0]
+    assert "<" not in data_block
     page, errors, outside = open_page(browser, out.as_uri(), ("file:", "data:", "blob:"))
     try:
         check_report_page(browser, page, errors, outside, report, tmp_path, "file")

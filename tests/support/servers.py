@@ -116,6 +116,7 @@ class HealthProbe:
 
     def __init__(self, url: str) -> None:
         self.url, self.latencies, self.statuses = url + "/healthz", [], []
+        self.answered: list[float] = []
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._run, daemon=True)
 
@@ -125,13 +126,21 @@ class HealthProbe:
                 start = time.perf_counter()
                 self.statuses.append(client.get(self.url, timeout=60).status_code)
                 self.latencies.append(time.perf_counter() - start)
-                time.sleep(0.02)
+                self.answered.append(time.perf_counter())
+                self._stop.wait(0.02)
+
+    def answered_during(self) -> int:
+        """Answers that came back while the block ran (a stalled event loop gives one, late)."""
+        start, end = self._window
+        return sum(start < t < end for t in self.answered)
 
     def __enter__(self) -> HealthProbe:
         self._thread.start()
+        self._window = [time.perf_counter(), float("inf")]
         return self
 
     def __exit__(self, *exc: object) -> None:
+        self._window[1] = time.perf_counter()
         self._stop.set()
         self._thread.join()
         bad = [s for s in self.statuses if s != 200]
