@@ -160,6 +160,7 @@ def read_table(path: str | Path) -> Any:
         if path.suffix.lower() == ".parquet":
             import pyarrow.parquet as pq
 
+            _checked_names(pq.read_schema(path), str(path))  # before a read that would trip on them
             table = pq.read_table(path)
         else:
             with pa.memory_map(str(path)) as source:

@@ -415,6 +415,15 @@ def test_parquet_and_arrow_pose_tables_agree_with_json(dataset, tmp_path):
     code, _, err = run("poses", "to-principal", str(model), "--input", str(tmp_path / "poses.parquet"),
                        "--cache", "off")
     assert code == 2 and "give --output" in err
+    # A string obj_id column selected nothing, silently; duplicate pose columns were an internal error.
+    bad_tables = {"strings.parquet": table.set_column(2, "obj_id", pa.array([str(r["obj_id"]) for r in rows])),
+                  "twice.parquet": table.append_column("cam_t_m2c", table.column("cam_t_m2c"))}
+    for name, bad in bad_tables.items():
+        pq.write_table(bad, tmp_path / name)
+        code, _, err = run("poses", "to-principal", str(model), "--input", str(tmp_path / name),
+                           "--output", str(tmp_path / "bad.parquet"), "--cache", "off")
+        assert code == 2 and err.count("\n") == 1, err
+        assert ("must hold integers" if name == "strings.parquet" else "appears 2 times") in err, err
 
 
 def test_a_batch_job_and_the_service_share_the_cache(models_dir, tmp_path, monkeypatch):

@@ -239,3 +239,27 @@ def test_report_page_sends_its_policy(srv, box_id):
     assert "frame-ancestors 'none'" in policy and "script-src 'self'" in policy and "default-src 'none'" in policy
     assert r.headers["x-content-type-options"] == "nosniff"
     assert httpx.get(srv.url + "/healthz").headers["x-content-type-options"] == "nosniff"
+
+
+def test_connections_past_the_limit_get_503(tmp_path):
+    server = Server(f"sqlite:///{tmp_path / 'c.sqlite3'}", env={"PIMECH_MAX_CONNECTIONS": "5"}).start()
+
+    def upload_in_progress() -> socket.socket:
+        s = socket.create_connection(("127.0.0.1", server.port))
+        s.sendall(b"POST /v1/objects HTTP/1.1\r\nHost: x\r\nContent-Type: model/ply\r\n"
+                  b"Content-Length: 1000\r\n\r\nply\n")
+        return s
+
+    try:
+        held_open = [upload_in_progress() for _ in range(3)]
+        wait_until(lambda: held(server) == 3 * 4, what="3 bodies begun")  # its own request is the 4th
+        held_open.append(upload_in_progress())  # now 4 of 5: a new connection makes 5, over the limit
+        with socket.create_connection(("127.0.0.1", server.port)) as s:
+            s.sendall(b"GET /healthz HTTP/1.1\r\nHost: x\r\n\r\n")
+            assert answer_of(s).startswith(b"HTTP/1.1 503")
+        for s in held_open:
+            s.close()
+        wait_until(lambda: held(server) == 0, what="the bodies freed")
+        assert httpx.get(server.url + "/healthz").status_code == 200
+    finally:
+        server.stop()
