@@ -1,4 +1,6 @@
-"""BOP ``models_info.json`` for a folder of models."""
+"""The BOP format: a model's ``models_info.json`` entry and a folder's ``obj_NNNNNN`` files.
+
+A leaf: orchestration over folders lives in :mod:`pimech.datasets`."""
 
 from __future__ import annotations
 
@@ -7,7 +9,6 @@ from typing import Any
 
 from .errors import PimechError
 from .io import FORMATS
-from .options import AnalysisOptions
 from .posefile import object_number
 
 
@@ -42,27 +43,3 @@ def model_files(models_dir: str | Path) -> list[tuple[int, Path]]:
     if not found:
         raise PimechError(str(folder), "holds no obj_NNNNNN model files")
     return sorted(found.items())
-
-
-def models_info(models_dir: str | Path, options: AnalysisOptions | None = None, *, engine: Any = None,
-                cache: Any = None, keep_going: bool = False, progress: bool = False,
-                overrides: dict[str, Any] | None = None) -> tuple[dict[str, Any], Any]:
-    """``({"<obj_id>": {...}}, run result)`` for every model of a folder (see :func:`model_info`).
-
-    Models run on ``engine`` (default: one local process per core), their
-    reports persisted in ``cache`` as they arrive; the entries are ordered by
-    object number, whatever the engine.
-    """
-    from .datasets.collection import analyze_collection
-    from .datasets.engine import LocalEngine
-
-    files = model_files(models_dir)
-    own = engine is None
-    engine = LocalEngine() if own else engine
-    try:
-        result = analyze_collection(files, options or AnalysisOptions(), engine, cache, keep_going, progress,
-                                    overrides=overrides)
-    finally:
-        if own:
-            engine.close()
-    return {str(k): model_info(r) for k, r in sorted(result.reports.items())}, result

@@ -9,13 +9,13 @@ from __future__ import annotations
 
 import argparse
 import json
-import logging
 import sys
 from pathlib import Path
 from typing import Any, NoReturn
 
 from .errors import OptionError, PimechError
 from .options import AnalysisOptions, option_fields
+from .process import configure_process
 
 EXIT_BAD_INPUT = 2
 EXIT_FAILED = 1
@@ -376,7 +376,7 @@ def _poses_table(args: argparse.Namespace, obj_id: int | None, frame: str) -> No
 
 
 def _cmd_models_info(args: argparse.Namespace) -> None:
-    from .bop import models_info
+    from .datasets.collection import models_info
     from .datasets.engine import open_engine
 
     engine = open_engine(args.jobs, args.scheduler)
@@ -464,19 +464,6 @@ def _cmd_serve(args: argparse.Namespace) -> None:
 
 HANDLERS = {"analyze": _cmd_analyze, "poses": _cmd_poses, "models-info": _cmd_models_info, "review": _cmd_review,
             "bop": _cmd_bop, "serve": _cmd_serve}
-
-
-def configure_process() -> None:
-    """Process-wide settings that an application (this CLI, a service worker) owns.
-
-    trimesh reports texture and material problems that are not the user's
-    business here; numba should prefer OpenMP (libgomp, which Open3D needs
-    too) over a TBB that some machines carry and numba finds too old.
-    """
-    import os
-
-    logging.getLogger("trimesh").setLevel(logging.ERROR)
-    os.environ.setdefault("NUMBA_THREADING_LAYER_PRIORITY", "omp workqueue tbb")
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -14,7 +14,6 @@ from __future__ import annotations
 import asyncio
 import concurrent.futures
 import contextlib
-import multiprocessing
 import os
 import signal
 import sys
@@ -25,6 +24,8 @@ from multiprocessing.connection import Connection
 from typing import Any
 
 import numpy as np
+
+from pimech.process import configure_process, spawn_context
 
 #: What a worker can run, by name (resolved in the worker: tasks are module-level functions).
 TASKS = ("pimech_service.tasks:identify", "pimech_service.tasks:analyze")
@@ -71,8 +72,6 @@ def _worker_main(conn: Connection, parent: int) -> None:
 
     _die_with_parent(parent)
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # the server decides when workers stop
-    from pimech.cli import configure_process
-
     configure_process()
     import open3d  # noqa: F401  (pay the import before the first request)
 
@@ -116,7 +115,7 @@ class WorkerPool:
 
     def __init__(self, size: int, max_queue: int) -> None:
         self.size, self.max_queue = size, max_queue
-        self._ctx = multiprocessing.get_context("spawn")
+        self._ctx = spawn_context(1)  # one thread per pool: the workers are what scales
         self._idle: asyncio.Queue[_Worker] = asyncio.Queue()
         self._workers: set[_Worker] = set()
         self._pending = 0
@@ -242,8 +241,6 @@ class WorkerPool:
 def _converter_init(parent: int) -> None:
     _die_with_parent(parent)
     signal.signal(signal.SIGINT, signal.SIG_IGN)
-    from pimech.cli import configure_process
-
     configure_process()
 
 
@@ -263,7 +260,7 @@ class Converter:
 
     def _new_pool(self) -> concurrent.futures.ProcessPoolExecutor:
         return concurrent.futures.ProcessPoolExecutor(
-            max_workers=self.processes, mp_context=multiprocessing.get_context("spawn"),
+            max_workers=self.processes, mp_context=spawn_context(1),
             initializer=_converter_init, initargs=(os.getpid(),))
 
     async def run(self, *args: Any) -> Any:

@@ -17,7 +17,7 @@ from scipy.spatial import cKDTree
 
 import pimech
 from pimech.arrow import read_table
-from pimech.bop import models_info
+from pimech.datasets.collection import models_info
 from pimech.datasets.engine import DaskEngine, LocalEngine
 from tests.support.bop_dataset import MODELS, write_dataset
 from tests.support.servers import free_port

@@ -30,10 +30,12 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from ..bop import model_files, model_info
 from ..errors import OptionError, OutputError, PoseError
 from ..files import read_regular
 from ..labels import FRAMES, convert
 from ..posefile import ROTATION_KEY, TRANSLATION_KEY, pose_arrays
+from .collection import analyze_collection, progress_bar
 from .engine import LocalEngine, open_engine
 from .outputs import check_replaceable, is_complete, refuse_inside, write_owned
 
@@ -248,8 +250,6 @@ def _claim_output(output: Path, inputs: list[Path], scenes: list[tuple[str, str]
 
 
 def _write_models_info(output: Path, reports: dict[int, Any]) -> None:
-    from ..bop import model_info
-
     info = json.dumps({str(k): model_info(r) for k, r in sorted(reports.items())}, indent=2).encode()
     frames = json.dumps(frames_document(reports), indent=2).encode()
     write_owned(output, RUN_MANIFEST, {"written_by": "pimech bop convert"}, {MODELS_INFO: info, FRAMES_FILE: frames})
@@ -258,9 +258,7 @@ def _write_models_info(output: Path, reports: dict[int, Any]) -> None:
 def _convert_scenes(work: Any, jobs: int | None, summary: ConvertSummary, progress: bool, started: float) -> None:
     bar = None
     if progress:
-        from .collection import _progress
-
-        bar = _progress(summary.scenes, "scene")
+        bar = progress_bar(summary.scenes, "scene")
     local = LocalEngine(jobs)  # scenes are read and written here: local processes
     try:
         for _, res, error in local.map_unordered(convert_scene, work):
@@ -293,9 +291,6 @@ def convert_dataset(dataset: Path, output: Path, target: str, frame: str | None,
     that would write inside the dataset or the models, or over files this
     command did not write, before anything is analysed.
     """
-    from ..bop import model_files
-    from .collection import analyze_collection
-
     frame = _check_targets(target, frame)
     if not dataset.is_dir():
         raise OptionError(str(dataset), "is not a folder")

@@ -18,23 +18,20 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
+from ..bop import model_files, model_info
 from ..cache import ReportCache
 from ..errors import PimechError
-from ..io import read_file
+from ..io import load_bytes, read_file
 from ..options import AnalysisOptions
-from ..report import SHARED_SOURCE, Report
+from ..report import SHARED_SOURCE, Report, analyze_geometry
 from ..symmetry.given import GivenSymmetries, override_for
 from ..thresholds import ALGORITHM_VERSION
-from ..view import PREVIEW_KEY
-from .engine import Engine
+from ..view import PREVIEW_KEY, preview
+from .engine import Engine, LocalEngine
 
 
 def analyze_bytes(data: bytes, fmt: str, name: str, options: AnalysisOptions) -> tuple[str, bytes, bytes]:
     """Worker task: ``(object id, report JSON, preview)`` of one model file's bytes."""
-    from ..io import load_bytes
-    from ..report import analyze_geometry
-    from ..view import preview
-
     geometry = load_bytes(data, fmt, name)
     report = analyze_geometry(geometry, options)
     doc = report.to_dict()
@@ -92,7 +89,7 @@ def analyze_collection(files: list[tuple[int, Path]], options: AnalysisOptions, 
     """
     started = time.perf_counter()
     out = CollectionResult()
-    bar = _progress(len(files), "model") if progress else None
+    bar = progress_bar(len(files), "model") if progress else None
 
     def finish(number: int, body: bytes) -> None:
         report = Report.from_dict(json.loads(body))
@@ -157,7 +154,7 @@ def _describe(error: BaseException | None) -> str:
     return f"internal error ({type(error).__name__}: {str(error)[:200]})"
 
 
-def _progress(total: int, unit: str) -> Any:
+def progress_bar(total: int, unit: str) -> Any:
     import sys
 
     try:
@@ -165,3 +162,24 @@ def _progress(total: int, unit: str) -> Any:
     except ImportError:
         return None
     return tqdm(total=total, unit=unit, file=sys.stderr, leave=False, disable=None, dynamic_ncols=True)
+
+
+def models_info(models_dir: str | Path, options: AnalysisOptions | None = None, *, engine: Any = None,
+                cache: Any = None, keep_going: bool = False, progress: bool = False,
+                overrides: dict[str, Any] | None = None) -> tuple[dict[str, Any], Any]:
+    """``({"<obj_id>": {...}}, run result)`` for every model of a folder (see :func:`model_info`).
+
+    Models run on ``engine`` (default: one local process per core), their
+    reports persisted in ``cache`` as they arrive; the entries are ordered by
+    object number, whatever the engine.
+    """
+    files = model_files(models_dir)
+    own = engine is None
+    engine = LocalEngine() if own else engine
+    try:
+        result = analyze_collection(files, options or AnalysisOptions(), engine, cache, keep_going, progress,
+                                    overrides=overrides)
+    finally:
+        if own:
+            engine.close()
+    return {str(k): model_info(r) for k, r in sorted(result.reports.items())}, result

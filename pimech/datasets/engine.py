@@ -9,12 +9,12 @@ their input bytes, so Dask workers need no shared filesystem.
 from __future__ import annotations
 
 import concurrent.futures
-import multiprocessing
 import os
 from collections.abc import Callable, Iterable, Iterator
 from typing import Any, Protocol
 
 from ..errors import OptionError
+from ..process import configure_process, spawn_context
 
 #: How long a scheduler may take to answer before it counts as unreachable.
 CONNECT_TIMEOUT_S = 20.0
@@ -33,55 +33,7 @@ class Engine(Protocol):
 
 
 def _worker_init() -> None:
-    from ..cli import configure_process
-
     configure_process()
-
-
-#: The variables that size the thread pools of OpenMP (Open3D), BLAS and numba.
-THREAD_VARIABLES = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "NUMBA_NUM_THREADS")
-
-
-class _LimitedProcess(multiprocessing.get_context("spawn").Process):  # type: ignore[misc]
-    """A spawned process whose interpreter starts with ``threads`` threads per pool."""
-
-    threads = 1
-
-    def start(self) -> None:
-        saved = {name: os.environ.get(name) for name in THREAD_VARIABLES}
-        os.environ.update({name: str(self.threads) for name in THREAD_VARIABLES if saved[name] is None})
-        try:
-            super().start()
-        finally:
-            for name, value in saved.items():
-                if value is None:
-                    os.environ.pop(name, None)
-
-
-class _LimitedContext(type(multiprocessing.get_context("spawn"))):  # type: ignore[misc]
-    """Spawn, with thread limits in each child's environment (see :func:`_spawn_context`)."""
-
-    def __init__(self, threads: int) -> None:
-        super().__init__()
-        self.threads = threads
-
-    def Process(self, *args: Any, **kwargs: Any) -> _LimitedProcess:
-        process = _LimitedProcess(*args, **kwargs)
-        process.threads = self.threads
-        return process
-
-
-def _spawn_context(threads: int) -> Any:
-    """A spawn context whose children start with ``threads`` threads per pool.
-
-    One analysis keeps ~1.7 cores busy through Open3D, BLAS and numba, yet runs
-    faster on one core; several workers each single-threaded (or ``cores /
-    workers``) are what scales. The limits must be in a child's environment
-    before its interpreter starts (BLAS reads them as numpy loads), so they
-    are set around each start only: this process's environment is left as it
-    was, and limits the user set are kept.
-    """
-    return _LimitedContext(threads)
 
 
 class LocalEngine:
@@ -92,7 +44,7 @@ class LocalEngine:
         self.workers = max(1, jobs or cores)
         self.name = f"{self.workers} local process{'es' if self.workers > 1 else ''}"
         self._pool = None if self.workers == 1 else concurrent.futures.ProcessPoolExecutor(
-            max_workers=self.workers, mp_context=_spawn_context(max(1, cores // self.workers)),
+            max_workers=self.workers, mp_context=spawn_context(max(1, cores // self.workers)),
             initializer=_worker_init)
 
     def map_unordered(self, fn: Callable[..., Any], items: Iterable[tuple[Any, tuple[Any, ...]]]

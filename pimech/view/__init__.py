@@ -21,7 +21,11 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from ..bop import model_info
+from ..errors import PimechError
+from ..files import write_atomic
 from ..geometry import Geometry
+from ..io import load
 from ..normalize import drop_degenerate, drop_duplicates
 from ..rotations import rotation_angle, rotation_axis
 
@@ -166,8 +170,6 @@ def symmetry_axes(report: Any) -> list[dict[str, Any]]:
 
 def page_data(report: Any) -> dict[str, Any]:
     """Everything the script draws, from a report."""
-    from ..bop import model_info
-
     d = report.to_dict()
     sym = d.get("symmetry")
     rule = None if sym is None else sym["rule"]
@@ -249,10 +251,6 @@ def fill(name: str, title: str, data: Any, plotly_src: str | None = None, script
 
 def write_html(report: Any, path: str | Path, geometry: Geometry | None = None) -> None:
     """Write the page as one self-contained file (scripts and preview inlined)."""
-    from ..errors import PimechError
-    from ..files import write_atomic
-    from ..io import load
-
     geometry = geometry if geometry is not None else load(report.source)
     text = render(report, preview(geometry, report))
     try:

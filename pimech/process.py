@@ -1,0 +1,66 @@
+"""Process-wide set-up that an application owns: the CLI, the engines' workers and
+the service's workers apply the same one."""
+
+from __future__ import annotations
+
+import logging
+import multiprocessing
+import os
+from typing import Any
+
+
+def configure_process() -> None:
+    """Process-wide settings that an application (this CLI, a service worker) owns.
+
+    trimesh reports texture and material problems that are not the user's
+    business here; numba should prefer OpenMP (libgomp, which Open3D needs
+    too) over a TBB that some machines carry and numba finds too old.
+    """
+    logging.getLogger("trimesh").setLevel(logging.ERROR)
+    os.environ.setdefault("NUMBA_THREADING_LAYER_PRIORITY", "omp workqueue tbb")
+
+
+#: The variables that size the thread pools of OpenMP (Open3D), BLAS and numba.
+THREAD_VARIABLES = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "NUMBA_NUM_THREADS")
+
+
+class _LimitedProcess(multiprocessing.get_context("spawn").Process):  # type: ignore[misc]
+    """A spawned process whose interpreter starts with ``threads`` threads per pool."""
+
+    threads = 1
+
+    def start(self) -> None:
+        saved = {name: os.environ.get(name) for name in THREAD_VARIABLES}
+        os.environ.update({name: str(self.threads) for name in THREAD_VARIABLES if saved[name] is None})
+        try:
+            super().start()
+        finally:
+            for name, value in saved.items():
+                if value is None:
+                    os.environ.pop(name, None)
+
+
+class _LimitedContext(type(multiprocessing.get_context("spawn"))):  # type: ignore[misc]
+    """Spawn, with thread limits in each child's environment (see :func:`spawn_context`)."""
+
+    def __init__(self, threads: int) -> None:
+        super().__init__()
+        self.threads = threads
+
+    def Process(self, *args: Any, **kwargs: Any) -> _LimitedProcess:
+        process = _LimitedProcess(*args, **kwargs)
+        process.threads = self.threads
+        return process
+
+
+def spawn_context(threads: int) -> Any:
+    """A spawn context whose children start with ``threads`` threads per pool.
+
+    One analysis keeps ~1.7 cores busy through Open3D, BLAS and numba, yet runs
+    faster on one core; several workers each single-threaded (or ``cores /
+    workers``) are what scales. The limits must be in a child's environment
+    before its interpreter starts (BLAS reads them as numpy loads), so they
+    are set around each start only: this process's environment is left as it
+    was, and limits the user set are kept.
+    """
+    return _LimitedContext(threads)
