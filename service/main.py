@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import asyncio
+import ctypes
 import logging
 import sys
 from collections.abc import AsyncIterator
@@ -26,6 +27,8 @@ from .telemetry import Telemetry
 from .workers import Converter
 
 log = logging.getLogger("pimech.service")
+#: mallopt's parameter number for the mmap threshold (glibc's malloc.h).
+M_MMAP_THRESHOLD = -3
 
 
 def open_settings_cache(settings: Settings) -> AsyncCache:
@@ -68,6 +71,22 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     return app
 
 
+def return_freed_memory() -> None:
+    """Make glibc give large freed blocks back to the system at once.
+
+    Request bodies are large, short-lived buffers. glibc raises its mmap
+    threshold each time such a block is freed, so later bodies come from the
+    heap, and an aborted upload's memory stays resident after it is freed. A
+    fixed threshold keeps every block over 1 MB in its own mapping, unmapped
+    when freed. Elsewhere than glibc this does nothing.
+    """
+    try:
+        libc = ctypes.CDLL("libc.so.6")
+        libc.mallopt(M_MMAP_THRESHOLD, 1 << 20)
+    except (OSError, AttributeError):
+        pass
+
+
 def serve(host: str | None = None, port: int | None = None, cache: str | None = None,
           max_upload_mb: float | None = None, max_poses: int | None = None, workers: int | None = None) -> None:
     """Run one uvicorn process (scale with replicas, not with uvicorn workers)."""
@@ -76,6 +95,7 @@ def serve(host: str | None = None, port: int | None = None, cache: str | None = 
     given: dict[str, Any] = dict(host=host, port=port, cache=cache, max_upload_mb=max_upload_mb,
                                  max_poses=max_poses, workers=workers)
     settings = Settings(**{k: v for k, v in given.items() if v is not None})
+    return_freed_memory()
     try:
         open_settings_cache(settings).sync.close()
     except CacheError as exc:

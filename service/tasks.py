@@ -124,17 +124,53 @@ def _pose_json(body: bytes) -> Any:
             raise MalformedBody("poses", "body is not valid JSON") from None
 
 
-def convert_poses(kind: str, body: bytes, report: Any, operation: str, frame: str, limit: int,
-                  max_bytes: int | None = None) -> tuple[bytes, str, int]:
-    """Parse, convert (:func:`pimech.labels.convert`) and serialise one pose body.
+def _too_many(count: int | str, limit: int) -> TooManyPoses:
+    return TooManyPoses("poses", f"{count} poses exceed the limit of {limit}", limit)
 
-    Returns ``(body, media type, poses)``. The count limit is checked before
-    anything is materialised: from the NPY header, from the Arrow stream's
-    metadata (rows, and ``max_bytes`` decoded), or from a count of the rotation
-    keys in a JSON body.
-    """
+
+def _npy_poses(body: bytes, report: Any, operation: str, frame: str, limit: int) -> tuple[bytes, str, int]:
     import io
 
+    import numpy as np
+
+    from pimech.errors import PoseError
+    from pimech.io.clouds import npy_header
+    from pimech.labels import convert
+
+    try:
+        shape, dtype, _ = npy_header(body, "poses")
+    except GeometryError:
+        raise MalformedBody("poses", "body is not a valid .npy array") from None
+    if len(shape) != 2 or shape[1] != 12 or dtype.kind != "f":
+        raise PoseError("poses", f"NPY poses must be float (N, 12) rows [R row-major, t], got {dtype} {shape}")
+    if shape[0] > limit:
+        raise _too_many(shape[0], limit)
+    arr = np.load(io.BytesIO(body), allow_pickle=False).astype(np.float64, copy=False)
+    out = convert(report, operation, arr[:, :9].reshape(-1, 3, 3), arr[:, 9:], frame=frame)
+    buf = io.BytesIO()
+    np.save(buf, out.table())
+    return buf.getvalue(), NPY, len(arr)
+
+
+def _arrow_poses(body: bytes, report: Any, operation: str, frame: str, limit: int, max_bytes: int | None
+                 ) -> tuple[bytes, str, int]:
+    from pimech import arrow
+    from pimech.errors import PoseError
+    from pimech.labels import convert
+
+    try:
+        table = arrow.read_stream(body, limit, max_bytes=max_bytes)
+    except TooLarge as exc:
+        raise (_too_many(f"more than {limit}", limit) if exc.limit == limit else exc) from None
+    except PoseError as exc:
+        raise MalformedBody(exc.where, exc.what) from None
+    rot, tra = arrow.poses_of(table)
+    out = convert(report, operation, rot, tra, frame=frame)
+    result = arrow.with_poses(table, out.rotation, out.translation, out.sym_index, out.sym_angle_deg)
+    return arrow.write_stream(result), ARROW, table.num_rows
+
+
+def _json_poses(body: bytes, report: Any, operation: str, frame: str, limit: int) -> tuple[bytes, str, int]:
     import numpy as np
     import orjson
 
@@ -142,47 +178,15 @@ def convert_poses(kind: str, body: bytes, report: Any, operation: str, frame: st
     from pimech.labels import convert
     from pimech.posefile import ROTATION_KEY, TRANSLATION_KEY, pose_arrays
 
-    def too_many(count: int | str) -> TooManyPoses:
-        return TooManyPoses("poses", f"{count} poses exceed the limit of {limit}", limit)
-
-    if kind == NPY:
-        from pimech.io.clouds import npy_header
-
-        try:
-            shape, dtype, _ = npy_header(body, "poses")
-        except GeometryError:
-            raise MalformedBody("poses", "body is not a valid .npy array") from None
-        if len(shape) != 2 or shape[1] != 12 or dtype.kind != "f":
-            raise PoseError("poses", f"NPY poses must be float (N, 12) rows [R row-major, t], got {dtype} {shape}")
-        if shape[0] > limit:
-            raise too_many(shape[0])
-        arr = np.load(io.BytesIO(body), allow_pickle=False).astype(np.float64, copy=False)
-        out = convert(report, operation, arr[:, :9].reshape(-1, 3, 3), arr[:, 9:], frame=frame)
-        buf = io.BytesIO()
-        np.save(buf, out.table())
-        return buf.getvalue(), NPY, len(arr)
-    if kind == ARROW:
-        from pimech import arrow
-
-        try:
-            table = arrow.read_stream(body, limit, max_bytes=max_bytes)
-        except TooLarge as exc:
-            raise (too_many(f"more than {limit}") if exc.limit == limit else exc) from None
-        except PoseError as exc:
-            raise MalformedBody(exc.where, exc.what) from None
-        rot, tra = arrow.poses_of(table)
-        out = convert(report, operation, rot, tra, frame=frame)
-        result = arrow.with_poses(table, out.rotation, out.translation, out.sym_index, out.sym_angle_deg)
-        return arrow.write_stream(result), ARROW, table.num_rows
     count = body.count(f'"{ROTATION_KEY}"'.encode())
     if count > limit:  # refused before the parse
-        raise too_many(count)
+        raise _too_many(count, limit)
     doc = _pose_json(body)
     if not isinstance(doc, dict) or not isinstance(doc.get("poses"), list):
         raise PoseError("poses", 'body must be {"poses": [{"cam_R_m2c": [9], "cam_t_m2c": [3]}, ...]}')
     records = doc["poses"]
     if len(records) > limit:
-        raise too_many(len(records))
+        raise _too_many(len(records), limit)
     rot, tra = pose_arrays(records, "poses", check_booleans=b"true" in body or b"false" in body)
     out = convert(report, operation, rot, tra, frame=frame, reference=doc.get("reference"))
     # Rows of C-contiguous arrays: orjson writes them without Python floats.
@@ -195,3 +199,19 @@ def convert_poses(kind: str, body: bytes, report: Any, operation: str, frame: st
         converted = [{**rec, ROTATION_KEY: rr, TRANSLATION_KEY: tt}
                      for rec, rr, tt in zip(records, r_rows, t_rows, strict=True)]
     return orjson.dumps({"poses": converted}, option=orjson.OPT_SERIALIZE_NUMPY), JSON, len(records)
+
+
+def convert_poses(kind: str, body: bytes, report: Any, operation: str, frame: str, limit: int,
+                  max_bytes: int | None = None) -> tuple[bytes, str, int]:
+    """Parse, convert (:func:`pimech.labels.convert`) and serialise one pose body.
+
+    Returns ``(body, media type, poses)``. The count limit is checked before
+    anything is materialised: from the NPY header, from the Arrow stream's
+    metadata (rows, and ``max_bytes`` decoded), or from a count of the rotation
+    keys in a JSON body.
+    """
+    if kind == NPY:
+        return _npy_poses(body, report, operation, frame, limit)
+    if kind == ARROW:
+        return _arrow_poses(body, report, operation, frame, limit, max_bytes)
+    return _json_poses(body, report, operation, frame, limit)

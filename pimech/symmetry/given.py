@@ -259,14 +259,111 @@ def _check_near(transforms: list[tuple[NDArray[np.float64], NDArray[np.float64]]
                               f"{thresholds.given_max_offset:g} diameter ({limit:.3g}): wrong units or frame?")
 
 
+def _fixed_point(transforms: list[tuple[NDArray[np.float64], NDArray[np.float64]]],
+                 conts: list[tuple[NDArray[np.float64], NDArray[np.float64]]], centroid: NDArray[np.float64],
+                 diameter: float) -> NDArray[np.float64]:
+    """The point fixed by every given element nearest the centroid, relative to it.
+
+    ``(I − R) p = t`` for every transform, ``p`` on every continuous axis:
+    least squares in ``p − c``, minimum norm.
+    """
+    rows, rhs = [], []
+    for r, t in transforms:
+        rows.append(np.eye(3) - r)
+        rhs.append(t - (np.eye(3) - r) @ centroid)
+    for a, o in conts:
+        proj = np.eye(3) - np.outer(a, a)
+        rows.append(proj)
+        rhs.append(proj @ (o - centroid))
+    if not rows:
+        return np.zeros(3)
+    a_mat, b_vec = np.concatenate(rows), np.concatenate(rhs)
+    delta = np.asarray(np.linalg.lstsq(a_mat, b_vec, rcond=1e-10)[0], dtype=np.float64)
+    residual = float(np.abs(a_mat @ delta - b_vec).max())
+    if residual > thresholds.given_fixed_point * diameter:
+        raise OptionError("symmetries", f"the given transforms share no fixed point (off by {residual:.3g}, "
+                                        f"more than {thresholds.given_fixed_point:g} of the diameter)")
+    return delta
+
+
+def _closed_group(rotations: list[NDArray[np.float64]], conts: list[tuple[NDArray[np.float64], NDArray[np.float64]]]
+                  ) -> tuple[str, list[NDArray[np.float64]], list[NDArray[np.float64]]]:
+    """``(name, elements, continuous axes)`` of the group the given elements generate."""
+    if len(conts) >= 2 and any(abs(float(conts[0][0] @ a)) < 1 - 1e-6 for a, _ in conts[1:]):
+        return "SO3", [np.eye(3)], [np.eye(3)[i] for i in range(3)]
+    if conts:
+        axis = conts[0][0]
+        # With a continuous axis only a flip of the axis adds anything (D_inf).
+        flips = [r for r in rotations if float((r @ axis) @ axis) < -0.5]
+        elements = [np.eye(3)] + ([axis_angle(rotation_axis(flips[0]), np.pi)] if flips else [])
+        return name_of(elements, [axis]), elements, [axis]
+    closed = close_group(rotations, limit=thresholds.given_max_order, atol=thresholds.given_closure_atol)
+    if closed is None:
+        raise OptionError("symmetries", f"the given rotations generate more than {thresholds.given_max_order} "
+                                        "elements: they do not form a finite group")
+    return name_of(closed, []), closed, []
+
+
+def _framed(det: Any, name: str, elements: list[NDArray[np.float64]], axes: list[NDArray[np.float64]],
+            origin: NDArray[np.float64]) -> tuple[SymmetryGroup, Frame]:
+    """The group framed the way detection frames a detected one."""
+    from .refine import Line
+    from .search import Verdict
+
+    det.tests = []
+    if name in ("SO3", "C1"):
+        return det.group(name, elements, axes if name == "SO3" else [], det.v, origin)
+    if axes:
+        main = Verdict(Line(axes[0], origin), "continuous", None)
+        flip = None if len(elements) == 1 else Verdict(Line(rotation_axis(elements[1]), origin), "discrete", 2)
+        return det.axial(main, flip)
+    if name in ("T", "O", "I"):
+        return det.group(name, elements, [], det._polyhedral_frame(elements), origin)
+    if name == "D2":
+        dirs = nearest_rotation(np.stack([rotation_axis(e) for e in elements[1:4]], axis=1))
+        return det.group("D2", elements, [], det._d2_frame(dirs), origin)
+    n = int(name[1:])
+    angles = rotation_angle(np.array(elements[1:]))
+    u = rotation_axis(elements[1 + int(np.argmin(np.abs(angles - 2 * np.pi / n)))])
+    flip = None
+    if name.startswith("D"):
+        flip_el = next(e for e in elements[1:] if abs(float(rotation_axis(e) @ u)) < 1e-3)
+        flip = Verdict(Line(rotation_axis(flip_el), origin), "discrete", 2)
+    return det.axial(Verdict(Line(u, origin), "discrete", n), flip)
+
+
+def _measured(det: Any, transforms: list[tuple[NDArray[np.float64], NDArray[np.float64]]],
+              conts: list[tuple[NDArray[np.float64], NDArray[np.float64]]], centroid: NDArray[np.float64]
+              ) -> list[dict[str, Any]]:
+    """How well each given element holds on the model (the rule's statistics and margin)."""
+    from .refine import Line
+
+    measured = []
+    for k, (r, t) in enumerate(transforms):
+        # x ↦ R x + t (local) is R about its fixed point; measure it as given.
+        local = t + r @ centroid - centroid
+        fixed = np.asarray(np.linalg.lstsq(np.eye(3) - r, local, rcond=1e-10)[0], dtype=np.float64)
+        stats = det.rule.statistics(det.oracle.deviations(r[None], fixed[None], "fine"))
+        margin = float(det.rule.margin(stats)[0])
+        measured.append({"element": f"symmetries_discrete[{k}]", "mean": float(stats.mean[0]),
+                         "outside": float(stats.outside[0]), "margin": margin, "holds": margin > 0})
+    for k, (a, o) in enumerate(conts):
+        rot, cen = Line(a, o - centroid).rotations(np.radians(np.array(thresholds.generic_angles_deg)))
+        stats = det.rule.statistics(det.oracle.deviations(rot, cen, "fine"))
+        margins = det.rule.margin(stats)
+        worst = int(np.argmin(margins))
+        measured.append({"element": f"symmetries_continuous[{k}]", "mean": float(stats.mean[worst]),
+                         "outside": float(stats.outside[worst]), "margin": float(margins[worst]),
+                         "holds": bool(margins.min() > 0)})
+    return measured
+
+
 def apply_given(geometry: Geometry, frame: Frame, selector: FrameSelector, diameter: float,
                 options: AnalysisOptions) -> tuple[SymmetryGroup, Frame]:
     """The given group in the PA frame that follows it, with each element measured."""
     from dataclasses import replace
 
     from .detect import Problem, _Detection
-    from .refine import Line
-    from .search import Verdict
 
     given = options.symmetries
     assert given is not None
@@ -277,86 +374,8 @@ def apply_given(geometry: Geometry, frame: Frame, selector: FrameSelector, diame
     transforms = given.transforms()
     conts = [(np.asarray(a, dtype=np.float64), np.asarray(o, dtype=np.float64)) for a, o in given.continuous]
     _check_near(transforms, conts, centroid, diameter)
-    # The fixed point nearest the centroid: (I − R) p = t for every transform,
-    # p on every continuous axis; least squares in p − c, minimum norm.
-    rows, rhs = [], []
-    for r, t in transforms:
-        rows.append(np.eye(3) - r)
-        rhs.append(t - (np.eye(3) - r) @ centroid)
-    for a, o in conts:
-        proj = np.eye(3) - np.outer(a, a)
-        rows.append(proj)
-        rhs.append(proj @ (o - centroid))
-    if rows:
-        a_mat, b_vec = np.concatenate(rows), np.concatenate(rhs)
-        delta = np.asarray(np.linalg.lstsq(a_mat, b_vec, rcond=1e-10)[0], dtype=np.float64)
-        residual = float(np.abs(a_mat @ delta - b_vec).max())
-        if residual > thresholds.given_fixed_point * diameter:
-            raise OptionError("symmetries", f"the given transforms share no fixed point (off by {residual:.3g}, "
-                                            f"more than {thresholds.given_fixed_point:g} of the diameter)")
-    else:
-        delta = np.zeros(3)
-    origin = delta  # local (centred on the centroid), like the detector's lines
-    rotations = [r for r, _ in transforms]
-    if len(conts) >= 2 and any(abs(float(conts[0][0] @ a)) < 1 - 1e-6 for a, _ in conts[1:]):
-        name, elements, axes = "SO3", [np.eye(3)], [np.eye(3)[i] for i in range(3)]
-    else:
-        axis = conts[0][0] if conts else None
-        if axis is not None:
-            # With a continuous axis only a flip of the axis adds anything (D_inf).
-            flips = [r for r in rotations if float((r @ axis) @ axis) < -0.5]
-            elements = [np.eye(3)] + ([axis_angle(rotation_axis(flips[0]), np.pi)] if flips else [])
-            axes = [axis]
-        else:
-            closed = close_group(rotations, limit=thresholds.given_max_order, atol=thresholds.given_closure_atol)
-            if closed is None:
-                raise OptionError("symmetries", f"the given rotations generate more than {thresholds.given_max_order} "
-                                                "elements: they do not form a finite group")
-            elements, axes = closed, []
-        name = name_of(elements, axes)
-    # Frame it the way detection would, then measure every given element.
-    det.tests = []
-    if name == "SO3":
-        group, new_frame = det.group("SO3", elements, axes, det.v, origin)
-    elif name == "C1":
-        group, new_frame = det.group("C1", elements, [], det.v, origin)
-    elif axes:
-        main = Verdict(Line(axes[0], origin), "continuous", None)
-        flip = None if len(elements) == 1 else Verdict(Line(rotation_axis(elements[1]), origin), "discrete", 2)
-        group, new_frame = det.axial(main, flip)
-    elif name in ("T", "O", "I"):
-        group, new_frame = det.group(name, elements, [], det._polyhedral_frame(elements), origin)
-    elif name == "D2":
-        dirs = nearest_rotation(np.stack([rotation_axis(e) for e in elements[1:4]], axis=1))
-        group, new_frame = det.group("D2", elements, [], det._d2_frame(dirs), origin)
-    else:
-        n = int(name[1:])
-        angles = rotation_angle(np.array(elements[1:]))
-        main_el = elements[1 + int(np.argmin(np.abs(angles - 2 * np.pi / n)))]
-        u = rotation_axis(main_el)
-        main = Verdict(Line(u, origin), "discrete", n)
-        flip = None
-        if name.startswith("D"):
-            flip_el = next(e for e in elements[1:] if abs(float(rotation_axis(e) @ u)) < 1e-3)
-            flip = Verdict(Line(rotation_axis(flip_el), origin), "discrete", 2)
-        group, new_frame = det.axial(main, flip)
-    measured = []
-    local_transforms = [(r, t + r @ centroid - centroid) for r, t in transforms]
-    for k, (r, t) in enumerate(local_transforms):
-        # x ↦ R x + t (local) is R about its fixed point; measure it as given.
-        fixed = np.asarray(np.linalg.lstsq(np.eye(3) - r, t, rcond=1e-10)[0], dtype=np.float64)
-        dist = det.oracle.deviations(r[None], fixed[None], "fine")
-        stats = det.rule.statistics(dist)
-        margin = float(det.rule.margin(stats)[0])
-        measured.append({"element": f"symmetries_discrete[{k}]", "mean": float(stats.mean[0]),
-                         "outside": float(stats.outside[0]), "margin": margin, "holds": margin > 0})
-    for k, (a, o) in enumerate(conts):
-        line = Line(a, o - centroid)
-        rot, cen = line.rotations(np.radians(np.array(thresholds.generic_angles_deg)))
-        stats = det.rule.statistics(det.oracle.deviations(rot, cen, "fine"))
-        margins = det.rule.margin(stats)
-        worst = int(np.argmin(margins))
-        measured.append({"element": f"symmetries_continuous[{k}]", "mean": float(stats.mean[worst]),
-                         "outside": float(stats.outside[worst]), "margin": float(margins[worst]),
-                         "holds": bool(margins.min() > 0)})
+    origin = _fixed_point(transforms, conts, centroid, diameter)  # local, like the detector's lines
+    name, elements, axes = _closed_group([r for r, _ in transforms], conts)
+    group, new_frame = _framed(det, name, elements, axes, origin)
+    measured = _measured(det, transforms, conts, centroid)
     return replace(group, source="given", given=measured, reason="given by a person"), new_frame
