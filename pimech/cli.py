@@ -135,13 +135,16 @@ def _report_review(flagged: list[dict[str, Any]], review_out: str | None) -> Non
 
 
 def _parser() -> argparse.ArgumentParser:
-    from .datasets.bop_convert import TARGETS
-    from .io import FORMATS
-    from .labels import FRAMES, OPERATIONS
-
     parser = _Parser(prog="pimech", description="Principal frames, symmetry groups and canonical pose "
                                                 "labels of 3D models.")
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
+    for add in (_add_analyze, _add_poses, _add_models_info, _add_bop, _add_review, _add_serve):
+        add(sub)
+    return parser
+
+
+def _add_analyze(sub: Any) -> None:
+    from .io import FORMATS
 
     a = sub.add_parser("analyze", help="principal frame and symmetry report of a model")
     a.add_argument("model", help=f"a model file ({', '.join(FORMATS)})")
@@ -155,6 +158,10 @@ def _parser() -> argparse.ArgumentParser:
     a.add_argument("--obj-id", type=int, default=None,
                    help="entry of --symmetries (default: from an obj_NNNNNN file name)")
     add_cache_flag(a)
+
+
+def _add_poses(sub: Any) -> None:
+    from .labels import FRAMES, OPERATIONS
 
     p = sub.add_parser("poses", help="convert pose labels")
     psub = p.add_subparsers(dest="operation", required=True, parser_class=_Parser)
@@ -177,6 +184,8 @@ def _parser() -> argparse.ArgumentParser:
             q.add_argument("--frame", choices=list(FRAMES), default=FRAMES[0],
                            help="express canonical labels in the PA frame (default) or the model frame")
 
+
+def _add_models_info(sub: Any) -> None:
     m = sub.add_parser("models-info", help="BOP models_info.json for a folder of models")
     m.add_argument("models_dir")
     m.add_argument("--output", help="output file (default: stdout)")
@@ -186,6 +195,11 @@ def _parser() -> argparse.ArgumentParser:
     m.add_argument("--keep-going", action="store_true",
                    help="analyse the other models when one fails (list failures, exit 1)")
     add_review_flags(m)
+
+
+def _add_bop(sub: Any) -> None:
+    from .datasets.bop_convert import TARGETS
+    from .labels import FRAMES
 
     b = sub.add_parser("bop", help="whole BOP datasets")
     bsub = b.add_subparsers(dest="bop_command", required=True, parser_class=_Parser)
@@ -205,6 +219,8 @@ def _parser() -> argparse.ArgumentParser:
     add_engine_flags(c)
     add_cache_flag(c)
 
+
+def _add_review(sub: Any) -> None:
     r = sub.add_parser("review", help="one offline page of the models whose symmetry is a close call")
     r.add_argument("models", nargs="+", help="model files or folders of them")
     r.add_argument("--out", required=True, metavar="REVIEW.html", help="the page to write")
@@ -213,14 +229,27 @@ def _parser() -> argparse.ArgumentParser:
     add_engine_flags(r)
     add_cache_flag(r)
 
-    s = sub.add_parser("serve", help="run the HTTP service")
-    s.add_argument("--host", default=None)
-    s.add_argument("--port", type=int, default=None)
-    s.add_argument("--cache", default=None, help="sqlite:///path or redis://host:port/db")
-    s.add_argument("--max-upload-mb", type=float, default=None)
-    s.add_argument("--max-poses", type=int, default=None)
-    s.add_argument("--workers", type=int, default=None, help="analysis worker processes")
-    return parser
+
+def _add_serve(sub: Any) -> None:
+    """``serve``'s flags, one per scalar setting of the service (its ``PIMECH_*`` variables)."""
+    s = sub.add_parser("serve", help="run the HTTP service (flags override PIMECH_* variables)")
+    for name, kind in _serve_settings().items():
+        s.add_argument("--" + name.replace("_", "-"), type=kind, default=None, dest=name,
+                       help=f"PIMECH_{name.upper()}")
+
+
+def _serve_settings() -> dict[str, type]:
+    """The service's scalar settings and their types (none without the service extra)."""
+    try:
+        from pimech_service.core.config import Settings
+    except ImportError:  # `pimech serve` then says the extra is missing
+        return {}
+    out: dict[str, type] = {}
+    for name, field in Settings.model_fields.items():
+        kinds = [k for k in (field.annotation, *getattr(field.annotation, "__args__", ())) if k in (int, float, str)]
+        if kinds:
+            out[name] = kinds[0]
+    return out
 
 
 def _write_text(text: str, output: str | None) -> None:
@@ -458,8 +487,7 @@ def _cmd_serve(args: argparse.Namespace) -> None:
     except ImportError as exc:
         raise PimechError("serve", f"the service extra is not installed ({exc.name}); "
                           "pip install 'pimech[service]'") from None
-    serve(host=args.host, port=args.port, cache=args.cache, max_upload_mb=args.max_upload_mb,
-          max_poses=args.max_poses, workers=args.workers)
+    serve(**{name: getattr(args, name) for name in _serve_settings() if getattr(args, name) is not None})
 
 
 HANDLERS = {"analyze": _cmd_analyze, "poses": _cmd_poses, "models-info": _cmd_models_info, "review": _cmd_review,

@@ -11,6 +11,7 @@ from contextlib import asynccontextmanager
 from typing import Any
 
 from fastapi import FastAPI
+from pydantic import ValidationError
 
 from pimech import __version__
 from pimech.cache import CacheError, open_cache
@@ -87,14 +88,20 @@ def return_freed_memory() -> None:
         pass
 
 
-def serve(host: str | None = None, port: int | None = None, cache: str | None = None,
-          max_upload_mb: float | None = None, max_poses: int | None = None, workers: int | None = None) -> None:
-    """Run one uvicorn process (scale with replicas, not with uvicorn workers)."""
+def serve(**overrides: Any) -> None:
+    """Run one uvicorn process (scale with replicas, not with uvicorn workers).
+
+    ``overrides`` are settings (``port=8001``) over the ``PIMECH_*`` variables.
+    """
     import uvicorn
 
-    given: dict[str, Any] = dict(host=host, port=port, cache=cache, max_upload_mb=max_upload_mb,
-                                 max_poses=max_poses, workers=workers)
-    settings = Settings(**{k: v for k, v in given.items() if v is not None})
+    try:
+        settings = Settings(**overrides)
+    except ValidationError as exc:
+        first = exc.errors()[0]
+        where = ".".join(str(x) for x in first.get("loc", ())) or "settings"
+        sys.stderr.write(f"pimech: cannot start: {where}: {first.get('msg', 'invalid')}\n")
+        raise SystemExit(2) from None
     return_freed_memory()
     try:
         open_settings_cache(settings).sync.close()

@@ -197,6 +197,7 @@ def test_non_regular_and_hostile_inputs_exit_2(model, tmp_path):
         (["analyze", str(model), "--angle-step-deg", "0.01"], "--angle-step-deg: must be in [1, 90]"),
         (["poses", "to-principal", str(model), "--input", str(fifo_table), "--output", str(tmp_path / "o.arrow"),
           "--no-symmetry"], "a FIFO, not a regular file"),
+        (["serve", "--workers", "0"], "workers: Input should be greater than 0"),  # flags made from Settings
     ]
     for args, message in cases:
         code, _out, err = run(*args)
