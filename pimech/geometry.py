@@ -116,6 +116,27 @@ def as_real_array(values: object, source: str, what: str) -> NDArray[Any]:
     return raw
 
 
+def _checked_faces(faces: object, v: NDArray[np.float64], source: str) -> NDArray[np.int64]:
+    """``(m, 3)`` int64 triangles, each index within ``v``, and ``v`` finite."""
+    f_raw = as_real_array(faces, source, "face indices")
+    if f_raw.ndim != 2 or f_raw.shape[1] != 3:
+        raise GeometryError(source, f"faces have shape {f_raw.shape}, expected (m, 3) triangles")
+    if f_raw.shape[0] > MAX_FACES:
+        raise GeometryError(source, f"has {f_raw.shape[0]} faces, more than {MAX_FACES}")
+    if f_raw.dtype.kind == "f" and (not np.all(np.isfinite(f_raw)) or np.any(f_raw != np.round(f_raw))):
+        raise GeometryError(source, "face indices are not integers")
+    f = f_raw.astype(np.int64)
+    bad = np.flatnonzero((f < 0).any(axis=1) | (f >= v.shape[0]).any(axis=1))
+    if bad.size:
+        i = int(bad[0])
+        raise GeometryError(source, f"face {i} has vertex index {f[i].tolist()} out of range "
+                                    f"0..{v.shape[0] - 1} ({bad.size} such faces)")
+    if not np.isfinite(v).all():
+        badv = int(np.argwhere(~np.isfinite(v))[0, 0])
+        raise GeometryError(source, f"vertex {badv} has a non-finite coordinate")
+    return f
+
+
 def make_geometry(
     vertices: object,
     faces: object | None = None,
@@ -144,26 +165,7 @@ def make_geometry(
         _check_points(v, source)
         return Geometry(np.ascontiguousarray(v), None, source)
 
-    f_raw = as_real_array(faces, source, "face indices")
-    if f_raw.ndim != 2 or f_raw.shape[1] != 3:
-        raise GeometryError(source, f"faces have shape {f_raw.shape}, expected (m, 3) triangles")
-    if f_raw.shape[0] > MAX_FACES:
-        raise GeometryError(source, f"has {f_raw.shape[0]} faces, more than {MAX_FACES}")
-    if f_raw.dtype.kind == "f" and (not np.all(np.isfinite(f_raw)) or np.any(f_raw != np.round(f_raw))):
-        raise GeometryError(source, "face indices are not integers")
-    f = f_raw.astype(np.int64)
-    bad = np.flatnonzero((f < 0).any(axis=1) | (f >= v.shape[0]).any(axis=1))
-    if bad.size:
-        i = int(bad[0])
-        raise GeometryError(
-            source,
-            f"face {i} has vertex index {f[i].tolist()} out of range 0..{v.shape[0] - 1} "
-            f"({bad.size} such faces)",
-        )
-    if not np.isfinite(v).all():
-        badv = int(np.argwhere(~np.isfinite(v))[0, 0])
-        raise GeometryError(source, f"vertex {badv} has a non-finite coordinate")
-
+    f = _checked_faces(faces, v, source)
     used = _used_vertices(f, v.shape[0])
     _check_points(v[used], source)
     extent = float(np.linalg.norm(v[used].max(axis=0) - v[used].min(axis=0)))

@@ -14,6 +14,7 @@ angles and its whole coarse profile must pass.
 from __future__ import annotations
 
 from dataclasses import dataclass, field, replace
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -132,22 +133,8 @@ class Search:
         folds = list(range(2, max_fold + 1))
         start = Line(u / np.linalg.norm(u), np.asarray(p, dtype=np.float64))
         quick = dict(which="coarse", iterations=thresholds.quick_iterations)
-        generic = np.radians(np.array(thresholds.refine_angles_deg))
-        lines: dict[int | None, Line] = {None: refine(self.oracle, start, generic, self.diameter,
-                                                      **quick)}  # type: ignore[arg-type]
-        for n in folds:
-            lines[n] = (refine(self.oracle, start, np.array([2 * np.pi / n]), self.diameter, **quick)  # type: ignore[arg-type]
-                        if n in thresholds.own_line_folds else lines[None])
+        lines, fold_ok, continuous_ok = self._screen(start, folds, quick)
         slack = thresholds.coarse_slack
-        rot = [lines[n].rotations(np.array([2 * np.pi / n])) for n in folds]
-        rot.append(lines[None].rotations(np.radians(np.array(thresholds.generic_angles_deg))))
-        rotations = np.concatenate([r for r, _ in rot])
-        centres = np.concatenate([c for _, c in rot])
-        coarse = self.rule.statistics(self.oracle.deviations(rotations, centres, "coarse"))
-        kept = self.rule.accepts(coarse, slack)
-        fold_ok = {n: bool(kept[i]) for i, n in enumerate(folds)}
-        continuous_ok = bool(np.all(kept[len(folds):]))
-
         tests: list[FoldTest] = []
         accepted: list[tuple[int | None, Line, FoldTest, bool]] = []
         need_exact = False
@@ -197,6 +184,23 @@ class Search:
                 break
             largest = largest or n
         return self._verdict(accepted, tests, with_profile, start)
+
+    def _screen(self, start: Line, folds: list[int], quick: dict[str, Any]
+                ) -> tuple[dict[int | None, Line], dict[int, bool], bool]:
+        """Every fold and the continuous test on quickly refined lines, at the coarse level, in one batch:
+        ``(lines, fold passes, continuous passes)``."""
+        generic = np.radians(np.array(thresholds.refine_angles_deg))
+        lines: dict[int | None, Line] = {None: refine(self.oracle, start, generic, self.diameter, **quick)}
+        for n in folds:
+            lines[n] = (refine(self.oracle, start, np.array([2 * np.pi / n]), self.diameter, **quick)
+                        if n in thresholds.own_line_folds else lines[None])
+        rot = [lines[n].rotations(np.array([2 * np.pi / n])) for n in folds]
+        rot.append(lines[None].rotations(np.radians(np.array(thresholds.generic_angles_deg))))
+        rotations = np.concatenate([r for r, _ in rot])
+        centres = np.concatenate([c for _, c in rot])
+        coarse = self.rule.statistics(self.oracle.deviations(rotations, centres, "coarse"))
+        kept = self.rule.accepts(coarse, thresholds.coarse_slack)
+        return lines, {n: bool(kept[i]) for i, n in enumerate(folds)}, bool(np.all(kept[len(folds):]))
 
     def _verdict(self, accepted: list[tuple[int | None, Line, FoldTest, bool]], tests: list[FoldTest],
                  with_profile: bool, start: Line | None = None) -> Verdict:
