@@ -182,34 +182,29 @@ def test_bodies_together_stay_within_the_body_memory(srv):
     wait_until(lambda: held(srv) == 0, what="the bodies freed")
 
 
+def drip(sock: socket.socket, byte: bytes, count: int, interval_s: float) -> bytes:
+    """Send ``byte`` every ``interval_s`` until the server answers (or ``count`` bytes); the answer."""
+    sock.settimeout(interval_s)
+    for _ in range(count):
+        try:
+            sock.sendall(byte)
+            if sock.recv(1, socket.MSG_PEEK):
+                break
+        except TimeoutError:
+            continue
+        except OSError:
+            break
+    return answer_of(sock)
+
+
 def test_dripped_headers_and_slow_bodies_meet_their_deadlines(srv):
     with socket.create_connection(("127.0.0.1", srv.port)) as s:
         s.sendall(b"POST /v1/objects HTTP/1.1\r\nHost: x\r\n")
-        s.settimeout(0.05)
-        for _ in range(400):  # a byte at a time: each would reset uvicorn's keep-alive timer
-            try:
-                s.sendall(b"X")
-                if s.recv(1, socket.MSG_PEEK):
-                    break
-            except TimeoutError:
-                continue
-            except OSError:
-                break
-        answer = answer_of(s)
+        answer = drip(s, b"X", 400, 0.05)  # each byte would reset uvicorn's keep-alive timer
         assert answer.startswith(b"HTTP/1.1 408") and b"headers did not arrive" in answer, answer[:300]
     with socket.create_connection(("127.0.0.1", srv.port)) as s:
         s.sendall(b"POST /v1/objects HTTP/1.1\r\nHost: x\r\nContent-Type: model/ply\r\nContent-Length: 100\r\n\r\n")
-        s.settimeout(0.1)
-        for _ in range(99):  # a byte every 0.1 s never stalls, but the whole body has 3 s
-            try:
-                s.sendall(b"p")
-                if s.recv(1, socket.MSG_PEEK):
-                    break
-            except TimeoutError:
-                continue
-            except OSError:
-                break
-        answer = answer_of(s)
+        answer = drip(s, b"p", 99, 0.1)  # never stalls, but the whole body has 3 s
         assert answer.startswith(b"HTTP/1.1 408") and b"took longer than 3 s" in answer, answer[:300]
 
 
