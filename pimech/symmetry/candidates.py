@@ -123,10 +123,13 @@ def critical_directions(selector: FrameSelector, starts: int = 240) -> NDArray[n
     n = fibonacci_sphere(starts)
     stride = max(1, selector.dirs.shape[0] // 2500)
     x, w = selector.dirs[::stride], selector.omega[::stride]
+    # x xᵀ per direction, flattened: the Hessian is then one matrix product
+    # (a three-operand einsum loops in C without BLAS, ~100× slower here).
+    outer = (x[:, :, None] * x[:, None, :]).reshape(-1, 9)
     for _ in range(25):
         e = np.exp(kappa * (n @ x.T - 1.0)) * w  # (s, m)
         g = kappa * e @ x  # Euclidean gradient (s, 3)
-        h = kappa * kappa * np.einsum("sm,mi,mj->sij", e, x, x)
+        h = (kappa * kappa * (e @ outer)).reshape(-1, 3, 3)
         gn = np.einsum("si,si->s", g, n)
         proj = np.eye(3) - n[:, :, None] * n[:, None, :]
         hess = proj @ h @ proj - gn[:, None, None] * proj + n[:, :, None] * n[:, None, :]
