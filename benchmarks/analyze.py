@@ -40,8 +40,27 @@ def torus(faces, bumpy):
     f = np.concatenate([np.stack([a, b, c], -1).reshape(-1, 3), np.stack([a, c, d], -1).reshape(-1, 3)])
     return pts, f
 
+def isotropic_cylinder(sections):
+    # Closed, unit radius, h = 1.6697: its inertia is isotropic (h² = 3 r² for a
+    # solid cylinder; this h for the surface), so no principal axis is defined
+    # and the search runs over the whole sphere. Moved rigidly off the origin.
+    ang = np.linspace(0, 2 * np.pi, sections, endpoint=False)
+    ring = np.column_stack([np.cos(ang), np.sin(ang)])
+    pts = np.concatenate([np.column_stack([ring, np.full(sections, z)]) for z in (-0.83485, 0.83485)]
+                         + [np.array([[0, 0, -0.83485], [0, 0, 0.83485]])])
+    k = np.arange(sections); n = (k + 1) % sections
+    bot, top = 2 * sections, 2 * sections + 1
+    f = np.concatenate([np.stack([k, n, n + sections], -1), np.stack([k, n + sections, k + sections], -1),
+                        np.stack([np.full(sections, bot), n, k], -1),
+                        np.stack([np.full(sections, top), k + sections, n + sections], -1)])
+    q = np.linalg.qr(np.random.default_rng(3).normal(size=(3, 3)))[0]
+    q *= np.sign(np.linalg.det(q))
+    return pts @ q.T + [10.0, -4.0, 7.0], f
+
 if kind == "asymmetric":
     source = torus(size, bumpy=True)
+elif kind == "isotropic":
+    source = isotropic_cylinder(max(16, size // 4))
 elif kind == "torus":  # a torus of revolution: D_inf
     source = torus(size, bumpy=False)
 else:  # noisy cloud of a hexagonal prism
@@ -80,7 +99,7 @@ def main() -> None:
     parser.add_argument("--repeats", type=int, default=3)
     args = parser.parse_args()
     sizes = [1_000, 10_000, 100_000] + ([] if args.quick else [1_000_000])
-    cases = [(k, s) for k in ("asymmetric", "torus") for s in sizes]
+    cases = [(k, s) for k in ("asymmetric", "torus") for s in sizes] + [("isotropic", 512)]
     cases += [("cloud", s) for s in ([10_000, 100_000] + ([] if args.quick else [1_000_000]))]
     print(f"{'case':<11}{'faces':>9}{'points':>9}{'group':>7}{'total s':>9}{'symm s':>8}{'peak MB':>9}")
     for kind, size in cases:
