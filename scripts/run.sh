@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # Set everything up (first run), then run the service on the embedded SQLite
-# cache (var/pimech-cache.sqlite3; PIMECH_CACHE=redis://... to share one).
+# cache the CLI uses too (~/.cache/pimech/reports.sqlite3; PIMECH_CACHE=redis://...
+# to share one between machines).
 set -euo pipefail
 cd "$(dirname "${BASH_SOURCE[0]}")/.."
 source scripts/bootstrap.sh

@@ -7,6 +7,8 @@ import os
 from pydantic import Field
 from pydantic_settings import BaseSettings, SettingsConfigDict
 
+from pimech.cache import default_cache_url
+
 
 class Settings(BaseSettings):
     """Every limit and connection of the service."""
@@ -15,9 +17,9 @@ class Settings(BaseSettings):
 
     host: str = "127.0.0.1"
     port: int = 8000
-    #: ``sqlite:///path/to/file`` (default: a file that survives restarts) or
-    #: ``redis://host:port/db`` (shared by replicas and batch jobs).
-    cache: str = "sqlite:///var/pimech-cache.sqlite3"
+    #: ``sqlite:///path/to/file`` (default: the CLI's own file, so the two share
+    #: one cache) or ``redis://host:port/db`` (shared by replicas and batch jobs).
+    cache: str = Field(default_factory=default_cache_url)
     #: Reports kept at most (oldest dropped first; SQLite) and at most this old (both backends).
     cache_max_mb: float | None = Field(1024.0, gt=0)
     cache_max_age_days: float | None = Field(None, gt=0)
