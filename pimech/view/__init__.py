@@ -209,8 +209,9 @@ def plotly_js_path() -> Path:
     return Path(plotly.__file__).parent / "package_data" / "plotly.min.js"
 
 
-def script_text() -> str:
-    return _asset("page.js")
+def script_text(name: str = "page") -> str:
+    """A page's script: the shared helpers, then its own."""
+    return _asset("common.js") + _asset(f"{name}.js")
 
 
 def render(report: Any, preview_ply: bytes | None, *, plotly_src: str | None = None, script_src: str | None = None,
@@ -243,9 +244,10 @@ def fill(name: str, title: str, data: Any, plotly_src: str | None = None, script
     # In a script element only "</" could end it early, and "<!--" could start
     # a comment that swallows the scripts after it: both are escaped.
     payload = json.dumps(data).replace("<", "\\u003c")
-    return (_asset(f"{name}.html").replace("{{title}}", html.escape(title))
+    page = _asset(f"{name}.html").replace("{{head}}", _asset("head.html").rstrip("\n"))
+    return (page.replace("{{title}}", html.escape(title))
             .replace("{{plotly}}", tag(plotly_src, lambda: plotly_js_path().read_text(encoding="utf-8")))
-            .replace("{{script}}", tag(script_src, lambda: _asset(f"{name}.js")))
+            .replace("{{script}}", tag(script_src, lambda: script_text(name)))
             .replace("{{data}}", payload))
 
 

@@ -80,13 +80,7 @@
       ["model", r.source],
     ];
     const table = document.getElementById("summary");
-    rows.forEach(function (row) {
-      const tr = table.insertRow();
-      const th = document.createElement("th");
-      th.textContent = row[0];
-      tr.appendChild(th);
-      tr.insertCell().textContent = row[1];
-    });
+    pimechView.fillTable(table, rows);
     if (data.rule) {
       const rule = data.rule;
       document.getElementById("rule").textContent =

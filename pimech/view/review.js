@@ -59,13 +59,7 @@
     if (choice.depth !== undefined) rows.push(["deepest deviations (99th percentile)", pct(choice.depth) + " of D"]);
     rows.push(["mean deviation of the moved copy", pct(choice.mean, 2) + " of D"]);
     rows.push(["source", model.source]);
-    rows.forEach(function (row) {
-      const tr = table.insertRow();
-      const th = document.createElement("th");
-      th.textContent = row[0];
-      tr.appendChild(th);
-      tr.insertCell().textContent = row[1];
-    });
+    pimechView.fillTable(table, rows);
   }
 
   function article(model, n) {
