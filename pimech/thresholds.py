@@ -81,6 +81,11 @@ class Thresholds:
     screen_slack: float = 1.1
     #: Largest eigen-gap for which a shape is also searched as if isotropic.
     near_isotropic: float = 0.05
+    #: Below this smallest eigen-gap the principal axes are too loosely fixed
+    #: to carry a group's 2-fold axes: other candidates are searched as well.
+    loose_axes_gap: float = 0.1
+    #: An axis within this of an axial frame's unique axis is that axis.
+    unique_axis_deg: float = 30.0
     #: Two group elements are one when no matrix entry differs by this:
     #: distinct elements of any group up to 60 elements (or D_n, n ≤ 60) differ
     #: by at least 2 sin(3°) ≈ 0.1 somewhere, estimated axes by ~1e-3.

@@ -35,7 +35,7 @@ from ..geometry import Geometry
 from ..rotations import axis_angle, nearest_rotation, rotation_angle, rotation_axis
 from ..thresholds import thresholds
 from .candidates import critical_directions, twofold_candidates
-from .groups import close_group, cyclic, dihedral, name_of
+from .groups import MAX_POLYHEDRAL_ORDER, close_group, cyclic, dihedral, name_of
 from .oracle import SurfaceOracle
 from .refine import Line
 from .result import AxisTest, SymmetryGroup
@@ -140,7 +140,7 @@ class _Detection:
     # ---------------------------------------------------------------- frames
     def _column_of(self, u: NDArray[np.float64]) -> int:
         if self.frame.degeneracy == "axial" and self.frame.unique_axis is not None and \
-                abs(float(self.v[:, self.frame.unique_axis] @ u)) > np.cos(np.radians(30.0)):
+                abs(float(self.v[:, self.frame.unique_axis] @ u)) > np.cos(np.radians(thresholds.unique_axis_deg)):
             return self.frame.unique_axis
         return int(np.argmax(np.abs(self.v.T @ u)))
 
@@ -251,7 +251,7 @@ class _Detection:
             g = axis_angle(verdict.line.u, 2 * np.pi / verdict.fold)
             if np.abs(np.array(elements) - g).max(axis=(1, 2)).min() < thresholds.group_atol:
                 continue
-            grown = close_group([*generators, g], limit=60)
+            grown = close_group([*generators, g], limit=MAX_POLYHEDRAL_ORDER)
             if grown is not None:
                 generators.append(g)
                 elements = grown
@@ -325,7 +325,7 @@ class _Detection:
             result = self.axial(main, flip)
         else:
             twofolds = [t for t in principal if t.kind == "discrete"]
-            degenerate = min(self.frame.eigen_gaps) < 0.1
+            degenerate = min(self.frame.eigen_gaps) < thresholds.loose_axes_gap
             if not twofolds or degenerate:
                 normals = None if self.oracle.is_mesh else self.oracle._normals
                 tested = [t.line for t in principal]

@@ -34,6 +34,8 @@ GROUP_TYPES: dict[str, str] = {
 }
 _NAME = re.compile(r"^(C|D)(\d+)$")
 _GOLDEN = (1 + np.sqrt(5)) / 2
+#: The largest finite rotation group that is not cyclic or dihedral: I, 60 elements.
+MAX_POLYHEDRAL_ORDER = 60
 
 Rotations = list[NDArray[np.float64]]
 
