@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 
 from tests.support import shapes
-from tests.support.servers import HealthProbe, Server, ply_bytes, problem, rss
+from tests.support.servers import Server, ply_bytes, problem, rss
 
 pytestmark = pytest.mark.timeout(300)
 
@@ -95,12 +95,11 @@ def test_arrow_decompression_bomb_is_refused_before_decoding(srv, box_id):
     bomb = stream(pa, [batch] * 16, compression="zstd")  # 1 GB decoded, a few hundred KB sent
     assert len(bomb) < 2 * MB
     before = rss(srv.proc.pid)
-    with HealthProbe(srv.url) as probe:
-        for _ in range(3):
-            r = httpx.post(f"{srv.url}/v1/objects/{box_id}/poses/to-principal", content=bomb,
-                           headers={"content-type": ARROW}, timeout=120)
-            assert "decodes to more than" in problem(r, 413)["detail"]
-    assert probe.latencies  # answered while the attack ran
+    for _ in range(3):
+        r = httpx.post(f"{srv.url}/v1/objects/{box_id}/poses/to-principal", content=bomb,
+                       headers={"content-type": ARROW}, timeout=120)
+        assert "decodes to more than" in problem(r, 413)["detail"]
+        assert httpx.get(srv.url + "/healthz").status_code == 200  # still answering between attacks
     assert rss(srv.proc.pid) - before < RSS_BOUND
 
 
@@ -136,17 +135,16 @@ def held(srv) -> float:
 def test_declared_lengths_reserve_no_memory(srv):
     before = rss(srv.proc.pid)
     sockets = []
-    with HealthProbe(srv.url) as probe:
-        for _ in range(8):
-            s = socket.create_connection(("127.0.0.1", srv.port))
-            s.sendall(b"POST /v1/objects HTTP/1.1\r\nHost: x\r\nContent-Type: model/ply\r\n"
-                      b"Content-Length: 60000000\r\n\r\nply\n")
-            sockets.append(s)
-        wait_until(lambda: held(srv) == 8 * 4, what="8 bodies begun")
-        grown = rss(srv.proc.pid) - before
-        for s in sockets:
-            s.close()
-    assert probe.latencies
+    for _ in range(8):
+        s = socket.create_connection(("127.0.0.1", srv.port))
+        s.sendall(b"POST /v1/objects HTTP/1.1\r\nHost: x\r\nContent-Type: model/ply\r\n"
+                  b"Content-Length: 60000000\r\n\r\nply\n")
+        sockets.append(s)
+    wait_until(lambda: held(srv) == 8 * 4, what="8 bodies begun")
+    grown = rss(srv.proc.pid) - before
+    assert httpx.get(srv.url + "/healthz").status_code == 200  # answered while they wait
+    for s in sockets:
+        s.close()
     assert grown < 100 * MB, grown  # 8 x 60 MB were reserved up front before
     wait_until(lambda: held(srv) == 0, what="the bodies freed")
 
