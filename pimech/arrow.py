@@ -169,7 +169,7 @@ def read_table(path: str | Path) -> Any:
                 except pa.ArrowInvalid:
                     source.seek(0)
                     table = pa.ipc.open_stream(source).read_all()
-        _checked_names(table.schema, str(path))
+            _checked_names(table.schema, str(path))
         table.validate(full=True)
         return table
     except PimechError:

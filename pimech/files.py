@@ -89,35 +89,12 @@ def _read_at_most(fh: Any, limit: int, expected: int) -> bytes:
     return b"".join(chunks)
 
 
-def require_regular(path: str | os.PathLike[str], where: str | None = None,
-                    error: type[GeometryError] | Any = GeometryError) -> int:
-    """The size of ``path``, a regular file (checked without blocking on a FIFO), for readers
-    that open it themselves (memory maps, Parquet)."""
-    where = where or str(path)
-    try:
-        fd = os.open(path, os.O_RDONLY | os.O_NONBLOCK | getattr(os, "O_CLOEXEC", 0))
-    except OSError as exc:
-        raise error(where, f"cannot read file ({exc.strerror or exc})") from None
-    try:
-        info = os.fstat(fd)
-    finally:
-        os.close(fd)
-    if not stat.S_ISREG(info.st_mode):
-        raise error(where, f"is {_kind(info.st_mode)}, not a regular file")
-    return int(info.st_size)
+def _open_regular(path: str | os.PathLike[str], where: str, error: Any) -> tuple[int, os.stat_result]:
+    """A descriptor on ``path`` and its status, refused unless it is a regular file.
 
-
-def read_regular(path: str | os.PathLike[str], limit: int, where: str | None = None,
-                 error: type[GeometryError] | Any = GeometryError) -> bytes:
-    """The bytes of a *regular* file of at most ``limit`` bytes.
-
-    FIFOs, devices and directories (also behind a symbolic link, e.g. a
-    ``model.ply`` pointing at ``/dev/zero``) are refused before reading: the
-    file is opened without blocking and checked on its descriptor, so a FIFO
-    never hangs the reader. The read stops at ``limit + 1`` bytes whatever
-    the size claimed.
+    Opened without blocking and checked on the descriptor, so a FIFO never
+    hangs the caller and nothing can be swapped in between.
     """
-    where = where or str(path)
     try:
         fd = os.open(path, os.O_RDONLY | os.O_NONBLOCK | getattr(os, "O_CLOEXEC", 0))
     except OSError as exc:
@@ -126,6 +103,29 @@ def read_regular(path: str | os.PathLike[str], limit: int, where: str | None = N
     if not stat.S_ISREG(info.st_mode):
         os.close(fd)
         raise error(where, f"is {_kind(info.st_mode)}, not a regular file")
+    return fd, info
+
+
+def require_regular(path: str | os.PathLike[str], where: str | None = None,
+                    error: type[GeometryError] | Any = GeometryError) -> int:
+    """The size of ``path``, a regular file (checked without blocking on a FIFO), for readers
+    that open it themselves (memory maps, Parquet)."""
+    fd, info = _open_regular(path, where or str(path), error)
+    os.close(fd)
+    return int(info.st_size)
+
+
+def read_regular(path: str | os.PathLike[str], limit: int, where: str | None = None,
+                 error: type[GeometryError] | Any = GeometryError) -> bytes:
+    """The bytes of a *regular* file of at most ``limit`` bytes.
+
+    FIFOs, devices and directories (also behind a symbolic link, e.g. a
+    ``model.ply`` pointing at ``/dev/zero``) are refused before reading
+    (:func:`_open_regular`). The read stops at ``limit + 1`` bytes whatever
+    the size claimed.
+    """
+    where = where or str(path)
+    fd, info = _open_regular(path, where, error)
     if info.st_size > limit:
         os.close(fd)
         raise error(where, f"file of {info.st_size} bytes exceeds the limit of {limit} bytes")

@@ -96,8 +96,7 @@ def convert(report: Report, operation: str, rotation: ArrayLike, translation: Ar
 
 def _finite(out: Converted) -> Converted:
     """The converted poses, refused when one overflowed (a translation near the float range)."""
-    finite = np.isfinite(out.rotation.reshape(-1, 9)).all(axis=1) & np.isfinite(out.translation.reshape(-1, 3)).all(1)
-    bad = ~finite
+    bad = ~(np.isfinite(out.rotation.reshape(-1, 9)).all(1) & np.isfinite(out.translation.reshape(-1, 3)).all(1))
     if bad.any():
         k = int(np.argmax(bad))
         raise PoseError(f"poses[{k}]", "the converted pose is not finite (a translation near the float range?)",

@@ -12,11 +12,13 @@ mirrors the input::
     OUTPUT_DIR/models_info.json                    (pimech's BOP symmetries)
     OUTPUT_DIR/pimech_frames.json                  (per obj_id: object id, V, origin, group)
 
-Each file is written atomically (temporary file and rename), and each scene
-last writes a manifest of what it was made from (the input's hash, the model
-object ids, the target); ``resume`` skips the scenes whose manifest
+Each file is written atomically (temporary file and rename), and each folder
+keeps a manifest of what it was made from (the input's hash, the model object
+ids, the target) and of the hash of every file written
+(:mod:`pimech.datasets.outputs`); ``resume`` skips the scenes whose manifest
 matches, so a run killed at any moment and started again produces the same
-output as an uninterrupted one.
+output as an uninterrupted one. Nothing is written inside the dataset or the
+models, and no file the run did not write is replaced.
 """
 
 from __future__ import annotations
@@ -69,9 +71,7 @@ def _has_scene(folder: Path) -> bool:
     A folder that cannot be searched counts, so that its failure is listed, not dropped."""
     try:
         os.lstat(folder / SCENE_GT)
-    except FileNotFoundError:
-        return False
-    except NotADirectoryError:
+    except (FileNotFoundError, NotADirectoryError):
         return False
     except OSError:
         return True

@@ -240,23 +240,22 @@ def _check_near(transforms: list[tuple[NDArray[np.float64], NDArray[np.float64]]
                 diameter: float) -> None:
     """Refuse a given axis that passes farther than ``given_max_offset`` diameters from the centroid."""
     limit = thresholds.given_max_offset * diameter
-    for k, (r, t) in enumerate(transforms):
+    distances = []
+    for r, t in transforms:
         # The point of the transform's axis nearest the centroid (minimum-norm least squares).
         local = t - (np.eye(3) - r) @ centroid
         if np.allclose(r, np.eye(3), atol=thresholds.given_closure_atol):
-            far = float(np.linalg.norm(local))  # a pure translation moves every point by |t|
+            distances.append(float(np.linalg.norm(local)))  # a pure translation moves every point by |t|
         else:
-            far = float(np.linalg.norm(np.linalg.lstsq(np.eye(3) - r, local, rcond=1e-10)[0]))
+            distances.append(float(np.linalg.norm(np.linalg.lstsq(np.eye(3) - r, local, rcond=1e-10)[0])))
+    distances += [float(np.linalg.norm((np.eye(3) - np.outer(a, a)) @ (o - centroid))) for a, o in conts]
+    names = [f"symmetries_discrete[{k}]" for k in range(len(transforms))]
+    names += [f"symmetries_continuous[{k}]" for k in range(len(conts))]
+    for name, far in zip(names, distances, strict=True):
         if not far <= limit:
-            raise OptionError(f"symmetries: symmetries_discrete[{k}]",
-                              f"its axis passes {far:.3g} from the model's centroid, more than "
-                              f"{thresholds.given_max_offset:g} diameter ({limit:.3g}): wrong units or frame?")
-    for k, (a, o) in enumerate(conts):
-        far = float(np.linalg.norm((np.eye(3) - np.outer(a, a)) @ (o - centroid)))
-        if not far <= limit:
-            raise OptionError(f"symmetries: symmetries_continuous[{k}]",
-                              f"its axis passes {far:.3g} from the model's centroid, more than "
-                              f"{thresholds.given_max_offset:g} diameter ({limit:.3g}): wrong units or frame?")
+            raise OptionError(f"symmetries: {name}", f"its axis passes {far:.3g} from the model's centroid, more "
+                                                     f"than {thresholds.given_max_offset:g} diameter "
+                                                     f"({limit:.3g}): wrong units or frame?")
 
 
 def _fixed_point(transforms: list[tuple[NDArray[np.float64], NDArray[np.float64]]],

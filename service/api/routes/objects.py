@@ -87,7 +87,7 @@ async def create_object(
                                         json_schema_extra={"enum": list(FORMATS)})] = None,
 ) -> Response:
     """Upload a model; analyse it unless its report is cached."""
-    body = await read_limited(request, settings.max_upload_bytes, settings)
+    body = await read_limited(request, settings)
     upload = await model_upload(request, body, format)
     try:
         AnalysisOptions.from_kwargs(**options)  # refuse bad options before any work

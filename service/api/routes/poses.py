@@ -37,7 +37,7 @@ async def _handle(operation: str, object_id: str, request: Request, settings: An
         raise Problem(415, f"poses must be one of {', '.join(POSE_TYPES)}", supported_media_types=POSE_TYPES)
     if operation == "canonicalize" and report.symmetry is None:
         raise Problem(422, f"object {object_id} was analysed without symmetry detection")
-    body = await read_limited(request, settings.max_upload_bytes, settings)
+    body = await read_limited(request, settings)
     out, out_type, count = await state.converter.run(kind, body, report, operation, frame, settings.max_poses,
                                                      settings.max_upload_bytes)
     telemetry.poses.labels(operation).inc(count)
