@@ -46,7 +46,7 @@ def conversion_core(dataset: Path) -> tuple[int, float, float, float]:
     """Records, and seconds for: JSON parse, materialisation (lists to arrays), conversion."""
     import pimech
     from pimech.labels import convert
-    from pimech.posefile import pose_arrays
+    from pimech.poseio.records import pose_arrays
 
     reports = {int(p.stem.split("_")[1]): pimech.analyze(p) for p in sorted((dataset / "models").glob("obj_*.ply"))}
     parse = materialise = conv = 0.0

@@ -4,12 +4,18 @@ A leaf: orchestration over folders lives in :mod:`pimech.datasets`."""
 
 from __future__ import annotations
 
+import re
 from pathlib import Path
 from typing import Any
 
 from .errors import PimechError
 from .io import FORMATS
-from .posefile import object_number
+
+
+def object_number(model_path: str | Path) -> int | None:
+    """BOP object id from a file name like ``obj_000012.ply`` (12), else ``None``."""
+    m = re.search(r"obj_0*(\d+)", Path(model_path).stem)
+    return int(m.group(1)) if m else None
 
 
 def model_info(report: Any) -> dict[str, Any]:

@@ -13,9 +13,14 @@ import sys
 from pathlib import Path
 from typing import Any, NoReturn
 
+from . import poseio
+from .bop import object_number
 from .errors import OptionError, PimechError
+from .files import write_atomic
+from .labels import FRAMES, OPERATIONS, parse_reference
 from .options import AnalysisOptions, option_fields
 from .process import configure_process
+from .report import analyze
 
 EXIT_BAD_INPUT = 2
 EXIT_FAILED = 1
@@ -34,7 +39,7 @@ def flag_of(field: str) -> str:
 
 
 #: Fields that library errors name and that are this CLI's flags (analysis options come from their table).
-FLAG_FIELDS = {"to", "frame", "scheduler", "obj_id", "split", "symmetries", "jobs"}
+FLAG_FIELDS = {"to", "frame", "reference", "input", "output", "scheduler", "obj_id", "split", "symmetries", "jobs"}
 
 
 def _message(exc: PimechError) -> str:
@@ -96,7 +101,6 @@ def _options(args: argparse.Namespace, model: str | None = None) -> AnalysisOpti
     values = {f.name: getattr(args, f.name, None) for f in option_fields()}
     given = getattr(args, "symmetries", None)
     if given is not None and model:
-        from .posefile import object_number
         from .symmetry.given import GivenSymmetries
 
         obj_id = args.obj_id if args.obj_id is not None else object_number(model)
@@ -161,8 +165,6 @@ def _add_analyze(sub: Any) -> None:
 
 
 def _add_poses(sub: Any) -> None:
-    from .labels import FRAMES, OPERATIONS
-
     p = sub.add_parser("poses", help="convert pose labels")
     psub = p.add_subparsers(dest="operation", required=True, parser_class=_Parser)
     texts = {"to-principal": "model-frame poses into the PA frame",
@@ -171,8 +173,10 @@ def _add_poses(sub: Any) -> None:
     for name in OPERATIONS:
         q = psub.add_parser(name, help=texts[name])
         q.add_argument("model")
-        q.add_argument("--input", required=True, help="POSES.json, scene_gt.json, or a .parquet/.arrow pose table")
-        q.add_argument("--output", help="output file (default: stdout; a table needs one)")
+        q.add_argument("--input", required=True, help="pose records (.json: a list, scene_gt.json or "
+                       "{\"poses\": [...]}), NPY rows (.npy) or a pose table (.parquet, .arrow, .feather, .arrows)")
+        q.add_argument("--output", help="output file, in the input's format (default: stdout for JSON; other "
+                                        "formats need one)")
         q.add_argument("--obj-id", type=int, default=None,
                        help="convert records of this obj_id (default: from obj_NNNNNN file name)")
         q.add_argument("--symmetries", metavar="FILE",
@@ -183,6 +187,9 @@ def _add_poses(sub: Any) -> None:
         if name == "canonicalize":
             q.add_argument("--frame", choices=list(FRAMES), default=FRAMES[0],
                            help="express canonical labels in the PA frame (default) or the model frame")
+            q.add_argument("--reference", metavar="R",
+                           help="R_ref of the canonical labels: 9 numbers, row-major, comma-separated "
+                                "(default identity; a JSON body's \"reference\" is read too)")
 
 
 def _add_models_info(sub: Any) -> None:
@@ -197,16 +204,19 @@ def _add_models_info(sub: Any) -> None:
     add_review_flags(m)
 
 
-def _add_bop(sub: Any) -> None:
-    from .datasets.bop_convert import TARGETS
-    from .labels import FRAMES
+#: ``bop convert --to``'s first names (the labels each operation writes), still read.
+EARLIER_NAMES = {"principal": "to-principal", "canonical": "canonicalize", "original": "to-original"}
 
+
+def _add_bop(sub: Any) -> None:
     b = sub.add_parser("bop", help="whole BOP datasets")
     bsub = b.add_subparsers(dest="bop_command", required=True, parser_class=_Parser)
     c = bsub.add_parser("convert", help="convert every scene_gt.json of a BOP dataset")
     c.add_argument("dataset_dir")
     c.add_argument("output_dir")
-    c.add_argument("--to", required=True, choices=list(TARGETS), help="the labels to write")
+    c.add_argument("--to", required=True, choices=[*OPERATIONS, *EARLIER_NAMES], metavar="OPERATION",
+                   help=f"the operation: {', '.join(OPERATIONS)} (or the labels' names "
+                        f"{', '.join(EARLIER_NAMES)})")
     c.add_argument("--frame", choices=list(FRAMES), default=None,
                    help="frame of canonical labels (default: model, usable with the dataset's models)")
     c.add_argument("--split", action="append", default=None, metavar="NAME",
@@ -252,20 +262,19 @@ def _serve_settings() -> dict[str, type]:
     return out
 
 
-def _write_text(text: str, output: str | None) -> None:
+def _write_bytes(data: bytes, output: str | None) -> None:
     if output:
-        from .files import write_atomic
-
         try:
-            write_atomic(Path(output), text.encode())
+            write_atomic(Path(output), data)
         except OSError as exc:
             raise PimechError(output, f"cannot write file ({exc.strerror or exc})") from None
     else:
-        sys.stdout.write(text)
+        sys.stdout.buffer.write(data)
+        sys.stdout.flush()
 
 
 def _write_json(data: Any, output: str | None) -> None:
-    _write_text(json.dumps(data, indent=2) + "\n", output)
+    _write_bytes((json.dumps(data, indent=2) + "\n").encode(), output)
 
 
 def _summary(report: Any) -> str:
@@ -352,56 +361,32 @@ def _cmd_analyze(args: argparse.Namespace) -> None:
 
 
 def _cmd_poses(args: argparse.Namespace) -> None:
-    from .arrow import TABLE_SUFFIXES
-    from .labels import convert
-    from .posefile import object_number, read_pose_document
-    from .report import analyze
-
+    """read → :func:`pimech.poseio.convert_table` → write, in the input's format (or the output's,
+    within the same family: a Parquet table may be written as an Arrow file)."""
     obj_id = args.obj_id if args.obj_id is not None else object_number(args.model)
-    frame = getattr(args, "frame", "principal")
-    if Path(args.input).suffix.lower() in TABLE_SUFFIXES:
-        _poses_table(args, obj_id, frame)
-        return
-    document = read_pose_document(args.input, obj_id)
-    rotations, translations = document.arrays()
+    source = poseio.format_of_path(args.input)
+    target = poseio.format_of_path(args.output, "output") if args.output else source
+    if target.family != source.family:
+        raise OptionError("output", f"a {source.name} input is written as {source.family}: give an output ending "
+                                    f"in {', '.join(_suffixes(source.family))}")
+    if target.family != "records" and not args.output:
+        raise OptionError("output", f"a {source.name} table is written to a file: give one ending in "
+                                    f"{', '.join(_suffixes(source.family))}")
+    table = poseio.read_path(args.input)
+    poseio.select(table, obj_id)  # before the analysis: a wrong object id costs nothing
     report = analyze(args.model, options=_options(args, args.model), cache=_cache(args))
-    try:
-        out = convert(report, args.operation, rotations, translations, frame=frame)
-    except PimechError as exc:
-        raise exc.relocated(args.input) if exc.where.startswith("poses") else exc from None
-    _write_json(document.updated(out.rotation, out.translation, out.symmetry_records() or None), args.output)
+    update = poseio.convert_table(table, report, args.operation, obj_id=obj_id,
+                                  frame=getattr(args, "frame", FRAMES[0]), reference=_reference(args))
+    _write_bytes(poseio.write_as(table, update, target, pretty=True), args.output)
 
 
-def _poses_table(args: argparse.Namespace, obj_id: int | None, frame: str) -> None:
-    """A Parquet/Arrow pose table: rows of other objects (an ``obj_id`` column) pass through."""
-    import numpy as np
+def _reference(args: argparse.Namespace) -> Any:
+    text = getattr(args, "reference", None)
+    return None if text is None else parse_reference(text)
 
-    from . import arrow
-    from .labels import convert
-    from .report import analyze
 
-    if not args.output:
-        raise OptionError("--output", "a pose table is written to a file: give --output OUT.parquet or .arrow")
-    if Path(args.output).suffix.lower() not in arrow.TABLE_SUFFIXES:
-        raise OptionError("--output", f"must end in one of {', '.join(arrow.TABLE_SUFFIXES)}")
-    table = arrow.read_table(args.input)
-    mine = arrow.rows_of(table, obj_id, args.input)
-    if table.num_rows and not mine.any():
-        sys.stderr.write(f"pimech: warning: {args.input}: no row has obj_id {obj_id}; the table is written "
-                         "unchanged\n")
-    rot, tra = arrow.poses_of(table, f"{args.input}: poses")
-    report = analyze(args.model, options=_options(args, args.model), cache=_cache(args))
-    try:
-        out = convert(report, args.operation, rot[mine], tra[mine], frame=frame)
-    except PimechError as exc:
-        raise exc.relocated(args.input) if exc.where.startswith("poses") else exc from None
-    rot, tra = rot.copy(), tra.copy()
-    rot[mine], tra[mine] = out.rotation, out.translation
-    index = angle = None
-    if out.sym_index is not None and out.sym_angle_deg is not None:
-        index, angle = np.full(table.num_rows, -1, dtype=np.int64), np.full(table.num_rows, np.nan)
-        index[mine], angle[mine] = out.sym_index.reshape(-1), out.sym_angle_deg.reshape(-1)
-    arrow.write_table(arrow.with_poses(table, rot, tra, index, angle), args.output)
+def _suffixes(family: str) -> list[str]:
+    return [s for f in poseio.POSE_FORMATS.values() if f.family == family for s in f.suffixes]
 
 
 def _cmd_models_info(args: argparse.Namespace) -> None:
@@ -424,7 +409,8 @@ def _cmd_models_info(args: argparse.Namespace) -> None:
 def _cmd_bop(args: argparse.Namespace) -> None:
     from .datasets.bop_convert import convert_dataset
 
-    summary = convert_dataset(Path(args.dataset_dir), Path(args.output_dir), args.to, args.frame, args.split,
+    operation = EARLIER_NAMES.get(args.to, args.to)
+    summary = convert_dataset(Path(args.dataset_dir), Path(args.output_dir), operation, args.frame, args.split,
                               Path(args.models) if args.models else None, _options(args), args.jobs,
                               args.scheduler, _cache(args), args.resume, progress=not args.quiet,
                               overrides=_overrides(args))

@@ -66,6 +66,11 @@ class PoseError(PimechError):
         return (self.index,)
 
 
+class MalformedPoses(PoseError):
+    """Pose bytes that are not the format they claim: unparseable JSON, NPY or Arrow
+    (HTTP 400, CLI exit 2)."""
+
+
 class OptionError(PimechError):
     """An analysis option outside its domain."""
 

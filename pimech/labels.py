@@ -61,6 +61,18 @@ class Converted:
         return np.concatenate(cols, axis=1)
 
 
+def parse_reference(text: str) -> NDArray[np.float64]:
+    """``R_ref`` ``(3, 3)`` from text: 9 numbers, row-major, separated by commas or spaces."""
+    parts = text.replace(",", " ").split()
+    try:
+        values = [float(x) for x in parts]
+    except ValueError:
+        raise OptionError("reference", f"must be 9 numbers, got {text[:60]!r}") from None
+    if len(values) != 9:
+        raise OptionError("reference", f"must be 9 numbers (a rotation, row-major), got {len(values)}")
+    return np.asarray(values).reshape(3, 3)
+
+
 def check_operation(operation: str, frame: str = "principal") -> None:
     if operation not in OPERATIONS:
         raise OptionError("operation", f"must be one of {', '.join(OPERATIONS)}, got {operation!r}")

@@ -14,6 +14,7 @@ from .frame import Frame, FrameSelector, principal_frame
 from .geometry import Geometry
 from .hashing import object_id
 from .io import load
+from .labels import convert
 from .mass import evaluation_set, mass_properties
 from .measure import diameter
 from .normalize import Normalization
@@ -103,18 +104,11 @@ class Report:
         result = canonicalize(rotation_pa, sym.discrete, sym.continuous_axes, reference)
         return result if return_symmetry else result.rotation
 
-    def convert(self, operation: str, rotation: ArrayLike, translation: ArrayLike,
-                frame: str = "principal", reference: ArrayLike | None = None) -> Any:
-        """One pose-label operation on a batch (see :func:`pimech.labels.convert`)."""
-        from .labels import convert
-
-        return convert(self, operation, rotation, translation, frame=frame, reference=reference)
-
     def canonicalize_labels(self, rotation: ArrayLike, translation: ArrayLike, frame: str = "principal",
                             reference: ArrayLike | None = None
                             ) -> tuple[NDArray[np.float64], NDArray[np.float64], list[dict[str, Any]]]:
         """Model-frame labels to canonical labels, with the applied symmetry per pose."""
-        out = self.convert("canonicalize", rotation, translation, frame=frame, reference=reference)
+        out = convert(self, "canonicalize", rotation, translation, frame=frame, reference=reference)
         return out.rotation, out.translation, out.symmetry_records()
 
     def require_symmetry(self) -> SymmetryGroup:

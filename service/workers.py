@@ -25,7 +25,10 @@ from typing import Any
 
 import numpy as np
 
+from pimech.poseio import POSE_FORMATS
 from pimech.process import configure_process, spawn_context
+
+from .tasks import convert_poses
 
 #: What a worker can run, by name (resolved in the worker: tasks are module-level functions).
 TASKS = ("pimech_service.tasks:identify", "pimech_service.tasks:analyze")
@@ -252,6 +255,8 @@ class Converter:
 
     #: Bodies up to this size are converted in a thread (no inter-process copy).
     SMALL_BODY = 1 << 20
+    #: The one format parsed in Python: large bodies of it go to a process.
+    IN_PYTHON = POSE_FORMATS["json"].media_types
 
     def __init__(self, processes: int, max_queue: int) -> None:
         self.processes, self.capacity = processes, processes + max_queue
@@ -265,15 +270,13 @@ class Converter:
 
     async def run(self, *args: Any) -> Any:
         """``tasks.convert_poses(*args)``; :class:`QueueFull` when saturated."""
-        from .tasks import convert_poses
-
         if self._pending >= self.capacity:
             raise QueueFull()
         self._pending += 1
         try:
             kind, body = args[0], args[1]
             # NPY and Arrow are parsed in C with the GIL released: a thread will do.
-            if len(body) <= self.SMALL_BODY or kind != "application/json":
+            if len(body) <= self.SMALL_BODY or kind not in self.IN_PYTHON:
                 return await asyncio.to_thread(convert_poses, *args)
             try:
                 return await asyncio.get_running_loop().run_in_executor(self._pool, convert_poses, *args)

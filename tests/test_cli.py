@@ -105,6 +105,32 @@ def test_errors_are_one_line_exit_2(model, tmp_path):
         assert message in err, (message, err)
 
 
+def test_npy_rows_and_a_reference_in_the_cli(tmp_path):
+    v, f = shapes.prism(6)
+    model = write_mesh(v * 20 + [5, 6, 7], f, tmp_path / "obj_000003", "ply")
+    recs = pose_records(30, obj_id=3)
+    rows = np.array([r["cam_R_m2c"] + r["cam_t_m2c"] for r in recs])
+    np.save(tmp_path / "rows.npy", rows)
+    (tmp_path / "recs.json").write_text(json.dumps(recs))
+    reference = Rotation.from_rotvec([2.0, -1.0, 0.5]).as_matrix().reshape(9)
+    ref_text = ",".join(f"{x:.17g}" for x in reference)
+    for name, out in (("rows.npy", "out.npy"), ("recs.json", "out.json")):
+        assert main(["poses", "canonicalize", str(model), "--input", str(tmp_path / name), "--output",
+                     str(tmp_path / out), "--reference", ref_text]) == 0
+    got = np.load(tmp_path / "out.npy")
+    want = json.loads((tmp_path / "out.json").read_text())
+    assert got.shape == (30, 14)
+    np.testing.assert_allclose(got[:, :9], [w["cam_R_m2c"] for w in want], atol=1e-12)
+    assert got[:, 12].astype(int).tolist() == [w["sym_index"] for w in want]
+    plain = pimech.convert(pimech.analyze(model), "canonicalize", rows[:, :9].reshape(-1, 3, 3), rows[:, 9:])
+    assert (got[:, 12].astype(int) != plain.sym_index).any()  # the reference changed the choice
+    for args, message in ((["--reference", "1,0,0"], "--reference: must be 9 numbers"),
+                          (["--output", str(tmp_path / "x.json")], "--output: a npy input is written as rows")):
+        code, _, err = run("poses", "canonicalize", str(model), "--input", str(tmp_path / "rows.npy"),
+                           "--output", str(tmp_path / "y.npy"), *args)
+        assert code == 2 and err.count("\n") == 1 and message in err, err
+
+
 def test_canonicalize_command(tmp_path):
     v, f = shapes.prism(6)
     model = write_mesh(v * 20 + [5, 6, 7], f, tmp_path / "obj_000003", "ply")

@@ -16,7 +16,7 @@ import pytest
 from scipy.spatial import cKDTree
 
 import pimech
-from pimech.arrow import read_table
+from pimech import poseio
 from pimech.datasets.collection import models_info
 from pimech.datasets.engine import DaskEngine, LocalEngine
 from tests.support.bop_dataset import MODELS, write_dataset
@@ -397,7 +397,7 @@ def test_parquet_and_arrow_pose_tables_agree_with_json(dataset, tmp_path):
             code, _, err = run("poses", op, str(model), "--input", str(tmp_path / "poses.parquet"),
                                "--output", str(out), "--cache", "off")
             assert code == 0, err
-            got = read_table(out)
+            got = poseio.read_path(out).table
             code, _, err = run("poses", op, str(model), "--input", str(tmp_path / "poses.json"), "--output",
                                str(tmp_path / "out.json"), "--cache", "off")
             assert code == 0, err
@@ -414,7 +414,7 @@ def test_parquet_and_arrow_pose_tables_agree_with_json(dataset, tmp_path):
                 assert list(idx[idx >= 0]) == [w["sym_index"] for w in mine]
     code, _, err = run("poses", "to-principal", str(model), "--input", str(tmp_path / "poses.parquet"),
                        "--cache", "off")
-    assert code == 2 and "give --output" in err
+    assert code == 2 and "--output: a parquet table is written to a file" in err
     # A string obj_id column selected nothing, silently; duplicate pose columns were an internal error.
     bad_tables = {"strings.parquet": table.set_column(2, "obj_id", pa.array([str(r["obj_id"]) for r in rows])),
                   "twice.parquet": table.append_column("cam_t_m2c", table.column("cam_t_m2c"))}

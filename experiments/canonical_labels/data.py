@@ -25,9 +25,9 @@ import trimesh
 from numpy.typing import NDArray
 from scipy.spatial.transform import Rotation
 
+from pimech.bop import object_number
 from pimech.io import MESH_FORMATS
 from pimech.metrics import Symmetries
-from pimech.posefile import object_number
 from pimech.rotations import axis_angle
 from pimech.symmetry.groups import close_group, cyclic, dihedral
 

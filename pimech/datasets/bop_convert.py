@@ -14,7 +14,7 @@ mirrors the input::
 
 Each file is written atomically (temporary file and rename), and each folder
 keeps a manifest of what it was made from (the input's hash, the model object
-ids, the target) and of the hash of every file written
+ids, the operation) and of the hash of every file written
 (:mod:`pimech.datasets.outputs`); ``resume`` skips the scenes whose manifest
 matches, so a run killed at any moment and started again produces the same
 output as an uninterrupted one. Nothing is written inside the dataset or the
@@ -32,18 +32,23 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+from numpy.typing import NDArray
+
+from .. import poseio
 from ..bop import model_files, model_info
 from ..errors import OptionError, OutputError, PoseError
 from ..files import read_regular
-from ..labels import FRAMES, convert
-from ..posefile import ROTATION_KEY, TRANSLATION_KEY, pose_arrays
+from ..labels import FRAMES, OPERATIONS
+from ..poseio import UNLIMITED, Update, records
+from ..poseio.records import RecordsTable
 from .collection import analyze_collection, progress_bar
 from .engine import LocalEngine, open_engine
 from .outputs import check_replaceable, is_complete, refuse_inside, write_owned
 
-TARGETS = ("principal", "canonical", "original")
-#: The operation of each target, and the frame its labels are in by default.
-OPERATION = {"principal": "to-principal", "canonical": "canonicalize", "original": "to-original"}
+#: The frame of each operation's labels when none is named: canonical labels of a
+#: dataset stay in its models' frames, as the rest of BOP's tools expect.
+DEFAULT_FRAME = {"to-principal": "principal", "canonicalize": "model", "to-original": "principal"}
 MANIFEST = ".pimech_scene.json"
 RUN_MANIFEST = ".pimech_run.json"
 SCENE_GT = "scene_gt.json"
@@ -113,73 +118,56 @@ def find_scenes(dataset: Path, splits: list[str]) -> tuple[list[tuple[str, str]]
     return out, failures
 
 
-def _manifest(digest: str, models: dict[str, str], target: str, frame: str) -> dict[str, Any]:
-    return {"input_sha256": digest, "models": models, "to": target, "frame": frame}
+def _manifest(digest: str, models: dict[str, str], operation: str, frame: str) -> dict[str, Any]:
+    return {"input_sha256": digest, "models": models, "to": operation, "frame": frame}
 
 
-def convert_scene(input_path: str, out_dir: str, reports: dict[int, Any], target: str, frame: str,
+def _read_scene(src: Path, name: str) -> tuple[RecordsTable, str]:
+    """The scene's records and the input's hash; a ``PoseError`` names what is wrong."""
+    raw = read_regular(src, poseio.MAX_FILE_BYTES, f"{name}/{SCENE_GT}", error=PoseError)
+    table = records.read(raw, f"{name}/{SCENE_GT}", UNLIMITED)
+    if isinstance(table.data, list) or "poses" in table.data:
+        raise PoseError(table.where, "expected a scene_gt.json mapping of image ids to record lists")
+    return table, hashlib.sha256(raw).hexdigest()
+
+
+def _objects(table: RecordsTable, reports: dict[int, Any], result: SceneResult) -> dict[int, NDArray[np.bool_]]:
+    """The rows of each known object; every other record passes through (and is counted)."""
+    ids, named = table.object_ids()
+    odd = table.odd_rows()
+    known = named & ~odd & np.isin(ids, list(reports))
+    result.passed_through = int((~known).sum())
+    result.unknown_objects = set(ids[named & ~odd & ~known].tolist())
+    return {obj: known & (ids == obj) for obj in sorted(set(ids[known].tolist()))}
+
+
+def convert_scene(input_path: str, out_dir: str, reports: dict[int, Any], operation: str, frame: str,
                   resume: bool) -> SceneResult:
     """Convert one ``scene_gt.json`` (a worker task; writes its outputs, then its manifest)."""
-    import orjson
-
     src, dst = Path(input_path), Path(out_dir)
     name = f"{src.parent.parent.name}/{src.parent.name}"
     result = SceneResult(name)
     try:
-        raw = read_regular(src, SCENE_LIMIT, f"{name}/{SCENE_GT}", error=PoseError)
+        table, digest = _read_scene(src, name)
     except PoseError as exc:
         result.error = str(exc)
         return result
-    digest = hashlib.sha256(raw).hexdigest()
-    try:
-        doc = orjson.loads(raw)
-    except orjson.JSONDecodeError as exc:
-        result.error = f"{name}/{SCENE_GT}: invalid JSON ({str(exc)[:80]})"
-        return result
-    if not isinstance(doc, dict) or not all(isinstance(v, list) for v in doc.values()):
-        result.error = f"{name}/{SCENE_GT}: expected a scene_gt.json mapping of image ids to record lists"
-        return result
-    # Which records belong to which known object; everything else passes through.
-    places: dict[int, list[tuple[str, int]]] = {}
-    for image, records in doc.items():
-        for k, rec in enumerate(records):
-            obj = rec.get("obj_id") if isinstance(rec, dict) else None
-            if type(obj) is int and obj in reports:
-                places.setdefault(obj, []).append((image, k))
-            else:
-                result.passed_through += 1
-                if type(obj) is int:
-                    result.unknown_objects.add(obj)
-    models = {str(obj): reports[obj].object_id for obj in sorted(places)}
-    expected = _manifest(digest, models, target, frame)
+    objects = _objects(table, reports, result)
+    expected = _manifest(digest, {str(obj): reports[obj].object_id for obj in objects}, operation, frame)
     if resume and is_complete(dst, MANIFEST, expected):
-        result.skipped = True
-        result.passed_through = 0
+        result.skipped, result.passed_through = True, 0
         return result
-    sym: dict[str, list[Any]] = {image: [None] * len(records) for image, records in doc.items()}
-    for obj, where in places.items():
-        records = [doc[image][k] for image, k in where]
+    update = Update.nothing(table.size, symmetry=operation == "canonicalize")
+    for obj, rows in objects.items():
         try:
-            rot, tra = pose_arrays(records, "records", check_booleans=b"true" in raw or b"false" in raw)
-            out = convert(reports[obj], OPERATION[target], rot, tra, frame=frame)
+            poseio.convert_rows(table, reports[obj], operation, rows, update, frame=frame)
         except PoseError as exc:
-            bad = where[exc.index] if exc.index is not None and exc.index < len(where) else None
-            place = f"image {bad[0]}, record {bad[1]}" if bad else "records"
-            result.error = f"{name}/{SCENE_GT}: {place} (obj_id {obj}): {exc.what}"
+            result.error = f"{exc.where} (obj_id {obj}): {exc.what}"
             return result
-        r_rows = out.rotation.reshape(-1, 9).tolist()
-        t_rows = out.translation.reshape(-1, 3).tolist()
-        idx = None if out.sym_index is None else out.sym_index.reshape(-1).tolist()
-        ang = None if out.sym_angle_deg is None else out.sym_angle_deg.reshape(-1).tolist()
-        for i, (image, k) in enumerate(where):
-            rec = doc[image][k]  # the document is ours: edited in place, not copied
-            rec[ROTATION_KEY], rec[TRANSLATION_KEY] = r_rows[i], t_rows[i]
-            if idx is not None and ang is not None:
-                sym[image][k] = {"sym_index": idx[i], "sym_angle_deg": ang[i]}
-        result.converted += len(where)
-    files = {SCENE_GT: orjson.dumps(doc, option=orjson.OPT_INDENT_2)}
-    if target == "canonical":
-        files[SCENE_SYM] = orjson.dumps(sym, option=orjson.OPT_INDENT_2)
+    result.converted = int(update.rows.sum())
+    files = {SCENE_GT: records.write(table, update.poses_only(), pretty=True)}  # BOP's keys only
+    if operation == "canonicalize":
+        files[SCENE_SYM] = records.dumps(table.symmetries(update), pretty=True)
     try:
         write_owned(dst, MANIFEST, expected, files)
     except OutputError as exc:
@@ -212,14 +200,14 @@ def frames_document(reports: dict[int, Any]) -> dict[str, Any]:
             for obj, r in sorted(reports.items())}
 
 
-def _check_targets(target: str, frame: str | None) -> str:
-    if target not in TARGETS:
-        raise OptionError("to", f"must be one of {', '.join(TARGETS)}, got {target!r}")
-    frame = frame or ("model" if target == "canonical" else "principal")
+def _check_operation(operation: str, frame: str | None) -> str:
+    if operation not in OPERATIONS:
+        raise OptionError("to", f"must be one of {', '.join(OPERATIONS)}, got {operation!r}")
+    frame = frame or DEFAULT_FRAME[operation]
     if frame not in FRAMES:
         raise OptionError("frame", f"must be one of {', '.join(FRAMES)}")
-    if target != "canonical" and frame != "principal":
-        raise OptionError("frame", "applies to canonical labels only (to: canonical)")
+    if operation != "canonicalize" and frame != "principal":
+        raise OptionError("frame", "applies to canonical labels only (to: canonicalize)")
     return frame
 
 
@@ -282,7 +270,7 @@ def _convert_scenes(work: Any, jobs: int | None, summary: ConvertSummary, progre
             bar.close()
 
 
-def convert_dataset(dataset: Path, output: Path, target: str, frame: str | None, splits: list[str] | None,
+def convert_dataset(dataset: Path, output: Path, operation: str, frame: str | None, splits: list[str] | None,
                     models: Path | None, options: Any, jobs: int | None, scheduler: str | None, cache: Any,
                     resume: bool, progress: bool, overrides: dict[str, Any] | None = None) -> ConvertSummary:
     """The whole dataset; see the module text.
@@ -291,7 +279,7 @@ def convert_dataset(dataset: Path, output: Path, target: str, frame: str | None,
     that would write inside the dataset or the models, or over files this
     command did not write, before anything is analysed.
     """
-    frame = _check_targets(target, frame)
+    frame = _check_operation(operation, frame)
     if not dataset.is_dir():
         raise OptionError(str(dataset), "is not a folder")
     models = models or dataset / "models"
@@ -314,7 +302,7 @@ def convert_dataset(dataset: Path, output: Path, target: str, frame: str | None,
         summary.flagged = result.flagged()
         _write_models_info(output, result.reports)
         work = (((split, scene), (str(dataset / split / scene / SCENE_GT), str(output / split / scene),
-                                  result.reports, target, frame, resume))
+                                  result.reports, operation, frame, resume))
                 for split, scene in scenes)
         _convert_scenes(work, jobs, summary, progress, started)
         summary.seconds = time.perf_counter() - started

@@ -21,9 +21,9 @@ import numpy as np
 import trimesh
 from numpy.typing import NDArray
 
+from ..bop import object_number
 from ..files import write_atomic
 from ..geometry import Geometry
-from ..posefile import object_number
 from ..symmetry.given import GivenSymmetries
 from . import fill, preview, read_preview
 

@@ -5,10 +5,11 @@ from __future__ import annotations
 from typing import Any
 
 from pimech.io import FORMATS, MEDIA_TYPES
+from pimech.poseio import POSE_FORMATS
 
 BINARY = {"schema": {"type": "string", "format": "binary"}}
-NPY = "application/x-npy"
-ARROW = "application/vnd.apache.arrow.stream"
+NPY = POSE_FORMATS["npy"].media_type
+ARROW = POSE_FORMATS["arrow-stream"].media_type
 
 
 def numbers(n: int) -> dict[str, Any]:

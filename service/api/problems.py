@@ -20,10 +20,9 @@ from fastapi.responses import JSONResponse
 from starlette.exceptions import HTTPException as StarletteHTTPException
 from starlette.requests import ClientDisconnect
 
-from pimech.errors import BudgetError, FormatError, PimechError, PoseError, TooLarge
+from pimech.errors import BudgetError, FormatError, MalformedPoses, PimechError, PoseError, TooLarge
 
 from ..analysis import CacheUnavailable
-from ..tasks import MalformedBody
 from ..workers import QueueFull, TaskTimeout, WorkerCrashed
 
 PROBLEM = "application/problem+json"
@@ -59,7 +58,7 @@ def as_problem(exc: BaseException, retry_after_s: int = 5) -> Problem | None:
     busy = {"Retry-After": str(retry_after_s)}
     if isinstance(exc, Problem):
         return exc
-    if isinstance(exc, MalformedBody):
+    if isinstance(exc, MalformedPoses):
         return Problem(400, str(exc))
     if isinstance(exc, TooLarge):
         return Problem(413, str(exc), limit=exc.limit)

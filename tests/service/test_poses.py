@@ -168,3 +168,32 @@ def test_arrow_limits_and_errors(server: Server, hexagon):
         writer.write_table(table)
     p = problem(httpx.post(url, content=bytes(sink.getvalue()), headers=headers), 422)
     assert "cam_R_m2c" in p["detail"]
+
+
+def test_reference_works_in_every_served_format(server: Server, hexagon):
+    from scipy.spatial.transform import Rotation
+
+    oid, lib = hexagon
+    records, r, t = pose_records(60, seed=11)
+    reference = Rotation.from_rotvec([2.0, -1.0, 0.5]).as_matrix()
+    text = ",".join(f"{x:.17g}" for x in reference.reshape(9))
+    url = f"{server.url}/v1/objects/{oid}/poses/canonicalize"
+    want = pimech.convert(lib, "canonicalize", r, t, reference=reference)
+    assert (want.sym_index != pimech.convert(lib, "canonicalize", r, t).sym_index).any()
+    body = httpx.post(url, json={"poses": records, "reference": reference.reshape(9).tolist()}, timeout=60)
+    query = httpx.post(url, params={"reference": text}, json={"poses": records}, timeout=60)
+    rows = httpx.post(url, params={"reference": text}, content=npy_bytes(np.c_[r.reshape(-1, 9), t]),
+                      headers={"content-type": "application/x-npy"}, timeout=60)
+    arrow = httpx.post(url, params={"reference": text}, content=arrow_stream(records),
+                       headers={"content-type": "application/vnd.apache.arrow.stream"}, timeout=60)
+    for answer in (body, query, rows, arrow):
+        assert answer.status_code == 200, answer.text
+    import pyarrow as pa
+
+    table = pa.ipc.open_stream(arrow.content).read_all()
+    for got in ([p["sym_index"] for p in body.json()["poses"]], [p["sym_index"] for p in query.json()["poses"]],
+                np.load(io.BytesIO(rows.content))[:, 12].astype(int).tolist(), table.column("sym_index").to_pylist()):
+        assert list(got) == want.sym_index.tolist()
+    twice = httpx.post(url, params={"reference": text}, json={"poses": records, "reference": text.split(",")})
+    assert "given twice" in problem(twice, 422)["detail"]
+    assert "9 numbers" in problem(httpx.post(url, params={"reference": "1,2"}, json={"poses": records}), 422)["detail"]

@@ -8,38 +8,42 @@ from __future__ import annotations
 
 from collections.abc import AsyncIterator
 from enum import Enum
-from typing import Any
+from typing import Annotated, Any
 
-from fastapi import APIRouter, Request, Response
+from fastapi import APIRouter, Query, Request, Response
 from fastapi.responses import StreamingResponse
 
-from pimech.labels import FRAMES
+from pimech.labels import FRAMES, parse_reference
+from pimech.poseio import Limits
 
-from ...tasks import ARROW, JSON, NPY
+from ...tasks import SERVED_TYPES
 from ..bodies import media_type, read_limited
 from ..deps import ObjectId, SettingsDep, TelemetryDep, report_object
 from ..docs import POSE_RESPONSES, POSES_BODY
 from ..problems import Problem
 
 router = APIRouter(prefix="/v1/objects/{object_id}/poses", tags=["poses"])
-POSE_TYPES = [JSON, NPY, ARROW]
 STREAM_CHUNK = 1 << 20
 
 Frame = Enum("Frame", {f: f for f in FRAMES}, type=str)  # type: ignore[misc]
+Reference = Annotated[str | None, Query(
+    description="R_ref of the canonical labels: 9 numbers, row-major, comma-separated (default identity); "
+                "a JSON body may carry it as \"reference\" instead", examples=["1,0,0,0,1,0,0,0,1"])]
 
 
 async def _handle(operation: str, object_id: str, request: Request, settings: Any, telemetry: Any,
-                  frame: str = FRAMES[0]) -> Response:
+                  frame: str = FRAMES[0], reference: str | None = None) -> Response:
     state = request.app.state
     report = await report_object(state, object_id)
-    kind = media_type(request) or JSON
-    if kind not in POSE_TYPES:
-        raise Problem(415, f"poses must be one of {', '.join(POSE_TYPES)}", supported_media_types=POSE_TYPES)
+    kind = media_type(request) or SERVED_TYPES[0]
+    if kind not in SERVED_TYPES:
+        raise Problem(415, f"poses must be one of {', '.join(SERVED_TYPES)}", supported_media_types=SERVED_TYPES)
     if operation == "canonicalize" and report.symmetry is None:
         raise Problem(422, f"object {object_id} was analysed without symmetry detection")
+    ref = None if reference is None else parse_reference(reference)
     body = await read_limited(request, settings)
-    out, out_type, count = await state.converter.run(kind, body, report, operation, frame, settings.max_poses,
-                                                     settings.max_upload_bytes)
+    limits = Limits(poses=settings.max_poses, decoded_bytes=settings.max_upload_bytes)
+    out, out_type, count = await state.converter.run(kind, body, report, operation, frame, ref, limits)
     telemetry.poses.labels(operation).inc(count)
     if len(out) <= STREAM_CHUNK:
         return Response(out, media_type=out_type)
@@ -73,7 +77,8 @@ async def poses_to_original(object_id: ObjectId, request: Request, settings: Set
 @router.post("/canonicalize", operation_id="poses_canonicalize", responses=POSE_RESPONSES,
              openapi_extra=POSES_BODY)
 async def poses_canonicalize(object_id: ObjectId, request: Request, settings: SettingsDep,
-                             telemetry: TelemetryDep, frame: Frame = Frame[FRAMES[0]]) -> Response:
+                             telemetry: TelemetryDep, frame: Frame = Frame[FRAMES[0]],
+                             reference: Reference = None) -> Response:
     """Model-frame labels to canonical labels (PA frame, or ``frame=model``), with the
     applied symmetry (``sym_index`` into ``symmetry.discrete``, ``sym_angle_deg``)."""
-    return await _handle("canonicalize", object_id, request, settings, telemetry, frame.value)
+    return await _handle("canonicalize", object_id, request, settings, telemetry, frame.value, reference)

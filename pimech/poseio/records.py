@@ -1,0 +1,205 @@
+"""Pose records as JSON: a list of BOP records ``{"cam_R_m2c": [9], "cam_t_m2c": [3], ...}``,
+a ``scene_gt.json`` mapping ``{"<image id>": [records...]}``, or a request body
+``{"poses": [records...], "reference": [9]}``.
+
+Only the two pose keys of the converted records change (canonical labels add
+``sym_index`` and ``sym_angle_deg``); every other key, and every record of
+another object, is written back as it was read, in the shape it was read.
+"""
+
+from __future__ import annotations
+
+import json
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from ..errors import MalformedPoses, PoseError, TooLarge
+from ._table import ROTATION_KEY, SYM_ANGLE, SYM_INDEX, TRANSLATION_KEY, Limits, PoseTable, Update
+
+try:  # the service's extra: several times faster on large bodies; the stdlib does the same job
+    import orjson
+except ImportError:  # pragma: no cover - exercised without the service extra
+    orjson = None  # type: ignore[assignment]
+
+_INT64 = (-(1 << 63), (1 << 63) - 1)
+_SHAPES = 'expected a list of pose records, a scene_gt.json mapping or {"poses": [records...]}'
+
+
+def pose_arrays(records: list[Any], where: str = "poses", check_booleans: bool = True
+                ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """``(N, 3, 3)`` rotations and ``(N, 3)`` translations of BOP pose records.
+
+    One vectorised conversion; only when it fails (or may have coerced a
+    boolean) are the records walked, to name the first bad one. Strings and
+    booleans are not numbers here.
+    """
+    n = len(records)
+    try:
+        rot = np.asarray([rec[ROTATION_KEY] for rec in records])
+        tra = np.asarray([rec[TRANSLATION_KEY] for rec in records])
+        ok = (rot.dtype.kind in "iuf" and tra.dtype.kind in "iuf" and rot.shape in ((n, 9), (n, 3, 3))
+              and tra.shape in ((n, 3), (n, 3, 1)))
+    except (TypeError, ValueError, KeyError, IndexError):
+        ok = False
+    if ok and check_booleans:
+        # numpy turns True into 1 without a word; a boolean is never a pose entry.
+        ok = not any(type(x) is bool for rec in records for key in (ROTATION_KEY, TRANSLATION_KEY)
+                     for x in _flat(rec[key]))
+    if not ok:
+        for i, rec in enumerate(records):
+            if not _record_ok(rec):
+                raise PoseError(f"{where}[{i}]", f"needs {ROTATION_KEY} (9 numbers) and {TRANSLATION_KEY} "
+                                                 "(3 numbers)", index=i)
+        raise PoseError(where, "pose records are malformed")
+    return rot.astype(np.float64).reshape(n, 3, 3), tra.astype(np.float64).reshape(n, 3)
+
+
+def _flat(value: Any) -> list[Any]:
+    if isinstance(value, list) and value and isinstance(value[0], list):
+        return [x for row in value for x in (row if isinstance(row, list) else [row])]
+    return value if isinstance(value, list) else [value]
+
+
+def _record_ok(rec: Any) -> bool:
+    if not isinstance(rec, dict):
+        return False
+    for key, size in ((ROTATION_KEY, 9), (TRANSLATION_KEY, 3)):
+        values = _flat(rec.get(key))
+        if len(values) != size or not all(type(x) in (int, float) for x in values):
+            return False
+    return True
+
+
+def parse_json(data: bytes, where: str) -> Any:
+    """JSON with one error phrasing; NaN and Infinity are read (validation names them)."""
+    if orjson is not None:
+        try:
+            return orjson.loads(data)
+        except orjson.JSONDecodeError:
+            pass  # orjson refuses NaN and nesting past 1024: the stdlib says which it was
+    try:
+        return json.loads(data)
+    except RecursionError:
+        raise MalformedPoses(where, "JSON is nested too deeply") from None
+    except json.JSONDecodeError as exc:
+        raise MalformedPoses(where, f"invalid JSON at line {exc.lineno} column {exc.colno}") from None
+    except (ValueError, UnicodeDecodeError):
+        raise MalformedPoses(where, "not valid JSON text") from None
+
+
+def dumps(document: Any, pretty: bool) -> bytes:
+    """``document`` as JSON; numpy rows are written as lists of numbers."""
+    if orjson is not None:
+        return orjson.dumps(document, option=orjson.OPT_SERIALIZE_NUMPY | (orjson.OPT_INDENT_2 if pretty else 0))
+    text = json.dumps(document, indent=2 if pretty else None, default=lambda a: a.tolist())
+    return text.encode()
+
+
+class RecordsTable(PoseTable):
+    """The records of a JSON pose document, in document order."""
+
+    def __init__(self, data: Any, where: str, booleans: bool) -> None:
+        self.data, self.where, self.booleans = data, where, booleans
+        if isinstance(data, list):
+            groups: dict[str, list[Any]] = {"": data}
+        elif isinstance(data, dict) and "poses" in data:
+            if not isinstance(data["poses"], list):
+                raise PoseError(where or "poses", 'a body must be {"poses": [records...]}')
+            groups, self.reference = {"": data["poses"]}, data.get("reference")
+        elif isinstance(data, dict) and all(isinstance(v, list) for v in data.values()):
+            groups = data  # scene_gt.json: image id -> records
+        else:
+            raise PoseError(where or "poses", _SHAPES)
+        self.groups = groups
+        self.records = [rec for group in groups.values() for rec in group]
+        self.places = [(image, k) for image, group in groups.items() for k in range(len(group))]
+        self.size = len(self.records)
+        for i, rec in enumerate(self.records):
+            if not isinstance(rec, dict):
+                raise PoseError(self.locate(i), "every pose record must be a JSON object", index=i)
+
+    def _id(self, rec: dict[str, Any]) -> int | None:
+        value = rec.get("obj_id")
+        return value if type(value) is int and _INT64[0] <= value <= _INT64[1] else None
+
+    def object_ids(self) -> tuple[NDArray[np.int64], NDArray[np.bool_]]:
+        named = np.fromiter(("obj_id" in rec for rec in self.records), dtype=bool, count=self.size)
+        ids = np.fromiter((self._id(rec) or 0 for rec in self.records), dtype=np.int64, count=self.size)
+        return ids, named
+
+    def odd_rows(self) -> NDArray[np.bool_]:
+        """Rows whose ``obj_id`` is not a whole number (64-bit)."""
+        return np.fromiter(("obj_id" in rec and self._id(rec) is None for rec in self.records), dtype=bool,
+                           count=self.size)
+
+    def odd_object_id(self) -> int | None:
+        odd = np.flatnonzero(self.odd_rows())
+        return int(odd[0]) if odd.size else None
+
+    def poses(self, rows: NDArray[np.bool_]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        where = np.flatnonzero(rows)
+        try:
+            return pose_arrays([self.records[i] for i in where], "poses", self.booleans)
+        except PoseError as exc:
+            if exc.index is None:
+                raise
+            raise PoseError(exc.where, exc.what, int(where[exc.index])) from None
+
+    def locate(self, row: int) -> str:
+        image, k = self.places[row]
+        if isinstance(self.data, list) or "poses" in self.data:
+            return super().locate(row)
+        return f"{self.where}: image {image}, record {k}" if self.where else f"image {image}, record {k}"
+
+    def symmetries(self, update: Update) -> dict[str, list[Any]]:
+        """A ``scene_gt_sym.json``: per record, the applied symmetry, or ``None`` if not converted."""
+        sym: dict[str, list[Any]] = {image: [None] * len(group) for image, group in self.groups.items()}
+        if update.sym_index is not None and update.sym_angle_deg is not None:
+            index, angle = update.sym_index.tolist(), update.sym_angle_deg.tolist()
+            for i in np.flatnonzero(update.rows).tolist():
+                image, k = self.places[i]
+                sym[image][k] = {SYM_INDEX: index[i], SYM_ANGLE: angle[i]}
+        return sym
+
+    def converted(self, update: Update) -> Any:
+        """The document with the converted records replaced (copies; the rest as read)."""
+        # Rows of C-contiguous arrays: orjson writes them without Python floats.
+        rot = np.ascontiguousarray(update.rotation.reshape(-1, 9))
+        tra = np.ascontiguousarray(update.translation)
+        records = list(self.records)
+        symmetric = update.sym_index is not None and update.sym_angle_deg is not None
+        index = update.sym_index.tolist() if update.sym_index is not None else []
+        angle = update.sym_angle_deg.tolist() if update.sym_angle_deg is not None else []
+        for i in np.flatnonzero(update.rows).tolist():
+            new = {**records[i], ROTATION_KEY: rot[i], TRANSLATION_KEY: tra[i]}
+            if symmetric:
+                new[SYM_INDEX], new[SYM_ANGLE] = index[i], angle[i]
+            records[i] = new
+        if isinstance(self.data, list):
+            return records
+        if "poses" in self.data:
+            return {**self.data, "poses": records}
+        out, start = {}, 0
+        for image, group in self.groups.items():
+            out[image], start = records[start:start + len(group)], start + len(group)
+        return out
+
+
+def read(data: bytes, where: str, limits: Limits) -> RecordsTable:
+    """A JSON pose document; more than ``limits.poses`` records is refused before the parse."""
+    count = data.count(f'"{ROTATION_KEY}"'.encode())
+    if limits.poses is not None and count > limits.poses:
+        raise TooLarge(where or "poses", f"{count} poses exceed the limit of {limits.poses}", limit=limits.poses)
+    table = RecordsTable(parse_json(data, where or "poses"), where, b"true" in data or b"false" in data)
+    if limits.poses is not None and table.size > limits.poses:
+        raise TooLarge(where or "poses", f"{table.size} poses exceed the limit of {limits.poses}",
+                       limit=limits.poses)
+    return table
+
+
+def write(table: PoseTable, update: Update, pretty: bool = False) -> bytes:
+    if not isinstance(table, RecordsTable):
+        raise TypeError("JSON output needs a table read from JSON")
+    return dumps(table.converted(update), pretty) + (b"\n" if pretty else b"")
