@@ -125,7 +125,7 @@ def canonicalize(rotation_pa: ArrayLike, discrete: list[NDArray[np.float64]],
 def _compiled(rotation_pa: ArrayLike, discrete: list[NDArray[np.float64]],
               continuous_axes: list[NDArray[np.float64]], reference: ArrayLike | None) -> Canonical | None:
     """The fused numba kernels, for large batches (validation included)."""
-    from . import _kernels
+    from . import _kernels  # numba loads in about a second: only large batches pay it
 
     r = rotation_pa if isinstance(rotation_pa, np.ndarray) else None
     if (not _kernels.AVAILABLE or r is None or r.dtype != np.float64 or r.ndim < 3

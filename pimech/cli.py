@@ -15,12 +15,20 @@ from typing import Any, NoReturn
 
 from . import poseio
 from .bop import object_number
-from .errors import OptionError, PimechError
+from .cache import CacheError, default_cache_url, open_cache
+from .datasets.bop_convert import convert_dataset
+from .datasets.collection import analyze_collection, models_info
+from .datasets.engine import open_engine
+from .errors import OptionError, PimechError, internal_error
 from .files import write_atomic
+from .io import FORMATS, load
 from .labels import FRAMES, OPERATIONS, parse_reference
 from .options import AnalysisOptions, option_fields
 from .process import configure_process
 from .report import analyze
+from .symmetry.given import GivenSymmetries
+from .view import write_html
+from .view.review import review_entry, write_review
 
 EXIT_BAD_INPUT = 2
 EXIT_FAILED = 1
@@ -71,8 +79,6 @@ def add_engine_flags(p: argparse.ArgumentParser) -> None:
 
 
 def add_cache_flag(p: argparse.ArgumentParser) -> None:
-    from .cache import default_cache_url
-
     p.add_argument("--cache", default=None, metavar="URL",
                    help=f"report cache shared with the service: sqlite:///path or redis://host:port/db, "
                         f"or 'off' (default {default_cache_url()})")
@@ -80,8 +86,6 @@ def add_cache_flag(p: argparse.ArgumentParser) -> None:
 
 def _cache(args: argparse.Namespace) -> Any:
     """The report cache of a command, or ``None``; an unusable default cache is a warning, not an error."""
-    from .cache import CacheError, default_cache_url, open_cache
-
     url = getattr(args, "cache", None)
     if url == "off":
         return None
@@ -101,8 +105,6 @@ def _options(args: argparse.Namespace, model: str | None = None) -> AnalysisOpti
     values = {f.name: getattr(args, f.name, None) for f in option_fields()}
     given = getattr(args, "symmetries", None)
     if given is not None and model:
-        from .symmetry.given import GivenSymmetries
-
         obj_id = args.obj_id if args.obj_id is not None else object_number(model)
         values["symmetries"] = GivenSymmetries.from_file(given, obj_id, Path(model).stem)
     return AnalysisOptions.from_kwargs(**values)
@@ -110,8 +112,6 @@ def _options(args: argparse.Namespace, model: str | None = None) -> AnalysisOpti
 
 def _overrides(args: argparse.Namespace) -> dict[str, Any] | None:
     """A person's choices for a folder of models (``--symmetries``), by obj id or file stem."""
-    from .symmetry.given import GivenSymmetries
-
     return None if args.symmetries is None else GivenSymmetries.table_from_file(args.symmetries)
 
 
@@ -148,8 +148,6 @@ def _parser() -> argparse.ArgumentParser:
 
 
 def _add_analyze(sub: Any) -> None:
-    from .io import FORMATS
-
     a = sub.add_parser("analyze", help="principal frame and symmetry report of a model")
     a.add_argument("model", help=f"a model file ({', '.join(FORMATS)})")
     add_option_flags(a)
@@ -342,15 +340,11 @@ def _warn_given(report: Any) -> None:
 
 
 def _cmd_analyze(args: argparse.Namespace) -> None:
-    from .report import analyze
-
     if args.obj_id is not None and args.symmetries is None:
         raise OptionError("--obj-id", "selects an entry of --symmetries; give --symmetries FILE too")
     report = analyze(args.model, options=_options(args, args.model), cache=_cache(args))
     _warn_given(report)
     if args.html:
-        from .view import write_html
-
         write_html(report, args.html)
     if args.json:
         _write_json(report.to_dict(), None)
@@ -390,9 +384,6 @@ def _suffixes(family: str) -> list[str]:
 
 
 def _cmd_models_info(args: argparse.Namespace) -> None:
-    from .datasets.collection import models_info
-    from .datasets.engine import open_engine
-
     engine = open_engine(args.jobs, args.scheduler)
     try:
         info, result = models_info(args.models_dir, _options(args), engine=engine, cache=_cache(args),
@@ -407,8 +398,6 @@ def _cmd_models_info(args: argparse.Namespace) -> None:
 
 
 def _cmd_bop(args: argparse.Namespace) -> None:
-    from .datasets.bop_convert import convert_dataset
-
     operation = EARLIER_NAMES.get(args.to, args.to)
     summary = convert_dataset(Path(args.dataset_dir), Path(args.output_dir), operation, args.frame, args.split,
                               Path(args.models) if args.models else None, _options(args), args.jobs,
@@ -424,8 +413,6 @@ def _cmd_bop(args: argparse.Namespace) -> None:
 
 def _model_paths(items: list[str]) -> list[Path]:
     """Model files named, and the model files of folders named (sorted), each once."""
-    from .io import FORMATS
-
     out: list[Path] = []
     for item in map(Path, items):
         if item.is_dir():
@@ -441,11 +428,6 @@ def _model_paths(items: list[str]) -> list[Path]:
 
 
 def _cmd_review(args: argparse.Namespace) -> None:
-    from .datasets.collection import analyze_collection
-    from .datasets.engine import open_engine
-    from .io import load
-    from .view.review import review_entry, write_review
-
     paths = _model_paths(args.models)
     engine = open_engine(args.jobs, args.scheduler)
     try:
@@ -503,7 +485,7 @@ def main(argv: list[str] | None = None) -> int:
         sys.stderr.write("pimech: input is nested too deeply\n")
         return EXIT_BAD_INPUT
     except Exception as exc:  # a bug of ours: still one line, never a traceback
-        sys.stderr.write(f"pimech: internal error ({type(exc).__name__}: {str(exc)[:200]})\n")
+        sys.stderr.write(f"pimech: {internal_error(exc)}\n")
         return EXIT_FAILED
     return 0
 

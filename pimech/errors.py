@@ -93,3 +93,8 @@ class TooLarge(PimechError):
 
     def _extra(self) -> tuple[Any, ...]:
         return (self.limit,)
+
+
+def internal_error(exc: BaseException) -> str:
+    """How a failure that is not bad input is reported on one line (a bug: the message says so)."""
+    return f"internal error ({type(exc).__name__}: {str(exc)[:200]})"

@@ -25,6 +25,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from . import poses
+from .canonical import canonicalize
 from .errors import OptionError, PoseError
 from .poses import as_rotations
 
@@ -122,8 +123,6 @@ def _convert(report: Report, operation: str, rotation: ArrayLike, translation: A
         return Converted(*report.to_principal(rotation, translation))
     if operation == "to-original":
         return Converted(*report.to_original(rotation, translation))
-    from .canonical import canonicalize
-
     sym = report.require_symmetry()
     ref = None
     if reference is not None:

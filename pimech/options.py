@@ -15,10 +15,10 @@ from typing import TYPE_CHECKING, Any
 
 from .errors import OptionError
 from .mass import MASS_MODELS, check_model, default_model
+from .symmetry.given import GivenSymmetries
 
 if TYPE_CHECKING:
     from .geometry import Geometry
-    from .symmetry.given import GivenSymmetries
 
 
 @dataclass(frozen=True)
@@ -131,8 +131,6 @@ class AnalysisOptions:
             raise OptionError(unknown[0], f"unknown analysis option; known: {', '.join(sorted(names))}")
         given = {k: v for k, v in kwargs.items() if v is not None or k == "inertia"}
         if given.get("symmetries") is not None:
-            from .symmetry.given import GivenSymmetries
-
             given["symmetries"] = GivenSymmetries.from_entry(given["symmetries"])
         return cls(**given)
 

@@ -2,13 +2,16 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import json
+from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from . import poses
+from . import poses, store
+from .cache import open_cache
+from .canonical import canonicalize
 from .errors import OptionError
 from .frame import Frame, FrameSelector, principal_frame
 from .geometry import Geometry
@@ -20,6 +23,8 @@ from .measure import diameter
 from .normalize import Normalization
 from .options import AnalysisOptions
 from .symmetry import SymmetryGroup, detect
+from .symmetry.given import GivenSymmetries
+from .symmetry.known import apply_given
 from .thresholds import ALGORITHM_VERSION
 
 
@@ -98,8 +103,6 @@ class Report:
         holding, per pose, the index into ``symmetry.discrete`` and the angle
         about the continuous axis that were applied.
         """
-        from .canonical import canonicalize
-
         sym = self.require_symmetry()
         result = canonicalize(rotation_pa, sym.discrete, sym.continuous_axes, reference)
         return result if return_symmetry else result.rotation
@@ -159,8 +162,6 @@ class Report:
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> Report:
         """A report from its JSON (e.g. a cached one); the inverse of :meth:`to_dict`."""
-        from .symmetry.given import GivenSymmetries
-
         frame = Frame(np.asarray(d["centroid"], float), np.asarray(d["rotation"], float),
                       np.asarray(d["principal_moments"], float), np.asarray(d["eigen_gaps"], float),
                       d["degeneracy"], d.get("unique_axis"), np.asarray(d.get("origin", d["centroid"]), float))
@@ -194,9 +195,8 @@ def analyze_geometry(geometry: Geometry, options: AnalysisOptions) -> Report:
     group = None
     if opts.symmetry:
         if opts.symmetries is not None:
-            from .symmetry.given import apply_given
-
-            group, frame = apply_given(geometry, frame, selector, size, opts)
+            group, frame = apply_given(geometry, frame, selector, size, opts.symmetries, opts.tolerance,
+                                       opts.detail_area)
         else:
             group, frame = detect(geometry, frame, selector, size, opts.tolerance, opts.detail_area,
                                   opts.angle_step_deg, opts.max_fold)
@@ -256,27 +256,12 @@ def analyze(source: Any, inertia: str | None = None, *, format: str | None = Non
     return _through_cache(geometry, options, cache)
 
 
-#: The ``source`` of a report written to a shared cache: names are never shared.
-SHARED_SOURCE = "<upload>"
-
-
 def _through_cache(geometry: Geometry, options: AnalysisOptions, cache: Any) -> Report:
-    import json
-    from dataclasses import replace
-
-    from .cache import open_cache
-
-    store = open_cache(cache) if isinstance(cache, str) else cache
+    reports = open_cache(cache) if isinstance(cache, str) else cache
     opts = options.resolved(geometry)
-    oid = object_id(geometry, opts.key())
-    body = store.get(oid)
+    body = store.get_report(reports, object_id(geometry, opts.key()))
     if body is not None:
         return replace(Report.from_dict(json.loads(body)), source=geometry.source)
     report = analyze_geometry(geometry, opts)
-    doc = report.to_dict()
-    doc["source"] = SHARED_SOURCE
-    from .view import PREVIEW_KEY, preview
-
-    store.put(PREVIEW_KEY.format(object_id=oid), preview(geometry, report))  # first: a report has its preview
-    store.put(oid, json.dumps(doc, separators=(",", ":")).encode())
+    store.put(reports, store.stored(geometry, report))
     return report

@@ -22,13 +22,6 @@ from .workers import WorkerPool
 T = TypeVar("T")
 
 
-def preview_key(object_id: str) -> str:
-    """Where an object's preview geometry is cached (beside its report)."""
-    from pimech.view import PREVIEW_KEY
-
-    return PREVIEW_KEY.format(object_id=object_id)
-
-
 class CacheUnavailable(Exception):
     """The report cache cannot be reached or written."""
 
@@ -146,12 +139,12 @@ class Analyzer:
                     cached = await self.cache.get(key)  # finished while we were claiming
                     if cached is not None:
                         return cached, False
-                    body, preview = await self.pool.run("pimech_service.tasks:analyze", ident.geometry,
-                                                        ident.options, timeout=self.settings.analysis_timeout_s)
-                    await self.cache.put(preview_key(key), preview)  # first: a stored report has its preview
-                    await self.cache.put(key, body)  # only complete reports are ever written
+                    entry = await self.pool.run("pimech_service.tasks:analyze", ident.geometry, ident.options,
+                                                timeout=self.settings.analysis_timeout_s)
+                    for entry_key, value in entry.writes():  # store's order: only complete reports are read
+                        await self.cache.put(entry_key, value)
                     self.computed += 1
-                    return body, True
+                    return entry.report, True
                 finally:
                     heartbeat.cancel()
                     with contextlib.suppress(CacheUnavailable, asyncio.CancelledError):

@@ -109,5 +109,5 @@ def serve(**overrides: Any) -> None:
         sys.stderr.write(f"pimech: cannot start: {exc}\n")
         raise SystemExit(2) from None
     uvicorn.run(create_app(settings), host=settings.host, port=settings.port, log_level="info",
-                access_log=False, timeout_graceful_shutdown=8, http=protocol_with(settings.header_timeout_s),
-                limit_concurrency=settings.max_connections)
+                access_log=False, timeout_graceful_shutdown=8,
+                http=protocol_with(settings.header_timeout_s, settings.max_connections, settings.retry_after_s))

@@ -1,33 +1,50 @@
-"""uvicorn's h11 protocol with a deadline on request headers.
+"""uvicorn's h11 protocol with a deadline on request headers and a connection limit.
 
 uvicorn cancels its keep-alive timer on every byte received, so headers
 dripped a byte at a time would hold a connection for ever. Here each request's
 headers must be complete within ``header_timeout_s`` of the connection opening
 (or of the previous response): otherwise the client gets a 408 and the
-connection is closed.
+connection is closed. A connection past ``max_connections`` gets a 503
+problem with ``Retry-After`` and is closed (uvicorn's own limit answers plain
+text).
 """
 
 from __future__ import annotations
 
 import asyncio
+import json
 from typing import Any
 
 import h11
 from uvicorn.protocols.http.h11_impl import H11Protocol
 
-_LATE_BODY = b'{"title":"Request Timeout","status":408,"detail":"the request headers did not arrive in time"}'
-LATE = (b"HTTP/1.1 408 Request Timeout\r\ncontent-type: application/problem+json\r\nconnection: close\r\n"
-        b"content-length: %d\r\n\r\n%s" % (len(_LATE_BODY), _LATE_BODY))
+
+def _problem(status: int, title: str, detail: str, headers: str = "") -> bytes:
+    """A whole RFC 9457 response, written before (or instead of) the application."""
+    body = json.dumps({"type": f"https://pimech.dev/problems/{title.lower().replace(' ', '-')}", "title": title,
+                       "status": status, "detail": detail}).encode()
+    head = (f"HTTP/1.1 {status} {title}\r\ncontent-type: application/problem+json\r\nconnection: close\r\n"
+            f"{headers}content-length: {len(body)}\r\n\r\n")
+    return head.encode() + body
+
+
+LATE = _problem(408, "Request Timeout", "the request headers did not arrive in time")
 
 
 class HeaderDeadlineProtocol(H11Protocol):
     """:class:`H11Protocol` whose request headers have a deadline."""
 
     header_timeout_s = 10.0
+    max_connections: int | None = None
+    busy = _problem(503, "Service Unavailable", "too many connections; retry later")
     _header_timer: asyncio.TimerHandle | None = None
 
     def connection_made(self, transport: Any) -> None:
         super().connection_made(transport)
+        if self.max_connections is not None and len(self.connections) > self.max_connections:
+            transport.write(self.busy)
+            transport.close()
+            return
         self._arm()
 
     def connection_lost(self, exc: Exception | None) -> None:
@@ -60,6 +77,10 @@ class HeaderDeadlineProtocol(H11Protocol):
             self.transport.close()
 
 
-def protocol_with(header_timeout_s: float) -> type[HeaderDeadlineProtocol]:
-    """The protocol class with this header deadline (uvicorn instantiates the class itself)."""
-    return type("HeaderDeadlineProtocol", (HeaderDeadlineProtocol,), {"header_timeout_s": header_timeout_s})
+def protocol_with(header_timeout_s: float, max_connections: int | None = None,
+                  retry_after_s: int = 5) -> type[HeaderDeadlineProtocol]:
+    """The protocol class with these limits (uvicorn instantiates the class itself)."""
+    busy = _problem(503, "Service Unavailable", "too many connections; retry later",
+                    f"retry-after: {retry_after_s}\r\n")
+    return type("HeaderDeadlineProtocol", (HeaderDeadlineProtocol,),
+                {"header_timeout_s": header_timeout_s, "max_connections": max_connections, "busy": busy})

@@ -11,9 +11,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any
 
-import orjson
-
-from pimech import poseio
+from pimech import poseio, store
 from pimech.errors import FormatError, GeometryError
 from pimech.geometry import Geometry, make_geometry
 from pimech.hashing import object_id
@@ -22,7 +20,6 @@ from pimech.options import AnalysisOptions
 from pimech.poseio import Limits
 from pimech.poseio.records import parse_json
 from pimech.report import analyze_geometry
-from pimech.view import preview
 
 
 @dataclass(frozen=True)
@@ -42,7 +39,7 @@ class Identified:
     options: AnalysisOptions
 
 
-NAME = "<upload>"  # client-supplied names never reach a shared report
+NAME = store.SHARED_SOURCE  # client-supplied names never reach a shared report
 
 
 def _points(data: bytes) -> tuple[Any, Any]:
@@ -74,11 +71,9 @@ def identify(upload: Upload, option_values: dict[str, Any]) -> Identified:
     return Identified(object_id(geometry, options.key()), geometry, options)
 
 
-def analyze(geometry: Geometry, options: AnalysisOptions) -> tuple[bytes, bytes]:
-    """The report JSON (compact) and its preview (the page's decimated geometry)."""
-
-    report = analyze_geometry(geometry, options)
-    return orjson.dumps(report.to_dict(), option=orjson.OPT_SERIALIZE_NUMPY), preview(geometry, report)
+def analyze(geometry: Geometry, options: AnalysisOptions) -> store.Stored:
+    """The report's cache entries: its JSON and its preview (:mod:`pimech.store`)."""
+    return store.stored(geometry, analyze_geometry(geometry, options))
 
 
 # ------------------------------------------------------------------------ poses

@@ -25,6 +25,7 @@ from typing import Any
 
 import numpy as np
 
+import pimech
 from pimech.poseio import POSE_FORMATS
 from pimech.process import configure_process, spawn_context
 
@@ -77,8 +78,6 @@ def _worker_main(conn: Connection, parent: int) -> None:
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # the server decides when workers stop
     configure_process()
     import open3d  # noqa: F401  (pay the import before the first request)
-
-    import pimech
 
     # Everything a first task would pay once (task modules, lazy imports,
     # Open3D's scenes) is paid before the worker counts as ready: a task's

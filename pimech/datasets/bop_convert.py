@@ -37,7 +37,7 @@ from numpy.typing import NDArray
 
 from .. import poseio
 from ..bop import model_files, model_info
-from ..errors import OptionError, OutputError, PoseError
+from ..errors import OptionError, OutputError, PoseError, internal_error
 from ..files import read_regular
 from ..labels import FRAMES, OPERATIONS
 from ..poseio import UNLIMITED, Update, records
@@ -252,7 +252,7 @@ def _convert_scenes(work: Any, jobs: int | None, summary: ConvertSummary, progre
         for _, res, error in local.map_unordered(convert_scene, work):
             if error is not None:
                 summary.failed_scenes += 1
-                summary.failures.append(f"internal error ({type(error).__name__}: {str(error)[:200]})")
+                summary.failures.append(internal_error(error))
             elif res.error is not None:
                 summary.failed_scenes += 1
                 summary.failures.append(res.error)

@@ -10,7 +10,6 @@ model.
 
 from __future__ import annotations
 
-import hashlib
 import json
 import time
 from collections.abc import Callable
@@ -18,35 +17,21 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
+from .. import store
 from ..bop import model_files, model_info
 from ..cache import ReportCache
-from ..errors import PimechError
+from ..errors import PimechError, internal_error
 from ..io import load_bytes, read_file
 from ..options import AnalysisOptions
-from ..report import SHARED_SOURCE, Report, analyze_geometry
+from ..report import Report, analyze_geometry
 from ..symmetry.given import GivenSymmetries, override_for
-from ..thresholds import ALGORITHM_VERSION
-from ..view import PREVIEW_KEY, preview
 from .engine import Engine, LocalEngine
 
 
-def analyze_bytes(data: bytes, fmt: str, name: str, options: AnalysisOptions) -> tuple[str, bytes, bytes]:
-    """Worker task: ``(object id, report JSON, preview)`` of one model file's bytes."""
+def analyze_bytes(data: bytes, fmt: str, name: str, options: AnalysisOptions, alias: str) -> store.Stored:
+    """Worker task: the cache entries of one model file's bytes."""
     geometry = load_bytes(data, fmt, name)
-    report = analyze_geometry(geometry, options)
-    doc = report.to_dict()
-    doc["source"] = SHARED_SOURCE
-    return report.object_id, json.dumps(doc, separators=(",", ":")).encode(), preview(geometry, report)
-
-
-def content_alias(data: bytes, fmt: str, options: AnalysisOptions) -> str:
-    """The cache key that maps a file's content and the options to its object id."""
-    h = hashlib.sha256()
-    for part in (ALGORITHM_VERSION, json.dumps(options.key(), sort_keys=True), fmt):
-        h.update(part.encode())
-        h.update(b"\0")
-    h.update(data)
-    return f"alias-{h.hexdigest()[:40]}"
+    return store.stored(geometry, analyze_geometry(geometry, options), alias)
 
 
 @dataclass
@@ -117,28 +102,23 @@ def analyze_collection(files: list[tuple[int, Path]], options: AnalysisOptions, 
             except PimechError as exc:
                 fail(path, str(exc))
                 continue
-            alias = content_alias(data, fmt, opts)
-            if cache is not None:
-                oid = cache.get(alias)
-                body = cache.get(oid.decode()) if oid is not None else None
-                if body is not None:
-                    out.cached += 1
-                    finish(number, body)
-                    continue
-            yield (number, path, alias), (data, fmt, str(path), opts)
+            alias = store.alias_key(data, fmt, opts)
+            body = None if cache is None else store.get_by_alias(cache, alias)
+            if body is not None:
+                out.cached += 1
+                finish(number, body)
+                continue
+            yield (number, path), (data, fmt, str(path), opts, alias)
 
     try:
-        for (number, path, alias), result, error in engine.map_unordered(analyze_bytes, pending()):
+        for (number, path), entry, error in engine.map_unordered(analyze_bytes, pending()):
             if error is not None:
                 fail(path, _describe(error))
                 continue
-            oid, body, shown = result
             if cache is not None:  # persisted as it arrives: a killed run resumes from here
-                cache.put(PREVIEW_KEY.format(object_id=oid), shown)
-                cache.put(oid, body)
-                cache.put(alias, oid.encode())
+                store.put(cache, entry)
             out.computed += 1
-            finish(number, body)
+            finish(number, entry.report)
     finally:
         if bar is not None:
             bar.close()
@@ -151,7 +131,7 @@ def _describe(error: BaseException | None) -> str:
         return ""
     if isinstance(error, PimechError):
         return str(error)
-    return f"internal error ({type(error).__name__}: {str(error)[:200]})"
+    return internal_error(error)
 
 
 def progress_bar(total: int, unit: str) -> Any:

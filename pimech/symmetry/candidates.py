@@ -117,8 +117,6 @@ def critical_directions(selector: FrameSelector, starts: int = 240) -> NDArray[n
     step, not an error), is capped at 0.2 rad, and directions are returned
     sorted by how far their profile value is from the mean (most distinct first).
     """
-    from ..thresholds import thresholds
-
     kappa = thresholds.sphere_kappa
     n = fibonacci_sphere(starts)
     stride = max(1, selector.dirs.shape[0] // 2500)

@@ -30,7 +30,7 @@ from itertools import permutations
 import numpy as np
 from numpy.typing import NDArray
 
-from ..frame import Frame, FrameSelector
+from ..frame import Frame, FrameSelector, perpendicular_basis
 from ..geometry import Geometry
 from ..rotations import axis_angle, nearest_rotation, rotation_angle, rotation_axis
 from ..thresholds import thresholds
@@ -87,7 +87,7 @@ class Problem:
 
     @classmethod
     def create(cls, geometry: Geometry, frame: Frame, selector: FrameSelector, diameter: float, tolerance: float,
-               angle_step_deg: float, max_fold: int) -> Problem:
+               angle_step_deg: float = 5.0, max_fold: int = 24) -> Problem:
         return cls(geometry, frame, selector, diameter, SurfaceOracle(geometry, frame.centroid), tolerance,
                    angle_step_deg, max_fold)
 
@@ -169,8 +169,6 @@ class _Detection:
 
     def _c2_frames(self, u: NDArray[np.float64], col: int) -> list[NDArray[np.float64]]:
         """In-plane axes of a 2-fold axis: the principal axes of the inertia across it."""
-        from ..frame import perpendicular_basis
-
         p, q = perpendicular_basis(u)
         basis = np.stack([p, q], axis=1)
         tensor = self.frame.rotation @ np.diag(self.frame.moments) @ self.frame.rotation.T
@@ -303,6 +301,30 @@ class _Detection:
                         cands.append(nearest_rotation(np.stack([z, x, y], axis=1)))
         return self.selector.best(cands)
 
+    def framed(self, name: str, elements: list[NDArray[np.float64]], axes: list[NDArray[np.float64]],
+               origin: NDArray[np.float64]) -> tuple[SymmetryGroup, Frame]:
+        """A known group (no axis tests) framed the way a detected one is."""
+        self.tests = []
+        if name in ("SO3", "C1"):
+            return self.group(name, elements, axes if name == "SO3" else [], self.v, origin)
+        if axes:
+            main = Verdict(Line(axes[0], origin), "continuous", None)
+            flip = None if len(elements) == 1 else Verdict(Line(rotation_axis(elements[1]), origin), "discrete", 2)
+            return self.axial(main, flip)
+        if name in ("T", "O", "I"):
+            return self.group(name, elements, [], self._polyhedral_frame(elements), origin)
+        if name == "D2":
+            dirs = nearest_rotation(np.stack([rotation_axis(e) for e in elements[1:4]], axis=1))
+            return self.group("D2", elements, [], self._d2_frame(dirs), origin)
+        n = int(name[1:])
+        angles = rotation_angle(np.array(elements[1:]))
+        u = rotation_axis(elements[1 + int(np.argmin(np.abs(angles - 2 * np.pi / n)))])
+        flip = None
+        if name.startswith("D"):
+            flip_el = next(e for e in elements[1:] if abs(float(rotation_axis(e) @ u)) < 1e-3)
+            flip = Verdict(Line(rotation_axis(flip_el), origin), "discrete", 2)
+        return self.axial(Verdict(Line(u, origin), "discrete", n), flip)
+
     # ------------------------------------------------------------------- run
     def run(self) -> tuple[SymmetryGroup, Frame]:
         eye = np.eye(3)
@@ -347,6 +369,24 @@ class _Detection:
                 return wider
             self.tests = kept
         return result
+
+
+def frame_group(problem: Problem, rule: Rule, name: str, elements: list[NDArray[np.float64]],
+                axes: list[NDArray[np.float64]], origin: NDArray[np.float64]) -> tuple[SymmetryGroup, Frame]:
+    """A known group in the PA frame that follows it, as :func:`detect` frames a detected one.
+
+    Parameters
+    ----------
+    name : str
+        The group's name (:func:`pimech.symmetry.groups.name_of`).
+    elements : list of (3, 3) float
+        Its discrete rotations (identity first), about ``origin``, in the model's axes.
+    axes : list of (3,) float
+        Its continuous axes (one for ``C_inf``/``D_inf``, three for ``SO3``).
+    origin : (3,) float
+        Its fixed point relative to the centroid (the new PA origin).
+    """
+    return _Detection(problem, rule).framed(name, elements, axes, origin)
 
 
 def detect(geometry: Geometry, frame: Frame, selector: FrameSelector, diameter: float, tolerance: float,

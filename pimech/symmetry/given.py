@@ -22,15 +22,13 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..errors import OptionError
-from ..rotations import axis_angle, nearest_rotation, rotation_angle, rotation_axis
+from ..io import read_file
+from ..rotations import nearest_rotation
 from ..thresholds import thresholds
-from .groups import close_group, name_of
+from .refine import Line
 
 if TYPE_CHECKING:
-    from ..frame import Frame, FrameSelector
-    from ..geometry import Geometry
-    from ..options import AnalysisOptions
-    from .result import SymmetryGroup
+    pass
 
 
 
@@ -179,8 +177,6 @@ class GivenSymmetries:
         one per angle of ``angles_deg`` about each continuous axis (angles that
         are no divisor of 360°, so no finite subgroup passes for the axis).
         """
-        from .refine import Line
-
         origin = np.asarray(origin, dtype=np.float64)
         out = []
         for rot, t in self.transforms():
@@ -201,8 +197,6 @@ class GivenSymmetries:
 
 
 def _read_json(path: str | Path) -> Any:
-    from ..io import read_file
-
     where = str(path)
     text = read_file(path, limit=64 * 1024 * 1024, where=where, error=OptionError)
     try:
@@ -233,148 +227,3 @@ def override_for(table: dict[str, GivenSymmetries] | None, obj_id: int | None, s
     """The entry of ``table`` for a model: by obj id, else by file stem; ``None`` when it has none."""
     key = _key_of(table or {}, obj_id, stem)
     return None if key is None else (table or {})[key]
-
-
-def _check_near(transforms: list[tuple[NDArray[np.float64], NDArray[np.float64]]],
-                conts: list[tuple[NDArray[np.float64], NDArray[np.float64]]], centroid: NDArray[np.float64],
-                diameter: float) -> None:
-    """Refuse a given axis that passes farther than ``given_max_offset`` diameters from the centroid."""
-    limit = thresholds.given_max_offset * diameter
-    distances = []
-    for r, t in transforms:
-        # The point of the transform's axis nearest the centroid (minimum-norm least squares).
-        local = t - (np.eye(3) - r) @ centroid
-        if np.allclose(r, np.eye(3), atol=thresholds.given_closure_atol):
-            distances.append(float(np.linalg.norm(local)))  # a pure translation moves every point by |t|
-        else:
-            distances.append(float(np.linalg.norm(np.linalg.lstsq(np.eye(3) - r, local, rcond=1e-10)[0])))
-    distances += [float(np.linalg.norm((np.eye(3) - np.outer(a, a)) @ (o - centroid))) for a, o in conts]
-    names = [f"symmetries_discrete[{k}]" for k in range(len(transforms))]
-    names += [f"symmetries_continuous[{k}]" for k in range(len(conts))]
-    for name, far in zip(names, distances, strict=True):
-        if not far <= limit:
-            raise OptionError(f"symmetries: {name}", f"its axis passes {far:.3g} from the model's centroid, more "
-                                                     f"than {thresholds.given_max_offset:g} diameter "
-                                                     f"({limit:.3g}): wrong units or frame?")
-
-
-def _fixed_point(transforms: list[tuple[NDArray[np.float64], NDArray[np.float64]]],
-                 conts: list[tuple[NDArray[np.float64], NDArray[np.float64]]], centroid: NDArray[np.float64],
-                 diameter: float) -> NDArray[np.float64]:
-    """The point fixed by every given element nearest the centroid, relative to it.
-
-    ``(I − R) p = t`` for every transform, ``p`` on every continuous axis:
-    least squares in ``p − c``, minimum norm.
-    """
-    rows, rhs = [], []
-    for r, t in transforms:
-        rows.append(np.eye(3) - r)
-        rhs.append(t - (np.eye(3) - r) @ centroid)
-    for a, o in conts:
-        proj = np.eye(3) - np.outer(a, a)
-        rows.append(proj)
-        rhs.append(proj @ (o - centroid))
-    if not rows:
-        return np.zeros(3)
-    a_mat, b_vec = np.concatenate(rows), np.concatenate(rhs)
-    delta = np.asarray(np.linalg.lstsq(a_mat, b_vec, rcond=1e-10)[0], dtype=np.float64)
-    residual = float(np.abs(a_mat @ delta - b_vec).max())
-    if residual > thresholds.given_fixed_point * diameter:
-        raise OptionError("symmetries", f"the given transforms share no fixed point (off by {residual:.3g}, "
-                                        f"more than {thresholds.given_fixed_point:g} of the diameter)")
-    return delta
-
-
-def _closed_group(rotations: list[NDArray[np.float64]], conts: list[tuple[NDArray[np.float64], NDArray[np.float64]]]
-                  ) -> tuple[str, list[NDArray[np.float64]], list[NDArray[np.float64]]]:
-    """``(name, elements, continuous axes)`` of the group the given elements generate."""
-    if len(conts) >= 2 and any(abs(float(conts[0][0] @ a)) < 1 - 1e-6 for a, _ in conts[1:]):
-        return "SO3", [np.eye(3)], [np.eye(3)[i] for i in range(3)]
-    if conts:
-        axis = conts[0][0]
-        # With a continuous axis only a flip of the axis adds anything (D_inf).
-        flips = [r for r in rotations if float((r @ axis) @ axis) < -0.5]
-        elements = [np.eye(3)] + ([axis_angle(rotation_axis(flips[0]), np.pi)] if flips else [])
-        return name_of(elements, [axis]), elements, [axis]
-    closed = close_group(rotations, limit=thresholds.given_max_order, atol=thresholds.given_closure_atol)
-    if closed is None:
-        raise OptionError("symmetries", f"the given rotations generate more than {thresholds.given_max_order} "
-                                        "elements: they do not form a finite group")
-    return name_of(closed, []), closed, []
-
-
-def _framed(det: Any, name: str, elements: list[NDArray[np.float64]], axes: list[NDArray[np.float64]],
-            origin: NDArray[np.float64]) -> tuple[SymmetryGroup, Frame]:
-    """The group framed the way detection frames a detected one."""
-    from .refine import Line
-    from .search import Verdict
-
-    det.tests = []
-    if name in ("SO3", "C1"):
-        return det.group(name, elements, axes if name == "SO3" else [], det.v, origin)
-    if axes:
-        main = Verdict(Line(axes[0], origin), "continuous", None)
-        flip = None if len(elements) == 1 else Verdict(Line(rotation_axis(elements[1]), origin), "discrete", 2)
-        return det.axial(main, flip)
-    if name in ("T", "O", "I"):
-        return det.group(name, elements, [], det._polyhedral_frame(elements), origin)
-    if name == "D2":
-        dirs = nearest_rotation(np.stack([rotation_axis(e) for e in elements[1:4]], axis=1))
-        return det.group("D2", elements, [], det._d2_frame(dirs), origin)
-    n = int(name[1:])
-    angles = rotation_angle(np.array(elements[1:]))
-    u = rotation_axis(elements[1 + int(np.argmin(np.abs(angles - 2 * np.pi / n)))])
-    flip = None
-    if name.startswith("D"):
-        flip_el = next(e for e in elements[1:] if abs(float(rotation_axis(e) @ u)) < 1e-3)
-        flip = Verdict(Line(rotation_axis(flip_el), origin), "discrete", 2)
-    return det.axial(Verdict(Line(u, origin), "discrete", n), flip)
-
-
-def _measured(det: Any, transforms: list[tuple[NDArray[np.float64], NDArray[np.float64]]],
-              conts: list[tuple[NDArray[np.float64], NDArray[np.float64]]], centroid: NDArray[np.float64]
-              ) -> list[dict[str, Any]]:
-    """How well each given element holds on the model (the rule's statistics and margin)."""
-    from .refine import Line
-
-    measured = []
-    for k, (r, t) in enumerate(transforms):
-        # x ↦ R x + t (local) is R about its fixed point; measure it as given.
-        local = t + r @ centroid - centroid
-        fixed = np.asarray(np.linalg.lstsq(np.eye(3) - r, local, rcond=1e-10)[0], dtype=np.float64)
-        stats = det.rule.statistics(det.oracle.deviations(r[None], fixed[None], "fine"))
-        margin = float(det.rule.margin(stats)[0])
-        measured.append({"element": f"symmetries_discrete[{k}]", "mean": float(stats.mean[0]),
-                         "outside": float(stats.outside[0]), "margin": margin, "holds": margin > 0})
-    for k, (a, o) in enumerate(conts):
-        rot, cen = Line(a, o - centroid).rotations(np.radians(np.array(thresholds.generic_angles_deg)))
-        stats = det.rule.statistics(det.oracle.deviations(rot, cen, "fine"))
-        margins = det.rule.margin(stats)
-        worst = int(np.argmin(margins))
-        measured.append({"element": f"symmetries_continuous[{k}]", "mean": float(stats.mean[worst]),
-                         "outside": float(stats.outside[worst]), "margin": float(margins[worst]),
-                         "holds": bool(margins.min() > 0)})
-    return measured
-
-
-def apply_given(geometry: Geometry, frame: Frame, selector: FrameSelector, diameter: float,
-                options: AnalysisOptions) -> tuple[SymmetryGroup, Frame]:
-    """The given group in the PA frame that follows it, with each element measured."""
-    from dataclasses import replace
-
-    from .detect import Problem, _Detection
-
-    given = options.symmetries
-    assert given is not None
-    problem = Problem.create(geometry, frame, selector, diameter, options.tolerance, options.angle_step_deg,
-                             options.max_fold)
-    det = _Detection(problem, problem.rule(options.detail_area))
-    centroid = frame.centroid
-    transforms = given.transforms()
-    conts = [(np.asarray(a, dtype=np.float64), np.asarray(o, dtype=np.float64)) for a, o in given.continuous]
-    _check_near(transforms, conts, centroid, diameter)
-    origin = _fixed_point(transforms, conts, centroid, diameter)  # local, like the detector's lines
-    name, elements, axes = _closed_group([r for r, _ in transforms], conts)
-    group, new_frame = _framed(det, name, elements, axes, origin)
-    measured = _measured(det, transforms, conts, centroid)
-    return replace(group, source="given", given=measured, reason="given by a person"), new_frame

@@ -24,8 +24,9 @@ from numpy.typing import NDArray
 from ..bop import object_number
 from ..files import write_atomic
 from ..geometry import Geometry
+from ..preview import preview, read_preview
 from ..symmetry.given import GivenSymmetries
-from . import fill, preview, read_preview
+from . import fill
 
 #: Faces (or points) of a model on the review page: enough to see a handle,
 #: light enough for a page of dozens of models.

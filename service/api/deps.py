@@ -118,10 +118,13 @@ async def report_object(state: Any, object_id: str) -> Report:
     return report
 
 
+#: What an object's id names (its report, preview, page, BOP entry) never changes.
+IMMUTABLE = {"Cache-Control": "public, max-age=31536000, immutable"}
+
+
 def report_headers(object_id: str) -> dict[str, str]:
     # A report never changes for its id: the id is a strong validator.
-    return {"ETag": f'"{object_id}"', "Cache-Control": "public, max-age=31536000, immutable",
-            "Location": f"/v1/objects/{object_id}"}
+    return {"ETag": f'"{object_id}"', **IMMUTABLE, "Location": f"/v1/objects/{object_id}"}
 
 
 def etag_matches(header: str | None, object_id: str) -> bool:

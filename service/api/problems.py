@@ -21,6 +21,7 @@ from starlette.exceptions import HTTPException as StarletteHTTPException
 from starlette.requests import ClientDisconnect
 
 from pimech.errors import BudgetError, FormatError, MalformedPoses, PimechError, PoseError, TooLarge
+from pimech.io import FORMATS
 
 from ..analysis import CacheUnavailable
 from ..workers import QueueFull, TaskTimeout, WorkerCrashed
@@ -53,9 +54,16 @@ def problem_response(status: int, detail: str, headers: dict[str, str] | None = 
     return JSONResponse(body, status_code=status, media_type=PROBLEM, headers=headers)
 
 
-def as_problem(exc: BaseException, retry_after_s: int = 5) -> Problem | None:
+def respond(problem: Problem, retry_after_s: int) -> JSONResponse:
+    """The response of ``problem``; every 503 says when to retry (one place for ``Retry-After``)."""
+    headers = dict(problem.headers)
+    if problem.status == 503:
+        headers.setdefault("Retry-After", str(retry_after_s))
+    return problem_response(problem.status, problem.detail, headers, **problem.extensions)
+
+
+def as_problem(exc: BaseException) -> Problem | None:
     """The problem for an exception of the layers below, or ``None`` if unexpected."""
-    busy = {"Retry-After": str(retry_after_s)}
     if isinstance(exc, Problem):
         return exc
     if isinstance(exc, MalformedPoses):
@@ -63,8 +71,6 @@ def as_problem(exc: BaseException, retry_after_s: int = 5) -> Problem | None:
     if isinstance(exc, TooLarge):
         return Problem(413, str(exc), limit=exc.limit)
     if isinstance(exc, FormatError):
-        from pimech.io import FORMATS
-
         return Problem(415, str(exc), supported_formats=list(FORMATS))
     if isinstance(exc, PoseError):
         return Problem(422, str(exc), index=exc.index)
@@ -76,13 +82,13 @@ def as_problem(exc: BaseException, retry_after_s: int = 5) -> Problem | None:
         return Problem(422, f"the analysis exceeded its budget of {exc.seconds:g} s and was stopped",
                        limit=exc.seconds)
     if isinstance(exc, BodiesBusy):
-        return Problem(503, "the service is receiving too many uploads at once; retry later", headers=busy)
+        return Problem(503, "the service is receiving too many uploads at once; retry later")
     if isinstance(exc, QueueFull):
-        return Problem(503, "the analysis queue is full; retry later", headers=busy)
+        return Problem(503, "the analysis queue is full; retry later")
     if isinstance(exc, WorkerCrashed):
-        return Problem(503, "the analysis worker stopped (out of memory?); retry later", headers=busy)
+        return Problem(503, "the analysis worker stopped (out of memory?); retry later")
     if isinstance(exc, CacheUnavailable):
-        return Problem(503, f"the report cache is unavailable ({exc})", headers=busy)
+        return Problem(503, f"the report cache is unavailable ({exc})")
     if isinstance(exc, RecursionError):
         return Problem(400, "the body is nested too deeply")
     if isinstance(exc, MemoryError):
@@ -95,8 +101,8 @@ class LastResort:
     exception becomes a 500 problem here, so the server never answers plain
     text nor drops a keep-alive connection."""
 
-    def __init__(self, app: Any, telemetry: Any) -> None:
-        self.app, self.telemetry = app, telemetry
+    def __init__(self, app: Any, telemetry: Any, retry_after_s: int) -> None:
+        self.app, self.telemetry, self.retry_after_s = app, telemetry, retry_after_s
 
     async def __call__(self, scope: Any, receive: Any, send: Any) -> None:
         if scope["type"] != "http":
@@ -124,27 +130,16 @@ class LastResort:
                 problem = Problem(500, f"an unexpected error occurred (error id {error_id})", error_id=error_id)
             if started[0]:  # too late for a response: the status is already sent
                 return
-            response = problem_response(problem.status, problem.detail, problem.headers, **problem.extensions)
-            await response(scope, receive, send)
+            await respond(problem, self.retry_after_s)(scope, receive, send)
 
 
 def install(app: FastAPI, telemetry: Any, retry_after_s: int) -> None:
-    @app.exception_handler(Problem)
-    async def _problem(request: Request, exc: Problem) -> JSONResponse:
-        return problem_response(exc.status, exc.detail, exc.headers, **exc.extensions)
-
-    @app.exception_handler(PimechError)
-    async def _pimech(request: Request, exc: PimechError) -> JSONResponse:
-        p = as_problem(exc, retry_after_s)
-        assert p is not None
-        return problem_response(p.status, p.detail, p.headers, **p.extensions)
-
-    for kind in (QueueFull, TaskTimeout, WorkerCrashed, CacheUnavailable, BodiesBusy):
+    for kind in (Problem, PimechError, QueueFull, TaskTimeout, WorkerCrashed, CacheUnavailable, BodiesBusy):
         @app.exception_handler(kind)
-        async def _backend(request: Request, exc: Exception) -> JSONResponse:
-            p = as_problem(exc, retry_after_s)
+        async def _known(request: Request, exc: Exception) -> JSONResponse:
+            p = as_problem(exc)
             assert p is not None
-            return problem_response(p.status, p.detail, p.headers, **p.extensions)
+            return respond(p, retry_after_s)
 
     @app.exception_handler(StarletteHTTPException)
     async def _http(request: Request, exc: StarletteHTTPException) -> JSONResponse:
@@ -159,4 +154,4 @@ def install(app: FastAPI, telemetry: Any, retry_after_s: int) -> None:
         status = 400 if any(e.get("type") == "json_invalid" for e in exc.errors()) else 422
         return problem_response(status, f"{where}: {first['msg']}", errors=errors)
 
-    app.add_middleware(LastResort, telemetry=telemetry)
+    app.add_middleware(LastResort, telemetry=telemetry, retry_after_s=retry_after_s)

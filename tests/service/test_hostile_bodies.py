@@ -249,7 +249,9 @@ def test_connections_past_the_limit_get_503(tmp_path):
         held_open.append(upload_in_progress())  # now 4 of 5: a new connection makes 5, over the limit
         with socket.create_connection(("127.0.0.1", server.port)) as s:
             s.sendall(b"GET /healthz HTTP/1.1\r\nHost: x\r\n\r\n")
-            assert answer_of(s).startswith(b"HTTP/1.1 503")
+            answer = answer_of(s)
+            assert answer.startswith(b"HTTP/1.1 503") and b"application/problem+json" in answer, answer
+            assert b"retry-after: 5" in answer and b"too many connections" in answer
         for s in held_open:
             s.close()
         wait_until(lambda: held(server) == 0, what="the bodies freed")

@@ -13,7 +13,8 @@ import numpy as np
 import pytest
 
 import pimech
-from pimech.view import AXIS_COLOURS, PREVIEW_FACES, preview, read_preview
+from pimech.preview import PREVIEW_FACES, preview, read_preview
+from pimech.view import AXIS_COLOURS
 from tests.support import shapes
 from tests.support.browser import PAGE_TIMEOUT_MS, open_page
 from tests.support.png import pixel_stats

@@ -22,11 +22,11 @@ async def healthz() -> dict[str, str]:
 async def readyz(analyzer: AnalyzerDep, cache: CacheDep) -> dict[str, str]:
     """Workers are started and the cache can be written."""
     if not analyzer.ready:
-        raise Problem(503, "analysis workers are starting", headers={"Retry-After": "2"})
+        raise Problem(503, "analysis workers are starting")
     try:
         await cache.writable()
     except CacheUnavailable as exc:
-        raise Problem(503, f"the cache cannot be written ({exc})", headers={"Retry-After": "5"}) from None
+        raise Problem(503, f"the cache cannot be written ({exc})") from None
     return {"status": "ready"}
 
 

@@ -13,6 +13,7 @@ from pimech.io import FORMATS
 from pimech.options import AnalysisOptions
 
 from ...analysis import with_disconnect
+from ...workers import TaskTimeout
 from ..bodies import model_upload, read_limited
 from ..deps import (
     AnalyzerDep,
@@ -98,8 +99,6 @@ async def create_object(
         ident = await with_disconnect(request.is_disconnected, analyzer.identify(upload, options))
         report, computed = await with_disconnect(request.is_disconnected, analyzer.report(ident))
     except Exception as exc:
-        from ...workers import TaskTimeout
-
         if isinstance(exc, TaskTimeout):
             telemetry.timeouts.inc()
         raise

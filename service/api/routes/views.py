@@ -12,16 +12,15 @@ from fastapi import APIRouter, Request, Response
 from fastapi.openapi.docs import get_redoc_html, get_swagger_ui_html
 from fastapi.responses import FileResponse, HTMLResponse
 
-from pimech import view
+from pimech import preview, view
 from pimech.bop import model_info
+from pimech.store import preview_key
 
-from ...analysis import preview_key
-from ..deps import ObjectId, report_object
+from ..deps import IMMUTABLE, ObjectId, report_object
 from ..docs import PROBLEM_RESPONSES
 from ..problems import Problem
 
 router = APIRouter(tags=["views"])
-IMMUTABLE = {"Cache-Control": "public, max-age=31536000, immutable"}
 #: The report page runs only this service's scripts, talks only to it and is
 #: framed by nobody; Plotly sets inline styles, and downloads are blob: links.
 PAGE_POLICY = {"Content-Security-Policy": "default-src 'none'; script-src 'self'; style-src 'self' "
@@ -65,7 +64,7 @@ async def get_preview(object_id: ObjectId, request: Request, format: PreviewForm
     data = await _preview(request, object_id)
     if format == PreviewFormat.ply:
         return Response(data, media_type="model/ply", headers=IMMUTABLE)
-    return Response(view.glb_bytes(data), media_type="model/gltf-binary", headers=IMMUTABLE)
+    return Response(preview.glb_bytes(data), media_type="model/gltf-binary", headers=IMMUTABLE)
 
 
 @router.get("/v1/objects/{object_id}/bop", operation_id="get_bop_entry", responses=PROBLEM_RESPONSES)

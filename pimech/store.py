@@ -1,0 +1,96 @@
+"""Reports in the report cache (:mod:`pimech.cache`): one place for the keys,
+the serialisation, the shared source name and the write order.
+
+Keys (the same in SQLite and in Redis, where the backend adds
+``pimech:report:``):
+
+``<object id>``
+    the report, compact JSON, its ``source`` :data:`SHARED_SOURCE`;
+``preview-<object id>``
+    its preview (:mod:`pimech.preview`), binary PLY;
+``alias-<40 hex>``
+    the object id of a model file's content analysed with given options
+    (:func:`alias_key`), so a batch job skips a file without parsing it.
+
+The preview is written first and the report last: a report found in the
+cache always has its preview. The CLI, the batch jobs and the service all
+write through :func:`put`, and by default share one cache file
+(:func:`pimech.cache.default_cache_url`).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from collections.abc import Iterator
+from dataclasses import dataclass
+from typing import Any
+
+from .geometry import Geometry
+from .options import AnalysisOptions
+from .preview import preview
+from .thresholds import ALGORITHM_VERSION
+
+#: The ``source`` of a report written to a shared cache: client names are never shared.
+SHARED_SOURCE = "<upload>"
+PREVIEW_PREFIX = "preview-"
+ALIAS_PREFIX = "alias-"
+
+
+def preview_key(object_id: str) -> str:
+    return PREVIEW_PREFIX + object_id
+
+
+def alias_key(data: bytes, fmt: str, options: AnalysisOptions) -> str:
+    """The key that maps a file's content, format and options to its object id."""
+    h = hashlib.sha256()
+    for part in (ALGORITHM_VERSION, json.dumps(options.key(), sort_keys=True), fmt):
+        h.update(part.encode())
+        h.update(b"\0")
+    h.update(data)
+    return f"{ALIAS_PREFIX}{h.hexdigest()[:40]}"
+
+
+def report_json(report: Any) -> bytes:
+    """A report as the cache stores it: compact JSON, under the shared source name."""
+    doc = report.to_dict()
+    doc["source"] = SHARED_SOURCE
+    return json.dumps(doc, separators=(",", ":")).encode()
+
+
+@dataclass(frozen=True)
+class Stored:
+    """What one analysis puts in the cache (made in a worker, written by the driver)."""
+
+    object_id: str
+    report: bytes
+    preview: bytes
+    alias: str | None = None
+
+    def writes(self) -> Iterator[tuple[str, bytes]]:
+        """``(key, value)`` in the order they must be written: the report last."""
+        yield preview_key(self.object_id), self.preview
+        yield self.object_id, self.report
+        if self.alias is not None:
+            yield self.alias, self.object_id.encode()
+
+
+def stored(geometry: Geometry, report: Any, alias: str | None = None) -> Stored:
+    """The cache entries of ``report``, analysed from ``geometry``."""
+    return Stored(report.object_id, report_json(report), preview(geometry, report), alias)
+
+
+def put(cache: Any, entry: Stored) -> None:
+    """Write ``entry`` into ``cache`` (a :class:`~pimech.cache.ReportCache`)."""
+    for key, value in entry.writes():
+        cache.put(key, value)
+
+
+def get_report(cache: Any, object_id: str) -> bytes | None:
+    return cache.get(object_id)
+
+
+def get_by_alias(cache: Any, alias: str) -> bytes | None:
+    """The report a file's alias points to, or ``None``."""
+    oid = cache.get(alias)
+    return None if oid is None else cache.get(oid.decode())
