@@ -202,8 +202,9 @@ def _add_models_info(sub: Any) -> None:
     add_review_flags(m)
 
 
-#: ``bop convert --to``'s first names (the labels each operation writes), still read.
-EARLIER_NAMES = {"principal": "to-principal", "canonical": "canonicalize", "original": "to-original"}
+#: ``bop convert --to`` names the labels each operation writes (the flag's words; the library
+#: speaks operations).
+LABELS = {"principal": "to-principal", "canonical": "canonicalize", "original": "to-original"}
 
 
 def _add_bop(sub: Any) -> None:
@@ -212,9 +213,8 @@ def _add_bop(sub: Any) -> None:
     c = bsub.add_parser("convert", help="convert every scene_gt.json of a BOP dataset")
     c.add_argument("dataset_dir")
     c.add_argument("output_dir")
-    c.add_argument("--to", required=True, choices=[*OPERATIONS, *EARLIER_NAMES], metavar="OPERATION",
-                   help=f"the operation: {', '.join(OPERATIONS)} (or the labels' names "
-                        f"{', '.join(EARLIER_NAMES)})")
+    c.add_argument("--to", required=True, choices=[*LABELS, *OPERATIONS], metavar="LABELS",
+                   help=f"the labels to write: {', '.join(LABELS)} (or the operation: {', '.join(OPERATIONS)})")
     c.add_argument("--frame", choices=list(FRAMES), default=None,
                    help="frame of canonical labels (default: model, usable with the dataset's models)")
     c.add_argument("--split", action="append", default=None, metavar="NAME",
@@ -398,7 +398,7 @@ def _cmd_models_info(args: argparse.Namespace) -> None:
 
 
 def _cmd_bop(args: argparse.Namespace) -> None:
-    operation = EARLIER_NAMES.get(args.to, args.to)
+    operation = LABELS.get(args.to, args.to)
     summary = convert_dataset(Path(args.dataset_dir), Path(args.output_dir), operation, args.frame, args.split,
                               Path(args.models) if args.models else None, _options(args), args.jobs,
                               args.scheduler, _cache(args), args.resume, progress=not args.quiet,

@@ -25,6 +25,7 @@ from numpy.typing import ArrayLike, NDArray
 from .canonical import best_element
 from .poses import as_rotations
 from .rotations import axis_angle
+from .symmetry.given import GivenSymmetries
 from .thresholds import thresholds
 
 #: Points per chunk of the (N, n) distance arrays (bounds memory).
@@ -43,12 +44,12 @@ class Symmetries:
 
     @classmethod
     def from_bop(cls, info: dict[str, Any]) -> Symmetries:
-        """From a ``models_info.json`` entry (identity added)."""
-        mats = [np.eye(4)] + [np.asarray(m, float).reshape(4, 4)
-                              for m in info.get("symmetries_discrete", [])]
-        cont = tuple((np.asarray(c["axis"], float) / np.linalg.norm(c["axis"]),
-                      np.asarray(c["offset"], float))
-                     for c in info.get("symmetries_continuous", []))
+        """From a ``models_info.json`` entry (identity added), validated as given
+        symmetries are (:class:`~pimech.symmetry.given.GivenSymmetries`): a zero
+        axis or a matrix that is no rigid motion is an :class:`~pimech.errors.OptionError`."""
+        given = GivenSymmetries.from_entry(info, "models_info entry")
+        mats = [np.eye(4)] + [np.asarray(m, float).reshape(4, 4) for m in given.discrete]
+        cont = tuple((np.asarray(a, float), np.asarray(o, float)) for a, o in given.continuous)
         return cls(np.array(mats), cont[:1], full=len(cont) >= 2)
 
     @classmethod

@@ -141,3 +141,17 @@ def test_recalls():
 def test_metrics_validate_rotations():
     with pytest.raises(pimech.PoseError, match="estimates"):
         metrics.re(np.ones((2, 3, 3)), np.eye(3)[None].repeat(2, 0))
+
+
+def test_bop_entries_are_validated_as_given_symmetries():
+    from pimech.errors import OptionError
+
+    zero_axis = {"symmetries_continuous": [{"axis": [0, 0, 0], "offset": [0, 0, 0]}]}
+    mirror = {"symmetries_discrete": [[1, 0, 0, 0, 0, 1, 0, 0, 0, 0, -1, 0, 0, 0, 0, 1]]}
+    for entry, message in ((zero_axis, "non-zero axis"), (mirror, "not a proper rotation"),
+                           ({"symmetries_discret": []}, "did you mean")):
+        with pytest.raises(OptionError, match=message):
+            metrics.Symmetries.from_bop(entry)
+    sym = metrics.Symmetries.from_bop({"diameter": 3.0, "symmetries_continuous": [{"axis": [0, 0, 2],
+                                                                                  "offset": [1, 0, 0]}]})
+    np.testing.assert_allclose(sym.continuous[0][0], [0, 0, 1])

@@ -35,7 +35,7 @@ from ..geometry import Geometry
 from ..rotations import axis_angle, nearest_rotation, rotation_angle, rotation_axis
 from ..thresholds import thresholds
 from .candidates import critical_directions, twofold_candidates
-from .groups import MAX_POLYHEDRAL_ORDER, close_group, cyclic, dihedral, name_of
+from .groups import MAX_POLYHEDRAL_ORDER, close_group, cyclic, dihedral, element_axes, name_of
 from .oracle import SurfaceOracle
 from .refine import Line
 from .result import AxisTest, SymmetryGroup
@@ -263,18 +263,7 @@ class _Detection:
 
     def _polyhedral_frame(self, elements: list[NDArray[np.float64]]) -> NDArray[np.float64]:
         """Axes on an orthogonal triple of highest-fold (even) axes, chosen by the signature."""
-        elems = elements[1:]
-        folds = np.round(2 * np.pi / np.maximum(rotation_angle(np.array(elems)), 1e-9)).astype(int)
-        lines: list[tuple[NDArray[np.float64], int]] = []
-        for e, f in zip(elems, folds, strict=True):
-            a = rotation_axis(e)
-            for i, (b, g) in enumerate(lines):
-                if abs(float(a @ b)) > 1 - 1e-6:
-                    lines[i] = (b, max(g, int(f)))
-                    break
-            else:
-                lines.append((a, int(f)))
-        even = [(a, f) for a, f in lines if f % 2 == 0]
+        even = [(a, f) for a, f in element_axes(elements) if f % 2 == 0]
         best_score = -1
         triples: list[tuple[NDArray[np.float64], NDArray[np.float64]]] = []
         for i in range(len(even)):

@@ -16,7 +16,7 @@ import difflib
 import json
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -26,10 +26,6 @@ from ..io import read_file
 from ..rotations import nearest_rotation
 from ..thresholds import thresholds
 from .refine import Line
-
-if TYPE_CHECKING:
-    pass
-
 
 
 def _where(where: str | None) -> str:

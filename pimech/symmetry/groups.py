@@ -124,6 +124,27 @@ def close_group(generators: Rotations, limit: int = 60, atol: float | None = Non
     return list(elements)
 
 
+def element_axes(discrete: Rotations) -> list[tuple[NDArray[np.float64], int]]:
+    """The axes of a finite group's rotations, each once (either sign), with its fold.
+
+    An axis's fold is the highest of its elements' (``2π / angle``, rounded):
+    the generator's, ``n`` for ``C_n``. Identity is skipped.
+    """
+    lines: list[tuple[NDArray[np.float64], int]] = []
+    for element in discrete:
+        angle = float(rotation_angle(element))
+        if angle < 1e-9:
+            continue
+        fold, axis = round(2 * np.pi / angle), rotation_axis(element)
+        for i, (other, f) in enumerate(lines):
+            if abs(float(axis @ other)) > 1 - 1e-6:
+                lines[i] = (other, max(f, fold))
+                break
+        else:
+            lines.append((axis, fold))
+    return lines
+
+
 def name_of(discrete: Rotations, continuous_axes: list[NDArray[np.float64]] | None = None) -> str:
     """The name of the group ``discrete ⋉ continuous_axes``."""
     if continuous_axes:
@@ -133,13 +154,13 @@ def name_of(discrete: Rotations, continuous_axes: list[NDArray[np.float64]] | No
     order = len(discrete)
     if order == 1:
         return "C1"
-    axes = [rotation_axis(e) for e in discrete[1:]]
-    if all(abs(float(a @ axes[0])) > 1 - 1e-6 for a in axes):
+    axes = element_axes(discrete)
+    if len(axes) == 1:
         return f"C{order}"
-    folds = np.round(2 * np.pi / np.maximum(rotation_angle(np.array(discrete[1:])), 1e-9)).astype(int)
-    if order == 12 and (folds == 3).sum() == 8:
+    folds = [f for _, f in axes]
+    if order == 12 and folds.count(3) == 4:
         return "T"
-    if order == 24 and (folds == 4).sum() >= 6:
+    if order == 24 and folds.count(4) == 3:
         return "O"
     if order == 60:
         return "I"

@@ -19,7 +19,6 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from numpy.typing import NDArray
 
 from ..bop import model_info
 from ..errors import PimechError
@@ -27,7 +26,7 @@ from ..files import write_atomic
 from ..geometry import Geometry
 from ..io import load
 from ..preview import preview
-from ..rotations import rotation_angle, rotation_axis
+from ..symmetry.groups import element_axes
 
 #: Colours of the PA axes x, y, z and of symmetry axes (discrete, continuous).
 AXIS_COLOURS = ("#d62728", "#2ca02c", "#1f77b4")
@@ -39,17 +38,7 @@ def symmetry_axes(report: Any) -> list[dict[str, Any]]:
     sym = report.symmetry
     if sym is None:
         return []
-    lines: list[tuple[NDArray[np.float64], int]] = []
-    for element in sym.discrete[1:]:
-        angle = float(rotation_angle(element))
-        fold = round(2 * np.pi / max(angle, 1e-9))
-        axis = rotation_axis(element)
-        for i, (other, f) in enumerate(lines):
-            if abs(float(axis @ other)) > 1 - 1e-6:
-                lines[i] = (other, max(f, fold))
-                break
-        else:
-            lines.append((axis, fold))
+    lines = element_axes(sym.discrete)
     out = [{"axis": a.tolist(), "order": "∞", "kind": "continuous"} for a in sym.continuous_axes]
     if sym.name != "SO3":
         out += [{"axis": a.tolist(), "order": str(f), "kind": "discrete"} for a, f in lines
