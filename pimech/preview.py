@@ -67,16 +67,38 @@ def _cluster(vertices: NDArray[np.float64], faces: NDArray[np.int64], target: in
     import open3d as o3d
 
     mesh = o3d.geometry.TriangleMesh(o3d.utility.Vector3dVector(vertices), o3d.utility.Vector3iVector(faces))
-    # About two triangles per cell of a surface grid: start where the count is
-    # about the target, then coarser until it fits (it falls as the cell's square).
-    voxel = float(np.sqrt(2 * mesh.get_surface_area() / target))
-    for _ in range(passes):
+
+    def clustered(voxel: float) -> tuple[NDArray[np.float64], NDArray[np.int64]]:
         out = mesh.simplify_vertex_clustering(voxel_size=voxel, contraction=contraction)
-        v, f = _clean(np.asarray(out.vertices), np.asarray(out.triangles, dtype=np.int64), extent)
+        return _clean(np.asarray(out.vertices), np.asarray(out.triangles, dtype=np.int64), extent)
+
+    # About two triangles per cell of a surface grid to start; the count falls
+    # as the cell's square, so each step rescales the cell by sqrt(count/target).
+    # Every face under the target is surface folded into a coarser cell: the
+    # cell is bracketed (too many faces, few enough) and the bracket halved.
+    voxel = float(np.sqrt(2 * mesh.get_surface_area() / target))
+    best, fits, fine = None, None, None
+    for _ in range(passes):
+        v, f = clustered(voxel)
         if len(f) <= target:
-            break
-        voxel *= 1.05 * float(np.sqrt(len(f) / target))
-    return v, f
+            best, fits = (v, f), voxel
+            if fine is not None or len(f) > 0.9 * target:
+                break
+            voxel *= 0.95 * float(np.sqrt(max(len(f), 1) / target))
+        else:
+            fine = voxel
+            if fits is not None:
+                break
+            voxel *= 1.05 * float(np.sqrt(len(f) / target))
+    for _ in range(passes // 2 if best is not None and fine is not None and len(best[1]) < 0.9 * target else 0):
+        assert fits is not None and fine is not None
+        middle = 0.5 * (fine + fits)
+        v, f = clustered(middle)
+        if len(f) <= target:
+            best, fits = (v, f), middle
+        else:
+            fine = middle
+    return best if best is not None else (v, f)
 
 
 def _clean(vertices: NDArray[np.float64], faces: NDArray[np.int64],

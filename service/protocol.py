@@ -41,7 +41,8 @@ class HeaderDeadlineProtocol(H11Protocol):
 
     def connection_made(self, transport: Any) -> None:
         super().connection_made(transport)
-        if self.max_connections is not None and len(self.connections) > self.max_connections:
+        # uvicorn's count: this connection included, as its own limit_concurrency counts.
+        if self.max_connections is not None and len(self.connections) >= self.max_connections:
             transport.write(self.busy)
             transport.close()
             return

@@ -121,24 +121,31 @@ def critical_directions(selector: FrameSelector, starts: int = 240) -> NDArray[n
     n = fibonacci_sphere(starts)
     stride = max(1, selector.dirs.shape[0] // 2500)
     x, w = selector.dirs[::stride], selector.omega[::stride]
-    # x xᵀ per direction, flattened: the Hessian is then one matrix product
-    # (a three-operand einsum loops in C without BLAS, ~100× slower here).
-    outer = (x[:, :, None] * x[:, None, :]).reshape(-1, 9)
+    # [x xᵀ, x] per direction: the Hessian and the gradient are then one matrix
+    # product (a three-operand einsum loops in C without BLAS, ~100× slower here).
+    moments = np.concatenate([(x[:, :, None] * x[:, None, :]).reshape(-1, 9), x], axis=1)
+    active = np.arange(len(n))  # starts still moving: a converged one costs nothing more
     for _ in range(25):
-        e = np.exp(kappa * (n @ x.T - 1.0)) * w  # (s, m)
-        g = kappa * e @ x  # Euclidean gradient (s, 3)
-        h = (kappa * kappa * (e @ outer)).reshape(-1, 3, 3)
-        gn = np.einsum("si,si->s", g, n)
-        proj = np.eye(3) - n[:, :, None] * n[:, None, :]
-        hess = proj @ h @ proj - gn[:, None, None] * proj + n[:, :, None] * n[:, None, :]
-        grad_t = g - gn[:, None] * n
+        m = n[active]
+        e = np.exp(kappa * (m @ x.T - 1.0)) * w  # (s, m)
+        both = e @ moments
+        h = (kappa * kappa * both[:, :9]).reshape(-1, 3, 3)
+        g = kappa * both[:, 9:]  # Euclidean gradient (s, 3)
+        gn = np.einsum("si,si->s", g, m)
+        nn = m[:, :, None] * m[:, None, :]
+        proj = np.eye(3) - nn
+        hess = proj @ h @ proj - gn[:, None, None] * proj + nn
+        grad_t = g - gn[:, None] * m
         pinv = np.linalg.pinv(hess, rcond=1e-10)
         step = -np.einsum("sij,sj->si", pinv, grad_t)
-        step -= np.einsum("si,si->s", step, n)[:, None] * n
+        step -= np.einsum("si,si->s", step, m)[:, None] * m
         norm = np.linalg.norm(step, axis=1, keepdims=True)
         step = step * np.minimum(1.0, 0.2 / np.maximum(norm, 1e-300))
-        n = n + step
-        n /= np.linalg.norm(n, axis=1, keepdims=True)
+        m = m + step
+        n[active] = m / np.linalg.norm(m, axis=1, keepdims=True)
+        active = active[norm[:, 0] > 1e-12]  # a step this small moves no decision
+        if not active.size:
+            break
     values = selector.sphere_profile(n)
     order = np.argsort(-np.abs(values - values.mean()), kind="stable")
     unique: list[NDArray[np.float64]] = []

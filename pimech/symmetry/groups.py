@@ -124,18 +124,22 @@ def close_group(generators: Rotations, limit: int = 60, atol: float | None = Non
     return list(elements)
 
 
-def element_axes(discrete: Rotations) -> list[tuple[NDArray[np.float64], int]]:
-    """The axes of a finite group's rotations, each once (either sign), with its fold.
+def element_folds(discrete: Rotations) -> NDArray[np.int64]:
+    """The fold of each rotation after the first (the identity): ``2π / angle``, rounded.
 
-    An axis's fold is the highest of its elements' (``2π / angle``, rounded):
-    the generator's, ``n`` for ``C_n``. Identity is skipped.
+    The identity is skipped by place: one made of products is off by ~1e-8
+    rad, which no angle test tells from a rotation.
     """
+    angles = rotation_angle(np.array(discrete[1:])) if len(discrete) > 1 else np.zeros(0)
+    return np.round(2 * np.pi / np.maximum(angles, 1e-9)).astype(np.int64)
+
+
+def element_axes(discrete: Rotations) -> list[tuple[NDArray[np.float64], int]]:
+    """The axes of a finite group's rotations, each once (either sign), with its fold:
+    the highest of its elements' (the generator's, ``n`` for ``C_n``)."""
     lines: list[tuple[NDArray[np.float64], int]] = []
-    for element in discrete:
-        angle = float(rotation_angle(element))
-        if angle < 1e-9:
-            continue
-        fold, axis = round(2 * np.pi / angle), rotation_axis(element)
+    for element, fold in zip(discrete[1:], element_folds(discrete).tolist(), strict=True):
+        axis = rotation_axis(element)
         for i, (other, f) in enumerate(lines):
             if abs(float(axis @ other)) > 1 - 1e-6:
                 lines[i] = (other, max(f, fold))
@@ -146,7 +150,12 @@ def element_axes(discrete: Rotations) -> list[tuple[NDArray[np.float64], int]]:
 
 
 def name_of(discrete: Rotations, continuous_axes: list[NDArray[np.float64]] | None = None) -> str:
-    """The name of the group ``discrete ⋉ continuous_axes``."""
+    """The name of the group ``discrete ⋉ continuous_axes``.
+
+    Polyhedral groups are told by how many elements have each fold, not by
+    their axes: elements closed from measured generators are off by ~1e-3,
+    too much to merge their axes, never enough to change a fold.
+    """
     if continuous_axes:
         if len(continuous_axes) >= 2:
             return "SO3"
@@ -154,13 +163,13 @@ def name_of(discrete: Rotations, continuous_axes: list[NDArray[np.float64]] | No
     order = len(discrete)
     if order == 1:
         return "C1"
-    axes = element_axes(discrete)
-    if len(axes) == 1:
+    axes = [rotation_axis(e) for e in discrete[1:]]
+    if all(abs(float(a @ axes[0])) > 1 - 1e-6 for a in axes):
         return f"C{order}"
-    folds = [f for _, f in axes]
-    if order == 12 and folds.count(3) == 4:
+    folds = element_folds(discrete)
+    if order == 12 and (folds == 3).sum() == 8:
         return "T"
-    if order == 24 and folds.count(4) == 3:
+    if order == 24 and (folds == 4).sum() >= 6:
         return "O"
     if order == 60:
         return "I"
