@@ -71,9 +71,10 @@ if njit is not None:
         return det > 0
 
     @njit(cache=True, inline="always")
-    def _relative(r, p, ref_t, use_ref, orth_tol, m):  # pragma: no cover - compiled
-        """Validate pose ``p``; if proper, ``m = R_refᵀ R_p`` (or ``R_p``) and True."""
+    def _relative(r, p, ref_t, use_ref, orth_tol, m, bad):  # pragma: no cover - compiled
+        """Validate pose ``p``; if proper, ``m = R_refᵀ R_p`` (or ``R_p``) and True, else ``bad[p] = 1``."""
         if not _proper(r, p, orth_tol):
+            bad[p] = 1
             return False
         for i in range(3):
             for j in range(3):
@@ -97,8 +98,7 @@ if njit is not None:
         k = elems.shape[0]
         for p in prange(r.shape[0]):
             m = np.empty((3, 3))
-            if not _relative(r, p, ref_t, use_ref, orth_tol, m):
-                bad[p] = 1
+            if not _relative(r, p, ref_t, use_ref, orth_tol, m, bad):
                 continue
             scores = np.empty(k)
             for e in range(k):  # tr(M S)
@@ -121,8 +121,7 @@ if njit is not None:
         a0, a1, a2 = axis[0], axis[1], axis[2]
         for p in prange(r.shape[0]):
             m = np.empty((3, 3))
-            if not _relative(r, p, ref_t, use_ref, orth_tol, m):
-                bad[p] = 1
+            if not _relative(r, p, ref_t, use_ref, orth_tol, m, bad):
                 continue
             scores = np.empty(k)
             thetas = np.empty(k)

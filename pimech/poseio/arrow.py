@@ -218,22 +218,21 @@ def read_parquet(data: bytes, where: str, limits: Limits) -> ArrowTable:
     return _validated(_guarded(where, read), where, limits)
 
 
-def write_stream(table: PoseTable, update: Update, pretty: bool = False) -> bytes:
-    pa = _pa()
+def _ipc(table: PoseTable, update: Update, writer: Any) -> bytes:
+    """The converted table through an IPC ``writer`` (``new_stream`` or ``new_file``)."""
     out = _table_of(table).converted(update)
-    sink = pa.BufferOutputStream()
-    with pa.ipc.new_stream(sink, out.schema) as writer:
-        writer.write_table(out)
+    sink = _pa().BufferOutputStream()
+    with writer(sink, out.schema) as w:
+        w.write_table(out)
     return bytes(sink.getvalue())
+
+
+def write_stream(table: PoseTable, update: Update, pretty: bool = False) -> bytes:
+    return _ipc(table, update, _pa().ipc.new_stream)
 
 
 def write_file(table: PoseTable, update: Update, pretty: bool = False) -> bytes:
-    pa = _pa()
-    out = _table_of(table).converted(update)
-    sink = pa.BufferOutputStream()
-    with pa.ipc.new_file(sink, out.schema) as writer:
-        writer.write_table(out)
-    return bytes(sink.getvalue())
+    return _ipc(table, update, _pa().ipc.new_file)
 
 
 def write_parquet(table: PoseTable, update: Update, pretty: bool = False) -> bytes:
