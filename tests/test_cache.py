@@ -8,7 +8,7 @@ import time
 import pytest
 
 from pimech.cache import CacheError, SQLiteCache, open_cache
-from tests.support.servers import REDIS_URL
+from tests.support.servers import REDIS_URL, wait_until
 
 
 @pytest.fixture(params=["sqlite", "redis"])
@@ -36,8 +36,8 @@ def test_claims_are_owned_renewed_and_expire(cache):
     assert not cache.claimed("k1")
     assert cache.claim("k2", "me", 0.2)
     assert cache.renew("k2", "me", 0.2)  # a heartbeat keeps it ...
-    time.sleep(0.35)  # ... until it stops (a crashed replica): then the object is free
-    assert not cache.claimed("k2") and cache.claim("k2", "you", 5.0)
+    wait_until(lambda: not cache.claimed("k2"), limit_s=30, what="the claim expired")  # ... until it stops
+    assert cache.claim("k2", "you", 5.0)  # (a crashed replica): then the object is free
 
 
 def test_reports_are_written_once(cache):
@@ -56,9 +56,15 @@ def test_sqlite_size_and_age_limits(tmp_path):
     assert kept == ["k3", "k4"]  # the oldest went first
     aged = SQLiteCache(str(tmp_path / "a.sqlite3"), max_age_s=0.05)
     aged.put("old", b"x")
-    time.sleep(0.1)
-    aged.put("new", b"y")
-    assert aged.get("old") is None and aged.get("new") == b"y"
+    started, written = time.monotonic(), []
+
+    def put_another() -> bool:  # each put drops what is past its age: once 0.05 s have gone, "old" goes
+        written.append(f"new{len(written)}")
+        aged.put(written[-1], b"y")
+        return aged.get("old") is None
+
+    wait_until(put_another, limit_s=30, what="the old report aged out")
+    assert time.monotonic() - started >= 0.05 and aged.get(written[-1]) == b"y"
 
 
 def test_sqlite_file_of_an_older_version_is_migrated(tmp_path):

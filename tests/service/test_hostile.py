@@ -21,10 +21,12 @@ from tests.support.servers import (
     Server,
     alive,
     children,
+    claims_held,
     npy_bytes,
     ply_bytes,
     pose_records,
     problem,
+    wait_until,
 )
 
 pytestmark = pytest.mark.timeout(300)
@@ -130,7 +132,7 @@ def test_killed_server_leaves_no_stuck_object_and_no_orphan(tmp_path, cache, red
 
     sender = threading.Thread(target=upload, daemon=True)
     sender.start()
-    time.sleep(2.0)  # the analysis is running, its claim is held
+    wait_until(lambda: claims_held(url) == 1, what="the analysis holds its claim")
     first.kill()
     deadline = time.time() + 10
     while time.time() < deadline and any(alive(p) for p in workers):

@@ -9,14 +9,13 @@ from __future__ import annotations
 
 import json
 import socket
-import time
 
 import httpx
 import numpy as np
 import pytest
 
 from tests.support import shapes
-from tests.support.servers import Server, ply_bytes, problem, rss
+from tests.support.servers import Server, ply_bytes, problem, rss, wait_until
 
 pytestmark = pytest.mark.timeout(300)
 
@@ -44,13 +43,6 @@ def answer_of(sock: socket.socket) -> bytes:
             break
         body += more
     return head + b"\r\n\r\n" + body
-
-
-def wait_until(condition, limit_s: float = 60.0, what: str = "condition") -> None:
-    deadline = time.monotonic() + limit_s
-    while not condition():
-        assert time.monotonic() < deadline, f"{what} did not hold within {limit_s:g} s"
-        time.sleep(0.05)
 
 
 @pytest.fixture(scope="module")

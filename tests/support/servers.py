@@ -189,3 +189,30 @@ def rss(pid: int) -> int:
         except OSError:
             pass
     return total
+
+
+def wait_until(condition, limit_s: float = 60.0, what: str = "condition") -> None:
+    """Poll ``condition`` until it holds; a generous bound, not a timing."""
+    deadline = time.monotonic() + limit_s
+    while not condition():
+        assert time.monotonic() < deadline, f"{what} did not hold within {limit_s:g} s"
+        time.sleep(0.05)
+
+
+def claims_held(cache_url: str) -> int:
+    """How many analysis claims the cache at ``cache_url`` holds now (SQLite file or Redis)."""
+    if cache_url.startswith("sqlite:///"):
+        import sqlite3
+
+        with sqlite3.connect(cache_url[len("sqlite:///"):]) as db:
+            try:
+                return int(db.execute("SELECT count(*) FROM claims WHERE expires >= ?", (time.time(),)).fetchone()[0])
+            except sqlite3.OperationalError:  # not created yet
+                return 0
+    import redis
+
+    client = redis.Redis.from_url(cache_url)
+    try:
+        return sum(1 for _ in client.scan_iter("pimech:claim:*"))
+    finally:
+        client.close()
