@@ -211,3 +211,11 @@ def test_numba_caches_in_a_private_temporary_folder_when_no_default_is_writable(
     assert fallback is not None and Path(fallback).parent == Path(tempfile.gettempdir())
     monkeypatch.setenv("NUMBA_CACHE_DIR", str(tmp_path / "chosen"))
     assert _kernels._cache_dir() is None  # the user's choice stands
+
+
+@pytest.mark.parametrize("name", ["D30", "D12", "D6", "I", "O", "T"])
+def test_each_family_names_its_standard_group(name):
+    """The naming rule tells a dihedral group from a polyhedral one of the same order
+    (D30 and I have 60 elements; D30 was named I once)."""
+    discrete, axes = standard_group(name)
+    assert len(discrete) == group_order(name) and name_of(discrete, axes) == name

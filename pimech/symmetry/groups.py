@@ -1,6 +1,8 @@
 """Rotation-group algebra: building, closing and naming proper rotation groups.
 
-Group names (one type, :data:`GROUP_TYPES`): ``C1`` (none), ``C<n>`` (n-fold
+Each family is one entry of :data:`FAMILIES` (its name pattern, order,
+standard generators, subgroups and naming rule); :data:`GROUP_TYPES`, the
+names and the orders all come from it. Group names: ``C1`` (none), ``C<n>`` (n-fold
 about one axis), ``D<n>`` (n-fold main axis plus n perpendicular 2-fold axes;
 ``D2`` is a box), ``C_inf`` (continuous about one axis: a cone), ``D_inf``
 (continuous plus a perpendicular flip: a cylinder), ``T``, ``O``, ``I`` (the
@@ -12,6 +14,8 @@ continuous axes: ``G = {D R(a, θ)}``.
 from __future__ import annotations
 
 import re
+from collections.abc import Callable
+from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
@@ -20,49 +24,92 @@ from ..errors import OptionError
 from ..rotations import axis_angle, nearest_rotation, rotation_angle, rotation_axis
 from ..thresholds import thresholds
 
-#: Every group family with its meaning (``<n>``: a whole number ≥ 2).
-GROUP_TYPES: dict[str, str] = {
-    "C1": "no symmetry",
-    "C<n>": "n-fold rotation about one axis",
-    "D<n>": "n-fold main axis and n perpendicular 2-fold axes (D2: a box)",
-    "C_inf": "continuous rotation about one axis (a cone)",
-    "D_inf": "continuous rotation and a perpendicular 2-fold flip (a cylinder)",
-    "T": "rotations of the tetrahedron (12)",
-    "O": "rotations of the cube and octahedron (24)",
-    "I": "rotations of the icosahedron and dodecahedron (60)",
-    "SO3": "every rotation (a sphere)",
-}
-_NAME = re.compile(r"^(C|D)(\d+)$")
+
+@dataclass(frozen=True)
+class GroupFamily:
+    """One family of rotation groups: how it is named, how big it is, how it is built.
+
+    ``pattern`` is the name (``<n>``: a whole number ≥ 2); ``order(n)`` its
+    number of rotations (``None``: infinite); ``standard(n)`` its finite part
+    and continuous axes in the standard orientation; ``parts`` (polyhedral
+    groups) the types of its proper subgroups; ``folds`` (polyhedral groups)
+    the naming rule: how many of its elements have which fold.
+    """
+
+    pattern: str
+    meaning: str
+    order: Callable[[int | None], int | None]
+    standard: Callable[[int | None], tuple[list[NDArray[np.float64]], list[NDArray[np.float64]]]]
+    parts: frozenset[str] = frozenset()
+    folds: tuple[int, int] | None = None
+
+
+_X, _Y, _Z = np.eye(3)
+_D111 = np.array([1.0, 1.0, 1.0]) / np.sqrt(3)
 _GOLDEN = (1 + np.sqrt(5)) / 2
+
+
+def _closed(*generators: NDArray[np.float64]) -> tuple[list[NDArray[np.float64]], list[NDArray[np.float64]]]:
+    group = close_group(list(generators), limit=MAX_POLYHEDRAL_ORDER)
+    assert group is not None
+    return group, []
+
+
+#: Every group family, in the order people read them. The standard orientation:
+#: main axis ``z``, 2-fold flip ``x``; ``T``/``O`` with 2-/4-fold axes on ``x, y, z``;
+#: ``I`` with a 2-fold axis on ``z``.
+FAMILIES: dict[str, GroupFamily] = {f.pattern: f for f in (
+    GroupFamily("C1", "no symmetry", lambda n: 1, lambda n: ([np.eye(3)], [])),
+    GroupFamily("C<n>", "n-fold rotation about one axis", lambda n: n, lambda n: (cyclic(_Z, int(n or 1)), [])),
+    GroupFamily("D<n>", "n-fold main axis and n perpendicular 2-fold axes (D2: a box)", lambda n: 2 * int(n or 0),
+                lambda n: (dihedral(_Z, int(n or 2), _X), [])),
+    GroupFamily("C_inf", "continuous rotation about one axis (a cone)", lambda n: None,
+                lambda n: ([np.eye(3)], [_Z])),
+    GroupFamily("D_inf", "continuous rotation and a perpendicular 2-fold flip (a cylinder)", lambda n: None,
+                lambda n: ([np.eye(3), axis_angle(_X, np.pi)], [_Z])),
+    GroupFamily("T", "rotations of the tetrahedron (12)", lambda n: 12,
+                lambda n: _closed(axis_angle(_D111, 2 * np.pi / 3), axis_angle(_Z, np.pi)),
+                frozenset({"C2", "C3", "D2"}), (3, 8)),
+    GroupFamily("O", "rotations of the cube and octahedron (24)", lambda n: 24,
+                lambda n: _closed(axis_angle(_Z, np.pi / 2), axis_angle(_D111, 2 * np.pi / 3)),
+                frozenset({"C2", "C3", "C4", "D2", "D3", "D4", "T"}), (4, 6)),
+    GroupFamily("I", "rotations of the icosahedron and dodecahedron (60)", lambda n: 60,
+                lambda n: _closed(axis_angle(np.array([0.0, 1.0, _GOLDEN]) / np.hypot(1.0, _GOLDEN), 2 * np.pi / 5),
+                                  axis_angle(_D111, 2 * np.pi / 3)),
+                frozenset({"C2", "C3", "C5", "D2", "D3", "D5", "T"}), (5, 12)),
+    GroupFamily("SO3", "every rotation (a sphere)", lambda n: None, lambda n: ([np.eye(3)], [_X, _Y, _Z])),
+)}
+#: Every group family with its meaning (``<n>``: a whole number ≥ 2).
+GROUP_TYPES: dict[str, str] = {f.pattern: f.meaning for f in FAMILIES.values()}
+_NAME = re.compile(r"^(C|D)(\d+)$")
 #: The largest finite rotation group that is not cyclic or dihedral: I, 60 elements.
 MAX_POLYHEDRAL_ORDER = 60
 
 Rotations = list[NDArray[np.float64]]
 
 
-def parse_group(name: str) -> tuple[str, int | None]:
-    """``"D6" -> ("D", 6)``, ``"C_inf" -> ("C_inf", None)``; an unknown name is an error."""
+def family_of(name: str) -> tuple[GroupFamily, int | None]:
+    """``"D6" -> (D<n>, 6)``, ``"C_inf" -> (C_inf, None)``; an unknown name is an error."""
     m = _NAME.match(name)
-    if m and (int(m.group(2)) >= 2 or name == "C1"):
-        return m.group(1), int(m.group(2))
-    if name in ("C_inf", "D_inf", "T", "O", "I", "SO3"):
-        return name, None
+    if name in FAMILIES and "<" not in name:
+        return FAMILIES[name], None
+    if m and int(m.group(2)) >= 2:
+        return FAMILIES[f"{m.group(1)}<n>"], int(m.group(2))
     raise OptionError("group", f"unknown group {name!r}; use one of {', '.join(GROUP_TYPES)}")
+
+
+def parse_group(name: str) -> tuple[str, int | None]:
+    """``"D6" -> ("D", 6)``, ``"C1" -> ("C", 1)``, ``"C_inf" -> ("C_inf", None)``."""
+    family, n = family_of(name)
+    if name == "C1":
+        return "C", 1
+    return (family.pattern[0], n) if n is not None else (name, None)
 
 
 def group_order(name: str) -> int | None:
     """Number of rotations of a finite group, ``None`` for an infinite one."""
-    family, n = parse_group(name)
-    if family == "C":
-        return n
-    if family == "D":
-        return 2 * int(n or 0)
-    return {"T": 12, "O": 24, "I": 60}.get(family)
-
-
-#: The proper subgroups of each polyhedral group, by name.
-_POLYHEDRAL_PARTS = {"T": {"C2", "C3", "D2"}, "O": {"C2", "C3", "C4", "D2", "D3", "D4", "T"},
-                     "I": {"C2", "C3", "C5", "D2", "D3", "D5", "T"}}
+    family, n = family_of(name)
+    return family.order(n)
 
 
 def can_contain(group: str, part: str) -> bool:
@@ -83,7 +130,7 @@ def can_contain(group: str, part: str) -> bool:
         return g == "D" and n % m == 0
     if g in ("C_inf", "D_inf"):
         return p == "C" or (g == "D_inf" and p in ("D", "C_inf"))
-    return part in _POLYHEDRAL_PARTS.get(g, set())
+    return part in family_of(group)[0].parts
 
 
 def cyclic(axis: NDArray[np.float64], n: int) -> Rotations:
@@ -167,35 +214,15 @@ def name_of(discrete: Rotations, continuous_axes: list[NDArray[np.float64]] | No
     if all(abs(float(a @ axes[0])) > 1 - 1e-6 for a in axes):
         return f"C{order}"
     folds = element_folds(discrete)
-    if order == 12 and (folds == 3).sum() == 8:
-        return "T"
-    if order == 24 and (folds == 4).sum() >= 6:
-        return "O"
-    if order == 60:
-        return "I"
+    for family in FAMILIES.values():
+        if family.folds is not None and order == family.order(None):
+            fold, count = family.folds
+            if (folds == fold).sum() >= count:
+                return family.pattern
     return f"D{order // 2}"
 
 
 def standard_group(name: str) -> tuple[Rotations, list[NDArray[np.float64]]]:
-    """A group by name in a standard orientation: main axis ``z``, 2-fold flip
-    ``x``; ``T``/``O`` with 2-/4-fold axes on ``x, y, z``; ``I`` with a 2-fold axis on ``z``."""
-    x, y, z = np.eye(3)
-    family, n = parse_group(name)
-    if family == "C":
-        return cyclic(z, int(n or 1)), []
-    if family == "D":
-        return dihedral(z, int(n or 2), x), []
-    if family == "C_inf":
-        return [np.eye(3)], [z]
-    if family == "D_inf":
-        return [np.eye(3), axis_angle(x, np.pi)], [z]
-    if family == "SO3":
-        return [np.eye(3)], [x, y, z]
-    d111 = np.array([1.0, 1.0, 1.0]) / np.sqrt(3)
-    gens = {"T": [axis_angle(d111, 2 * np.pi / 3), axis_angle(z, np.pi)],
-            "O": [axis_angle(z, np.pi / 2), axis_angle(d111, 2 * np.pi / 3)],
-            "I": [axis_angle(np.array([0.0, 1.0, _GOLDEN]) / np.hypot(1.0, _GOLDEN), 2 * np.pi / 5),
-                  axis_angle(d111, 2 * np.pi / 3)]}[family]
-    group = close_group(gens, limit=60)
-    assert group is not None
-    return group, []
+    """A group by name in the standard orientation of its family (:data:`FAMILIES`)."""
+    family, n = family_of(name)
+    return family.standard(n)
