@@ -1,8 +1,9 @@
 """pimech: principal axes of inertia, rotational symmetry and canonical pose labels.
 
 A thin facade: the names below are the public API; the modules behind them
-hold one concern each (``io`` loaders, ``mass`` models, ``frame``,
-``symmetry``, ``labels``, ``canonical``, ``metrics``, ``bop``, ``datasets``).
+hold one concern each (``io`` model loaders, ``poseio`` pose formats,
+``mass`` models, ``frame``, ``symmetry``, ``labels``, ``canonical``,
+``metrics``, ``bop``, ``store`` and ``cache``, ``preview``, ``datasets``).
 
 >>> import pimech
 >>> report = pimech.analyze("obj_000001.ply")          # doctest: +SKIP
