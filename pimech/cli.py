@@ -451,7 +451,7 @@ class _Failed(Exception):
 
 def _cmd_serve(args: argparse.Namespace) -> None:
     try:
-        from pimech_service.main import serve
+        from pimech_service.server import serve
     except ImportError as exc:
         raise PimechError("serve", f"the service extra is not installed ({exc.name}); "
                           "pip install 'pimech[service]'") from None
