@@ -19,18 +19,13 @@ def poses(n, seed):
 
 def brute_transforms(sym: Symmetries, steps=3600):
     """Every symmetry as a 4x4, continuous ones densely sampled."""
-    out = []
-    for d in sym.discrete:
-        if not sym.continuous:
-            out.append(d)
-            continue
-        a, o = sym.continuous[0]
-        for th in np.linspace(0, 2 * np.pi, steps, endpoint=False):
-            r = Rotation.from_rotvec(a * th).as_matrix()
-            m = np.eye(4)
-            m[:3, :3], m[:3, 3] = r, o - r @ o
-            out.append(d @ m)
-    return out
+    if not sym.continuous:
+        return list(sym.discrete)
+    a, o = sym.continuous[0]
+    rs = Rotation.from_rotvec(np.outer(np.linspace(0, 2 * np.pi, steps, endpoint=False), a)).as_matrix()
+    about = np.tile(np.eye(4), (steps, 1, 1))
+    about[:, :3, :3], about[:, :3, 3] = rs, o - rs @ o
+    return [m for d in sym.discrete for m in d @ about]
 
 
 def test_adi_direction_matters():
@@ -83,17 +78,18 @@ def test_mssd_and_re_sym_against_brute_force(symmetric_model):
     te_ = tg + RNG.normal(size=(12, 3))
     got = metrics.mssd(re_, te_, rg, tg, pts, sym)
     got_re = metrics.re_sym(re_, rg, sym)
+    dense = brute_transforms(sym)
+    dense_r = np.array(dense)[:, :3, :3]
     for i in range(12):
         e = pts @ re_[i].T + te_[i]
         ref = min(np.linalg.norm(e - ((pts @ s[:3, :3].T + s[:3, 3]) @ rg[i].T + tg[i]), axis=1).max()
-                  for s in brute_transforms(sym))
+                  for s in dense)
         # Dense sampling can only be above the exact minimum, by at most the
         # distance a point moves in half a sampling step.
         step = 2 * np.pi / 3600 if sym.continuous else 0.0
         bound = np.linalg.norm(pts - pts.mean(axis=0), axis=1).max() * 2 * step / 2 + 1e-9
         assert ref - bound <= got[i] <= ref + 1e-9
-        ref_re = min(np.degrees(Rotation.from_matrix(re_[i].T @ rg[i] @ s[:3, :3]).magnitude())
-                     for s in brute_transforms(sym))
+        ref_re = float(np.degrees(Rotation.from_matrix(re_[i].T @ rg[i] @ dense_r).magnitude()).min())
         assert got_re[i] <= ref_re + 1e-7 and got_re[i] == pytest.approx(ref_re, abs=0.06)
 
 
@@ -111,10 +107,11 @@ def test_mspd_against_brute_force():
         u = x @ k.T
         return u[:, :2] / u[:, 2:]
 
+    dense = brute_transforms(sym)
     for i in range(6):
         e = proj(pts @ re_[i].T + te_[i])
         ref = min(np.linalg.norm(e - proj((pts @ s[:3, :3].T + s[:3, 3]) @ rg[i].T + tg[i]), axis=1).max()
-                  for s in brute_transforms(sym))
+                  for s in dense)
         # Dense 0.1° sampling overshoots a kinked minimum by at most ~0.05 px here.
         assert got[i] <= ref + 1e-9 and got[i] == pytest.approx(ref, abs=0.05)
 
