@@ -72,14 +72,16 @@ async def read_limited(request: Request, settings: Any) -> bytes:
     stream = request.stream().__aiter__()
     try:
         while True:
-            wait = min(settings.body_timeout_s, deadline - time.monotonic())
+            remaining = deadline - time.monotonic()
             try:
-                chunk = await asyncio.wait_for(stream.__anext__(), max(wait, 0.0))
+                chunk = await asyncio.wait_for(stream.__anext__(), max(min(settings.body_timeout_s, remaining), 0.0))
             except StopAsyncIteration:
                 # A bytearray reads like bytes everywhere below; converting would copy it.
                 return buffer  # type: ignore[return-value]
             except asyncio.TimeoutError:
-                late = time.monotonic() >= deadline
+                # Which limit bounded this wait, not the clock afterwards: the loop's
+                # timers may fire up to its clock resolution early.
+                late = remaining <= settings.body_timeout_s
                 raise Problem(408, f"the request body took longer than {settings.body_deadline_s:g} s" if late
                               else f"the request body stalled for {settings.body_timeout_s:g} s") from None
             if len(buffer) + len(chunk) > limit:
