@@ -367,9 +367,9 @@ def _cmd_poses(args: argparse.Namespace) -> None:
         raise OptionError("output", f"a {source.name} table is written to a file: give one ending in "
                                     f"{', '.join(_suffixes(source.family))}")
     table = poseio.read_path(args.input)
-    poseio.select(table, obj_id)  # before the analysis: a wrong object id costs nothing
+    rows = poseio.select(table, obj_id)  # before the analysis: a wrong object id costs nothing
     report = analyze(args.model, options=_options(args, args.model), cache=_cache(args))
-    update = poseio.convert_table(table, report, args.operation, obj_id=obj_id,
+    update = poseio.convert_table(table, report, args.operation, rows=rows,
                                   frame=getattr(args, "frame", FRAMES[0]), reference=_reference(args))
     _write_bytes(poseio.write_as(table, update, target, pretty=True), args.output)
 

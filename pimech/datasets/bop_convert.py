@@ -55,8 +55,6 @@ SCENE_GT = "scene_gt.json"
 SCENE_SYM = "scene_gt_sym.json"
 MODELS_INFO = "models_info.json"
 FRAMES_FILE = "pimech_frames.json"
-#: A scene_gt.json is read whole; this bounds one (BOP's largest are tens of MB).
-SCENE_LIMIT = 2 << 30
 
 
 @dataclass
@@ -126,7 +124,7 @@ def _read_scene(src: Path, name: str) -> tuple[RecordsTable, str]:
     """The scene's records and the input's hash; a ``PoseError`` names what is wrong."""
     raw = read_regular(src, poseio.MAX_FILE_BYTES, f"{name}/{SCENE_GT}", error=PoseError)
     table = records.read(raw, f"{name}/{SCENE_GT}", UNLIMITED)
-    if isinstance(table.data, list) or "poses" in table.data:
+    if not table.scene:
         raise PoseError(table.where, "expected a scene_gt.json mapping of image ids to record lists")
     return table, hashlib.sha256(raw).hexdigest()
 

@@ -156,8 +156,10 @@ def convert_rows(table: PoseTable, report: Report, operation: str, rows: NDArray
 
 
 def convert_table(table: PoseTable, report: Report, operation: str, *, obj_id: int | None = None,
-                  frame: str = "principal", reference: ArrayLike | None = None) -> Update:
-    """:func:`pimech.labels.convert` on the rows of ``obj_id`` (see :func:`select`).
+                  frame: str = "principal", reference: ArrayLike | None = None,
+                  rows: NDArray[np.bool_] | None = None) -> Update:
+    """:func:`pimech.labels.convert` on the rows of ``obj_id`` (see :func:`select`), or
+    on ``rows`` when a caller has selected them already.
 
     ``reference`` (``R_ref`` of canonical labels) may come from the caller or
     from the table itself (a JSON body's ``reference``), not from both.
@@ -167,5 +169,6 @@ def convert_table(table: PoseTable, report: Report, operation: str, *, obj_id: i
         raise OptionError("reference", "given twice: by the caller and in the poses")
     given: Any = reference if reference is not None else table.reference
     update = Update.nothing(table.size, symmetry=operation == "canonicalize")
-    convert_rows(table, report, operation, select(table, obj_id), update, frame=frame, reference=given)
+    chosen = select(table, obj_id) if rows is None else rows
+    convert_rows(table, report, operation, chosen, update, frame=frame, reference=given)
     return update

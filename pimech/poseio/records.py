@@ -113,8 +113,13 @@ class RecordsTable(PoseTable):
         else:
             raise PoseError(where or "poses", _SHAPES)
         self.groups = groups
+        #: A scene_gt.json mapping, whose rows are named by image and record.
+        self.scene = not (isinstance(data, list) or "poses" in data)
         self.records = [rec for group in groups.values() for rec in group]
-        self.places = [(image, k) for image, group in groups.items() for k in range(len(group))]
+        # (image, record) of each row, kept for mappings only: a million-pose body needs no
+        # million tuples.
+        self.places = [(image, k) for image, group in groups.items() for k in range(len(group))] if self.scene \
+            else []
         self.size = len(self.records)
         for i, rec in enumerate(self.records):
             if not isinstance(rec, dict):
@@ -148,9 +153,9 @@ class RecordsTable(PoseTable):
             raise PoseError(exc.where, exc.what, int(where[exc.index])) from None
 
     def locate(self, row: int) -> str:
-        image, k = self.places[row]
-        if isinstance(self.data, list) or "poses" in self.data:
+        if not self.scene:
             return super().locate(row)
+        image, k = self.places[row]
         return f"{self.where}: image {image}, record {k}" if self.where else f"image {image}, record {k}"
 
     def symmetries(self, update: Update) -> dict[str, list[Any]]:
@@ -159,7 +164,7 @@ class RecordsTable(PoseTable):
         if update.sym_index is not None and update.sym_angle_deg is not None:
             index, angle = update.sym_index.tolist(), update.sym_angle_deg.tolist()
             for i in np.flatnonzero(update.rows).tolist():
-                image, k = self.places[i]
+                image, k = self.places[i] if self.scene else ("", i)
                 sym[image][k] = {SYM_INDEX: index[i], SYM_ANGLE: angle[i]}
         return sym
 
@@ -179,7 +184,7 @@ class RecordsTable(PoseTable):
             records[i] = new
         if isinstance(self.data, list):
             return records
-        if "poses" in self.data:
+        if not self.scene:
             return {**self.data, "poses": records}
         out, start = {}, 0
         for image, group in self.groups.items():
