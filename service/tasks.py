@@ -77,6 +77,10 @@ def analyze(geometry: Geometry, options: AnalysisOptions) -> store.Stored:
 
 
 # ------------------------------------------------------------------------ poses
+#: The pose media types the service reads and answers in.
+SERVED_TYPES = [m for f in poseio.POSE_FORMATS.values() if f.served for m in f.media_types]
+
+
 def convert_poses(media_type: str, body: bytes, report: Any, operation: str, frame: str, reference: Any,
                   limits: Limits) -> tuple[bytes, str, int]:
     """Parse, convert (:func:`pimech.poseio.convert_table`) and serialise one pose body.
@@ -92,7 +96,3 @@ def convert_poses(media_type: str, body: bytes, report: Any, operation: str, fra
     table = poseio.read_bytes(body, fmt, limits)
     update = poseio.convert_table(table, report, operation, frame=frame, reference=reference)
     return poseio.write_as(table, update, fmt), fmt.media_type, table.size
-
-
-#: The pose media types the service reads and answers in.
-SERVED_TYPES = [m for f in poseio.POSE_FORMATS.values() if f.served for m in f.media_types]
