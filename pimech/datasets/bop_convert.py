@@ -131,8 +131,8 @@ def _read_scene(src: Path, name: str) -> tuple[RecordsTable, str]:
 
 def _objects(table: RecordsTable, reports: dict[int, Any], result: SceneResult) -> dict[int, NDArray[np.bool_]]:
     """The rows of each known object; every other record passes through (and is counted)."""
-    ids, named = table.object_ids()
-    odd = table.odd_rows()
+    rows = table.object_ids()
+    ids, named, odd = rows.ids, rows.named, rows.odd
     known = named & ~odd & np.isin(ids, list(reports))
     result.passed_through = int((~known).sum())
     result.unknown_objects = set(ids[named & ~odd & ~known].tolist())

@@ -114,10 +114,11 @@ def select(table: PoseTable, obj_id: int | None) -> NDArray[np.bool_]:
 
     With ``obj_id`` ``None``, every row, provided the rows name one object at most.
     """
-    odd = table.odd_object_id()
-    if odd is not None:
+    rows = table.object_ids()
+    if rows.odd.any():
+        odd = int(np.argmax(rows.odd))
         raise PoseError(table.locate(odd), "obj_id must be a whole number", index=odd)
-    ids, named = table.object_ids()
+    ids, named = rows.ids, rows.named
     found = sorted(set(ids[named].tolist()))
     if obj_id is None:
         if len(found) > 1:

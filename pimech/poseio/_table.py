@@ -35,6 +35,21 @@ class Limits:
     decoded_bytes: int | None = None
 
 
+@dataclass(frozen=True)
+class ObjectIds:
+    """Per row: ``ids`` ``(N,)`` the object id, ``named`` whether the row names one, and
+    ``odd`` whether what it names is no whole number (``ids`` is 0 there)."""
+
+    ids: NDArray[np.int64]
+    named: NDArray[np.bool_]
+    odd: NDArray[np.bool_]
+
+    @classmethod
+    def none(cls, n: int) -> ObjectIds:
+        """``n`` rows that name no object."""
+        return cls(np.zeros(n, dtype=np.int64), np.zeros(n, dtype=bool), np.zeros(n, dtype=bool))
+
+
 @dataclass
 class Update:
     """The rows a conversion changed, over all ``N`` rows of a table.
@@ -83,13 +98,9 @@ class PoseTable(ABC):
     reference: object | None = None
 
     @abstractmethod
-    def object_ids(self) -> tuple[NDArray[np.int64], NDArray[np.bool_]]:
-        """``(N,)`` object ids and ``(N,)`` whether each row names one (rows that do not
-        belong to the model they are converted with)."""
-
-    def odd_object_id(self) -> int | None:
-        """The first row whose object id is not a whole number, or ``None``."""
-        return None
+    def object_ids(self) -> ObjectIds:
+        """Which object each row names (rows naming none belong to the model they are
+        converted with)."""
 
     @abstractmethod
     def poses(self, rows: NDArray[np.bool_]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:

@@ -17,7 +17,7 @@ from numpy.typing import NDArray
 
 from ..errors import MalformedPoses, OptionError, PimechError, PoseError, TooLarge
 from ._ipc import batch_rows, decoded_size
-from ._table import ROTATION_KEY, SYM_ANGLE, SYM_INDEX, TRANSLATION_KEY, Limits, PoseTable, Update
+from ._table import ROTATION_KEY, SYM_ANGLE, SYM_INDEX, TRANSLATION_KEY, Limits, ObjectIds, PoseTable, Update
 
 
 def _pa() -> Any:
@@ -110,16 +110,17 @@ class ArrowTable(PoseTable):
         self.table, self.where, self.size = table, where, table.num_rows
         self._poses: tuple[NDArray[np.float64], NDArray[np.float64]] | None = None
 
-    def object_ids(self) -> tuple[NDArray[np.int64], NDArray[np.bool_]]:
+    def object_ids(self) -> ObjectIds:
         pa = _pa()
         if "obj_id" not in self.table.column_names:
-            return np.zeros(self.size, dtype=np.int64), np.zeros(self.size, dtype=bool)
+            return ObjectIds.none(self.size)
         column = self.table.column("obj_id")
         if not pa.types.is_integer(column.type):
             raise PoseError(self.where or "poses", f"the obj_id column must hold integers, not {column.type}")
         named = ~np.asarray(column.is_null().to_numpy(zero_copy_only=False), dtype=bool)
-        ids = np.asarray(column.fill_null(0).to_numpy(zero_copy_only=False)).astype(np.int64)
-        return ids, named
+        values = np.asarray(column.fill_null(0).to_numpy(zero_copy_only=False))
+        odd = named & (values > np.iinfo(np.int64).max) if values.dtype == np.uint64 else np.zeros(self.size, bool)
+        return ObjectIds(np.where(odd, 0, values).astype(np.int64), named, odd)
 
     def all_poses(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         """Every row's pose (the columns are checked whole, so an error names a table row)."""

@@ -13,15 +13,15 @@ from numpy.typing import NDArray
 
 from ..errors import GeometryError, MalformedPoses, PoseError, TooLarge
 from ..io.clouds import npy_header
-from ._table import Limits, PoseTable, Update
+from ._table import Limits, ObjectIds, PoseTable, Update
 
 
 class NpyTable(PoseTable):
     def __init__(self, rows: NDArray[np.float64], where: str) -> None:
         self.rows, self.where, self.size = rows, where, len(rows)
 
-    def object_ids(self) -> tuple[NDArray[np.int64], NDArray[np.bool_]]:
-        return np.zeros(self.size, dtype=np.int64), np.zeros(self.size, dtype=bool)
+    def object_ids(self) -> ObjectIds:
+        return ObjectIds.none(self.size)
 
     def poses(self, rows: NDArray[np.bool_]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         chosen = self.rows[rows]

@@ -16,7 +16,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..errors import MalformedPoses, PoseError, TooLarge
-from ._table import ROTATION_KEY, SYM_ANGLE, SYM_INDEX, TRANSLATION_KEY, Limits, PoseTable, Update
+from ._table import ROTATION_KEY, SYM_ANGLE, SYM_INDEX, TRANSLATION_KEY, Limits, ObjectIds, PoseTable, Update
 
 try:  # the service's extra: several times faster on large bodies; the stdlib does the same job
     import orjson
@@ -129,19 +129,12 @@ class RecordsTable(PoseTable):
         value = rec.get("obj_id")
         return value if type(value) is int and _INT64[0] <= value <= _INT64[1] else None
 
-    def object_ids(self) -> tuple[NDArray[np.int64], NDArray[np.bool_]]:
+    def object_ids(self) -> ObjectIds:
         named = np.fromiter(("obj_id" in rec for rec in self.records), dtype=bool, count=self.size)
-        ids = np.fromiter((self._id(rec) or 0 for rec in self.records), dtype=np.int64, count=self.size)
-        return ids, named
-
-    def odd_rows(self) -> NDArray[np.bool_]:
-        """Rows whose ``obj_id`` is not a whole number (64-bit)."""
-        return np.fromiter(("obj_id" in rec and self._id(rec) is None for rec in self.records), dtype=bool,
-                           count=self.size)
-
-    def odd_object_id(self) -> int | None:
-        odd = np.flatnonzero(self.odd_rows())
-        return int(odd[0]) if odd.size else None
+        found = [self._id(rec) for rec in self.records]  # one pass: None where none or no 64-bit integer
+        ids = np.fromiter((0 if x is None else x for x in found), dtype=np.int64, count=self.size)
+        odd = named & np.fromiter((x is None for x in found), dtype=bool, count=self.size)
+        return ObjectIds(ids, named, odd)
 
     def poses(self, rows: NDArray[np.bool_]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         where = np.flatnonzero(rows)
