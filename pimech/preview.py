@@ -43,7 +43,8 @@ def _decimate(vertices: NDArray[np.float64], faces: NDArray[np.int64], size: int
     its time depends on the mesh (34 s for a subdivided 65k-face cone, 0.1 s
     for a 25k-face prism), and the preview is made with every analysis.
     Clustering, which is linear, first thins very large meshes and finishes
-    what edge collapse cannot reduce (it stalls on that cone at 58k faces).
+    what edge collapse cannot reduce (it stalls on that cone at 36–58k faces,
+    by version).
     """
     import fast_simplification  # these two load in ~1 s: on first use, not with pimech
     import open3d as o3d
