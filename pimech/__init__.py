@@ -10,7 +10,7 @@ hold one concern each (``io`` model loaders, ``poseio`` pose formats,
 >>> R_pa, t_pa = report.to_principal(R, t)             # doctest: +SKIP
 """
 
-from .errors import BudgetError, FormatError, GeometryError, OptionError, PimechError, PoseError
+from .errors import BudgetError, FormatError, GeometryError, OptionError, PimechError, PimechWarning, PoseError
 from .geometry import Geometry
 from .io import FORMATS, load
 from .labels import OPERATIONS, convert
@@ -35,6 +35,7 @@ __all__ = [
     "GeometryError",
     "OptionError",
     "PimechError",
+    "PimechWarning",
     "PoseError",
     "Report",
     "SymmetryGroup",

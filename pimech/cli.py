@@ -10,6 +10,7 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+import warnings
 from pathlib import Path
 from typing import Any, NoReturn
 
@@ -19,7 +20,7 @@ from .cache import CacheError, default_cache_url, open_cache
 from .datasets.bop_convert import convert_dataset
 from .datasets.collection import analyze_collection, models_info
 from .datasets.engine import open_engine
-from .errors import OptionError, PimechError, internal_error
+from .errors import OptionError, PimechError, PimechWarning, internal_error
 from .files import write_atomic
 from .io import FORMATS, load
 from .labels import FRAMES, OPERATIONS, parse_reference
@@ -462,9 +463,24 @@ HANDLERS = {"analyze": _cmd_analyze, "poses": _cmd_poses, "models-info": _cmd_mo
             "bop": _cmd_bop, "serve": _cmd_serve}
 
 
+def _show_warning(message: Warning | str, category: type[Warning], filename: str, lineno: int,
+                  file: Any = None, line: str | None = None) -> None:
+    """A :class:`~pimech.errors.PimechWarning` is one ``pimech: warning:`` line; others as Python shows them."""
+    if issubclass(category, PimechWarning):
+        sys.stderr.write(f"pimech: warning: {message}\n")
+    else:
+        sys.stderr.write(warnings.formatwarning(message, category, filename, lineno, line))
+
+
 def main(argv: list[str] | None = None) -> int:
     configure_process()
     args = _parser().parse_args(argv)
+    with warnings.catch_warnings():
+        warnings.showwarning = _show_warning
+        return _run(args)
+
+
+def _run(args: argparse.Namespace) -> int:
     try:
         HANDLERS[args.command](args)
     except PimechError as exc:

@@ -95,6 +95,11 @@ class TooLarge(PimechError):
         return (self.limit,)
 
 
+class PimechWarning(UserWarning):
+    """Input pimech can use but a person should hear about (the CLI prints it as one
+    ``pimech: warning:`` line): a key another tool wrote that pimech does not read."""
+
+
 def internal_error(exc: BaseException) -> str:
     """How a failure that is not bad input is reported on one line (a bug: the message says so)."""
     return f"internal error ({type(exc).__name__}: {str(exc)[:200]})"

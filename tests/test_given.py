@@ -5,14 +5,18 @@ from __future__ import annotations
 import json
 import subprocess
 import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
+from scipy.spatial.transform import Rotation
 
 import pimech
 from pimech.symmetry.given import GivenSymmetries
 from tests.support import shapes
 from tests.support.formats import write_mesh
+
+EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
 
 
 def moved_prism():
@@ -147,3 +151,53 @@ def test_cli_symmetries_from_models_info_and_single_entry(tmp_path):
 def test_given_key_round_trips():
     g = GivenSymmetries.from_entry({"symmetries_continuous": [{"axis": [0, 0, 3], "offset": [1, 2, 3]}]})
     assert GivenSymmetries.from_key(g.key()) == g
+
+
+def dope_model_info(report) -> dict:
+    """DOPE's model_info.json for a hex screw: its 5 turns about the axis, and DOPE's own align_axes."""
+    main = next(a for a in report.symmetry.axes if a.kind == "discrete" and a.fold == 6)
+    axis = report.rotation @ main.axis  # PA frame to model frame
+    turns = []
+    for k in range(1, 6):
+        r = np.eye(4)
+        r[:3, :3] = Rotation.from_rotvec(axis * k * np.pi / 3).as_matrix()
+        r[:3, 3] = report.origin - r[:3, :3] @ report.origin
+        turns.append(r.reshape(16).tolist())
+    return {"symmetries_discrete": turns, "align_axes": [{"object": axis.tolist()}, {"camera": [0, 0, 1]}]}
+
+
+def test_dope_model_info_of_the_hex_screw_is_read_past_its_align_axes(tmp_path):
+    screw = EXAMPLES / "obj_000001.ply"
+    detected = pimech.analyze(screw)
+    assert detected.symmetry.name == "C6"
+    info = dope_model_info(detected)
+    with pytest.warns(pimech.PimechWarning, match="ignored key 'align_axes'") as caught:
+        report = pimech.analyze(screw, symmetries=info)
+    assert len(caught) == 1
+    assert report.symmetry.name == "C6" and report.symmetry.source == "given"
+    assert all(g["holds"] for g in report.symmetry.given)
+    # The key another tool wrote is not part of the set: the same object as without it.
+    bare = {k: v for k, v in info.items() if k != "align_axes"}
+    assert pimech.analyze(screw, symmetries=bare).object_id == report.object_id
+    (tmp_path / "model_info.json").write_text(json.dumps(info))
+    code, out, err = run("analyze", str(screw), "--symmetries", str(tmp_path / "model_info.json"))
+    assert code == 0 and "C6" in out
+    assert err.count("\n") == 1 and err.startswith("pimech: warning: ") and "'align_axes'" in err, err
+    # A table of many entries that carry foreign keys warns once, with the count.
+    (tmp_path / "models_info.json").write_text(json.dumps({"1": info, "2": {**info, "max_x": 3}, "3": {}}))
+    with pytest.warns(pimech.PimechWarning) as caught:
+        table = GivenSymmetries.table_from_file(tmp_path / "models_info.json")
+    assert len(caught) == 1 and "'align_axes', 'max_x' (in 2 entries)" in str(caught[0].message)
+    assert table["1"] == table["2"] and table["3"] == GivenSymmetries()
+
+
+@pytest.mark.parametrize("entry, near", [
+    ({"symmetries_discret": []}, "symmetries_discrete"),
+    ({"Symmetries_Continuous": []}, "symmetries_continuous"),
+    ({"symmetries_continuous": [{"axis": [0, 0, 1], "ofset": [0, 0, 0]}]}, "offset"),
+    ({"symmetries_continuous": [{"axsi": [0, 0, 1]}]}, "axis"),
+    ({"diamter": 3.0}, "diameter"),
+])
+def test_a_misspelt_key_is_still_refused(entry, near):
+    with pytest.raises(pimech.OptionError, match=f"did you mean {near!r}"):
+        GivenSymmetries.from_entry(entry)

@@ -12,16 +12,16 @@ how well each given element holds (``symmetry.given`` in the report).
 
 from __future__ import annotations
 
-import difflib
 import json
-from dataclasses import dataclass
+import warnings
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
-from ..errors import OptionError
+from ..errors import OptionError, PimechWarning
 from ..io import read_file
 from ..rotations import nearest_rotation
 from ..thresholds import thresholds
@@ -32,25 +32,69 @@ def _where(where: str | None) -> str:
     return where or "symmetries"
 
 
-#: The keys of a BOP models_info.json entry; any other is refused.
+#: The keys of a BOP models_info.json entry that pimech reads (the size keys are read and not used).
 ENTRY_KEYS = ("symmetries_discrete", "symmetries_continuous", "diameter", "min_x", "min_y", "min_z",
               "size_x", "size_y", "size_z")
+#: The keys of a continuous symmetry.
+AXIS_KEYS = ("axis", "offset")
 #: More continuous axes than this mean nothing more (two already give SO3).
 MAX_CONTINUOUS = 16
 #: Given numbers beyond this are no model's (its square must stay finite).
 MAX_COORDINATE = 1e100
 
 
-def _check_keys(entry: dict[str, Any], where: str) -> None:
-    unknown = [k for k in entry if k not in ENTRY_KEYS]
-    if not unknown:
-        return
-    if all(isinstance(v, dict) for v in entry.values()):
+def _edits(a: str, b: str) -> int:
+    """Levenshtein distance, with a transposition of neighbours as one edit."""
+    prev2: list[int] = []
+    prev = list(range(len(b) + 1))
+    for i, ca in enumerate(a, 1):
+        row = [i] + [0] * len(b)
+        for j, cb in enumerate(b, 1):
+            row[j] = min(prev[j] + 1, row[j - 1] + 1, prev[j - 1] + (ca != cb))
+            if i > 1 and j > 1 and ca == b[j - 2] and a[i - 2] == cb:
+                row[j] = min(row[j], prev2[j - 2] + 1)
+        prev2, prev = prev, row
+    return prev[-1]
+
+
+def misspelt(key: str, known: tuple[str, ...]) -> str | None:
+    """The known key that ``key`` is a misspelling of, or ``None``.
+
+    A misspelling is at most one edit per four characters (at least one) away
+    from a known key: ``ofset`` and ``symmetries_discret`` are, while the keys
+    other tools write beside the symmetries (DOPE's ``align_axes``, an
+    exporter's ``max_x``) are not, and are ignored.
+    """
+    distance, nearest = min((_edits(key.lower(), k), k) for k in known)
+    return nearest if distance <= max(1, len(key) // 4) else None
+
+
+def _foreign_keys(entry: dict[str, Any], known: tuple[str, ...], where: str) -> tuple[str, ...]:
+    """The keys of ``entry`` that pimech does not read; a misspelt known key is refused."""
+    unknown = tuple(str(k) for k in entry if k not in known)
+    for key in unknown:
+        near = misspelt(key, known)
+        if near is not None:
+            raise OptionError(where, f"unknown key {key!r} (did you mean {near!r}?); known: {', '.join(known)}")
+    return unknown
+
+
+def _check_entry(entry: dict[str, Any], where: str) -> tuple[str, ...]:
+    """The ignored keys of one entry; a whole mapping of entries is refused."""
+    if entry and not any(k in ENTRY_KEYS for k in entry) and all(isinstance(v, dict) for v in entry.values()):
         raise OptionError(where, f"is a mapping of {len(entry)} entries (keys {', '.join(list(entry)[:5])}), "
                                  "not one entry; give one entry, or name the object (obj_id)")
-    close = difflib.get_close_matches(str(unknown[0]), ENTRY_KEYS, n=1)
-    hint = f" (did you mean {close[0]!r}?)" if close else ""
-    raise OptionError(where, f"unknown key {str(unknown[0])!r}{hint}; known: {', '.join(ENTRY_KEYS)}")
+    return _foreign_keys(entry, ENTRY_KEYS, where)
+
+
+def warn_ignored(ignored: tuple[str, ...], where: str, entries: int = 1) -> None:
+    """One :class:`~pimech.errors.PimechWarning` naming the keys pimech did not read."""
+    if not ignored:
+        return
+    names = ", ".join(repr(k) for k in dict.fromkeys(ignored))
+    count = f" (in {entries} entries)" if entries > 1 else ""
+    warnings.warn(PimechWarning(f"{where}: ignored key{'s' if len(set(ignored)) > 1 else ''} {names}{count}: "
+                                f"pimech reads {', '.join(ENTRY_KEYS)}"), stacklevel=3)
 
 
 def _transform(m: Any, where: str) -> tuple[float, ...]:
@@ -75,14 +119,13 @@ def _transform(m: Any, where: str) -> tuple[float, ...]:
 
 def _axis(c: Any, where: str) -> tuple[tuple[float, ...], tuple[float, ...]]:
     """A continuous symmetry: a unit axis and a point on it."""
+    if isinstance(c, dict):
+        _foreign_keys(c, AXIS_KEYS, where)  # another tool's extra keys mean nothing here
     try:
         axis = np.asarray(c["axis"], dtype=np.float64).reshape(3)
         offset = np.asarray(c.get("offset", [0, 0, 0]), dtype=np.float64).reshape(3)
     except (TypeError, ValueError, KeyError, AttributeError):
         raise OptionError(where, 'must be {"axis": [3 numbers], "offset": [3 numbers]}') from None
-    extra = sorted(set(c) - {"axis", "offset"})
-    if extra:
-        raise OptionError(where, f"unknown key {extra[0]!r}; known: axis, offset")
     values = np.concatenate([axis, offset])
     if not np.all(np.isfinite(values)) or np.abs(values).max() > MAX_COORDINATE:
         raise OptionError(where, f"holds a number that is not finite or beyond {MAX_COORDINATE:g}")
@@ -97,22 +140,34 @@ class GivenSymmetries:
 
     discrete: tuple[tuple[float, ...], ...] = ()
     continuous: tuple[tuple[tuple[float, ...], tuple[float, ...]], ...] = ()
+    #: Keys of the entry that pimech did not read (written by another tool); not part of the set.
+    ignored: tuple[str, ...] = field(default=(), compare=False)
 
     @classmethod
     def from_entry(cls, entry: Any, where: str | None = None) -> GivenSymmetries:
         """From one ``models_info.json`` / ``model_info.json`` entry.
 
-        Keys other than BOP's are refused (a misspelt key would silently mean
-        "no symmetry"), and so is a whole mapping of entries. At most
+        A key that is a misspelling of one pimech reads is refused with "did
+        you mean" (a misspelt key would silently mean "no symmetry"); any
+        other key is another tool's (DOPE's ``align_axes``) and is ignored
+        with one :class:`~pimech.errors.PimechWarning` naming it. A whole
+        mapping of entries is refused. At most
         ``given_max_order`` discrete and :data:`MAX_CONTINUOUS` continuous
         elements are read; each distinct one is kept once, in order.
         """
-        where = _where(where)
+        if isinstance(entry, GivenSymmetries):
+            return entry  # parsed (and warned about) already
+        parsed = cls._parse(entry, _where(where))
+        warn_ignored(parsed.ignored, _where(where))
+        return parsed
+
+    @classmethod
+    def _parse(cls, entry: Any, where: str) -> GivenSymmetries:
         if isinstance(entry, GivenSymmetries):
             return entry
         if not isinstance(entry, dict):
             raise OptionError(where, "must be an object with symmetries_discrete and/or symmetries_continuous")
-        _check_keys(entry, where)
+        ignored = _check_entry(entry, where)
         disc_raw = entry.get("symmetries_discrete", []) or []
         cont_raw = entry.get("symmetries_continuous", []) or []
         if not isinstance(disc_raw, list) or not isinstance(cont_raw, list):
@@ -123,7 +178,7 @@ class GivenSymmetries:
                 raise OptionError(f"{where}: {name}", f"has {len(raw)} elements; at most {limit} are read")
         discrete = [_transform(m, f"{where}: symmetries_discrete[{k}]") for k, m in enumerate(disc_raw)]
         continuous = [_axis(c, f"{where}: symmetries_continuous[{k}]") for k, c in enumerate(cont_raw)]
-        return cls(tuple(dict.fromkeys(discrete)), tuple(dict.fromkeys(continuous)))
+        return cls(tuple(dict.fromkeys(discrete)), tuple(dict.fromkeys(continuous)), ignored)
 
     @classmethod
     def from_file(cls, path: str | Path, obj_id: int | None = None, stem: str | None = None) -> GivenSymmetries:
@@ -152,7 +207,10 @@ class GivenSymmetries:
         """Every entry of a ``models_info.json`` subset (keys: obj ids or file stems), validated."""
         where = str(path)
         table = _entries(_read_json(path), where)
-        return {key: GivenSymmetries.from_entry(entry, f"{where}: {key}") for key, entry in table.items()}
+        parsed = {key: GivenSymmetries._parse(entry, f"{where}: {key}") for key, entry in table.items()}
+        ignored = [k for entry in parsed.values() for k in entry.ignored]
+        warn_ignored(tuple(ignored), where, sum(bool(e.ignored) for e in parsed.values()))
+        return parsed
 
     def key(self) -> dict[str, Any]:
         """JSON form, rounded to 1e-9 so that re-serialised files keep their id."""

@@ -122,6 +122,10 @@ async def report_object(state: Any, object_id: str) -> Report:
 IMMUTABLE = {"Cache-Control": "public, max-age=31536000, immutable"}
 
 
+#: The response header that names the keys of a given symmetry set that were read past (another tool's).
+WARNING_HEADER = "Pimech-Warning"
+
+
 def report_headers(object_id: str) -> dict[str, str]:
     # A report never changes for its id: the id is a strong validator.
     return {"ETag": f'"{object_id}"', **IMMUTABLE, "Location": f"/v1/objects/{object_id}"}

@@ -307,6 +307,16 @@ def test_given_symmetries_over_http(server: Server):
     given = by_part.json()
     assert given["symmetry"]["source"] == "given" and given["symmetry"]["group"] == "D6"
     assert given["object_id"] != detected["object_id"]
+    assert "pimech-warning" not in by_part.headers
+    # Another tool's key beside the symmetries is read past, and the answer says which.
+    dope = httpx.post(server.url + "/v1/objects", timeout=60, files={
+        "file": ("m.ply", ply_bytes(v, f)), "symmetries": (None, json.dumps({**entry, "align_axes": [{"object": [0, 0, 1]}]}))})
+    assert dope.status_code == 200 and dope.json()["object_id"] == given["object_id"]
+    assert dope.headers["pimech-warning"] == "symmetries: ignored 'align_axes'"
+    misspelt = {"symmetries_discret": entry["symmetries_discrete"]}
+    refused = problem(httpx.post(server.url + "/v1/objects", timeout=60, files={
+        "file": ("m.ply", ply_bytes(v, f)), "symmetries": (None, json.dumps(misspelt))}), 422)
+    assert "did you mean 'symmetries_discrete'" in refused["detail"]
     first_only = {"symmetries_discrete": entry["symmetries_discrete"][:1]}
     points = httpx.post(server.url + "/v1/objects", timeout=60, json={"points": v.tolist(), "symmetries": first_only})
     assert points.status_code == 201 and points.json()["symmetry"]["source"] == "given"

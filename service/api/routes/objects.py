@@ -16,6 +16,7 @@ from ...analysis import with_disconnect
 from ...workers import TaskTimeout
 from ..bodies import model_upload, read_limited
 from ..deps import (
+    WARNING_HEADER,
     AnalyzerDep,
     ObjectId,
     OptionValues,
@@ -108,8 +109,11 @@ async def create_object(
     else:
         telemetry.cache_hits.inc()
     request.app.state.reports.put(ident.object_id, report)
-    return Response(report, status_code=201 if computed else 200, media_type="application/json",
-                    headers=report_headers(ident.object_id))
+    headers = report_headers(ident.object_id)
+    given = ident.options.symmetries
+    if given is not None and given.ignored:  # another tool's keys: read past, and said so
+        headers[WARNING_HEADER] = f"symmetries: ignored {', '.join(repr(k) for k in dict.fromkeys(given.ignored))}"
+    return Response(report, status_code=201 if computed else 200, media_type="application/json", headers=headers)
 
 
 @router.get("/{object_id}", operation_id="get_object", response_model=ReportModel,
