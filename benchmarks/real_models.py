@@ -41,14 +41,18 @@ import pimech
 from pimech.symmetry import can_contain
 from pimech.symmetry.given import GivenSymmetries
 from pimech.symmetry.oracle import SurfaceOracle
+from pimech.symmetry.review import noise_floor
 from pimech.thresholds import thresholds
 from tests.support import corpus, shapes
 
 ROOT = Path(__file__).resolve().parents[1]
 DETECT = sys.modules["pimech.symmetry.detect"]
-#: The grid of firm limits searched: surface share, depth (diameters), mean above median (diameters).
+#: The grid of firm limits searched: surface share, depth (diameters), mean above median (diameters),
+#: and where the details are (:mod:`pimech.symmetry.evidence`): the balance about a continuous
+#: axis below which they go all around, the share of them standing out below which they are cut in.
 GRID = list(itertools.product((0.03, 0.04, 0.05, 0.06, 0.08), (0.04, 0.05, 0.065, 0.08, 0.10),
-                              (0.0015, 0.0025, 0.004)))
+                              (0.0015, 0.0025, 0.004), (0.2, 0.35, 0.5), (0.15, 0.3, 0.5)))
+Limits = tuple[float, float, float, float, float]
 
 
 @dataclass
@@ -62,8 +66,11 @@ class Outcome:
     offered: list[str]
     seconds: float
     standard: str  # the standard rule's group, before any judgement is withheld
-    decisions: list[tuple[float, float, float, float]]  # passed decisions: outside, depth, mean - median, median (÷ D)
+    #: passed decisions: outside, depth, mean - median, median (÷ D), and for a continuous one its
+    #: evidence (balance, largest share, largest region's balance, protrusion or None), else None
+    decisions: list[tuple[float, float, float, float, Any]]
     noise: float
+    review_cost: float = 1.0  # the analysis's time over its time with the standard run alone
 
     @property
     def agree(self) -> bool:
@@ -86,9 +93,16 @@ def run_one(item: tuple[str, str, str, str, Any]) -> Outcome:
     decide = DETECT.decide
 
     def spy(run, rule, diameter):
+        start = time.perf_counter()
         recorded["group"], _ = run(rule)
-        recorded["noise"], recorded["d"] = rule.noise / diameter, diameter
-        return decide(run, rule, diameter)
+        recorded["standard_s"] = time.perf_counter() - start
+        tests = [t for a in recorded["group"].axes for t in a.folds]
+        recorded["noise"], recorded["d"] = noise_floor(tests, rule) / diameter, diameter
+        start = time.perf_counter()
+        try:
+            return decide(run, rule, diameter)
+        finally:
+            recorded["decide_s"] = time.perf_counter() - start
 
     DETECT.decide = spy
     try:
@@ -98,17 +112,36 @@ def run_one(item: tuple[str, str, str, str, Any]) -> Outcome:
     finally:
         DETECT.decide = decide
     sym, d = report.symmetry, recorded["d"]
-    decisions = [(t.outside, t.depth / d, (t.mean - t.median) / d, t.median / d)
+    decisions = [(t.outside, t.depth / d, (t.mean - t.median) / d, t.median / d, _located(t))
                  for a in recorded["group"].axes for t in a.folds if t.passed]
+    # What a flagged model pays over an unflagged one: the whole analysis (less the spy's own
+    # standard run) against the same analysis with the standard run as its only run.
+    alone = seconds - recorded["decide_s"]
+    cost = (seconds - recorded["standard_s"]) / max(alone, 1e-9)
     return Outcome(name, kind, representation, want, sym.name, sym.review, [a["group"] for a in sym.alternatives],
-                   seconds, recorded["group"].name, decisions, recorded["noise"])
+                   seconds - recorded["standard_s"], recorded["group"].name, decisions, recorded["noise"], cost)
 
 
-def replay(o: Outcome, limits: tuple[float, float, float]) -> tuple[bool, bool, bool]:
-    """(flagged, resolved, silent over-claim) of a model under other firm limits."""
-    area, depth, excess = limits
-    flagged = any(not (out <= area and dep <= depth and spread <= excess and med <= o.noise + excess)
-                  for out, dep, spread, med in o.decisions)
+def _located(test: Any) -> Any:
+    e = test.evidence
+    return None if e is None else (e.balance, e.largest_share, e.largest_balance, e.protrusion)
+
+
+def _firm(decision: tuple[float, float, float, float, Any], noise: float, limits: Limits) -> bool:
+    out, dep, spread, med, located = decision
+    area, depth, excess, balance, recess = limits
+    if out <= area and dep <= depth and spread <= excess and med <= noise + excess:
+        return True
+    if located is None or med > noise + excess:
+        return False
+    overall, share, largest, protrusion = located
+    around = overall <= balance and (share <= thresholds.region_share or largest <= balance)
+    return around or (protrusion is not None and protrusion <= recess)
+
+
+def replay(o: Outcome, limits: Limits) -> tuple[bool, bool, bool]:
+    """(flagged, resolved, silent over-claim) of a model under other limits."""
+    flagged = any(not _firm(decision, o.noise, limits) for decision in o.decisions)
     over = not can_contain(o.want, o.standard)
     resolved = (o.standard == o.want) or (flagged and over) or (flagged and o.want in o.offered + [o.standard])
     return flagged, resolved, over and not flagged
@@ -120,7 +153,7 @@ def replay(o: Outcome, limits: tuple[float, float, float]) -> tuple[bool, bool, 
 SAFETY = 1.25
 
 
-def cost(outcomes: list[Outcome], limits: tuple[float, float, float]) -> float:
+def cost(outcomes: list[Outcome], limits: Limits) -> float:
     """What the limits are chosen by: silent over-claims (with the safety factor) first, then
     unresolved models, then flags."""
     rows = [replay(o, limits) for o in outcomes]
@@ -128,10 +161,13 @@ def cost(outcomes: list[Outcome], limits: tuple[float, float, float]) -> float:
     return 100.0 * unsafe + 10.0 * sum(not r for _, r, _ in rows) + sum(f for f, _, _ in rows)
 
 
-def cross_validate(outcomes: list[Outcome]) -> tuple[dict[str, int], list[tuple[str, tuple[float, float, float]]]]:
+def cross_validate(outcomes: list[Outcome], held: list[Outcome] | None = None
+                   ) -> tuple[dict[str, int], list[tuple[str, Limits]]]:
+    """Leave each kind of ``held`` (default: all) out of ``outcomes``, choose the limits on the rest,
+    apply them to the kind left out."""
     totals = {"models": 0, "resolved": 0, "flagged": 0, "silent_over_claims": 0}
     chosen = []
-    for kind in sorted({o.kind for o in outcomes}):
+    for kind in sorted({o.kind for o in (outcomes if held is None else held)}):
         train = [o for o in outcomes if o.kind != kind]
         best = min(GRID, key=lambda g: (cost(train, g), -g[0]))
         chosen.append((kind, best))
@@ -151,11 +187,14 @@ def cross_validate(outcomes: list[Outcome]) -> tuple[dict[str, int], list[tuple[
 def summary(label: str, outcomes: list[Outcome]) -> str:
     n = len(outcomes)
     times = [o.seconds for o in outcomes]
+    flagged = [o.review_cost for o in outcomes if o.review]
+    cost = (f"; a flagged model costs {np.median(flagged):.2f}x (max {max(flagged):.2f}x) its standard run alone"
+            if flagged else "")
     return (f"{label:<34} {n:>4} models: agreement {sum(o.agree for o in outcomes):>3}, resolved "
             f"{sum(o.resolved for o in outcomes):>3} ({100 * sum(o.resolved for o in outcomes) / n:.0f} %), flagged "
             f"{sum(o.review for o in outcomes):>3} ({100 * sum(o.review for o in outcomes) / n:.0f} %), silent "
             f"over-claims {sum(o.silent_over_claim for o in outcomes)}; median {np.median(times):.2f} s, "
-            f"max {max(times):.2f} s per model")
+            f"max {max(times):.2f} s per model{cost}")
 
 
 def claims_hold(report, geometry) -> tuple[float, float]:
@@ -228,14 +267,22 @@ def main() -> None:
             print(summary(f"  {rep}es" if rep == "mesh" else f"  {rep}s", [o for o in synthetic
                                                                           if o.representation == rep]))
         outcomes += synthetic
-    totals, chosen = cross_validate(outcomes)
-    used = (thresholds.firm_area_ratio * 0.15, thresholds.firm_depth_ratio * 0.02, thresholds.firm_excess_ratio * 0.02)
-    print(f"cross-validated (leave one kind out, {len(chosen)} kinds): {totals['models']} models, resolved "
-          f"{totals['resolved']} ({100 * totals['resolved'] / totals['models']:.0f} %), flagged {totals['flagged']} "
-          f"({100 * totals['flagged'] / totals['models']:.0f} %), silent over-claims {totals['silent_over_claims']}")
-    spread = {k: sorted({c[1][k] for c in chosen}) for k in range(3)}
-    print(f"limits chosen per fold: area {spread[0]}, depth {spread[1]}, mean above median {spread[2]}; "
-          f"in use: {used[0]:.3g}, {used[1]:.3g}, {used[2]:.3g}")
+    used = (thresholds.firm_area_ratio * 0.15, thresholds.firm_depth_ratio * 0.02, thresholds.firm_excess_ratio * 0.02,
+            thresholds.around_balance, thresholds.recess_share)
+    print(f"in-sample replay with the limits in use {tuple(round(x, 4) for x in used)}: " + ", ".join(
+        f"{label} flagged {sum(replay(o, used)[0] for o in group)} of {len(group)}"
+        for label, group in (("real", real), ("corpus", outcomes[len(real):])) if group))
+    for label, held in (("real models", real), ("corpus", outcomes[len(real):]), ("everything", outcomes)):
+        if not held:
+            continue
+        totals, chosen = cross_validate(outcomes, held)
+        print(f"cross-validated, {label} (leave one of {len(chosen)} kinds out): {totals['models']} models, resolved "
+              f"{totals['resolved']} ({100 * totals['resolved'] / totals['models']:.0f} %), flagged "
+              f"{totals['flagged']} ({100 * totals['flagged'] / totals['models']:.0f} %), silent over-claims "
+              f"{totals['silent_over_claims']}")
+    spread = {k: sorted({c[1][k] for c in chosen}) for k in range(5)}
+    print(f"limits chosen per fold: area {spread[0]}, depth {spread[1]}, mean above median {spread[2]}, balance "
+          f"{spread[3]}, cut in {spread[4]}; in use: " + ", ".join(f"{x:.3g}" for x in used))
 
     # A real model of more than 100k faces: itodd/obj_09 (44,802 faces), each
     # triangle split in four (the same surface, four times the faces).

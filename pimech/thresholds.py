@@ -141,6 +141,27 @@ class Thresholds:
     firm_area_ratio: float = 1 / 3  # of the detail area
     firm_depth_ratio: float = 3.25  # tolerances
     firm_excess_ratio: float = 0.1  # tolerances
+    #: Where the details are (:mod:`pimech.symmetry.evidence`): a continuous
+    #: symmetry that holds up to details is firm when they go all around its
+    #: axis — balanced within ``around_balance`` (annotated details: ≤ 0.10,
+    #: features: ≥ 0.71), with no one-sided region holding more than
+    #: ``region_share`` of them (a handle and a spout on opposite sides
+    #: balance at 0.19–0.30, each half of the area). Deviating samples
+    #: within ``region_link`` sample spacings are one region.
+    around_balance: float = 0.35
+    region_share: float = 0.4
+    region_link: float = 2.5
+    #: ... or when they are cut into the body: at most this share of the
+    #: deviating samples' copies stand out of the solid (features: ≥ 0.71).
+    recess_share: float = 0.3
+    #: A continuous test whose statistics miss the limits by no more than
+    #: this factor is located too: details all around that make it miss are
+    #: a silent under-claim otherwise, flagged with the larger group offered.
+    under_claim_slack: float = 2.0
+    #: A mesh's noise floor is the smallest median deviation among the other
+    #: rotations that hold (a scan's exact symmetries are not exact), at
+    #: most this many tolerances: a whole surface off by more is no noise.
+    noise_floor_ratio: float = 0.25
     #: How far a coarse screen relaxes the firm limits (see ``Rule.accepts``).
     firm_slack: float = 1.6
     #: The percentile of the deviations that measures a detail's depth.
@@ -236,4 +257,4 @@ thresholds = Thresholds()
 
 #: Bump the number when a change of code alters any number in a report; the
 #: digest follows the thresholds by itself.
-ALGORITHM_VERSION = f"pimech-2.{thresholds.digest()}"
+ALGORITHM_VERSION = f"pimech-3.{thresholds.digest()}"

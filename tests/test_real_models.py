@@ -13,11 +13,12 @@ import numpy as np
 import pytest
 
 import pimech
-from pimech.rotations import rotation_angle, rotation_axis
+from pimech.rotations import axis_angle, rotation_angle, rotation_axis
 from pimech.symmetry import can_contain
 from pimech.symmetry.given import GivenSymmetries
-from pimech.symmetry.oracle import SurfaceOracle
+from pimech.symmetry.oracle import SurfaceOracle, move, surface_samples
 from pimech.symmetry.rule import Rule
+from pimech.thresholds import thresholds
 
 REALDATA = Path(__file__).resolve().parents[2] / "shared" / "realdata"
 ANNOTATIONS = json.loads((REALDATA / "annotations.json").read_text()) if REALDATA.is_dir() else {}
@@ -59,19 +60,88 @@ def test_resolved_as_annotated(name, reports):
     assert np.degrees(np.arccos(min(1.0, abs(float(main_axis(entry) @ annotated))))) < 1.0
 
 
+#: Samples no detection run saw: another seed than the detector's coarse, refine, fine and indexed sets.
+FRESH_SEED = 77_001
+FRESH_SAMPLES = 4000
+#: With 2 x 4000 samples, the share beyond the tolerance is measured within ±0.4 % (one standard
+#: deviation at 15 %): a bound on it is met within 1.5 %.
+SAMPLING = 0.015
+
+
+class Fresh:
+    """Exact point-to-surface deviations of a model on fresh samples, in the model frame."""
+
+    def __init__(self, name, report):
+        geometry = pimech.load(REALDATA / name)
+        self.report, self.centre = report, report.centroid
+        self.oracle = SurfaceOracle(geometry, self.centre)
+        local = geometry.vertices - self.centre
+        self.samples = surface_samples(local, geometry.faces, FRESH_SAMPLES, geometry.face_areas, FRESH_SEED)
+        self.rule = Rule.for_model(0.02, 0.15, report.diameter)
+
+    def statistics(self, rotation, point):
+        """The rule's statistics of ``x -> R (x - p) + p`` (model frame)."""
+        p = np.asarray(point) - self.centre
+        r = np.asarray(rotation)[None]
+        queries = np.concatenate([move(self.samples, r, p[None])[0], move(self.samples, r.transpose(0, 2, 1),
+                                                                          p[None])[0]])
+        return self.rule.statistics(self.oracle.distance(queries)[None])
+
+    def entry_motions(self, entry):
+        return GivenSymmetries.from_entry(entry).motions(np.zeros(3))
+
+
+def grown(rule: Rule, kind: str, alternative: dict) -> tuple[float, float, float]:
+    """(area, mean, depth) limits an offered group must meet: a detail passes the standard limits,
+    a near miss the limits widened by the close margin, an under-claim the limits its own
+    statistics were offered within."""
+    if kind == "detail":
+        return rule.detail_area, rule.mean_limit, rule.depth_limit
+    grow = 1.0 + thresholds.close_margin
+    if kind == "near_miss":
+        return rule.detail_area * grow, rule.mean_limit * grow, rule.depth_limit
+    return (max(rule.detail_area, alternative["outside"] * grow), max(rule.mean_limit, alternative["mean"] * grow),
+            rule.depth_limit)
+
+
 @pytest.mark.parametrize("name", sorted(ANNOTATIONS))
 def test_claimed_symmetries_hold(name, reports):
-    """Each exported BOP transform maps the model onto itself by the rule's own
-    standard, re-measured here on an independent sample set."""
+    """Each exported BOP transform, and each offered group's, maps the model onto itself by the
+    rule's standard, re-measured with exact distances on samples detection never saw; a C1 model's
+    nearest candidate rotation is no firm symmetry there."""
     report = report_of(name, reports)
-    geometry = pimech.load(REALDATA / name)
-    oracle = SurfaceOracle(geometry, report.centroid)
-    rule = Rule.for_model(0.02, 0.15, report.diameter)
-    motions = GivenSymmetries.from_entry(report.to_dict()["bop"]).motions(report.centroid)
-    for rot, cen in motions:
-        stats = rule.statistics(oracle.deviations(rot[None], cen[None], "refine"))
-        assert stats.mean[0] <= 0.01 * report.diameter
-        assert stats.outside[0] <= 0.15 + 0.02  # the refine set has 1000 samples: ±1.1 % at 15 %
+    fresh = Fresh(name, report)
+    rule = fresh.rule
+    for rot, point in fresh.entry_motions(report.bop_symmetries()):
+        stats = fresh.statistics(rot, point)
+        assert stats.mean[0] <= rule.mean_limit
+        assert stats.outside[0] <= rule.detail_area + SAMPLING
+        assert stats.depth[0] <= rule.depth_limit * 1.05
+    for alternative in report.symmetry.alternatives:
+        area, mean, depth = grown(rule, alternative["kind"], alternative)
+        for rot, point in fresh.entry_motions(alternative["symmetries"]):
+            stats = fresh.statistics(rot, point)
+            assert stats.mean[0] <= mean * 1.05, (alternative["group"], stats.mean[0] / report.diameter)
+            assert stats.outside[0] <= area + SAMPLING, (alternative["group"], stats.outside[0])
+            assert stats.depth[0] <= depth * 1.05
+    if report.symmetry.name == "C1":
+        axis, angle = nearest_candidate(report.symmetry)
+        u = report.rotation @ axis.axis
+        point = report.origin + report.rotation @ axis.point
+        stats = fresh.statistics(axis_angle(u, np.radians(angle)), point)
+        firm = bool(rule.passes(stats)[0] and rule.firm(stats)[0])
+        assert not firm, (angle, stats.outside[0], stats.mean[0] / report.diameter)
+
+
+def nearest_candidate(sym):
+    """The tested rotation that came nearest to a symmetry: the best-margin fine decision, or where
+    every fold was screened out, the best 360°/N of the axes' profiles."""
+    decided = [(t.margin, a, t.angle_deg) for a in sym.axes for t in a.folds]
+    folds = {round(360.0 / n, 9) for n in range(2, 25)}
+    profiled = [(m, a, angle) for a in sym.axes for angle, m in zip(a.profile["angles_deg"], a.profile["margin"],
+                                                                     strict=True) if round(angle, 9) in folds]
+    _, axis, angle = max(decided or profiled, key=lambda c: c[0])
+    return axis, angle
 
 
 @pytest.mark.parametrize("name, axis_point", [("tless/obj_25.stl", (-4.6, None)),
@@ -95,9 +165,14 @@ def test_axis_position_off_the_centre(name, axis_point, reports):
 
 
 def test_resolved_count_and_review_rate(reports):
-    """Every model resolved; the close calls flagged are the ones whose details matter (3 of 15 today)."""
+    """The development set's targets: every model resolved, at most 15 % flagged, and the reported
+    group the published one on at least 85 % of the models."""
     syms = {n: report_of(n, reports).symmetry for n in ANNOTATIONS}
-    resolved = sum(s.name == a["group"] or a["group"] in [x["group"] for x in s.alternatives]
+    resolved = sum(s.name == a["group"] or (s.review and a["group"] in [x["group"] for x in s.alternatives])
                    for s, a in zip(syms.values(), ANNOTATIONS.values(), strict=True))
+    agree = sum(s.name == a["group"] for s, a in zip(syms.values(), ANNOTATIONS.values(), strict=True))
+    flagged = sum(s.review for s in syms.values())
     assert resolved == len(ANNOTATIONS)
-    assert sum(s.review for s in syms.values()) <= 4
+    assert flagged <= 0.15 * len(ANNOTATIONS), [n for n, s in syms.items() if s.review]
+    assert agree >= 0.85 * len(ANNOTATIONS), [(n, s.name) for n, s in syms.items()
+                                              if s.name != ANNOTATIONS[n]["group"]]

@@ -139,7 +139,9 @@ def test_tolerance_options_change_the_decision():
     # Loose limits accept the block as a detail: a judgement call (17.8 % of
     # the surface), so D_inf is offered and the conservative group reported.
     loose = pimech.analyze(shape, tolerance=0.2, detail_area=0.3).symmetry
-    assert loose.review and [a["group"] for a in loose.alternatives] == ["D_inf"]
+    offered = [a["group"] for a in loose.alternatives]
+    assert loose.review and offered[-1] == "D_inf" and not any(g.startswith("C") and g[1:].isdigit()
+                                                                  and int(g[1:]) > 2 for g in offered), offered
     assert can_contain("D_inf", loose.name) and loose.name != "D_inf"
     # Strict: no detail area at all, and the 5 % knob breaks the symmetry.
     assert pimech.analyze(cylinder_with_knob(0.05), detail_area=0.0).symmetry.name != "D_inf"

@@ -57,6 +57,20 @@ def test_corpus_is_resolved_without_over_claims(sample):
         assert set(alt["symmetries"]) == {"symmetries_discrete", "symmetries_continuous"}
 
 
+def test_details_annotators_ignore_are_rarely_flagged():
+    """A flag on a detail that annotators ignore is a cost: at most a fifth of the detail kinds'
+    models (the tool's review-rate target) are flagged, each kind as a mesh in both proportions,
+    moved at random, and none of them loses the annotated group for good (it is offered)."""
+    samples = [corpus.Sample(f, v, 1.0, "mesh") for f in corpus.FAMILIES if f.role == "detail" for v in (0, 1)]
+    flagged = []
+    for k, sample in enumerate(samples):
+        sym = pimech.analyze(moved_sample(sample, 500 + k)).symmetry
+        assert resolved(sym, sample.family.group), (sample.name, sym.name, sym.reason)
+        if sym.review:
+            flagged.append(sample.name)
+    assert len(flagged) <= 0.2 * len(samples), flagged
+
+
 def test_the_mug_is_a_close_call():
     # Cylinder r 20, h 50, foot r 23, a box handle 8 x 6 x 26 on the side: C1, flagged, C_inf offered.
     sym = pimech.analyze(corpus.Sample(FAMILIES["mug"], 0, 1.0, "mesh").shape()).symmetry
@@ -73,14 +87,42 @@ def test_the_twisted_plate_is_c4(representation, scale):
     assert sym.name == "C4", (sym.name, sym.reason)
 
 
+def chain_is_nearest_first(sym) -> bool:
+    """The offer is a chain: each group larger than the reported one, by element count, continuous last."""
+    sizes = [(a["order"] is None, a["order"] or 0) for a in sym.alternatives]
+    return sizes == sorted(sizes) and all(can_contain(a["group"], sym.name) for a in sym.alternatives)
+
+
+@pytest.mark.parametrize("variant", [0, 1])
+def test_a_near_square_block_offers_its_d2_before_d4(variant):
+    # A foam block with sides 6-10 % apart, scanned: D2 (its annotation), or a subgroup with D2 on
+    # offer, never only the D4 that its near-square sides almost pass.
+    sample = corpus.Sample(FAMILIES["near_square_box"], variant, 1.0, "scan")
+    sym = pimech.analyze(moved_sample(sample, 40 + variant)).symmetry
+    assert can_contain("D2", sym.name), (sym.name, sym.reason)
+    assert sym.name == "D2" or "D2" in [a["group"] for a in sym.alternatives], (sym.name, sym.alternatives)
+    assert chain_is_nearest_first(sym), [a["group"] for a in sym.alternatives]
+
+
+def test_every_offer_is_a_chain():
+    # The mug and the end-plate bar, as scans: whatever is offered runs from the reported group up.
+    for family in ("mug", "box_with_end_plate", "bottle_with_grip"):
+        sym = pimech.analyze(moved_sample(corpus.Sample(FAMILIES[family], 0, 1.0, "scan"), 7)).symmetry
+        assert sym.review and chain_is_nearest_first(sym), (family, [a["group"] for a in sym.alternatives])
+
+
 def test_a_scanned_can_is_d_inf():
     # A closed can scanned: 10-20k faces with vertex noise. Every fold passes as
     # well as the continuous test does; noise must not make one fold win.
     can = trimesh.creation.cylinder(radius=33.0, height=100.0, sections=96)
-    v, f = corpus.represent(can, "scan", seed=3)
-    assert 10_000 <= len(f) <= 20_000
-    sym = pimech.analyze((v, f)).symmetry
-    assert resolved(sym, "D_inf"), (sym.name, sym.reason)
+    for seed in (3, 4, 5):
+        v, f = corpus.represent(can, "scan", seed=seed)
+        assert 10_000 <= len(f) <= 20_000
+        sym = pimech.analyze((v, f)).symmetry
+        # D_inf, or C_inf with D_inf offered: a conservative group the geometry supports on its own,
+        # never a fold that scan noise happened to pass (nothing on a can is 3-fold).
+        offered = [a["group"] for a in sym.alternatives]
+        assert sym.name == "D_inf" or (sym.name == "C_inf" and "D_inf" in offered), (seed, sym.name, sym.reason)
 
 
 def test_exact_shapes_raise_no_flag():

@@ -27,8 +27,10 @@ from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
+from scipy.spatial import cKDTree
 
 from ..geometry import Geometry
+from ..normalize import edge_defects, signed_volume
 from ..thresholds import thresholds
 
 #: Bytes of query results an oracle remembers (one model's runs need ~10-40 MB).
@@ -87,6 +89,12 @@ class SurfaceOracle:
     floor : (m,) float
         Empty for meshes; for clouds the distances an exact symmetry would
         show (each fine sample against its nearest other point): the noise.
+    solid : bool
+        The mesh is closed and oriented outwards: it bounds a solid, and
+        :meth:`outside` can tell its inside from its outside.
+    fine_spacing : float
+        The typical distance between neighbouring fine samples (the median
+        distance to the 6th nearest): what connects a region of them.
     """
 
     def __init__(self, geometry: Geometry, centre: NDArray[np.float64]) -> None:
@@ -104,6 +112,8 @@ class SurfaceOracle:
             self.samples = {k: surface_samples(local, geometry.faces, n, areas, thresholds.sampling_seed + i)
                             for i, (k, n) in enumerate(counts.items())}
             self.samples["profile"] = self.samples["coarse"][: thresholds.profile_samples]
+            boundary, inconsistent = edge_defects(geometry.faces)
+            self.solid = not boundary and not inconsistent and signed_volume(local, geometry.faces) > 0
             self.scene = o3d.t.geometry.RaycastingScene()
             self.scene.add_triangles(o3d.core.Tensor(local.astype(np.float32)),
                                      o3d.core.Tensor(geometry.faces.astype(np.uint32)))
@@ -117,6 +127,7 @@ class SurfaceOracle:
             cross = np.cross(v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]])
             normals = cross / np.maximum(np.linalg.norm(cross, axis=1, keepdims=True), 1e-300)
         else:
+            self.solid = False
             step = max(1, local.shape[0] // thresholds.max_indexed_points)
             indexed = local[::step]
             self.samples = {}
@@ -129,6 +140,12 @@ class SurfaceOracle:
             cloud.estimate_normals(o3d.geometry.KDTreeSearchParamKNN(16))
             normals = np.asarray(cloud.normals, dtype=np.float64)
         self._points, self._normals = indexed, normals
+        fine = self.samples["fine"]
+        if fine.shape[0] > 1:
+            neighbours, _ = cKDTree(fine).query(fine, min(7, fine.shape[0]))
+            self.fine_spacing = float(np.median(neighbours[:, -1]))
+        else:
+            self.fine_spacing = 0.0
         self._memo: OrderedDict[tuple[str, bool, bytes], Any] = OrderedDict()
         self._memo_bytes = 0
         self.index = o3d.core.nns.NearestNeighborSearch(o3d.core.Tensor(indexed.astype(np.float32)))
@@ -187,6 +204,12 @@ class SurfaceOracle:
         idx, _ = self.index.knn_search(q, 1)
         i = idx.numpy()[:, 0].astype(np.int64)
         return self._points[i], self._normals[i]
+
+    def outside(self, points: NDArray[np.float64]) -> NDArray[np.bool_]:
+        """For a :attr:`solid`: which of ``(n, 3)`` local points lie outside it (beyond their
+        closest point's face, whose normal points out)."""
+        near, normal = self.closest(points)
+        return np.asarray(np.einsum("ij,ij->i", points - near, normal) > 0.0)
 
     def distance(self, points: NDArray[np.float64], exact: bool = True) -> NDArray[np.float64]:
         """Distances of ``(n, 3)`` local points to the shape: exact for a mesh

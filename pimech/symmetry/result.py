@@ -13,6 +13,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from .evidence import Evidence
 from .groups import Rotations
 
 
@@ -27,8 +28,12 @@ class FoldTest:
     ``median`` the median deviation and ``depth`` the deviation at the
     ``depth_quantile`` (model units); ``margin`` > 0 means within the limits,
     and how far from them. ``firm``: the details, if any, are small on every
-    count (:meth:`pimech.symmetry.rule.Rule.firm`); a passed test that is not
-    firm is a judgement call.
+    count (:meth:`pimech.symmetry.rule.Rule.firm`), or — for a continuous
+    symmetry — they go all around the axis (``evidence``,
+    :mod:`pimech.symmetry.evidence`); a passed test that is not firm is a
+    judgement call. ``evidence`` is measured where the statistics alone
+    leave the call open (a continuous test that holds up to details, or
+    misses its limits by details only).
     """
 
     fold: int | None
@@ -41,16 +46,22 @@ class FoldTest:
     median: float = 0.0
     depth: float = 0.0
     firm: bool = True
+    evidence: Evidence | None = None
 
     def to_dict(self) -> dict[str, Any]:
-        return {"fold": self.fold, "angle_deg": self.angle_deg, "mean": self.mean, "outside": self.outside,
-                "exact": self.exact, "median": self.median, "depth": self.depth, "margin": self.margin,
-                "passed": self.passed, "firm": self.firm}
+        out: dict[str, Any] = {
+            "fold": self.fold, "angle_deg": self.angle_deg, "mean": self.mean, "outside": self.outside,
+            "exact": self.exact, "median": self.median, "depth": self.depth, "margin": self.margin,
+            "passed": self.passed, "firm": self.firm}
+        if self.evidence is not None:
+            out["evidence"] = self.evidence.to_dict()
+        return out
 
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> FoldTest:
+        evidence = Evidence.from_dict(d["evidence"]) if d.get("evidence") else None
         return cls(d["fold"], d["angle_deg"], d["mean"], d["outside"], d["exact"], d["margin"], d["passed"],
-                   d.get("median", 0.0), d.get("depth", 0.0), d.get("firm", True))
+                   d.get("median", 0.0), d.get("depth", 0.0), d.get("firm", True), evidence)
 
 
 @dataclass(frozen=True)

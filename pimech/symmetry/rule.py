@@ -50,6 +50,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..thresholds import thresholds
+from .result import FoldTest
 
 
 @dataclass(frozen=True)
@@ -82,9 +83,10 @@ class Rule:
     firm_area, firm_depth, firm_excess : float
         The limits of a firm decision (see the module text).
     noise : float
-        The median deviation an exact symmetry shows (a cloud's noise; 0 for meshes).
+        The median deviation an exact symmetry shows (a cloud's noise, a
+        scan's; 0 for an exact mesh).
     strict : bool
-        Accept firm decisions only (the conservative group).
+        Accept firm decisions only (the conservative group), except for the ``allowed`` folds.
     """
 
     distance: float
@@ -97,6 +99,9 @@ class Rule:
     firm_excess: float
     noise: float = 0.0
     strict: bool = False
+    #: Folds (``None``: continuous) whose judgement calls a strict rule accepts all the same:
+    #: the groups between the conservative and the largest one (:mod:`.review`).
+    allowed: frozenset[int | None] = frozenset()
 
     @classmethod
     def for_model(cls, tolerance: float, detail_area: float, diameter: float,
@@ -111,9 +116,23 @@ class Rule:
                    t.exact_area + t.noise_allowance * share, t.firm_area_ratio * detail_area,
                    t.firm_depth_ratio * distance, t.firm_excess_ratio * distance, noise)
 
-    def conservative(self) -> Rule:
-        """The same limits, accepting firm decisions only."""
-        return replace(self, strict=True)
+    def conservative(self, allowed: frozenset[int | None] = frozenset()) -> Rule:
+        """The same limits, accepting firm decisions only (and judgement calls of the ``allowed`` folds)."""
+        return replace(self, strict=True, allowed=allowed)
+
+    def judges(self, fold: int | None) -> bool:
+        """Does this rule refuse judgement calls on ``fold``?"""
+        return self.strict and fold not in self.allowed
+
+    def widened(self, test: FoldTest) -> Rule:
+        """Limits through which a recorded ``test`` that missed by its details' area or mean
+        passes (its depth stays bounded): the group it would add."""
+        grow = 1.0 + thresholds.close_margin
+        return replace(self, detail_area=max(self.detail_area, test.outside * grow),
+                       mean_limit=max(self.mean_limit, test.mean * grow))
+
+    def with_noise(self, noise: float) -> Rule:
+        return replace(self, noise=max(self.noise, noise))
 
     def relaxed(self) -> Rule:
         """Limits widened so that decisions within ``close_margin`` below zero pass."""
@@ -148,8 +167,9 @@ class Rule:
         return ((stats.outside <= self.firm_area * slack) & (stats.depth <= self.firm_depth * slack)
                 & (stats.mean - stats.median <= excess) & (stats.median <= self.noise + excess))
 
-    def accepts(self, stats: Statistics, slack: float = 1.0) -> NDArray[np.bool_]:
-        """The decision per motion: passes, and is firm for a strict rule.
+    def accepts(self, stats: Statistics, fold: int | None, slack: float = 1.0) -> NDArray[np.bool_]:
+        """The decision per motion of one ``fold`` (``None``: continuous): passes, and is firm
+        where this rule judges the fold (:meth:`judges`).
 
         ``slack`` widens the limits for a coarse screen; firmness is screened
         within ``thresholds.firm_slack`` only: details that are a judgement on
@@ -157,7 +177,14 @@ class Rule:
         refined every fold of a threaded rod would take seconds.
         """
         ok = self.passes(stats, slack)
-        return ok & self.firm(stats, min(slack, thresholds.firm_slack)) if self.strict else ok
+        return ok & self.firm(stats, min(slack, thresholds.firm_slack)) if self.judges(fold) else ok
+
+    def firm_test(self, test: FoldTest) -> bool:
+        """:meth:`firm` on a recorded test's statistics (its worst angle, its deepest depth)."""
+        one = np.array
+        stats = Statistics(one([test.mean]), one([test.outside]), one([test.exact]), one([test.median]),
+                           one([test.depth]), one([0.0]))
+        return bool(self.firm(stats)[0])
 
     def is_exact(self, stats: Statistics) -> NDArray[np.bool_]:
         return stats.exact <= self.exact_area
@@ -187,8 +214,16 @@ def prefer_subgroup(candidates: list[tuple[float, bool, float]], distance: float
         if not candidates[i][1]:
             continue
         mean = candidates[i][2]
-        larger = [candidates[j][2] for j in order[:k]]
-        if all(m > max(thresholds.subgroup_ratio * mean, mean + thresholds.subgroup_gap * distance)
-               for m in larger):
+        if all(fits_better(mean, candidates[j][2], distance) for j in order[:k]):
             return i
     return order[0]
+
+
+def fits_better(mean: float, larger: float, distance: float) -> bool:
+    """Does a subgroup with deviation ``mean`` fit clearly better than a larger group with ``larger``?
+
+    Above ``subgroup_ratio`` times and by more than ``subgroup_gap`` of the
+    tolerance ``distance``: noise can make one fold of a scanned can pass
+    alone, not the continuous test twice as bad.
+    """
+    return larger > max(thresholds.subgroup_ratio * mean, mean + thresholds.subgroup_gap * distance)

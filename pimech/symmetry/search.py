@@ -22,10 +22,11 @@ from numpy.typing import NDArray
 from ..frame import perpendicular_basis
 from ..rotations import axis_angle
 from ..thresholds import thresholds
-from .oracle import SurfaceOracle
+from .evidence import Evidence, locate
+from .oracle import SurfaceOracle, move
 from .refine import Line, refine
 from .result import FoldTest
-from .rule import Rule, Statistics, prefer_subgroup
+from .rule import Rule, Statistics, fits_better, prefer_subgroup
 
 
 @dataclass
@@ -59,13 +60,37 @@ class Search:
         rot, cen = line.rotations(angles)
         return self.rule.statistics(self.oracle.deviations(rot, cen, which, exact))
 
-    def _record(self, fold: int | None, angles_deg: NDArray[np.float64], stats: Statistics) -> FoldTest:
-        """The worst of the angles that decide ``fold``."""
+    def _record(self, fold: int | None, angles_deg: NDArray[np.float64], stats: Statistics,
+                evidence: Evidence | None = None) -> FoldTest:
+        """The worst of the angles that decide ``fold``; ``evidence`` where the deviations were located."""
         margins = self.rule.margin(stats)
         worst = int(np.argmin(margins))
+        firm = bool(np.all(self.rule.firm(stats)))
+        if evidence is not None and evidence.detail_like() and bool(np.all(stats.median <= self.rule.noise
+                                                                           + self.rule.firm_excess)):
+            firm = True  # details all around the axis or cut in, on a surface that is otherwise symmetric
+        passed = bool(np.all(margins > 0.0)) and (firm or not self.rule.judges(fold))
         return FoldTest(fold, float(angles_deg[worst]), float(stats.mean[worst]), float(stats.outside[worst]),
-                        float(stats.exact.max()), float(margins[worst]), bool(np.all(self.rule.accepts(stats))),
-                        float(stats.median[worst]), float(stats.depth.max()), bool(np.all(self.rule.firm(stats))))
+                        float(stats.exact.max()), float(margins[worst]), passed, float(stats.median[worst]),
+                        float(stats.depth.max()), firm, evidence)
+
+    def locate(self, line: Line, angles: NDArray[np.float64], which: str = "fine") -> Evidence:
+        """Where the rotations about ``line`` by ``angles`` deviate: the least balanced of them
+        (:mod:`pimech.symmetry.evidence`; the distances are the decision's own, remembered)."""
+        rot, cen = line.rotations(angles)
+        distances = self.oracle.deviations(rot, cen, which)
+        samples = self.oracle.samples[which]
+        found = []
+        for r, c, d in zip(rot, cen, distances, strict=True):
+            deviating = d > self.rule.distance
+            outside = None
+            if self.oracle.solid:
+                moved = np.concatenate([move(samples, r[None], c[None])[0],
+                                        move(samples, r.T[None], c[None])[0]])[deviating]
+                outside = self.oracle.outside(moved)
+            found.append(locate(samples, d, self.rule.distance, line, self.diameter, self.oracle.fine_spacing,
+                                outside))
+        return max(found, key=lambda e: (not e.detail_like(), e.balance))
 
     @staticmethod
     def _angles(fold: int | None) -> NDArray[np.float64]:
@@ -80,7 +105,11 @@ class Search:
         angles_deg = self._angles(fold)[:1] if basic else self._angles(fold)
         stats = self.statistics(line, np.radians(angles_deg), which)
         exact = bool(np.all(self.rule.is_exact(stats)))
-        return self._record(fold, angles_deg, stats), exact
+        evidence = None
+        if fold is None and which == "fine" and not np.all(self.rule.firm(stats)) and \
+                bool(np.all(self.rule.margin(stats, thresholds.under_claim_slack) > 0.0)):
+            evidence = self.locate(line, np.radians(angles_deg), which)  # the statistics leave it open
+        return self._record(fold, angles_deg, stats, evidence), exact
 
     def plausible(self, line: Line, fold: int | None, exact: bool = False) -> tuple[FoldTest, bool]:
         """Coarse check of every deciding angle within ``thresholds.coarse_slack``
@@ -89,7 +118,7 @@ class Search:
         angles_deg = self._angles(fold)
         # Exactness needs exact distances (the dense sampling has a floor on curved parts).
         stats = self.statistics(line, np.radians(angles_deg), "coarse", exact=exact or None)
-        ok = bool(np.all(self.rule.accepts(stats, thresholds.coarse_slack)))
+        ok = bool(np.all(self.rule.accepts(stats, fold, thresholds.coarse_slack)))
         if exact:
             ok = ok and bool(np.all(stats.exact <= self._coarse_exact_allowance()))
         if ok:
@@ -98,7 +127,7 @@ class Search:
             # limits, before paying for a full refinement.
             angles_deg = angles_deg[:1]
             stats = self.statistics(line, np.radians(angles_deg), "refine")
-            ok = bool(np.all(self.rule.accepts(stats, thresholds.screen_slack)))
+            ok = bool(np.all(self.rule.accepts(stats, fold, thresholds.screen_slack)))
         return self._record(fold, angles_deg, stats), ok
 
     def _exact_on_coarse(self, folds: list[int], lines: dict[int | None, Line]) -> list[int]:
@@ -138,6 +167,7 @@ class Search:
         tests: list[FoldTest] = []
         accepted: list[tuple[int | None, Line, FoldTest, bool]] = []
         need_exact = False
+        rival: float | None = None  # the mean of a continuous symmetry that holds, not firmly
         shared: Line | None = None  # the fully refined continuous line, which N ≥ 3 folds share
         if continuous_ok:
             line = shared = refine(self.oracle, lines[None], np.radians(np.array(thresholds.refine_angles_deg)),
@@ -151,11 +181,16 @@ class Search:
                 accepted.append((None, line, test, exact))
                 if exact:
                     return self._verdict(accepted, tests, with_profile)
+            if test.passed:
                 # Continuous up to details: every rotation passes roughly (a
                 # 12-gon passes 360°/13), so only a fold that is exact at every
                 # multiple can be preferred — the details are then its structure.
                 need_exact = True
                 folds = self._exact_on_coarse([n for n in folds if fold_ok[n]], lines)
+            elif self.rule.judges(None) and test.margin > 0.0:
+                # It holds, only not firmly: a fold is a group of its own only where it fits
+                # clearly better (holes in pairs), not one that scan noise happened to pass.
+                rival = test.mean
         largest: int | None = None
         for n in sorted((n for n in folds if fold_ok[n]), reverse=True):
             if largest is not None and largest % n:
@@ -176,6 +211,8 @@ class Search:
                     continue
             line = refine(self.oracle, lines[n], np.array([2 * np.pi / n]), self.diameter)
             test, exact = self.decide(line, n)
+            if rival is not None and test.passed and not fits_better(test.mean, rival, self.rule.distance):
+                test = replace(test, passed=False)
             tests.append(test)
             if not test.passed or (need_exact and not exact):
                 continue
@@ -199,8 +236,11 @@ class Search:
         rotations = np.concatenate([r for r, _ in rot])
         centres = np.concatenate([c for _, c in rot])
         coarse = self.rule.statistics(self.oracle.deviations(rotations, centres, "coarse"))
-        kept = self.rule.accepts(coarse, thresholds.coarse_slack)
-        return lines, {n: bool(kept[i]) for i, n in enumerate(folds)}, bool(np.all(kept[len(folds):]))
+        passes = self.rule.passes(coarse, thresholds.coarse_slack)
+        firm = self.rule.firm(coarse, thresholds.firm_slack)
+        kept = {n: bool(passes[i] and (firm[i] or not self.rule.judges(n))) for i, n in enumerate(folds)}
+        # Where its details are decides a continuous symmetry's firmness, on the fine sampling only.
+        return lines, kept, bool(np.all(passes[len(folds):]))
 
     def _verdict(self, accepted: list[tuple[int | None, Line, FoldTest, bool]], tests: list[FoldTest],
                  with_profile: bool, start: Line | None = None) -> Verdict:
@@ -227,7 +267,7 @@ class Search:
         if tested is not None:
             tested.append(line)
         coarse = self.statistics(line, half, "coarse")
-        if not self.rule.accepts(coarse, thresholds.coarse_slack)[0]:
+        if not self.rule.accepts(coarse, 2, thresholds.coarse_slack)[0]:
             return None
         line = refine(self.oracle, line, half, self.diameter)
         test, exact = self.decide(line, 2)
@@ -256,7 +296,7 @@ class Search:
         for start in starts:
             line = refine(self.oracle, start, half, self.diameter, which="coarse",
                           iterations=thresholds.quick_iterations, main=main)
-            if not self.rule.accepts(self.statistics(line, half, "coarse"), thresholds.coarse_slack)[0]:
+            if not self.rule.accepts(self.statistics(line, half, "coarse"), 2, thresholds.coarse_slack)[0]:
                 continue
             line = refine(self.oracle, line, half, self.diameter, main=main)
             test, exact = self.decide(line, 2)
@@ -271,7 +311,7 @@ class Search:
         probes = Rotation.random(3, random_state=np.random.default_rng(7)).as_matrix()
         centre = np.zeros((3, 3))
         coarse = self.rule.statistics(self.oracle.deviations(probes, centre, "coarse"))
-        if not np.all(self.rule.accepts(coarse, thresholds.coarse_slack)):
+        if not np.all(self.rule.accepts(coarse, None, thresholds.coarse_slack)):
             return False
         fine = self.rule.statistics(self.oracle.deviations(probes, centre, "fine"))
-        return bool(np.all(self.rule.accepts(fine)))
+        return bool(np.all(self.rule.accepts(fine, None)))

@@ -309,8 +309,9 @@ def test_given_symmetries_over_http(server: Server):
     assert given["object_id"] != detected["object_id"]
     assert "pimech-warning" not in by_part.headers
     # Another tool's key beside the symmetries is read past, and the answer says which.
-    dope = httpx.post(server.url + "/v1/objects", timeout=60, files={
-        "file": ("m.ply", ply_bytes(v, f)), "symmetries": (None, json.dumps({**entry, "align_axes": [{"object": [0, 0, 1]}]}))})
+    dope_entry = json.dumps({**entry, "align_axes": [{"object": [0, 0, 1]}]})
+    dope = httpx.post(server.url + "/v1/objects", timeout=60,
+                      files={"file": ("m.ply", ply_bytes(v, f)), "symmetries": (None, dope_entry)})
     assert dope.status_code == 200 and dope.json()["object_id"] == given["object_id"]
     assert dope.headers["pimech-warning"] == "symmetries: ignored 'align_axes'"
     misspelt = {"symmetries_discret": entry["symmetries_discrete"]}

@@ -126,6 +126,31 @@ def rim_with_spokes(v: int) -> trimesh.Trimesh:
     return _union(disk, hub)
 
 
+def turned_part_with_holes(v: int) -> trimesh.Trimesh:
+    """A turned part with a shoulder, radial holes, edge notches and an axial slot on every side:
+    C_inf up to details (10-15 % of the surface), as T-LESS and ITODD parts are annotated."""
+    r, h = (15.0, 40.0) if v == 0 else (10.0, 50.0)
+    body = _union(_cyl(r, h), _at(_cyl(1.25 * r, 0.2 * h), (0, 0, -0.4 * h)))
+    cuts = []
+    for k, (angle, z) in enumerate(((0.0, 0.15), (130.0, -0.05), (250.0, 0.25))):
+        a = np.radians(angle)
+        drill = _cyl((0.12 + 0.02 * k) * r, 3 * r, 24)
+        cuts.append(_at(drill, (r * np.cos(a), r * np.sin(a), z * h), "zy", [angle, 90]))
+    for angle in (60.0, 200.0, 310.0):  # notches in the top edge
+        a = np.radians(angle)
+        cuts.append(_at(_box(0.25 * r, 0.25 * r, 0.12 * h), (r * np.cos(a), r * np.sin(a), 0.5 * h), "z", [angle]))
+    slot = _box(0.16 * r, 0.3 * r, 0.45 * h)  # an axial slot, half way round from the first hole
+    cuts.append(_at(slot, (-r, 0, 0.1 * h)))
+    return _minus(body, *cuts)
+
+
+def shaft_with_keyway(v: int) -> trimesh.Trimesh:
+    """A shaft with one keyway cut into one side: D_inf up to the keyway (the flip through it keeps it)."""
+    r, h = (8.0, 60.0) if v == 0 else (12.0, 45.0)
+    key = _box(0.35 * r, 0.3 * r, 0.45 * h)
+    return _minus(_cyl(r, h), _at(key, (r - 0.1 * r, 0, 0)))
+
+
 # ----------------------------------------------------------------- features
 def mug(v: int) -> trimesh.Trimesh:
     r, h, handle = (20.0, 50.0, (8.0, 6.0, 26.0)) if v == 0 else (30.0, 60.0, (14.0, 10.0, 36.0))
@@ -183,6 +208,24 @@ def scissors(v: int) -> trimesh.Trimesh:
     return _union(a, b, ga, gb)
 
 
+def jug_with_two_handles(v: int) -> trimesh.Trimesh:
+    """A jug with a large handle and a small grip on the opposite side: C1 (the deviations balance
+    about the axis, but each stands out on its own side)."""
+    r, h = (25.0, 60.0) if v == 0 else (20.0, 80.0)
+    big = _at(_box(10.0, 8.0, 0.5 * h), (r + 4.5, 0, 0))
+    small = _at(_box(5.0, 4.0, 0.15 * h), (-r - 2.0, 0, 0.2 * h))
+    foot = _at(_cyl(1.12 * r, 0.08 * h), (0, 0, -0.46 * h))
+    return _union(_cyl(r, h), foot, big, small)
+
+
+def tube_with_window(v: int) -> trimesh.Trimesh:
+    """A tube with a large window cut into one side, off the middle: C1 (a cable guide, a sleeve)."""
+    r, h = (20.0, 60.0) if v == 0 else (15.0, 70.0)
+    tube = _minus(_cyl(r, h), _cyl(0.85 * r, 1.1 * h))
+    window = _at(_box(0.8 * r, 1.1 * r, 0.4 * h), (r, 0, 0.2 * h))
+    return _minus(tube, window)
+
+
 @dataclass(frozen=True)
 class Family:
     """A kind of object and its annotation."""
@@ -203,6 +246,8 @@ FAMILIES: tuple[Family, ...] = (
     Family("bolt_thread", bolt_thread, "D_inf", "detail"),
     Family("plate_with_holes", plate_with_holes, "D4", "detail"),
     Family("rim_with_spokes", rim_with_spokes, "C5", "detail"),
+    Family("turned_part_with_holes", turned_part_with_holes, "C_inf", "detail"),
+    Family("shaft_with_keyway", shaft_with_keyway, "D_inf", "detail"),
     Family("mug", mug, "C1", "feature"),
     Family("watering_can", watering_can, "C1", "feature"),
     Family("bottle_with_off_axis_cap", bottle_with_off_axis_cap, "C1", "feature"),
@@ -211,6 +256,8 @@ FAMILIES: tuple[Family, ...] = (
     Family("box_with_end_plate", box_with_end_plate, "C4", "feature"),
     Family("near_square_box", near_square_box, "D2", "feature"),
     Family("scissors", scissors, "C1", "feature"),
+    Family("jug_with_two_handles", jug_with_two_handles, "C1", "feature"),
+    Family("tube_with_window", tube_with_window, "C1", "feature"),
 )
 
 REPRESENTATIONS = ("mesh", "cloud", "scan")

@@ -38,7 +38,7 @@ class AlternativeModel(BaseModel):
     model_config = ConfigDict(extra="allow")
     group: str
     order: int | None
-    kind: Literal["detail", "near_miss"]
+    kind: Literal["detail", "near_miss", "under_claim"]
     margin: float
     outside: float
     mean: float
@@ -78,9 +78,14 @@ class ReportModel(BaseModel):
     bop: dict[str, Any] | None = None
 
 
+#: Where given symmetries carried keys another tool wrote, the answer names them (they were read past).
+WARNED = {WARNING_HEADER: {"description": "keys of the given symmetries that were ignored (another tool's)",
+                           "schema": {"type": "string"}}}
+
+
 @router.post("", operation_id="create_object", status_code=201, response_model=ReportModel,
-             responses={200: {"model": ReportModel, "description": "Already analysed (cached)"},
-                        **PROBLEM_RESPONSES},
+             responses={200: {"model": ReportModel, "description": "Already analysed (cached)", "headers": WARNED},
+                        201: {"description": "Analysed", "headers": WARNED}, **PROBLEM_RESPONSES},
              openapi_extra=UPLOAD_BODY)
 async def create_object(
     request: Request, settings: SettingsDep, analyzer: AnalyzerDep, telemetry: TelemetryDep,
