@@ -17,6 +17,7 @@ from typing import Any, NoReturn
 from . import poseio
 from .bop import object_number
 from .cache import CacheError, default_cache_url, open_cache
+from .datasets.audit import audit
 from .datasets.bop_convert import convert_dataset
 from .datasets.collection import analyze_collection, models_info
 from .datasets.engine import open_engine
@@ -227,6 +228,20 @@ def _add_bop(sub: Any) -> None:
     add_option_flags(c)
     add_engine_flags(c)
     add_cache_flag(c)
+    _add_audit(bsub)
+
+
+def _add_audit(bsub: Any) -> None:
+    a = bsub.add_parser("audit", help="re-measure every symmetry of a published models_info.json on its model")
+    a.add_argument("dataset_dir", nargs="?", help="a BOP dataset (its models/ folder and models/models_info.json)")
+    a.add_argument("--models-info", metavar="FILE", help="the published models_info.json (instead of a dataset)")
+    a.add_argument("--models", metavar="DIR", help="its models folder (default: the folder of --models-info)")
+    a.add_argument("--out", metavar="AUDIT.json", help="write the findings per obj id (default: stdout)")
+    a.add_argument("--html", metavar="AUDIT.html", help="write the review page of the disagreements")
+    a.add_argument("--strict", action="store_true", help="exit 1 when any object disagrees")
+    add_option_flags(a)
+    add_engine_flags(a)
+    add_cache_flag(a)
 
 
 def _add_review(sub: Any) -> None:
@@ -398,7 +413,43 @@ def _cmd_models_info(args: argparse.Namespace) -> None:
         raise _Failed(f"{len(result.failures)} of {len(result.failures) + len(result.reports)} models failed")
 
 
+def _audit_inputs(args: argparse.Namespace) -> tuple[Path, Path]:
+    """``(models_info.json, models folder)`` of ``bop audit``."""
+    if (args.dataset_dir is None) == (args.models_info is None):
+        raise OptionError("bop audit", "give a DATASET_DIR or --models-info FILE (one of them)")
+    if args.dataset_dir is not None:
+        if args.models is not None:
+            raise OptionError("--models", "goes with --models-info, not with a DATASET_DIR")
+        models = Path(args.dataset_dir) / "models"
+        return models / "models_info.json", models
+    info = Path(args.models_info)
+    return info, Path(args.models) if args.models else info.parent
+
+
+def _cmd_audit(args: argparse.Namespace) -> None:
+    info, models = _audit_inputs(args)
+    engine = open_engine(args.jobs, args.scheduler)
+    try:
+        found = audit(info, models, _options(args), engine, _cache(args), progress=True)
+    finally:
+        engine.close()
+    _report_failures(found.failures)
+    _write_json(found.to_dict(), args.out)
+    if args.html:
+        write_review([review_entry(found.reports[f["obj_id"]], load(f["file"]), f["file"],
+                                   published=(f["published"], f["published_symmetries"]))
+                      for f in found.disagreements()], args.html)
+    sys.stderr.write(f"pimech: {found.line()}\n")
+    if found.failures:
+        raise _Failed(f"{len(found.failures)} models failed")
+    if args.strict and found.disagreements():
+        raise _Failed(f"{len(found.disagreements())} objects disagree with the published annotation")
+
+
 def _cmd_bop(args: argparse.Namespace) -> None:
+    if args.bop_command == "audit":
+        _cmd_audit(args)
+        return
     operation = LABELS.get(args.to, args.to)
     summary = convert_dataset(Path(args.dataset_dir), Path(args.output_dir), operation, args.frame, args.split,
                               Path(args.models) if args.models else None, _options(args), args.jobs,

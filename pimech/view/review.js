@@ -52,7 +52,8 @@
 
   function stats(table, model, choice) {
     table.innerHTML = "";
-    const rows = [["group", choice.group + (choice.kind === "reported" ? " (reported)" : " (alternative)")],
+    const roles = { reported: " (reported)", published: " (published)" };
+    const rows = [["group", choice.group + (roles[choice.kind] || " (alternative)")],
       ["why", choice.reason || ""]];
     if (choice.margin !== undefined) rows.push(["margin", choice.margin.toFixed(2)]);
     if (choice.outside !== undefined) rows.push(["surface beyond the tolerance", pct(choice.outside)]);
@@ -82,7 +83,7 @@
     model.choices.forEach(function (choice) {
       const b = document.createElement("button");
       b.type = "button";
-      b.textContent = choice.group;
+      b.textContent = choice.group + (choice.kind === "published" ? " (published)" : "");
       b.setAttribute("data-group", choice.group);
       b.setAttribute("aria-pressed", choice.kind === "reported" ? "true" : "false");
       b.addEventListener("click", function () {

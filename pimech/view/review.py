@@ -81,8 +81,10 @@ def _longest_edge(vertices: NDArray[np.float64], faces: NDArray[np.int64]) -> fl
     return float(np.linalg.norm(corners - np.roll(corners, 1, axis=1), axis=2).max())
 
 
-def review_entry(report: Any, geometry: Geometry, path: str | Path) -> dict[str, Any]:
-    """What the page draws for one model."""
+def review_entry(report: Any, geometry: Geometry, path: str | Path,
+                 published: tuple[str, dict[str, Any]] | None = None) -> dict[str, Any]:
+    """What the page draws for one model; ``published``: a published annotation's group and BOP
+    entry, offered as one more choice (``pimech bop audit``)."""
     sym = report.require_symmetry()
     vertices, faces = read_preview(preview(geometry, report, REVIEW_FACES))
     # The colours are per vertex: long CAD triangles would smear a detail over a face.
@@ -94,6 +96,9 @@ def review_entry(report: Any, geometry: Geometry, path: str | Path) -> dict[str,
     choices += [_choice(report, a["group"], a["symmetries"], vertices, faces, kind=a["kind"], reason=a["reason"],
                         margin=a["margin"], outside=a["outside"], depth=a["depth"] / report.diameter)
                 for a in sym.alternatives]
+    if published is not None and published[0] not in {c["group"] for c in choices}:
+        choices.append(_choice(report, published[0], published[1], vertices, faces, kind="published",
+                               reason=f"the published annotation: {published[0]}"))
     return {"object_id": report.object_id, "key": override_key(path), "name": Path(path).name,
             "group": sym.name, "review": sym.review, "reason": sym.reason, "source": sym.source,
             "diameter": report.diameter, "vertices": _b64(vertices, "<f4"),
