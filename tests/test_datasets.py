@@ -455,3 +455,72 @@ def test_a_batch_job_and_the_service_share_the_cache(models_dir, tmp_path, monke
     monkeypatch.setattr(pimech.report, "analyze_geometry", must_not_compute)
     report = pimech.analyze(ply_bytes(v, f), format="ply", name="pyramid.ply", cache=url)
     assert report.object_id == fresh.json()["object_id"] and report.source == "pyramid.ply"
+
+
+def test_the_report_store_writes_the_preview_first_and_the_report_last(models_dir, tmp_path):
+    """A report found in the cache always has its preview: read back from the SQLite file, the
+    preview's row was inserted before the report's, and an alias (a collection's) after it."""
+    import sqlite3
+
+    cache = tmp_path / "c.sqlite3"
+    code, _, err = run("models-info", str(models_dir), "--cache", f"sqlite:///{cache}", "--jobs", "1",
+                       "--output", str(tmp_path / "info.json"))
+    assert code == 0, err
+    with sqlite3.connect(cache) as db:
+        order = {key: rowid for rowid, key in db.execute("SELECT rowid, id FROM reports")}
+    reports = [k for k in order if not k.startswith(("preview-", "alias-"))]
+    assert len(reports) == len(MODELS)
+    for object_id in reports:
+        assert order[f"preview-{object_id}"] < order[object_id]
+    aliases = [k for k in order if k.startswith("alias-")]
+    assert len(aliases) == len(MODELS)
+    with sqlite3.connect(cache) as db:
+        targets = {k: bytes(v).decode() for k, v in db.execute("SELECT id, body FROM reports WHERE id LIKE 'alias-%'")}
+    assert all(order[alias] > order[target] for alias, target in targets.items())
+
+
+def test_one_conversion_at_a_time_writes_an_output_folder(tmp_path):
+    """The output folder's lock is a real flock: held by another process, a second run is refused
+    before it analyses anything, and nothing is written."""
+    import fcntl
+
+    ds = write_dataset(tmp_path / "ds", splits={"train": 1}, images=2, per_image=2)
+    out = tmp_path / "out"
+    out.mkdir()
+    holder = os.open(out, os.O_RDONLY | os.O_DIRECTORY)
+    try:
+        fcntl.flock(holder, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        code, _, err = run("bop", "convert", str(ds), str(out), "--to", "principal", "--cache", "off", "--quiet",
+                           "--jobs", "1")
+        assert code == 2 and err.count("\n") == 1, err
+        assert "another pimech bop convert is writing this folder" in err
+        assert list(out.iterdir()) == []
+    finally:
+        os.close(holder)
+    code, _, err = run("bop", "convert", str(ds), str(out), "--to", "principal", "--cache", "off", "--quiet",
+                       "--jobs", "1")
+    assert code == 0, err  # released: the same run goes through
+
+
+def test_a_manifest_records_its_files_before_they_are_written(tmp_path):
+    """Written owned files are announced first: when writing stops half way (the second target
+    cannot be created: its folder's name is taken by a file), the manifest already lists both as
+    pending with their hashes, so the first file on disk is known as this job's and a rerun may
+    replace it."""
+    import hashlib
+
+    from pimech.datasets.outputs import read_manifest, write_owned
+
+    folder = tmp_path / "scene"
+    folder.mkdir()
+    (folder / "taken").write_bytes(b"not a folder")
+    files = {"a.json": b'{"a": 1}', "taken/b.json": b'{"b": 2}'}
+    with pytest.raises(OSError):
+        write_owned(folder, ".manifest.json", {"input": "x"}, files)
+    manifest = read_manifest(folder / ".manifest.json")
+    assert manifest["pending"] == {name: hashlib.sha256(data).hexdigest() for name, data in files.items()}
+    assert manifest["outputs"] == {}
+    assert (folder / "a.json").read_bytes() == files["a.json"]
+    write_owned(folder, ".manifest.json", {"input": "x"}, {"a.json": b'{"a": 3}'})  # ours: replaced
+    assert (folder / "a.json").read_bytes() == b'{"a": 3}'
+    assert read_manifest(folder / ".manifest.json")["pending"] == {}
