@@ -17,7 +17,7 @@ from typing import Any, NoReturn
 from . import poseio
 from .bop import object_number
 from .cache import CacheError, default_cache_url, open_cache
-from .datasets.audit import audit
+from .datasets.audit import VERDICT_TEXT, audit
 from .datasets.bop_convert import convert_dataset
 from .datasets.collection import analyze_collection, models_info
 from .datasets.engine import open_engine
@@ -436,9 +436,14 @@ def _cmd_audit(args: argparse.Namespace) -> None:
     _report_failures(found.failures)
     _write_json(found.to_dict(), args.out)
     if args.html:
-        write_review([review_entry(found.reports[f["obj_id"]], load(f["file"]), f["file"],
-                                   published=(f["published"], f["published_symmetries"]))
-                      for f in found.disagreements()], args.html)
+        entries = []
+        for f in found.disagreements():
+            entry = review_entry(found.reports[f["obj_id"]], load(f["file"]), f["file"],
+                                 published=(f["published"], f["published_symmetries"]))
+            entry["reason"] = f"{VERDICT_TEXT[f['verdict']]} (published {f['published']}); {entry['reason']}"
+            entries.append(entry)
+        write_review(entries, args.html, f"audit: {len(entries)} of {len(found.findings)} objects disagree with "
+                                         f"{info.name}; choose a group for each, then save the choices")
     sys.stderr.write(f"pimech: {found.line()}\n")
     if found.failures:
         raise _Failed(f"{len(found.failures)} models failed")

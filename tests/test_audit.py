@@ -12,6 +12,7 @@ import pytest
 
 from pimech.datasets.audit import read_models_info
 from tests.support import shapes
+from tests.support.browser import PAGE_TIMEOUT_MS, open_page
 from tests.support.formats import write_mesh
 
 
@@ -110,3 +111,27 @@ def test_a_models_info_keyed_by_names_is_refused(tmp_path):
     (tmp_path / "models_info.json").write_text(json.dumps({"bolt": D2}))
     with pytest.raises(Exception, match="is not an obj id"):
         read_models_info(tmp_path / "models_info.json")
+
+
+def test_the_published_choice_saved_in_a_browser_feeds_symmetries(audited, browser, tmp_path):
+    tmp, ds, *_ = audited
+    page, errors, outside = open_page(browser, (tmp / "audit.html").as_uri(), ("file:", "data:", "blob:"))
+    try:
+        page.wait_for_selector("body[data-ready]", timeout=PAGE_TIMEOUT_MS)
+        assert page.get_attribute("body", "data-ready") == "true" and errors == [] and outside == []
+        topped = page.locator("article[data-key='2']")
+        topped.locator("button[data-group='D2']").click()
+        assert topped.get_attribute("data-chosen") == "D2"
+        with page.expect_download() as download:
+            page.click("#save-overrides")
+        saved = tmp_path / "choices.json"
+        download.value.save_as(saved)
+    finally:
+        page.close()
+    assert list(json.loads(saved.read_text())) == ["2"]
+    model = ds / "models" / "obj_000002.ply"
+    code, out, err = run("analyze", str(model), "--json", "--cache", "off", "--symmetries", str(saved))
+    assert code == 0, err
+    sym = json.loads(out)["symmetry"]
+    assert (sym["group"], sym["source"]) == ("D2", "given")
+    assert [g["holds"] for g in sym["given"]] == [False, False, True]  # the published flips still fail

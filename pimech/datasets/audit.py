@@ -35,8 +35,12 @@ from ..symmetry.given import GivenSymmetries
 from .collection import CollectionResult, analyze_collection
 from .engine import Engine
 
-#: The verdicts, in the order they are decided.
-VERDICTS = ("published_fails", "published_misses", "agrees", "review")
+#: The verdicts, in the order they are decided, and what each says to a person.
+VERDICT_TEXT = {"published_fails": "a published symmetry does not hold on the model",
+                "published_misses": "the model has a firm symmetry the published entry does not list",
+                "agrees": "the published group is the detected one",
+                "review": "the published group holds only as a judgement call"}
+VERDICTS = tuple(VERDICT_TEXT)
 
 
 def read_models_info(path: str | Path) -> dict[int, GivenSymmetries]:

@@ -121,8 +121,8 @@
 
   const list = document.getElementById("models");
   const flagged = data.models.filter(function (m) { return m.review; }).length;
-  document.getElementById("counts").textContent = flagged + " of " + data.models.length +
-    " models flagged: a decision that changes the group is a close call. The reported group is the conservative one.";
+  document.getElementById("counts").textContent = data.summary || (flagged + " of " + data.models.length +
+    " models flagged: a decision that changes the group is a close call. The reported group is the conservative one.");
   document.getElementById("save-overrides").addEventListener("click", save);
   const drawn = data.models.map(function (model, n) {
     const a = article(model, n);

@@ -105,12 +105,14 @@ def review_entry(report: Any, geometry: Geometry, path: str | Path,
             "faces": None if faces is None else _b64(faces, "<i4"), "choices": choices}
 
 
-def render_review(entries: list[dict[str, Any]]) -> str:
-    """The page, self-contained (scripts and data inlined); flagged models first."""
+def render_review(entries: list[dict[str, Any]], summary: str | None = None) -> str:
+    """The page, self-contained (scripts and data inlined); flagged models first. ``summary``
+    replaces the count of flagged models at the top (an audit says what it found)."""
     ordered = sorted(entries, key=lambda e: (not e["review"], e["name"]))
     flagged = sum(e["review"] for e in ordered)
-    return fill("review", f"pimech review · {flagged} of {len(ordered)} flagged", {"models": ordered})
+    title = f"pimech review · {flagged} of {len(ordered)} flagged" if summary is None else f"pimech · {summary}"
+    return fill("review", title, {"models": ordered, "summary": summary})
 
 
-def write_review(entries: list[dict[str, Any]], path: str | Path) -> None:
-    write_atomic(Path(path), render_review(entries).encode("utf-8"))
+def write_review(entries: list[dict[str, Any]], path: str | Path, summary: str | None = None) -> None:
+    write_atomic(Path(path), render_review(entries, summary).encode("utf-8"))
