@@ -54,17 +54,17 @@ def test_sqlite_size_and_age_limits(tmp_path):
         time.sleep(0.01)
     kept = [k for k in (f"k{i}" for i in range(5)) if small.get(k) is not None]
     assert kept == ["k3", "k4"]  # the oldest went first
-    aged = SQLiteCache(str(tmp_path / "a.sqlite3"), max_age_s=0.05)
+    # Ages are the file's own: a report written two minutes ago (its row says so) is past a
+    # minute's age and goes at the next write, one written now stays, whatever the clock's speed.
+    path = tmp_path / "a.sqlite3"
+    aged = SQLiteCache(str(path), max_age_s=60.0)
     aged.put("old", b"x")
-    started, written = time.monotonic(), []
-
-    def put_another() -> bool:  # each put drops what is past its age: once 0.05 s have gone, "old" goes
-        written.append(f"new{len(written)}")
-        aged.put(written[-1], b"y")
-        return aged.get("old") is None
-
-    wait_until(put_another, limit_s=30, what="the old report aged out")
-    assert time.monotonic() - started >= 0.05 and aged.get(written[-1]) == b"y"
+    aged.put("fresh", b"z")
+    with sqlite3.connect(path) as db:
+        db.execute("UPDATE reports SET created = created - 120 WHERE id = 'old'")
+    assert aged.get("old") == b"x"  # reads never drop anything
+    aged.put("new", b"y")
+    assert aged.get("old") is None and aged.get("fresh") == b"z" and aged.get("new") == b"y"
 
 
 def test_sqlite_file_of_an_older_version_is_migrated(tmp_path):

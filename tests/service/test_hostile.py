@@ -32,9 +32,9 @@ from tests.support.servers import (
 pytestmark = pytest.mark.timeout(300)
 
 
-def slow_cloud() -> bytes:
-    """A million points: about four seconds of analysis on this class of machine."""
-    return npy_bytes(np.random.default_rng(1).normal(size=(1_000_000, 3)) * [1, 2, 3])
+def slow_cloud(points: int = 1_000_000) -> bytes:
+    """Normal points: a million take about four seconds of analysis on this class of machine."""
+    return npy_bytes(np.random.default_rng(1).normal(size=(points, 3)) * [1, 2, 3])
 
 
 # --------------------------------------------------------------------- bounded work
@@ -51,20 +51,22 @@ def test_repeated_faces_cost_what_one_face_costs(server: Server):
 
 
 def test_analysis_budget_stops_the_worker_and_caches_nothing(tmp_path):
-    # 2 s: half of what the cloud takes on an idle machine (a busy one only
-    # makes it slower), several times what a box takes on a busy one. A fresh
-    # worker pays its start-up before it counts as ready, not in a budget.
-    srv = Server(f"sqlite:///{tmp_path / 'b.sqlite3'}", env={"PIMECH_ANALYSIS_TIMEOUT_S": "2"}).start()
+    # The work sizes are the test's own, far on either side of the 0.5 s budget
+    # whatever the machine: four million points take some ten seconds here
+    # (parsing, validating and hashing alone take more than a second), a box
+    # without symmetry analysis takes milliseconds. A fresh worker pays its
+    # start-up before it counts as ready, not in a budget.
+    srv = Server(f"sqlite:///{tmp_path / 'b.sqlite3'}", env={"PIMECH_ANALYSIS_TIMEOUT_S": "0.5"}).start()
     try:
-        body = dict(content=slow_cloud(), headers={"content-type": "application/x-npy"}, timeout=120)
+        body = dict(content=slow_cloud(4_000_000), headers={"content-type": "application/x-npy"}, timeout=120)
         for _ in range(2):  # the second time too: nothing was cached
             p = problem(httpx.post(srv.url + "/v1/objects", **body), 422)
-            assert "budget" in p["detail"] and p["limit"] == 2
+            assert "budget" in p["detail"] and p["limit"] == 0.5
         assert srv.metric("pimech_analyses_total") == 0 and srv.metric("pimech_analysis_timeouts_total") == 2
         # The stopped worker was replaced: a small model still goes through.
         v, f = shapes.box()
         ok = httpx.post(srv.url + "/v1/objects", content=ply_bytes(v, f), headers={"content-type": "model/ply"},
-                        timeout=60)
+                        params={"symmetry": "false"}, timeout=60)
         assert ok.status_code == 201
     finally:
         srv.stop()

@@ -39,10 +39,17 @@ def objects(server: Server):
     return {"D6": d6, "C1": c1}
 
 
+def settled(page) -> None:
+    """Wait until the page has nothing left to do that could still fail: no request in flight
+    and two frames painted since (the charts' and viewers' first draws)."""
+    page.wait_for_load_state("networkidle", timeout=PAGE_TIMEOUT_MS)
+    page.evaluate("() => new Promise(done => requestAnimationFrame(() => requestAnimationFrame(done)))")
+
+
 def check_report_page(browser, page, errors, outside, report, tmp_path, name):
     page.wait_for_selector("body[data-ready]", timeout=PAGE_TIMEOUT_MS)
     assert page.get_attribute("body", "data-ready") == "true", page.inner_text("#status")
-    page.wait_for_timeout(300)
+    settled(page)
     assert errors == [] and outside == []
     assert page.inner_text("#group") == report["symmetry"]["group"]
     tested = [a for a in report["symmetry"]["axes"] if a.get("profile")]
@@ -107,7 +114,7 @@ def test_api_docs_work_offline(browser, server: Server, path):
         # An operation, rendered: Swagger UI's blocks, ReDoc's headings.
         selector = ".opblock-summary" if path == "/docs" else "h2:has-text('Create Object')"
         page.locator(selector).first.wait_for(timeout=PAGE_TIMEOUT_MS)
-        page.wait_for_timeout(500)
+        settled(page)
         assert errors == [] and outside == []
         if path == "/docs":
             assert page.locator(".opblock").count() >= 8
