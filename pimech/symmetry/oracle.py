@@ -171,10 +171,11 @@ class SurfaceOracle:
         lateral = np.sqrt(np.maximum(np.einsum("ij,ij->i", offset, offset) - across**2, 0.0))
         return np.hypot(across, np.maximum(lateral - spacing, 0.0))
 
-    def _remembered(self, kind: str, flag: bool, arrays: tuple[NDArray[np.float64], ...], compute: Any) -> Any:
+    def remembered(self, kind: str, flag: bool, arrays: tuple[NDArray[np.float64], ...], compute: Any) -> Any:
         """``compute()``, or what it gave for the same inputs before: the
         conservative and relaxed runs of a close call (:mod:`.review`) repeat
-        the standard run's refinements query for query."""
+        the standard run's refinements and queries, which are answered from
+        here (``kind`` and ``flag`` name the question, ``arrays`` its inputs)."""
         digest = hashlib.blake2b(digest_size=16)
         for a in arrays:
             digest.update(np.ascontiguousarray(a).view(np.uint8).data)
@@ -193,7 +194,7 @@ class SurfaceOracle:
                 ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         """Closest surface points and their unit normals for ``(n, 3)`` local points
         (``exact=False``: the nearest sample of the dense sampling, and its normal)."""
-        return self._remembered("closest", exact, (points,), lambda: self._closest(points, exact))
+        return self.remembered("closest", exact, (points,), lambda: self._closest(points, exact))
 
     def _closest(self, points: NDArray[np.float64], exact: bool) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         q = self._o3d.core.Tensor(points.astype(np.float32))
@@ -231,7 +232,7 @@ class SurfaceOracle:
         rot = np.asarray(rotations, dtype=np.float64).reshape(-1, 3, 3)
         cen = np.broadcast_to(np.asarray(centres, dtype=np.float64), (rot.shape[0], 3))
         exact = which not in ("coarse", "profile") if exact is None else exact
-        return self._remembered(f"deviations:{which}", exact, (rot, np.ascontiguousarray(cen)),
+        return self.remembered(f"deviations:{which}", exact, (rot, np.ascontiguousarray(cen)),
                                 lambda: self._deviations(rot, cen, which, exact))
 
     def _deviations(self, rot: NDArray[np.float64], cen: NDArray[np.float64], which: str, exact: bool

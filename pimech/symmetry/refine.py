@@ -80,10 +80,25 @@ def refine(oracle: SurfaceOracle, line: Line, angles: NDArray[np.float64], diame
     """Refine ``line`` so that rotations by ``angles`` about it fit the shape best.
 
     With ``main`` given, the line is a 2-fold candidate perpendicular to the
-    main axis and meeting it (``flip``), else any line (``free``).
+    main axis and meeting it (``flip``), else any line (``free``). The result
+    is remembered by the oracle: a close call's reruns refine the same lines.
     """
-    x_samples = oracle.samples[which]
     angles = np.asarray(angles, dtype=np.float64).reshape(-1)
+    inputs: tuple[NDArray[np.float64], ...] = (line.u, line.p, angles, np.array([diameter, iterations], float))
+    if main is not None:
+        inputs += (main.u, main.p)
+
+    def compute() -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        found = _refine(oracle, line, angles, diameter, which, iterations, main)
+        return found.u, found.p
+
+    u, p = oracle.remembered(f"refine:{which}", main is not None, inputs, compute)
+    return Line(u.copy(), p.copy())
+
+
+def _refine(oracle: SurfaceOracle, line: Line, angles: NDArray[np.float64], diameter: float, which: str,
+            iterations: int, main: Line | None) -> Line:
+    x_samples = oracle.samples[which]
     eps = 1e-7
     for it in range(iterations):
         make = _flip(line, main, diameter) if main is not None else _free(line, diameter)
