@@ -111,6 +111,21 @@ def test_every_offer_is_a_chain():
         assert sym.review and chain_is_nearest_first(sym), (family, [a["group"] for a in sym.alternatives])
 
 
+def test_a_turned_part_whose_holes_come_in_pairs_is_not_a_silent_c2():
+    # A shaft with a shoulder and four cross-drilled holes (each opens on both sides): its half-turn
+    # is exact, C_inf holds up to holes all around. People annotate it C_inf: C2 may be reported
+    # only flagged, with C_inf offered.
+    r, h = 10.0, 40.0
+    body = corpus._union(corpus._cyl(r, h), corpus._at(corpus._cyl(1.3 * r, 0.15 * h), (0, 0, -0.42 * h)))
+    drills = [corpus._at(corpus._cyl(0.2 * r, 3 * r, 32), (0, 0, z * h), "zy", [angle, 90])
+              for angle, z in ((0, -0.2), (50, 0.0), (110, 0.2), (160, 0.32))]
+    part = corpus._minus(body, *drills)
+    q, d = shapes.random_motion(11, shift=30.0)
+    sym = pimech.analyze(shapes.moved((np.asarray(part.vertices), np.asarray(part.faces)), q, d)).symmetry
+    assert resolved(sym, "C_inf"), (sym.name, sym.reason)
+    assert can_contain("C_inf", sym.name) and chain_is_nearest_first(sym)
+
+
 def test_a_scanned_can_is_d_inf():
     # A closed can scanned: 10-20k faces with vertex noise. Every fold passes as
     # well as the continuous test does; noise must not make one fold win.

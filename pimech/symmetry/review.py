@@ -12,9 +12,11 @@ Three kinds of its decisions are close calls:
 * a symmetry rejected by less than ``thresholds.close_margin``: detection
   runs again with limits widened by that much;
 * a continuous symmetry rejected only by details that go all around its
-  axis, on an axis no exact fold explains (a turned part with holes, slots
-  and notches on every side): a *silent under-claim* unless flagged;
-  detection runs again with the limits that let it pass.
+  axis (or cut in), on an axis no exact N ≥ 3-fold explains (a turned part
+  with holes, slots and notches on every side), or one that holds but lost to
+  an exact half-turn (its holes come in pairs): a *silent under-claim* unless
+  flagged; detection runs again with the limits that let it pass (or keeping
+  the largest group).
 
 **The offer is a chain**: every group between the reported one and the
 largest that passes up to details, nearest first — the strict rule is rerun
@@ -71,9 +73,12 @@ def _alternative(group: SymmetryGroup, frame: Frame, test: FoldTest, kind: str, 
             why += f" and deviations spread {spread / scale:.2%} of the diameter above the median are noise"
         elif test.evidence is not None and test.evidence.regions:
             why += f" (on one side of its axis: balance {test.evidence.balance:.2f})"
+    elif kind == "under_claim" and test.passed:
+        why = (f"{group.name} holds up to details ({test.outside:.1%} of the surface beyond the tolerance), "
+               f"though a half-turn fits exactly: the details come in pairs")
     elif kind == "under_claim":
-        why = (f"{group.name} misses the limits only by details all around its axis ({test.outside:.1%} of the "
-               f"surface beyond the tolerance, balance {test.evidence.balance if test.evidence else 0.0:.2f})")
+        why = (f"{group.name} misses the limits only by details all around its axis or cut in ({test.outside:.1%} "
+               f"of the surface beyond the tolerance, balance {test.evidence.balance if test.evidence else 0.0:.2f})")
     else:
         why = (f"{group.name} misses the limits narrowly (margin {test.margin:.2f}, {test.outside:.1%} of the "
                f"surface beyond the tolerance)")
@@ -91,16 +96,24 @@ def noise_floor(tests: list[FoldTest], rule: Rule) -> float:
 
 
 def _explained(axis: AxisTest, rule: Rule) -> bool:
-    """Is the axis an exact fold: structure that makes its continuous test fail (a rim's spokes)?"""
-    return axis.kind == "discrete" and any(t.passed and t.fold == axis.fold and t.exact <= rule.exact_area
-                                           for t in axis.folds)
+    """Is the axis an exact N ≥ 3-fold: structure that makes its continuous test fail (a rim's
+    spokes, a polygon's edges)? An exact half-turn is not: a turned part's holes come in pairs."""
+    return axis.kind == "discrete" and (axis.fold or 0) >= 3 and any(
+        t.passed and t.fold == axis.fold and t.exact <= rule.exact_area for t in axis.folds)
+
+
+def _paired(group: SymmetryGroup) -> list[FoldTest]:
+    """Continuous tests that passed firmly on an axis reported as an exact half-turn instead
+    (:func:`~.rule.prefer_subgroup`): a turned part whose holes come in pairs."""
+    return [t for axis in group.axes if axis.kind == "discrete" and axis.fold == 2 for t in axis.folds
+            if t.fold is None and t.passed and t.firm]
 
 
 def _under_claims(group: SymmetryGroup, rule: Rule) -> list[FoldTest]:
     """Continuous tests that missed by details all around the axis, on axes no exact fold explains."""
     return [t for axis in group.axes if not _explained(axis, rule) for t in axis.folds
             if t.fold is None and not t.passed and t.margin <= 0.0 and t.evidence is not None
-            and t.evidence.all_around() and t.depth <= rule.depth_limit]
+            and t.evidence.detail_like() and t.depth <= rule.depth_limit]
 
 
 class _Offer:
@@ -156,8 +169,12 @@ def decide(run: Run, rule: Rule, diameter: float) -> tuple[SymmetryGroup, Frame]
         relaxed, relaxed_frame = run(rule.relaxed())
         offer.add(relaxed, relaxed_frame, max(close, key=lambda t: t.margin), "near_miss")
     for test in _under_claims(standard, rule):
-        larger, larger_frame = run(rule.widened(test))
+        larger, larger_frame = run(rule.widened(test).largest())
         offer.add(larger, larger_frame, test, "under_claim")
+    paired = _paired(standard)
+    if paired:
+        larger, larger_frame = run(rule.largest())
+        offer.add(larger, larger_frame, max(paired, key=lambda t: t.margin), "under_claim")
     offered = offer.chain()
     if offered:
         reason = f"{offered[0]['reason']}; {group.name} is reported until a person decides"

@@ -102,6 +102,9 @@ class Rule:
     #: Folds (``None``: continuous) whose judgement calls a strict rule accepts all the same:
     #: the groups between the conservative and the largest one (:mod:`.review`).
     allowed: frozenset[int | None] = frozenset()
+    #: Prefer an exact subgroup over a larger group that fits up to details (:func:`prefer_subgroup`);
+    #: off, the larger group is found, to be offered where the subgroup is a half-turn.
+    prefer_exact: bool = True
 
     @classmethod
     def for_model(cls, tolerance: float, detail_area: float, diameter: float,
@@ -130,6 +133,10 @@ class Rule:
         grow = 1.0 + thresholds.close_margin
         return replace(self, detail_area=max(self.detail_area, test.outside * grow),
                        mean_limit=max(self.mean_limit, test.mean * grow))
+
+    def largest(self) -> Rule:
+        """The same limits, keeping the largest accepted hypothesis on every axis."""
+        return replace(self, prefer_exact=False)
 
     def with_noise(self, noise: float) -> Rule:
         return replace(self, noise=max(self.noise, noise))

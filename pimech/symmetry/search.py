@@ -249,8 +249,9 @@ class Search:
             line = refine(self.oracle, start, np.array([np.pi]), self.diameter, which="coarse",
                           iterations=thresholds.quick_iterations)
             return Verdict(line, "none", None, False, tests, self.profile(line) if with_profile else {})
-        choice = prefer_subgroup([(np.inf if n is None else float(n), exact, test.mean)
-                                  for n, _, test, exact in accepted], self.rule.distance)
+        hypotheses = [(np.inf if n is None else float(n), exact, test.mean) for n, _, test, exact in accepted]
+        choice = (prefer_subgroup(hypotheses, self.rule.distance) if self.rule.prefer_exact
+                  else max(range(len(hypotheses)), key=lambda i: hypotheses[i][0]))
         fold, line, _, exact = accepted[choice]
         kind = "continuous" if fold is None else "discrete"
         return Verdict(line, kind, fold, exact, tests, self.profile(line) if with_profile else {})
