@@ -87,7 +87,7 @@ class Outcome:
 
 def run_one(item: tuple[str, str, str, str, Any]) -> Outcome:
     """Analyse one model, recording the standard rule's group and passed decisions for the grid search
-    (the standard run is repeated once inside, answered from the oracle's memory: the time is ~2 % high)."""
+    (the standard run is repeated once inside, answered from the oracle's memory)."""
     name, kind, representation, want, source = item
     recorded: dict[str, Any] = {}
     decide = DETECT.decide
@@ -114,12 +114,14 @@ def run_one(item: tuple[str, str, str, str, Any]) -> Outcome:
     sym, d = report.symmetry, recorded["d"]
     decisions = [(t.outside, t.depth / d, (t.mean - t.median) / d, t.median / d, _located(t))
                  for a in recorded["group"].axes for t in a.folds if t.passed]
-    # What a flagged model pays over an unflagged one: the whole analysis (less the spy's own
-    # standard run) against the same analysis with the standard run as its only run.
+    # What a flagged model pays over an unflagged one: the whole analysis against the same analysis
+    # with the standard run as its only run. The spy's standard run is the real one; the decision's
+    # own repeat of it is answered from the oracle's memory (refinements and queries), so the
+    # decision's time is what the reruns of a close call add.
     alone = seconds - recorded["decide_s"]
-    cost = (seconds - recorded["standard_s"]) / max(alone, 1e-9)
+    cost = seconds / max(alone, 1e-9)
     return Outcome(name, kind, representation, want, sym.name, sym.review, [a["group"] for a in sym.alternatives],
-                   seconds - recorded["standard_s"], recorded["group"].name, decisions, recorded["noise"], cost)
+                   seconds, recorded["group"].name, decisions, recorded["noise"], cost)
 
 
 def _located(test: Any) -> Any:
