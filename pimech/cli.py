@@ -257,22 +257,24 @@ def _add_review(sub: Any) -> None:
 def _add_serve(sub: Any) -> None:
     """``serve``'s flags, one per scalar setting of the service (its ``PIMECH_*`` variables)."""
     s = sub.add_parser("serve", help="run the HTTP service (flags override PIMECH_* variables)")
-    for name, kind in _serve_settings().items():
-        s.add_argument("--" + name.replace("_", "-"), type=kind, default=None, dest=name,
-                       help=f"PIMECH_{name.upper()}")
+    for name, (kind, text) in _serve_settings().items():
+        s.add_argument("--" + name.replace("_", "-"), type=kind, default=None, dest=name, help=text)
 
 
-def _serve_settings() -> dict[str, type]:
-    """The service's scalar settings and their types (none without the service extra)."""
+def _serve_settings() -> dict[str, tuple[type, str]]:
+    """The service's scalar settings: their types and one line each of what it sets, its default
+    and its variable (none without the service extra)."""
     try:
         from pimech_service.core.config import Settings
     except ImportError:  # `pimech serve` then says the extra is missing
         return {}
-    out: dict[str, type] = {}
+    out: dict[str, tuple[type, str]] = {}
     for name, field in Settings.model_fields.items():
         kinds = [k for k in (field.annotation, *getattr(field.annotation, "__args__", ())) if k in (int, float, str)]
         if kinds:
-            out[name] = kinds[0]
+            default = field.get_default(call_default_factory=True)
+            shown = "none" if default is None else f"{default:g}" if isinstance(default, float) else default
+            out[name] = (kinds[0], f"{field.description} (default {shown}; PIMECH_{name.upper()})")
     return out
 
 

@@ -201,6 +201,9 @@ class Search:
             elif n not in thresholds.own_line_folds:  # it shared the continuous line while screening
                 lines[n] = refine(self.oracle, start, np.array([2 * np.pi / n]), self.diameter, **quick)  # type: ignore[arg-type]
             screened, plausible = self.plausible(lines[n], n, exact=need_exact)
+            if plausible and rival is not None and not fits_better(screened.mean, rival * thresholds.coarse_slack,
+                                                                   self.rule.distance):
+                plausible = False  # not refined: even the screen's fit is no clearly better than the rival's
             if not plausible:
                 tests.append(screened)
                 continue
