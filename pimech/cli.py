@@ -258,7 +258,11 @@ def _add_serve(sub: Any) -> None:
     """``serve``'s flags, one per scalar setting of the service (its ``PIMECH_*`` variables)."""
     s = sub.add_parser("serve", help="run the HTTP service (flags override PIMECH_* variables)")
     for name, (kind, text) in _serve_settings().items():
-        s.add_argument("--" + name.replace("_", "-"), type=kind, default=None, dest=name, help=text)
+        if kind is list:  # a list setting is a repeatable flag named in the singular
+            s.add_argument("--" + name.removesuffix("s").replace("_", "-"), action="append", default=None,
+                           dest=name, help=text)
+        else:
+            s.add_argument("--" + name.replace("_", "-"), type=kind, default=None, dest=name, help=text)
 
 
 def _serve_settings() -> dict[str, tuple[type, str]]:
@@ -270,8 +274,11 @@ def _serve_settings() -> dict[str, tuple[type, str]]:
         return {}
     out: dict[str, tuple[type, str]] = {}
     for name, field in Settings.model_fields.items():
-        kinds = [k for k in (field.annotation, *getattr(field.annotation, "__args__", ())) if k in (int, float, str)]
-        if kinds:
+        annotation = field.annotation
+        kinds = [k for k in (annotation, *getattr(annotation, "__args__", ())) if k in (int, float, str)]
+        if getattr(annotation, "__origin__", None) is list:
+            out[name] = (list, f"{field.description} (PIMECH_{name.upper()})")
+        elif kinds:
             default = field.get_default(call_default_factory=True)
             shown = "none" if default is None else f"{default:g}" if isinstance(default, float) else default
             out[name] = (kinds[0], f"{field.description} (default {shown}; PIMECH_{name.upper()})")

@@ -8,6 +8,7 @@ from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
 
 from fastapi import FastAPI
+from fastapi.middleware.cors import CORSMiddleware
 
 from pimech import __version__
 from pimech.cache import open_cache
@@ -23,6 +24,13 @@ from .telemetry import Telemetry
 from .workers import Converter
 
 log = logging.getLogger("pimech.service")
+
+#: What a page of an allowed origin may send, and read back (RFC 9110 names); preflights are
+#: cached by the browser for ten minutes.
+CORS_METHODS = ["GET", "POST"]
+CORS_HEADERS = ["Content-Type", "Authorization", "If-None-Match", "X-Request-ID"]
+CORS_EXPOSED = ["ETag", "Location", "Retry-After", "X-Request-ID", "Pimech-Warning"]
+CORS_MAX_AGE_S = 600
 
 
 def open_settings_cache(settings: Settings) -> AsyncCache:
@@ -62,4 +70,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.include_router(views.router)  # also /docs and /redoc, with their assets served here
     app.add_middleware(NoSniff)
     app.add_middleware(LatencyMiddleware, telemetry=telemetry)
+    if settings.cors_origins:  # outermost: problems and 304s carry the headers too
+        app.add_middleware(CORSMiddleware, allow_origins=settings.cors_origins, allow_methods=CORS_METHODS,
+                           allow_headers=CORS_HEADERS, expose_headers=CORS_EXPOSED, max_age=CORS_MAX_AGE_S)
     return app

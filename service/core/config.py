@@ -3,9 +3,10 @@
 from __future__ import annotations
 
 import os
+from typing import Annotated
 
-from pydantic import Field
-from pydantic_settings import BaseSettings, SettingsConfigDict
+from pydantic import Field, field_validator
+from pydantic_settings import BaseSettings, NoDecode, SettingsConfigDict
 
 from pimech.cache import default_cache_url
 
@@ -47,6 +48,24 @@ class Settings(BaseSettings):
                                                        "batches, off the event loop")
     retry_after_s: int = Field(5, gt=0, description="seconds a client is told to wait (Retry-After) when the service "
                                                       "is busy")
+    cors_origins: Annotated[list[str], NoDecode] = Field(
+        default_factory=list, description="an origin (scheme://host[:port]) whose pages may call the service from a "
+                                          "browser; repeat the flag, or comma-separate the variable (default none: "
+                                          "no cross-origin access)")
+
+    @field_validator("cors_origins", mode="before")
+    @classmethod
+    def _origins(cls, value: object) -> object:
+        """A comma-separated variable, or a list; each an origin without path, ``*`` refused."""
+        items = [v.strip() for v in value.split(",")] if isinstance(value, str) else value
+        if not isinstance(items, list):
+            return items
+        origins = [o.rstrip("/") for o in items if isinstance(o, str) and o.strip()]
+        for origin in origins:
+            scheme, _, rest = origin.partition("://")
+            if scheme not in ("http", "https") or not rest or "/" in rest or "*" in origin:
+                raise ValueError(f"{origin!r} is not an origin (scheme://host[:port], no path, no wildcard)")
+        return origins
 
     @property
     def max_upload_bytes(self) -> int:

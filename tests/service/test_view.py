@@ -40,9 +40,10 @@ def objects(server: Server):
 
 
 def settled(page) -> None:
-    """Wait until the page has nothing left to do that could still fail: no request in flight
-    and two frames painted since (the charts' and viewers' first draws)."""
-    page.wait_for_load_state("networkidle", timeout=PAGE_TIMEOUT_MS)
+    """Wait until the page has nothing left to do that could still fail: every resource of the
+    document loaded (its load event fired) and two frames painted since (the charts' and viewers'
+    first draws)."""
+    page.wait_for_function("document.readyState === 'complete'", timeout=PAGE_TIMEOUT_MS)
     page.evaluate("() => new Promise(done => requestAnimationFrame(() => requestAnimationFrame(done)))")
 
 
