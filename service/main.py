@@ -19,7 +19,7 @@ from .api.bodies import BodyMemory
 from .api.deps import LRU
 from .api.routes import health, objects, poses, views
 from .core.config import Settings
-from .middleware import LatencyMiddleware, NoSniff
+from .middleware import LatencyMiddleware, NoSniff, RequestIdMiddleware
 from .telemetry import Telemetry
 from .workers import Converter
 
@@ -70,7 +70,8 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.include_router(views.router)  # also /docs and /redoc, with their assets served here
     app.add_middleware(NoSniff)
     app.add_middleware(LatencyMiddleware, telemetry=telemetry)
-    if settings.cors_origins:  # outermost: problems and 304s carry the headers too
+    if settings.cors_origins:  # outside the app: problems and 304s carry the headers too
         app.add_middleware(CORSMiddleware, allow_origins=settings.cors_origins, allow_methods=CORS_METHODS,
                            allow_headers=CORS_HEADERS, expose_headers=CORS_EXPOSED, max_age=CORS_MAX_AGE_S)
+    app.add_middleware(RequestIdMiddleware)  # outermost: every answer, preflights included, has its id
     return app

@@ -2,10 +2,56 @@
 
 from __future__ import annotations
 
+import contextvars
+import re
 import time
+import uuid
 from typing import Any
 
 from .telemetry import Telemetry
+
+#: The request id of the request being answered (problem bodies and logs read it).
+REQUEST_ID: contextvars.ContextVar[str | None] = contextvars.ContextVar("pimech_request_id", default=None)
+#: A client's ``X-Request-ID`` is kept when it is a short safe token; anything else is replaced.
+SAFE_REQUEST_ID = re.compile(r"[A-Za-z0-9._-]{1,64}")
+
+
+def new_request_id() -> str:
+    return uuid.uuid4().hex
+
+
+def request_id_of(headers: list[tuple[bytes, bytes]]) -> str:
+    """The client's ``X-Request-ID`` when it is a short safe token, else a new one."""
+    for name, value in headers:
+        if name.lower() == b"x-request-id":
+            text = value.decode("latin-1")
+            return text if SAFE_REQUEST_ID.fullmatch(text) else new_request_id()
+    return new_request_id()
+
+
+class RequestIdMiddleware:
+    """Every request gets an id (the client's, if safe): echoed as ``X-Request-ID`` on every
+    response and set for the problem bodies written while it is answered."""
+
+    def __init__(self, app: Any) -> None:
+        self.app = app
+
+    async def __call__(self, scope: Any, receive: Any, send: Any) -> None:
+        if scope["type"] != "http":
+            await self.app(scope, receive, send)
+            return
+        rid = request_id_of(scope.get("headers", []))
+        token = REQUEST_ID.set(rid)
+
+        async def send_wrapper(message: Any) -> None:
+            if message["type"] == "http.response.start":
+                message["headers"] = [*message.get("headers", []), (b"x-request-id", rid.encode())]
+            await send(message)
+
+        try:
+            await self.app(scope, receive, send_wrapper)
+        finally:
+            REQUEST_ID.reset(token)
 
 
 class LatencyMiddleware:

@@ -18,17 +18,21 @@ from typing import Any
 import h11
 from uvicorn.protocols.http.h11_impl import H11Protocol
 
+from .middleware import new_request_id
+
 
 def _problem(status: int, title: str, detail: str, headers: str = "") -> bytes:
-    """A whole RFC 9457 response, written before (or instead of) the application."""
+    """A whole RFC 9457 response, written before (or instead of) the application, with a
+    request id of its own (the request's headers, and any id in them, never arrived whole)."""
+    rid = new_request_id()
     body = json.dumps({"type": f"https://pimech.dev/problems/{title.lower().replace(' ', '-')}", "title": title,
-                       "status": status, "detail": detail}).encode()
+                       "status": status, "detail": detail, "request_id": rid}).encode()
     head = (f"HTTP/1.1 {status} {title}\r\ncontent-type: application/problem+json\r\nconnection: close\r\n"
-            f"{headers}content-length: {len(body)}\r\n\r\n")
+            f"x-request-id: {rid}\r\n{headers}content-length: {len(body)}\r\n\r\n")
     return head.encode() + body
 
 
-LATE = _problem(408, "Request Timeout", "the request headers did not arrive in time")
+LATE = (408, "Request Timeout", "the request headers did not arrive in time")
 
 
 class HeaderDeadlineProtocol(H11Protocol):
@@ -36,14 +40,14 @@ class HeaderDeadlineProtocol(H11Protocol):
 
     header_timeout_s = 10.0
     max_connections: int | None = None
-    busy = _problem(503, "Service Unavailable", "too many connections; retry later")
+    busy: tuple[int, str, str, str] = (503, "Service Unavailable", "too many connections; retry later", "")
     _header_timer: asyncio.TimerHandle | None = None
 
     def connection_made(self, transport: Any) -> None:
         super().connection_made(transport)
         # uvicorn's count: this connection included, as its own limit_concurrency counts.
         if self.max_connections is not None and len(self.connections) >= self.max_connections:
-            transport.write(self.busy)
+            transport.write(_problem(*self.busy))
             transport.close()
             return
         self._arm()
@@ -74,14 +78,13 @@ class HeaderDeadlineProtocol(H11Protocol):
     def _headers_late(self) -> None:
         self._header_timer = None
         if not self.transport.is_closing() and self.conn.their_state is h11.IDLE:
-            self.transport.write(LATE)
+            self.transport.write(_problem(*LATE))
             self.transport.close()
 
 
 def protocol_with(header_timeout_s: float, max_connections: int | None = None,
                   retry_after_s: int = 5) -> type[HeaderDeadlineProtocol]:
     """The protocol class with these limits (uvicorn instantiates the class itself)."""
-    busy = _problem(503, "Service Unavailable", "too many connections; retry later",
-                    f"retry-after: {retry_after_s}\r\n")
+    busy = (503, "Service Unavailable", "too many connections; retry later", f"retry-after: {retry_after_s}\r\n")
     return type("HeaderDeadlineProtocol", (HeaderDeadlineProtocol,),
                 {"header_timeout_s": header_timeout_s, "max_connections": max_connections, "busy": busy})

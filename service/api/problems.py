@@ -24,6 +24,7 @@ from pimech.errors import BudgetError, FormatError, MalformedPoses, PimechError,
 from pimech.io import FORMATS
 
 from ..analysis import CacheUnavailable
+from ..middleware import REQUEST_ID
 from ..workers import QueueFull, TaskTimeout, WorkerCrashed
 
 PROBLEM = "application/problem+json"
@@ -51,6 +52,9 @@ def problem_response(status: int, detail: str, headers: dict[str, str] | None = 
     title = HTTPStatus(status).phrase
     body = {"type": f"https://pimech.dev/problems/{title.lower().replace(' ', '-')}",
             "title": title, "status": status, "detail": detail, **extensions}
+    rid = REQUEST_ID.get()
+    if rid is not None:  # the id the answer's X-Request-ID header carries too
+        body.setdefault("request_id", rid)
     return JSONResponse(body, status_code=status, media_type=PROBLEM, headers=headers)
 
 

@@ -8,6 +8,7 @@ the tests set themselves. No assertion is a timing.
 from __future__ import annotations
 
 import json
+import re
 import socket
 
 import httpx
@@ -192,6 +193,9 @@ def test_dripped_headers_and_slow_bodies_meet_their_deadlines(srv):
         s.sendall(b"POST /v1/objects HTTP/1.1\r\nHost: x\r\n")
         answer = drip(s, b"X", 400, 0.05)  # each byte would reset uvicorn's keep-alive timer
         assert answer.startswith(b"HTTP/1.1 408") and b"headers did not arrive" in answer, answer[:300]
+        head, _, body = answer.partition(b"\r\n\r\n")
+        rid = re.search(rb"\r\nx-request-id: ([0-9a-f]{32})\r\n", head)  # written by the protocol itself
+        assert rid and json.loads(body)["request_id"] == rid.group(1).decode()
     with socket.create_connection(("127.0.0.1", srv.port)) as s:
         s.sendall(b"POST /v1/objects HTTP/1.1\r\nHost: x\r\nContent-Type: model/ply\r\nContent-Length: 100\r\n\r\n")
         answer = drip(s, b"p", 99, 0.1)  # never stalls, but the whole body has 3 s
