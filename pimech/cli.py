@@ -12,7 +12,7 @@ import json
 import sys
 import warnings
 from pathlib import Path
-from typing import Any, NoReturn
+from typing import Any, Literal, NoReturn, get_origin
 
 from . import poseio
 from .bop import object_number
@@ -276,6 +276,8 @@ def _serve_settings() -> dict[str, tuple[type, str]]:
     for name, field in Settings.model_fields.items():
         annotation = field.annotation
         kinds = [k for k in (annotation, *getattr(annotation, "__args__", ())) if k in (int, float, str)]
+        if get_origin(annotation) is Literal:  # a choice among words: the settings check it
+            kinds = [str]
         if getattr(annotation, "__origin__", None) is list:
             out[name] = (list, f"{field.description} (PIMECH_{name.upper()})")
         elif kinds:

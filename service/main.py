@@ -69,7 +69,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.include_router(health.router)
     app.include_router(views.router)  # also /docs and /redoc, with their assets served here
     app.add_middleware(NoSniff)
-    app.add_middleware(LatencyMiddleware, telemetry=telemetry)
+    app.add_middleware(LatencyMiddleware, telemetry=telemetry, log_access=settings.log_format == "json")
     if settings.cors_origins:  # outside the app: problems and 304s carry the headers too
         app.add_middleware(CORSMiddleware, allow_origins=settings.cors_origins, allow_methods=CORS_METHODS,
                            allow_headers=CORS_HEADERS, expose_headers=CORS_EXPOSED, max_age=CORS_MAX_AGE_S)

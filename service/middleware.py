@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import contextvars
+import logging
 import re
 import time
 import uuid
@@ -54,11 +55,16 @@ class RequestIdMiddleware:
             REQUEST_ID.reset(token)
 
 
-class LatencyMiddleware:
-    """Pure ASGI (no per-request task): observes the latency histogram."""
+#: One access line per request where the log format asks for it (route templates, never paths).
+access_log = logging.getLogger("pimech.access")
 
-    def __init__(self, app: Any, telemetry: Telemetry) -> None:
-        self.app, self.telemetry = app, telemetry
+
+class LatencyMiddleware:
+    """Pure ASGI (no per-request task): observes the latency histogram, and with ``log_access``
+    writes one access line per request (:mod:`pimech_service.core.logs`)."""
+
+    def __init__(self, app: Any, telemetry: Telemetry, log_access: bool = False) -> None:
+        self.app, self.telemetry, self.log_access = app, telemetry, log_access
 
     async def __call__(self, scope: Any, receive: Any, send: Any) -> None:
         if scope["type"] != "http":
@@ -74,7 +80,14 @@ class LatencyMiddleware:
         await self.app(scope, receive, send_wrapper)
         route = scope.get("route")
         path = getattr(route, "path", "unmatched")
-        self.telemetry.requests.labels(path, scope["method"], str(status[0])).observe(time.perf_counter() - start)
+        seconds = time.perf_counter() - start
+        self.telemetry.requests.labels(path, scope["method"], str(status[0])).observe(seconds)
+        if self.log_access:
+            fields = {"method": scope["method"], "route": path, "status": status[0], "duration_s": round(seconds, 6)}
+            object_id = scope.get("path_params", {}).get("object_id")
+            if object_id is not None:
+                fields["object_id"] = object_id
+            access_log.info("%s %s %d", scope["method"], path, status[0], extra=fields)
 
 
 class NoSniff:

@@ -12,6 +12,7 @@ from pydantic import ValidationError
 from pimech.cache import CacheError
 
 from .core.config import Settings
+from .core.logs import uvicorn_log_config
 from .main import create_app, open_settings_cache
 from .protocol import protocol_with
 
@@ -54,5 +55,5 @@ def serve(**overrides: Any) -> None:
         sys.stderr.write(f"pimech: cannot start: {exc}\n")
         raise SystemExit(2) from None
     uvicorn.run(create_app(settings), host=settings.host, port=settings.port, log_level="info",
-                access_log=False, timeout_graceful_shutdown=8,
+                access_log=False, timeout_graceful_shutdown=8, log_config=uvicorn_log_config(settings.log_format),
                 http=protocol_with(settings.header_timeout_s, settings.max_connections, settings.retry_after_s))

@@ -8,11 +8,12 @@ the analysis itself runs. No HTTP here.
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass
 from typing import Any
 
 from pimech import poseio, store
-from pimech.errors import FormatError, GeometryError
+from pimech.errors import FormatError, GeometryError, PimechWarning
 from pimech.geometry import Geometry, make_geometry
 from pimech.hashing import object_id
 from pimech.io import load_bytes
@@ -67,7 +68,9 @@ def identify(upload: Upload, option_values: dict[str, Any]) -> Identified:
     values = dict(option_values)
     if given is not None:
         values["symmetries"] = given
-    options = AnalysisOptions.from_kwargs(**values).resolved(geometry)
+    with warnings.catch_warnings():  # the answer names ignored keys (Pimech-Warning), not the worker's stderr
+        warnings.simplefilter("ignore", PimechWarning)
+        options = AnalysisOptions.from_kwargs(**values).resolved(geometry)
     return Identified(object_id(geometry, options.key()), geometry, options)
 
 

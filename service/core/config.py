@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import os
-from typing import Annotated
+from typing import Annotated, Literal
 
 from pydantic import Field, field_validator
 from pydantic_settings import BaseSettings, NoDecode, SettingsConfigDict
@@ -48,6 +48,9 @@ class Settings(BaseSettings):
                                                        "batches, off the event loop")
     retry_after_s: int = Field(5, gt=0, description="seconds a client is told to wait (Retry-After) when the service "
                                                       "is busy")
+    log_format: Literal["text", "json"] = Field("text", description="log lines: uvicorn's text, or one JSON "
+                                                                    "object per line with the request id and, per "
+                                                                    "request, method, route, status and duration")
     cors_origins: Annotated[list[str], NoDecode] = Field(
         default_factory=list, description="an origin (scheme://host[:port]) whose pages may call the service from a "
                                           "browser; repeat the flag, or comma-separate the variable (default none: "

@@ -3,10 +3,13 @@ and every problem body names the id of its answer."""
 
 from __future__ import annotations
 
+import json
+
 import httpx
 import pytest
 
-from tests.support.servers import Server, problem
+from tests.support import shapes
+from tests.support.servers import Server, ply_bytes, problem
 
 
 @pytest.fixture(scope="module")
@@ -37,3 +40,29 @@ def test_a_clients_id_is_kept_when_it_is_a_short_safe_token(srv, given, kept):
     rid = r.headers["x-request-id"]
     assert (rid == given) is kept and (kept or len(rid) == 32)
     assert r.json()["request_id"] == rid
+
+
+def test_json_logs_are_one_object_per_line_with_no_body_nor_token(tmp_path):
+    srv = Server(f"sqlite:///{tmp_path / 'l.sqlite3'}", "--log-format", "json").start()
+    try:
+        v, f = shapes.prism(5)
+        marker = {"symmetries_discrete": [], "written_by_secret_tool_77": 1}
+        up = httpx.post(srv.url + "/v1/objects", headers={"Authorization": "Bearer tok-SECRET-99",
+                                                          "X-Request-ID": "upload-1"},
+                        files={"file": ("m.ply", ply_bytes(v, f)), "symmetries": (None, json.dumps(marker))})
+        assert up.status_code == 201, up.text
+        object_id = up.json()["object_id"]
+        missing = httpx.get(srv.url + "/v1/objects/" + "0" * 32)
+    finally:
+        srv.stop()
+    text = srv.proc.stderr.read().decode()
+    lines = [json.loads(line) for line in text.splitlines() if line.strip()]  # every line parses
+    assert lines and all({"time", "level", "logger", "message", "request_id"} <= set(line) for line in lines)
+    access = [line for line in lines if line["logger"] == "pimech.access"]
+    upload = next(line for line in access if line["request_id"] == "upload-1")
+    assert (upload["method"], upload["route"], upload["status"]) == ("POST", "/v1/objects", 201)
+    assert upload["duration_s"] >= 0
+    looked_up = next(line for line in access if line["request_id"] == missing.headers["x-request-id"])
+    assert (looked_up["route"], looked_up["status"], looked_up["object_id"]) == \
+        ("/v1/objects/{object_id}", 404, "0" * 32)
+    assert "tok-SECRET-99" not in text and "secret_tool_77" not in text and object_id  # no token, no body
