@@ -239,10 +239,15 @@ def test_serve_help_says_what_each_flag_sets_its_default_and_variable():
     assert code == 0, err
     text = " ".join(out.split())  # argparse wraps its lines
     for name, field in Settings.model_fields.items():
-        flag, variable = "--" + name.replace("_", "-"), f"PIMECH_{name.upper()}"
+        listed = getattr(field.annotation, "__origin__", None) is list  # a repeatable flag, in the singular
+        flag = "--" + (name.removesuffix("s") if listed else name).replace("_", "-")
+        variable = f"PIMECH_{name.upper()}"
         entry = text.split(f" {flag} {name.upper()} ", 1)
         assert len(entry) == 2, flag
         help_text = entry[1].split(" --", 1)[0]
         assert field.description and " ".join(field.description.split()) in help_text, flag
-        assert "(default " in help_text and help_text.rstrip().endswith(f"; {variable})"), help_text
+        if listed:
+            assert help_text.rstrip().endswith(f"({variable})"), help_text
+        else:
+            assert "(default " in help_text and help_text.rstrip().endswith(f"; {variable})"), help_text
     assert "(default 256; PIMECH_MAX_UPLOAD_MB)" in text and "(default none; PIMECH_CACHE_MAX_AGE_DAYS)" in text

@@ -53,8 +53,8 @@ class Settings(BaseSettings):
                                                                     "request, method, route, status and duration")
     cors_origins: Annotated[list[str], NoDecode] = Field(
         default_factory=list, description="an origin (scheme://host[:port]) whose pages may call the service from a "
-                                          "browser; repeat the flag, or comma-separate the variable (default none: "
-                                          "no cross-origin access)")
+                                          "browser; repeat the flag, or separate them by commas in the variable "
+                                          "(default none: no cross-origin access)")
 
     @field_validator("cors_origins", mode="before")
     @classmethod
