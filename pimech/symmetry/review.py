@@ -156,7 +156,9 @@ def decide(run: Run, rule: Rule, diameter: float) -> tuple[SymmetryGroup, Frame]
     judged = [t for t in tests if t.passed and not t.firm and not rule.firm_test(t)]
     group, frame = standard, standard_frame
     if judged:
-        group, frame = run(rule.conservative())
+        conservative, conservative_frame = run(rule.conservative())
+        if conservative.name != standard.name:  # else the standard run's axes and tests stand
+            group, frame = conservative, conservative_frame
     offer = _Offer(group, rule, diameter)
     if group.name != standard.name:
         for fold in _steps({t.fold for t in judged}):
