@@ -30,6 +30,17 @@ def request_id_of(headers: list[tuple[bytes, bytes]]) -> str:
     return new_request_id()
 
 
+def adding_header(send: Any, name: bytes, value: bytes) -> Any:
+    """``send`` that appends one header to the response's start."""
+
+    async def send_wrapper(message: Any) -> None:
+        if message["type"] == "http.response.start":
+            message["headers"] = [*message.get("headers", []), (name, value)]
+        await send(message)
+
+    return send_wrapper
+
+
 class RequestIdMiddleware:
     """Every request gets an id (the client's, if safe): echoed as ``X-Request-ID`` on every
     response and set for the problem bodies written while it is answered."""
@@ -43,14 +54,8 @@ class RequestIdMiddleware:
             return
         rid = request_id_of(scope.get("headers", []))
         token = REQUEST_ID.set(rid)
-
-        async def send_wrapper(message: Any) -> None:
-            if message["type"] == "http.response.start":
-                message["headers"] = [*message.get("headers", []), (b"x-request-id", rid.encode())]
-            await send(message)
-
         try:
-            await self.app(scope, receive, send_wrapper)
+            await self.app(scope, receive, adding_header(send, b"x-request-id", rid.encode()))
         finally:
             REQUEST_ID.reset(token)
 
@@ -100,10 +105,4 @@ class NoSniff:
         if scope["type"] != "http":
             await self.app(scope, receive, send)
             return
-
-        async def send_wrapper(message: Any) -> None:
-            if message["type"] == "http.response.start":
-                message["headers"] = [*message.get("headers", []), (b"x-content-type-options", b"nosniff")]
-            await send(message)
-
-        await self.app(scope, receive, send_wrapper)
+        await self.app(scope, receive, adding_header(send, b"x-content-type-options", b"nosniff"))
