@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 import warnings
 from pathlib import Path
@@ -29,6 +30,7 @@ from .options import AnalysisOptions, option_fields
 from .process import configure_process
 from .report import analyze
 from .symmetry.given import GivenSymmetries
+from .tokens import SCOPES, Tokens, add_token, revoke_token
 from .view import write_html
 from .view.review import review_entry, write_review
 
@@ -144,7 +146,7 @@ def _parser() -> argparse.ArgumentParser:
     parser = _Parser(prog="pimech", description="Principal frames, symmetry groups and canonical pose "
                                                 "labels of 3D models.")
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
-    for add in (_add_analyze, _add_poses, _add_models_info, _add_bop, _add_review, _add_serve):
+    for add in (_add_analyze, _add_poses, _add_models_info, _add_bop, _add_review, _add_serve, _add_token):
         add(sub)
     return parser
 
@@ -263,6 +265,21 @@ def _add_serve(sub: Any) -> None:
                            dest=name, help=text)
         else:
             s.add_argument("--" + name.replace("_", "-"), type=kind, default=None, dest=name, help=text)
+
+
+def _add_token(sub: Any) -> None:
+    t = sub.add_parser("token", help="the service's access tokens (a tokens file holds their SHA-256 only)")
+    tsub = t.add_subparsers(dest="token_command", required=True, parser_class=_Parser)
+    new = tsub.add_parser("new", help="make a token, print it once, append its line to the tokens file")
+    new.add_argument("--scope", required=True, choices=SCOPES, help="read, or write (which includes read)")
+    new.add_argument("--name", required=True, help="who holds it (one word; shown in logs and listings)")
+    listing = tsub.add_parser("list", help="the names and scopes in a tokens file")
+    revoke = tsub.add_parser("revoke", help="remove a token from the tokens file (a running service: SIGHUP)")
+    revoke.add_argument("--name", required=True)
+    for p in (new, listing, revoke):
+        p.add_argument("--tokens-file", default=os.environ.get("PIMECH_TOKENS_FILE"), metavar="FILE",
+                       required="PIMECH_TOKENS_FILE" not in os.environ,
+                       help="the tokens file (default: PIMECH_TOKENS_FILE)")
 
 
 def _serve_settings() -> dict[str, tuple[type, str]]:
@@ -526,8 +543,23 @@ def _cmd_serve(args: argparse.Namespace) -> None:
     serve(**{name: getattr(args, name) for name in _serve_settings() if getattr(args, name) is not None})
 
 
+def _cmd_token(args: argparse.Namespace) -> None:
+    if args.token_command == "new":
+        token = add_token(args.tokens_file, args.scope, args.name)
+        sys.stdout.write(token + "\n")
+        sys.stderr.write(f"pimech: token {args.name!r} ({args.scope}) added to {args.tokens_file}; it is shown "
+                         "this once; a running service reads it on SIGHUP\n")
+    elif args.token_command == "list":
+        for entry in Tokens.read(args.tokens_file).entries:
+            sys.stdout.write(f"{entry.scope}\t{entry.name}\n")
+    else:
+        entry = revoke_token(args.tokens_file, args.name)
+        sys.stderr.write(f"pimech: token {entry.name!r} removed from {args.tokens_file}; a running service "
+                         "drops it on SIGHUP\n")
+
+
 HANDLERS = {"analyze": _cmd_analyze, "poses": _cmd_poses, "models-info": _cmd_models_info, "review": _cmd_review,
-            "bop": _cmd_bop, "serve": _cmd_serve}
+            "bop": _cmd_bop, "serve": _cmd_serve, "token": _cmd_token}
 
 
 def _show_warning(message: Warning | str, category: type[Warning], filename: str, lineno: int,

@@ -34,18 +34,18 @@ def _umask() -> int:
     return mask
 
 
-def write_atomic(path: Path, data: bytes) -> None:
+def write_atomic(path: Path, data: bytes, mode: int | None = None) -> None:
     """Write ``data`` to ``path`` through a temporary file in the same folder and
     a rename, so a reader (or a resumed run) never sees a half-written file.
 
-    The file gets the mode a plain ``open`` would give it (0666 less the
-    umask), not the temporary file's 0600.
+    The file gets ``mode``, or else the mode a plain ``open`` would give it
+    (0666 less the umask), not the temporary file's 0600.
     """
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=TEMPORARY_SUFFIX, dir=path.parent)
     try:
         with os.fdopen(fd, "wb") as fh:
-            os.fchmod(fh.fileno(), 0o666 & ~_umask())
+            os.fchmod(fh.fileno(), 0o666 & ~_umask() if mode is None else mode)
             fh.write(data)
             fh.flush()
             os.fsync(fh.fileno())

@@ -92,6 +92,9 @@ class LatencyMiddleware:
             object_id = scope.get("path_params", {}).get("object_id")
             if object_id is not None:
                 fields["object_id"] = object_id
+            holder = scope.get("state", {}).get("token_name")
+            if holder is not None:  # the token's name, never the token
+                fields["token_name"] = holder
             access_log.info("%s %s %d", scope["method"], path, status[0], extra=fields)
 
 
@@ -106,3 +109,26 @@ class NoSniff:
             await self.app(scope, receive, send)
             return
         await self.app(scope, receive, adding_header(send, b"x-content-type-options", b"nosniff"))
+
+
+class PrivateAnswers:
+    """With tokens on, what ``/v1`` answers is for its caller alone: ``public`` caching becomes
+    ``private`` and every answer varies with the credentials, so neither a shared cache nor a
+    browser hands one caller's 200 to another (ETags and 304s are kept)."""
+
+    def __init__(self, app: Any) -> None:
+        self.app = app
+
+    async def __call__(self, scope: Any, receive: Any, send: Any) -> None:
+        if scope["type"] != "http" or not scope["path"].startswith("/v1/"):
+            await self.app(scope, receive, send)
+            return
+
+        async def send_wrapper(message: Any) -> None:
+            if message["type"] == "http.response.start":
+                headers = [(k, v.replace(b"public", b"private") if k.lower() == b"cache-control" else v)
+                           for k, v in message.get("headers", [])]
+                message["headers"] = [*headers, (b"vary", b"Authorization, Cookie")]
+            await send(message)
+
+        await self.app(scope, receive, send_wrapper)

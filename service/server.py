@@ -10,6 +10,7 @@ import uvicorn
 from pydantic import ValidationError
 
 from pimech.cache import CacheError
+from pimech.tokens import TokenFileError
 
 from .core.config import Settings
 from .core.logs import uvicorn_log_config
@@ -54,6 +55,11 @@ def serve(**overrides: Any) -> None:
     except CacheError as exc:
         sys.stderr.write(f"pimech: cannot start: {exc}\n")
         raise SystemExit(2) from None
-    uvicorn.run(create_app(settings), host=settings.host, port=settings.port, log_level="info",
+    try:
+        app = create_app(settings)
+    except TokenFileError as exc:
+        sys.stderr.write(f"pimech: cannot start: {exc}\n")
+        raise SystemExit(2) from None
+    uvicorn.run(app, host=settings.host, port=settings.port, log_level="info",
                 access_log=False, timeout_graceful_shutdown=8, log_config=uvicorn_log_config(settings.log_format),
                 http=protocol_with(settings.header_timeout_s, settings.max_connections, settings.retry_after_s))

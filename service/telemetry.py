@@ -27,3 +27,6 @@ class Telemetry:
                                 registry=self.registry)
         self.errors = Counter("pimech_internal_errors", "Unexpected errors answered with a 500",
                               registry=self.registry)
+        self.token_reloads = Counter("pimech_token_reloads", "Reloads of the tokens file on SIGHUP, by result "
+                                     "(failed: the previous tokens stayed in force)", ["result"],
+                                     registry=self.registry)

@@ -53,6 +53,20 @@ PROBLEM_RESPONSES: dict[int | str, dict[str, Any]] = {
                              "unavailable"))
 }
 
+CHALLENGE = {"WWW-Authenticate": {"description": "Bearer challenge (RFC 6750)", "schema": {"type": "string"}}}
+#: What ``/v1`` answers when the service runs with tokens (``--tokens-file``).
+AUTH_RESPONSES: dict[int | str, dict[str, Any]] = {
+    401: {"description": "No token, or one the service does not know (only with --tokens-file)",
+          "content": {"application/problem+json": {}},
+          "headers": CHALLENGE},
+}
+WRITE_RESPONSES: dict[int | str, dict[str, Any]] = {
+    **AUTH_RESPONSES,
+    403: {"description": "A read token, or a page session writing from another site (only with --tokens-file)",
+          "content": {"application/problem+json": {}},
+          "headers": CHALLENGE},
+}
+
 POSE_RECORD = {"type": "object", "required": ["cam_R_m2c", "cam_t_m2c"],
                "properties": {"cam_R_m2c": numbers(9), "cam_t_m2c": numbers(3)}}
 POSES_BODY = {
@@ -73,4 +87,4 @@ POSES_BODY = {
     }
 }
 POSE_RESPONSES: dict[int | str, dict[str, Any]] = {
-    200: {"content": {"application/json": {}, NPY: {}, ARROW: {}}}, **PROBLEM_RESPONSES}
+    200: {"content": {"application/json": {}, NPY: {}, ARROW: {}}}, **PROBLEM_RESPONSES, **AUTH_RESPONSES}

@@ -51,6 +51,9 @@ class Settings(BaseSettings):
     log_format: Literal["text", "json"] = Field("text", description="log lines: uvicorn's text, or one JSON "
                                                                     "object per line with the request id and, per "
                                                                     "request, method, route, status and duration")
+    tokens_file: str | None = Field(None, description="tokens file (`pimech token new` writes it): with it every "
+                                                       "/v1 route needs a bearer token, uploads a write one; read "
+                                                       "again on SIGHUP (default none: open to all)")
     cors_origins: Annotated[list[str], NoDecode] = Field(
         default_factory=list, description="an origin (scheme://host[:port]) whose pages may call the service from a "
                                           "browser; repeat the flag, or separate them by commas in the variable "

@@ -3,8 +3,9 @@
 A JSON line holds ``time`` (UTC, ISO 8601), ``level``, ``logger``,
 ``message``, the ``request_id`` of the request being answered, and for an
 access line its ``method``, ``route`` (the path template, never the path:
-no client data), ``status``, ``duration_s`` and the ``object_id`` where the
-route names one. No body, header or query is ever logged.
+no client data), ``status``, ``duration_s``, the ``object_id`` where the
+route names one and the ``token_name`` of the caller's token where the service
+has tokens. No body, header, query or token is ever logged.
 """
 
 from __future__ import annotations
@@ -19,7 +20,7 @@ from uvicorn.config import LOGGING_CONFIG
 from ..middleware import REQUEST_ID
 
 #: The fields an access line adds (:class:`~pimech_service.middleware.LatencyMiddleware`).
-ACCESS_FIELDS = ("method", "route", "status", "duration_s", "object_id")
+ACCESS_FIELDS = ("method", "route", "status", "duration_s", "object_id", "token_name")
 
 
 class JsonFormatter(logging.Formatter):

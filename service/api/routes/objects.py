@@ -14,6 +14,7 @@ from pimech.options import AnalysisOptions
 
 from ...analysis import with_disconnect
 from ...workers import TaskTimeout
+from ..access import ReadAccess, WriteAccess
 from ..bodies import model_upload, read_limited
 from ..deps import (
     WARNING_HEADER,
@@ -26,7 +27,7 @@ from ..deps import (
     etag_matches,
     report_headers,
 )
-from ..docs import PROBLEM_RESPONSES, UPLOAD_BODY
+from ..docs import AUTH_RESPONSES, PROBLEM_RESPONSES, UPLOAD_BODY, WRITE_RESPONSES
 from ..problems import Problem
 
 router = APIRouter(prefix="/v1/objects", tags=["objects"])
@@ -85,8 +86,9 @@ WARNED = {WARNING_HEADER: {"description": "keys of the given symmetries that wer
 
 @router.post("", operation_id="create_object", status_code=201, response_model=ReportModel,
              responses={200: {"model": ReportModel, "description": "Already analysed (cached)", "headers": WARNED},
-                        201: {"description": "Analysed", "headers": WARNED}, **PROBLEM_RESPONSES},
-             openapi_extra=UPLOAD_BODY)
+                        201: {"description": "Analysed", "headers": WARNED}, **PROBLEM_RESPONSES,
+                        **WRITE_RESPONSES},
+             openapi_extra=UPLOAD_BODY, dependencies=[WriteAccess])
 async def create_object(
     request: Request, settings: SettingsDep, analyzer: AnalyzerDep, telemetry: TelemetryDep,
     options: OptionValues,
@@ -122,7 +124,8 @@ async def create_object(
 
 
 @router.get("/{object_id}", operation_id="get_object", response_model=ReportModel,
-            responses={304: {"description": "Not modified"}, **PROBLEM_RESPONSES})
+            responses={304: {"description": "Not modified"}, **PROBLEM_RESPONSES, **AUTH_RESPONSES},
+            dependencies=[ReadAccess])
 async def get_object(object_id: ObjectId, request: Request) -> Response:
     """The report of an analysed object (strong ETag; ``If-None-Match`` answers 304)."""
     # The hot path of annotation tools: state is read directly rather than

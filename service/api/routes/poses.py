@@ -17,12 +17,13 @@ from pimech.labels import FRAMES, parse_reference
 from pimech.poseio import Limits
 
 from ...tasks import SERVED_TYPES
+from ..access import ReadAccess
 from ..bodies import media_type, read_limited
 from ..deps import ObjectId, SettingsDep, TelemetryDep, report_object
 from ..docs import POSE_RESPONSES, POSES_BODY
 from ..problems import Problem
 
-router = APIRouter(prefix="/v1/objects/{object_id}/poses", tags=["poses"])
+router = APIRouter(prefix="/v1/objects/{object_id}/poses", tags=["poses"], dependencies=[ReadAccess])
 STREAM_CHUNK = 1 << 20
 
 Frame = Enum("Frame", {f: f for f in FRAMES}, type=str)  # type: ignore[misc]

@@ -16,8 +16,9 @@ from pimech import preview, view
 from pimech.bop import model_info
 from pimech.store import preview_key
 
+from ..access import PageAccess, ReadAccess
 from ..deps import IMMUTABLE, ObjectId, report_object
-from ..docs import PROBLEM_RESPONSES
+from ..docs import AUTH_RESPONSES, PROBLEM_RESPONSES
 from ..problems import Problem
 
 router = APIRouter(tags=["views"])
@@ -46,7 +47,9 @@ async def _preview(request: Request, object_id: str) -> bytes:
 
 
 @router.get("/v1/objects/{object_id}/view", operation_id="view_object", response_class=HTMLResponse,
-            responses={200: {"content": {"text/html": {}}}, **PROBLEM_RESPONSES})
+            responses={200: {"content": {"text/html": {}}}, 303: {"description": "To /login, for a browser "
+                                                                                 "without a session"},
+                       **PROBLEM_RESPONSES, **AUTH_RESPONSES}, dependencies=[PageAccess])
 async def view_object(object_id: ObjectId, request: Request) -> HTMLResponse:
     """The report page: the model in its PA frame with its axes, one chart per tested axis, a summary."""
     report = await report_object(request.app.state, object_id)
@@ -58,7 +61,8 @@ async def view_object(object_id: ObjectId, request: Request) -> HTMLResponse:
 
 
 @router.get("/v1/objects/{object_id}/preview", operation_id="get_preview", response_class=Response,
-            responses={200: {"content": {"model/gltf-binary": {}, "model/ply": {}}}, **PROBLEM_RESPONSES})
+            responses={200: {"content": {"model/gltf-binary": {}, "model/ply": {}}}, **PROBLEM_RESPONSES,
+                       **AUTH_RESPONSES}, dependencies=[ReadAccess])
 async def get_preview(object_id: ObjectId, request: Request, format: PreviewFormat = PreviewFormat.glb) -> Response:
     """The model decimated (≤ 20k triangles or points), in the PA frame: binary glTF or PLY."""
     data = await _preview(request, object_id)
@@ -67,7 +71,8 @@ async def get_preview(object_id: ObjectId, request: Request, format: PreviewForm
     return Response(preview.glb_bytes(data), media_type="model/gltf-binary", headers=IMMUTABLE)
 
 
-@router.get("/v1/objects/{object_id}/bop", operation_id="get_bop_entry", responses=PROBLEM_RESPONSES)
+@router.get("/v1/objects/{object_id}/bop", operation_id="get_bop_entry",
+            responses={**PROBLEM_RESPONSES, **AUTH_RESPONSES}, dependencies=[ReadAccess])
 async def get_bop_entry(object_id: ObjectId, request: Request) -> Response:
     """The object's BOP ``models_info.json`` entry (model frame, pimech's symmetries)."""
     report = await report_object(request.app.state, object_id)
