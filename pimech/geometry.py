@@ -15,6 +15,8 @@ from .thresholds import thresholds
 
 #: Refuse models beyond these counts: they would not fit the memory budget.
 MAX_VERTICES = 50_000_000
+#: The fewest points that bound a solid (a tetrahedron).
+MIN_POINTS = 4
 MAX_FACES = 50_000_000
 
 
@@ -74,8 +76,8 @@ def _used_vertices(faces: NDArray[np.int64], count: int) -> NDArray[np.int64]:
 
 
 def _check_points(points: NDArray[np.float64], source: str) -> None:
-    if points.shape[0] < 4:
-        raise GeometryError(source, f"has {points.shape[0]} points, at least 4 are needed")
+    if points.shape[0] < MIN_POINTS:
+        raise GeometryError(source, f"has {points.shape[0]} points, at least {MIN_POINTS} are needed")
     if points.shape[0] > MAX_VERTICES:
         raise GeometryError(source, f"has {points.shape[0]} points, more than {MAX_VERTICES}")
     if not np.isfinite(points).all():

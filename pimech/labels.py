@@ -18,6 +18,7 @@ Everything is batched over leading dimensions; nothing loops per pose.
 
 from __future__ import annotations
 
+import re
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
@@ -62,23 +63,30 @@ class Converted:
         return np.concatenate(cols, axis=1)
 
 
+_NUMBER = r"[-+]?(?:[0-9]+\.?[0-9]*|\.[0-9]+)(?:[eE][-+]?[0-9]+)?"
+#: ``R_ref`` as text: 9 decimal numbers, row-major, separated by a comma or blanks (the HTTP query
+#: parameter's pattern too).
+REFERENCE_PATTERN = rf"^\s*{_NUMBER}(?:\s*,\s*{_NUMBER}|\s+{_NUMBER}){{8}}\s*$"
+
+
 def parse_reference(text: str) -> NDArray[np.float64]:
     """``R_ref`` ``(3, 3)`` from text: 9 numbers, row-major, separated by commas or spaces."""
     parts = text.replace(",", " ").split()
-    try:
-        values = [float(x) for x in parts]
-    except ValueError:
-        raise OptionError("reference", f"must be 9 numbers, got {text[:60]!r}") from None
-    if len(values) != 9:
-        raise OptionError("reference", f"must be 9 numbers (a rotation, row-major), got {len(values)}")
-    return np.asarray(values).reshape(3, 3)
+    if len(parts) != 9:
+        raise OptionError("reference", f"must be 9 numbers (a rotation, row-major), got {len(parts)}")
+    if not re.fullmatch(REFERENCE_PATTERN, text):
+        raise OptionError("reference", f"must be 9 decimal numbers, got {text[:60]!r}")
+    return np.asarray([float(x) for x in parts]).reshape(3, 3)
 
 
-def check_operation(operation: str, frame: str = "principal") -> None:
+def check_operation(operation: str, frame: str = "principal", reference: object | None = None) -> None:
+    """An operation, its frame and its reference that go together (both are canonicalize's only)."""
     if operation not in OPERATIONS:
         raise OptionError("operation", f"must be one of {', '.join(OPERATIONS)}, got {operation!r}")
     if frame not in FRAMES:
         raise OptionError("frame", f"must be one of {', '.join(FRAMES)}, got {frame!r}")
+    if reference is not None and operation != "canonicalize":
+        raise OptionError("reference", f"applies to canonicalize only, not to {operation}")
 
 
 def convert(report: Report, operation: str, rotation: ArrayLike, translation: ArrayLike, *,
@@ -103,7 +111,7 @@ def convert(report: Report, operation: str, rotation: ArrayLike, translation: Ar
     OptionError
         For an unknown operation or frame, or a report without symmetry.
     """
-    check_operation(operation, frame)
+    check_operation(operation, frame, reference)
     return _finite(_convert(report, operation, rotation, translation, frame, reference))
 
 

@@ -12,6 +12,8 @@ import warnings
 from dataclasses import dataclass
 from typing import Any
 
+import numpy as np
+
 from pimech import poseio, store
 from pimech.errors import FormatError, GeometryError, PimechWarning
 from pimech.geometry import Geometry, make_geometry
@@ -51,6 +53,13 @@ def _points(data: bytes) -> tuple[Any, Any]:
     if (b"true" in data or b"false" in data) and isinstance(points, list) and any(
             type(x) is bool for p in points if isinstance(p, list) for x in p):
         raise GeometryError("<points>", "coordinates must be real numbers, got booleans")
+    try:
+        array = np.asarray(points)
+    except ValueError:  # ragged: make_geometry names the shape
+        return points, doc.get("symmetries")
+    if array.size and array.dtype.kind not in "iuf":  # numpy would read "1" as 1 further on
+        raise GeometryError("<points>", "coordinates must be real numbers")
+    points = array
     return points, doc.get("symmetries")
 
 

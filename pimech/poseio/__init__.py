@@ -165,10 +165,10 @@ def convert_table(table: PoseTable, report: Report, operation: str, *, obj_id: i
     ``reference`` (``R_ref`` of canonical labels) may come from the caller or
     from the table itself (a JSON body's ``reference``), not from both.
     """
-    check_operation(operation, frame)
     if reference is not None and table.reference is not None:
         raise OptionError("reference", "given twice: by the caller and in the poses")
     given: Any = reference if reference is not None else table.reference
+    check_operation(operation, frame, given)
     update = Update.nothing(table.size, symmetry=operation == "canonicalize")
     chosen = select(table, obj_id) if rows is None else rows
     convert_rows(table, report, operation, chosen, update, frame=frame, reference=given)

@@ -24,6 +24,8 @@ except ImportError:  # pragma: no cover - exercised without the service extra
     orjson = None  # type: ignore[assignment]
 
 _INT64 = (-(1 << 63), (1 << 63) - 1)
+#: The members of a ``{"poses": [...]}`` body.
+BODY_KEYS = frozenset({"poses", "reference"})
 _SHAPES = 'expected a list of pose records, a scene_gt.json mapping or {"poses": [records...]}'
 
 
@@ -107,6 +109,13 @@ class RecordsTable(PoseTable):
         elif isinstance(data, dict) and "poses" in data:
             if not isinstance(data["poses"], list):
                 raise PoseError(where or "poses", 'a body must be {"poses": [records...]}')
+            unknown = sorted(set(data) - BODY_KEYS)
+            if unknown:
+                members = " and ".join(sorted(BODY_KEYS))
+                raise PoseError(where or "poses", f'a {{"poses": [...]}} body holds only {members}, '
+                                                  f"not {unknown[0]!r}")
+            if "reference" in data and data["reference"] is None:
+                raise PoseError("reference", "must be 9 numbers (a rotation, row-major), not null")
             groups, self.reference = {"": data["poses"]}, data.get("reference")
         elif isinstance(data, dict) and all(isinstance(v, list) for v in data.values()):
             groups = data  # scene_gt.json: image id -> records

@@ -97,10 +97,20 @@ def warn_ignored(ignored: tuple[str, ...], where: str, entries: int = 1) -> None
                                 f"pimech reads {', '.join(ENTRY_KEYS)}"), stacklevel=3)
 
 
+def _numbers(value: Any, shape: tuple[int, ...]) -> NDArray[np.float64]:
+    """JSON numbers of ``shape``, flat or in rows; a string or a boolean is no number (numpy would
+    read ``"1"`` and ``true`` as 1 without a word)."""
+    arr = np.asarray(value)
+    if arr.dtype.kind not in "iuf" or arr.size != int(np.prod(shape)) or \
+            any(type(x) is bool for x in np.ravel(np.asarray(value, dtype=object))):
+        raise ValueError("not numbers")
+    return arr.astype(np.float64).reshape(shape)
+
+
 def _transform(m: Any, where: str) -> tuple[float, ...]:
     """A 4x4 rigid transform, row-major: a proper rotation and a finite translation."""
     try:
-        arr = np.asarray(m, dtype=np.float64).reshape(4, 4)
+        arr = _numbers(m, (4, 4))
     except (TypeError, ValueError):
         raise OptionError(where, "must be 16 numbers (a 4x4 transform)") from None
     if not np.all(np.isfinite(arr)) or np.abs(arr).max() > MAX_COORDINATE:
@@ -122,8 +132,8 @@ def _axis(c: Any, where: str) -> tuple[tuple[float, ...], tuple[float, ...]]:
     if isinstance(c, dict):
         _foreign_keys(c, AXIS_KEYS, where)  # another tool's extra keys mean nothing here
     try:
-        axis = np.asarray(c["axis"], dtype=np.float64).reshape(3)
-        offset = np.asarray(c.get("offset", [0, 0, 0]), dtype=np.float64).reshape(3)
+        axis = _numbers(c["axis"], (3,))
+        offset = _numbers(c.get("offset", [0, 0, 0]), (3,))
     except (TypeError, ValueError, KeyError, AttributeError):
         raise OptionError(where, 'must be {"axis": [3 numbers], "offset": [3 numbers]}') from None
     values = np.concatenate([axis, offset])
@@ -168,8 +178,8 @@ class GivenSymmetries:
         if not isinstance(entry, dict):
             raise OptionError(where, "must be an object with symmetries_discrete and/or symmetries_continuous")
         ignored = _check_entry(entry, where)
-        disc_raw = entry.get("symmetries_discrete", []) or []
-        cont_raw = entry.get("symmetries_continuous", []) or []
+        disc_raw = entry.get("symmetries_discrete", [])
+        cont_raw = entry.get("symmetries_continuous", [])
         if not isinstance(disc_raw, list) or not isinstance(cont_raw, list):
             raise OptionError(where, "symmetries_discrete and symmetries_continuous must be lists")
         for name, raw, limit in (("symmetries_discrete", disc_raw, thresholds.given_max_order),

@@ -21,6 +21,8 @@ MULTIPART = "multipart/form-data"
 #: Every media type an upload may declare (from the loader table).
 UPLOAD_TYPES = sorted({*MEDIA_TYPES, *GENERIC_TYPES, JSON, MULTIPART})
 MAX_PARTS = 8
+#: The parts of a multipart upload: the model, and optionally its given symmetries.
+UPLOAD_PARTS = ("file", "symmetries")
 
 
 def media_type(request: Request) -> str:
@@ -180,6 +182,10 @@ MAX_SYMMETRIES_BYTES = 1 << 20
 def _multipart_upload(content_type: str, body: bytes, fmt: str | None) -> Upload:
     """The ``file`` [+ ``symmetries``] of a multipart body (runs in a thread: parsing is Python per run)."""
     parts = parse_multipart(content_type, body)
+    unknown = [p.name for p in parts if p.name not in UPLOAD_PARTS]
+    if unknown:
+        raise Problem(400, f"multipart body has a part {unknown[0][:40]!r}; an upload holds only "
+                           f"{' and '.join(repr(n) for n in UPLOAD_PARTS)}")
     files = [p for p in parts if p.name == "file"]
     if len(files) != 1:
         raise Problem(400, f"multipart body needs exactly one part named 'file' (found {len(files)})")

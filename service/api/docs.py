@@ -4,25 +4,43 @@ from __future__ import annotations
 
 from typing import Any
 
+from pimech import thresholds
+from pimech.geometry import MAX_VERTICES, MIN_POINTS
 from pimech.io import FORMATS, MEDIA_TYPES
-from pimech.poseio import POSE_FORMATS
+from pimech.poseio import POSE_FORMATS, ROTATION_KEY, TRANSLATION_KEY
+from pimech.symmetry.given import MAX_CONTINUOUS, MAX_COORDINATE
 
 BINARY = {"schema": {"type": "string", "format": "binary"}}
 NPY = POSE_FORMATS["npy"].media_type
 ARROW = POSE_FORMATS["arrow-stream"].media_type
 
 
-def numbers(n: int) -> dict[str, Any]:
-    return {"type": "array", "items": {"type": "number"}, "minItems": n, "maxItems": n}
+def numbers(n: int, bound: float | None = None) -> dict[str, Any]:
+    """``n`` JSON numbers (never booleans or strings: the parsers refuse both), within ``±bound``."""
+    item: dict[str, Any] = {"type": "number"}
+    if bound is not None:
+        item.update(minimum=-bound, maximum=bound)
+    return {"type": "array", "items": item, "minItems": n, "maxItems": n}
+
+
+def flat_or_rows(rows: int, cols: int, bound: float | None = None) -> dict[str, Any]:
+    """A ``rows × cols`` matrix, row-major: flat, or as a list of rows (both are read)."""
+    nested = {"type": "array", "items": numbers(cols, bound), "minItems": rows, "maxItems": rows}
+    return {"oneOf": [numbers(rows * cols, bound), nested]}
 
 
 BOP_SYMMETRIES = {
     "type": "object",
-    "description": "A BOP models_info.json entry (model units and frame): given symmetries replace detection.",
-    "properties": {"symmetries_discrete": {"type": "array", "items": numbers(16)},
-                   "symmetries_continuous": {"type": "array", "items": {
-                       "type": "object", "required": ["axis"],
-                       "properties": {"axis": numbers(3), "offset": numbers(3)}}}},
+    "description": "A BOP models_info.json entry (model units and frame): given symmetries replace detection. "
+                   "Keys of other tools are ignored (and named in Pimech-Warning); a misspelt key is refused.",
+    "properties": {
+        "symmetries_discrete": {"type": "array", "maxItems": thresholds.given_max_order,
+                                "items": flat_or_rows(4, 4, MAX_COORDINATE),
+                                "description": "4x4 rigid transforms, row-major (a proper rotation, last row "
+                                               "0 0 0 1)"},
+        "symmetries_continuous": {"type": "array", "maxItems": MAX_CONTINUOUS, "items": {
+            "type": "object", "required": ["axis"],
+            "properties": {"axis": numbers(3, MAX_COORDINATE), "offset": numbers(3, MAX_COORDINATE)}}}},
 }
 
 UPLOAD_BODY = {
@@ -31,15 +49,19 @@ UPLOAD_BODY = {
         "description": "A model file as the raw body with its media type (or application/octet-stream and "
                        f"?format=, one of {', '.join(FORMATS)}), a multipart field 'file' (and optionally "
                        "'symmetries', a BOP entry as JSON), or JSON {\"points\": [[x, y, z], ...], "
-                       "\"symmetries\": {...}}.",
+                       "\"symmetries\": {...}}. A file's format and geometry cannot be written as a schema: "
+                       "an unreadable file is 415, an unusable one (fewer than 4 distinct points, all on a "
+                       "line) 422.",
         "content": {
             **{m: BINARY for m in sorted(MEDIA_TYPES)},
             "application/octet-stream": BINARY,
-            "multipart/form-data": {"schema": {"type": "object", "required": ["file"], "properties": {
-                "file": {"type": "string", "format": "binary"},
-                "symmetries": {"type": "string", "description": "JSON: a BOP models_info.json entry"}}}},
+            "multipart/form-data": {
+                "schema": {"type": "object", "required": ["file"], "additionalProperties": False, "properties": {
+                    "file": {"type": "string", "format": "binary"}, "symmetries": BOP_SYMMETRIES}},
+                "encoding": {"symmetries": {"contentType": "application/json"}}},
             "application/json": {"schema": {"type": "object", "required": ["points"], "properties": {
-                "points": {"type": "array", "items": numbers(3)}, "symmetries": BOP_SYMMETRIES}}},
+                "points": {"type": "array", "items": numbers(3), "minItems": MIN_POINTS, "maxItems": MAX_VERTICES},
+                "symmetries": BOP_SYMMETRIES}}},
         },
     }
 }
@@ -67,24 +89,40 @@ WRITE_RESPONSES: dict[int | str, dict[str, Any]] = {
           "headers": CHALLENGE},
 }
 
-POSE_RECORD = {"type": "object", "required": ["cam_R_m2c", "cam_t_m2c"],
-               "properties": {"cam_R_m2c": numbers(9), "cam_t_m2c": numbers(3)}}
-POSES_BODY = {
-    "requestBody": {
-        "required": True,
-        "content": {
-            "application/json": {"schema": {
-                "type": "object", "required": ["poses"],
-                "properties": {"poses": {"type": "array", "items": POSE_RECORD}, "reference": numbers(9)}}},
-            NPY: {"schema": {"type": "string", "format": "binary",
-                             "description": "float (N, 12): R row-major then t; canonicalize answers "
-                                            "(N, 14) with the symmetry index and angle (deg)"}},
-            ARROW: {"schema": {"type": "string", "format": "binary",
-                               "description": "Arrow IPC stream: cam_R_m2c (fixed-size list of 9 float64), "
-                                              "cam_t_m2c (3 float64) and any other columns, kept; "
-                                              "canonicalize adds sym_index and sym_angle_deg"}},
-        },
-    }
-}
+INT64 = {"type": "integer", "minimum": -(1 << 63), "maximum": (1 << 63) - 1}
+POSE_RECORD = {"type": "object", "required": [ROTATION_KEY, TRANSLATION_KEY],
+               "description": "a BOP pose record; its other members are written back as they came",
+               "properties": {ROTATION_KEY: flat_or_rows(3, 3), TRANSLATION_KEY: flat_or_rows(3, 1),
+                              "obj_id": INT64}}
+RECORDS = {"type": "array", "items": POSE_RECORD}
+
+
+def poses_json(reference: bool) -> dict[str, Any]:
+    """A JSON pose body: a list of records, a scene_gt.json mapping, or ``{"poses": [...]}`` (with
+    canonicalize's ``reference``)."""
+    members: dict[str, Any] = {"poses": RECORDS}
+    if reference:
+        members["reference"] = {**flat_or_rows(3, 3), "description": "R_ref (default identity)"}
+    body = {"type": "object", "required": ["poses"], "properties": members, "additionalProperties": False}
+    scene = {"type": "object", "propertyNames": {"not": {"const": "poses"}}, "additionalProperties": RECORDS,
+             "description": "scene_gt.json: image id -> records"}
+    return {"anyOf": [RECORDS, body, scene],
+            "description": "Records naming more than one obj_id, and rotations that are not proper rotations, "
+                           "are refused (422): no schema says so."}
+
+
+def poses_body(reference: bool) -> dict[str, Any]:
+    return {"requestBody": {"required": True, "content": {
+        "application/json": {"schema": poses_json(reference)},
+        NPY: {"schema": {"type": "string", "format": "binary",
+                         "description": "float (N, 12): R row-major then t; canonicalize answers "
+                                        "(N, 14) with the symmetry index and angle (deg)"}},
+        ARROW: {"schema": {"type": "string", "format": "binary",
+                           "description": "Arrow IPC stream: cam_R_m2c (fixed-size list of 9 float64), "
+                                          "cam_t_m2c (3 float64) and any other columns, kept; "
+                                          "canonicalize adds sym_index and sym_angle_deg"}},
+    }}}
+
+
 POSE_RESPONSES: dict[int | str, dict[str, Any]] = {
     200: {"content": {"application/json": {}, NPY: {}, ARROW: {}}}, **PROBLEM_RESPONSES, **AUTH_RESPONSES}

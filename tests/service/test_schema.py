@@ -1,17 +1,19 @@
-"""The committed OpenAPI schema, and a fuzz run of the live server from it."""
+"""The committed OpenAPI schema, and schemathesis (every check) against a live server with tokens."""
 
 from __future__ import annotations
 
 import json
+import subprocess
+import sys
 from pathlib import Path
 
+import httpx
 import pytest
-import schemathesis
-from hypothesis import HealthCheck, settings
 
-from pimech.io import MEDIA_TYPES
+from pimech.tokens import add_token
 from pimech_service.main import create_app
-from tests.support.servers import Server
+from tests.support import shapes
+from tests.support.servers import Server, ply_bytes
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -27,29 +29,52 @@ def test_operation_ids_are_stable():
             "poses_canonicalize", "healthz", "readyz", "metrics"} <= ops
 
 
-@schemathesis.serializer(*sorted(MEDIA_TYPES), "application/vnd.apache.arrow.stream")
-def _binary(ctx, value):  # fuzz the binary bodies as raw bytes too
-    from schemathesis.transport.requests import binary_serializer
+def test_an_upload_links_to_every_operation_on_its_object():
+    paths = create_app().openapi()["paths"]
+    takes_id = {op["operationId"] for path, item in paths.items() if "{object_id}" in path for op in item.values()}
+    for status in ("200", "201"):
+        links = paths["/v1/objects"]["post"]["responses"][status]["links"]
+        assert {link["operationId"] for link in links.values()} == takes_id
+        assert all(link["parameters"] == {"object_id": "$response.body#/object_id"} for link in links.values())
 
-    return binary_serializer(ctx, value)
 
-
-schema = schemathesis.openapi.from_path(ROOT / "openapi" / "openapi.json")
+def test_every_v1_operation_declares_the_bearer_scheme():
+    spec = create_app().openapi()
+    scheme = spec["components"]["securitySchemes"]["bearer"]
+    assert (scheme["type"], scheme["scheme"]) == ("http", "bearer")
+    for path, item in spec["paths"].items():
+        for op in item.values():
+            declared = {name for requirement in op.get("security", []) for name in requirement}
+            assert ("bearer" in declared) == path.startswith("/v1/"), (path, declared)
 
 
 @pytest.fixture(scope="module")
 def live(tmp_path_factory):
-    srv = Server(f"sqlite:///{tmp_path_factory.mktemp('fuzz') / 'c.sqlite3'}", "--max-upload-mb", "2").start()
-    yield srv
+    """A real server with tokens, and one object on it: the operations on an object are fuzzed on
+    that object (a model file's content is no schema's, so generated uploads seldom make one)."""
+    folder = tmp_path_factory.mktemp("fuzz")
+    token = add_token(folder / "tokens", "write", "fuzzer")
+    srv = Server(f"sqlite:///{folder / 'c.sqlite3'}", "--max-upload-mb", "2", "--tokens-file",
+                 str(folder / "tokens")).start()
+    v, f = shapes.prism(5, 20.0, 30.0)
+    up = httpx.post(srv.url + "/v1/objects", content=ply_bytes(v, f), timeout=120,
+                    headers={"content-type": "model/ply", "Authorization": f"Bearer {token}"})
+    assert up.status_code == 201, up.text
+    yield srv, token, up.json()["object_id"], folder
     srv.stop()
 
 
-@schema.parametrize()
-@settings(max_examples=15, deadline=None, suppress_health_check=list(HealthCheck))
-def test_fuzz_no_server_errors(case, live):
-    response = case.call(base_url=live.url, timeout=60)
-    assert response.status_code < 500, (case.method, case.path, response.status_code, response.text[:300])
-    if response.status_code >= 400 and response.status_code != 405:
-        content_type = response.headers["content-type"]
-        content_type = content_type[0] if isinstance(content_type, list) else content_type
-        assert content_type.startswith("application/problem+json"), (case.path, response.status_code)
+def test_schemathesis_finds_no_failure_with_every_check(live):
+    """``schemathesis run --checks all``, with the project's configuration, over every operation:
+    examples, coverage, fuzzing and the stateful phase that follows the links."""
+    srv, token, object_id, folder = live
+    config = folder / "schemathesis.toml"
+    config.write_text((ROOT / "schemathesis.toml").read_text() + f'\n[parameters]\n"path.object_id" = "{object_id}"\n')
+    proc = subprocess.run([str(Path(sys.executable).with_name("schemathesis")), "--config-file", str(config),
+                           "--no-color", "run", str(ROOT / "openapi" / "openapi.json"), "--url", srv.url,
+                           "--checks", "all", "-H", f"Authorization: Bearer {token}", "--max-examples", "25",
+                           "--workers", "1", "--request-timeout", "120"],
+                          capture_output=True, text=True, timeout=1200, cwd=folder)
+    summary = proc.stdout[-6000:]
+    assert proc.returncode == 0, summary
+    assert "Tested: 11" in summary and " failure" not in summary.replace("0 failures", ""), summary

@@ -108,7 +108,8 @@ def test_the_page_session_signs_in_by_form_and_writes_only_from_the_service_itse
     own = httpx.post(guarded.url + "/v1/objects", content=model(), cookies=jar, timeout=120,
                      headers={"content-type": "model/ply", "Sec-Fetch-Site": "same-origin"})
     assert own.status_code in (200, 201), own.text
-    away = httpx.post(guarded.url + "/login", data={"next": "https://evil.example/x", "token": tokens_file[1]["reader"]})
+    away = httpx.post(guarded.url + "/login",
+                      data={"next": "https://evil.example/x", "token": tokens_file[1]["reader"]})
     assert away.headers["location"].startswith("/")  # never sent off the service
 
 
@@ -181,6 +182,6 @@ def test_a_bad_tokens_file_stops_the_start_with_one_line(tmp_path):
     path = tmp_path / "tokens"
     path.write_text("write pimech_in-clear-text labeller\n")
     srv = Server(f"sqlite:///{tmp_path / 'b.sqlite3'}", "--tokens-file", str(path))
-    with pytest.raises(RuntimeError, match="cannot start: .*line 1: the second field must be a token's SHA-256"):
+    with pytest.raises(RuntimeError, match=r"cannot start: .*line 1: the second field must be a token's SHA-256"):
         srv.start()
     assert srv.proc is not None and srv.proc.returncode == 2

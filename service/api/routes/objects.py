@@ -84,9 +84,17 @@ WARNED = {WARNING_HEADER: {"description": "keys of the given symmetries that wer
                            "schema": {"type": "string"}}}
 
 
+#: What takes the ``object_id`` that an upload answers with (OpenAPI links, for clients and stateful tests).
+OBJECT_OPERATIONS = ("get_object", "get_bop_entry", "get_preview", "view_object", "poses_to_principal",
+                     "poses_to_original", "poses_canonicalize")
+LINKS = {op: {"operationId": op, "parameters": {"object_id": "$response.body#/object_id"},
+              "description": f"{op} of the uploaded object"} for op in OBJECT_OPERATIONS}
+
+
 @router.post("", operation_id="create_object", status_code=201, response_model=ReportModel,
-             responses={200: {"model": ReportModel, "description": "Already analysed (cached)", "headers": WARNED},
-                        201: {"description": "Analysed", "headers": WARNED}, **PROBLEM_RESPONSES,
+             responses={200: {"model": ReportModel, "description": "Already analysed (cached)", "headers": WARNED,
+                              "links": LINKS},
+                        201: {"description": "Analysed", "headers": WARNED, "links": LINKS}, **PROBLEM_RESPONSES,
                         **WRITE_RESPONSES},
              openapi_extra=UPLOAD_BODY, dependencies=[WriteAccess])
 async def create_object(

@@ -13,14 +13,14 @@ from typing import Annotated, Any
 from fastapi import APIRouter, Query, Request, Response
 from fastapi.responses import StreamingResponse
 
-from pimech.labels import FRAMES, parse_reference
+from pimech.labels import FRAMES, REFERENCE_PATTERN, parse_reference
 from pimech.poseio import Limits
 
 from ...tasks import SERVED_TYPES
 from ..access import ReadAccess
 from ..bodies import media_type, read_limited
 from ..deps import ObjectId, SettingsDep, TelemetryDep, report_object
-from ..docs import POSE_RESPONSES, POSES_BODY
+from ..docs import POSE_RESPONSES, poses_body
 from ..problems import Problem
 
 router = APIRouter(prefix="/v1/objects/{object_id}/poses", tags=["poses"], dependencies=[ReadAccess])
@@ -28,8 +28,10 @@ STREAM_CHUNK = 1 << 20
 
 Frame = Enum("Frame", {f: f for f in FRAMES}, type=str)  # type: ignore[misc]
 Reference = Annotated[str | None, Query(
-    description="R_ref of the canonical labels: 9 numbers, row-major, comma-separated (default identity); "
-                "a JSON body may carry it as \"reference\" instead", examples=["1,0,0,0,1,0,0,0,1"])]
+    pattern=REFERENCE_PATTERN,
+    description="R_ref of the canonical labels: 9 numbers, row-major, comma-separated (default identity); a JSON "
+                "body may carry it as \"reference\" instead",
+    examples=["1,0,0,0,1,0,0,0,1"])]
 
 
 async def _handle(operation: str, object_id: str, request: Request, settings: Any, telemetry: Any,
@@ -60,7 +62,7 @@ async def _handle(operation: str, object_id: str, request: Request, settings: An
 
 
 @router.post("/to-principal", operation_id="poses_to_principal", responses=POSE_RESPONSES,
-             openapi_extra=POSES_BODY)
+             openapi_extra=poses_body(reference=False))
 async def poses_to_principal(object_id: ObjectId, request: Request, settings: SettingsDep,
                              telemetry: TelemetryDep) -> Response:
     """Model-frame poses into the PA frame: ``R V``, ``t + R c``."""
@@ -68,7 +70,7 @@ async def poses_to_principal(object_id: ObjectId, request: Request, settings: Se
 
 
 @router.post("/to-original", operation_id="poses_to_original", responses=POSE_RESPONSES,
-             openapi_extra=POSES_BODY)
+             openapi_extra=poses_body(reference=False))
 async def poses_to_original(object_id: ObjectId, request: Request, settings: SettingsDep,
                             telemetry: TelemetryDep) -> Response:
     """PA-frame poses back into the model frame: ``R_pa Vᵀ``, ``t_pa − R c``."""
@@ -76,7 +78,7 @@ async def poses_to_original(object_id: ObjectId, request: Request, settings: Set
 
 
 @router.post("/canonicalize", operation_id="poses_canonicalize", responses=POSE_RESPONSES,
-             openapi_extra=POSES_BODY)
+             openapi_extra=poses_body(reference=True))
 async def poses_canonicalize(object_id: ObjectId, request: Request, settings: SettingsDep,
                              telemetry: TelemetryDep, frame: Frame = Frame[FRAMES[0]],
                              reference: Reference = None) -> Response:
