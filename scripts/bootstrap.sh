@@ -48,7 +48,7 @@ if [ ! -x "$venv/bin/python" ]; then
     "$python" -m venv "$venv"
 fi
 stamp="$venv/.pimech-installed"
-extras="${PIMECH_EXTRAS:-service,arrow,dask,experiments,dev}"
+extras="${PIMECH_EXTRAS:-service,arrow,client,dask,experiments,dev}"
 if [ ! -f "$stamp" ] || [ pyproject.toml -nt "$stamp" ]; then
     pip=("$venv/bin/python" -m pip install -q)
     "${pip[@]}" --upgrade pip
