@@ -1,4 +1,5 @@
-"""Fused per-pose loops for canonicalisation (numba), one pass over memory.
+"""Fused per-pose loops (numba), one pass over memory: frame changes and canonicalisation,
+each validating its poses as it goes.
 
 numpy needs a pass over the (N, 3, 3) array per elementary step (validate,
 score, pick, multiply), and a batched 3×3 matmul already costs ~45 ms per
@@ -164,5 +165,36 @@ if njit is not None:
                               + r[p, i, 2] * elems[best, 2, q])
                         v += rd * rot[q, j]
                     out[p, i, j] = v
+
+    @njit(parallel=True, cache=True)
+    def change_frame(r, t, v, c, inverse, out_r, out_t, bad, orth_tol):  # pragma: no cover - compiled
+        """Validate each pose and change its frame in the same pass over memory.
+
+        ``R V`` and ``t + R c``, or with ``inverse`` ``R Vᵀ`` and ``t − (R Vᵀ) c``.
+        ``bad[p]`` is 1 for a pose that is not a proper rotation with a finite
+        translation, 2 for one whose result overflowed.
+        """
+        for p in prange(r.shape[0]):
+            ok = _proper(r, p, orth_tol)
+            for i in range(3):
+                if not math.isfinite(t[p, i]):
+                    ok = False
+            if not ok:
+                bad[p] = 1
+                continue
+            for i in range(3):
+                for j in range(3):
+                    if inverse:
+                        out_r[p, i, j] = r[p, i, 0] * v[j, 0] + r[p, i, 1] * v[j, 1] + r[p, i, 2] * v[j, 2]
+                    else:
+                        out_r[p, i, j] = r[p, i, 0] * v[0, j] + r[p, i, 1] * v[1, j] + r[p, i, 2] * v[2, j]
+            for i in range(3):
+                if inverse:
+                    value = t[p, i] - (out_r[p, i, 0] * c[0] + out_r[p, i, 1] * c[1] + out_r[p, i, 2] * c[2])
+                else:
+                    value = t[p, i] + (r[p, i, 0] * c[0] + r[p, i, 1] * c[1] + r[p, i, 2] * c[2])
+                out_t[p, i] = value
+                if not math.isfinite(value):
+                    bad[p] = 2
 
 AVAILABLE = njit is not None

@@ -21,14 +21,13 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from ._accel import kernels
 from .poses import as_rotations
 from .rotations import axis_angle, skew
 from .thresholds import thresholds
 
 #: Scores within this of the maximum count as tied (lowest index wins).
 TIE = thresholds.tie
-#: Batches at least this large use the compiled kernels (when numba is there).
-COMPILED_MIN_POSES = 4096
 
 
 @dataclass(frozen=True)
@@ -125,11 +124,11 @@ def canonicalize(rotation_pa: ArrayLike, discrete: list[NDArray[np.float64]],
 def _compiled(rotation_pa: ArrayLike, discrete: list[NDArray[np.float64]],
               continuous_axes: list[NDArray[np.float64]], reference: ArrayLike | None) -> Canonical | None:
     """The fused numba kernels, for large batches (validation included)."""
-    from . import _kernels  # numba loads in about a second: only large batches pay it
-
     r = rotation_pa if isinstance(rotation_pa, np.ndarray) else None
-    if (not _kernels.AVAILABLE or r is None or r.dtype != np.float64 or r.ndim < 3
-            or r.shape[-2:] != (3, 3) or r.size < 9 * COMPILED_MIN_POSES):
+    if r is None or r.dtype != np.float64 or r.ndim < 3 or r.shape[-2:] != (3, 3):
+        return None
+    _kernels = kernels(r.size // 9)
+    if _kernels is None:
         return None
     flat = np.ascontiguousarray(r.reshape(-1, 3, 3))
     n = flat.shape[0]

@@ -52,6 +52,10 @@ def _canonical_mesh(vertices: NDArray[np.float64], faces: NDArray[np.int64]
     return single[order], tri[_byte_order(tri)]
 
 
+#: What an object id looks like (the HTTP path parameter's pattern).
+OBJECT_ID_PATTERN = "^[0-9a-f]{32}$"
+
+
 def object_id(geometry: Geometry, options: dict[str, Any]) -> str:
     """SHA-256 of the canonical geometry, the options and the algorithm version.
 

@@ -15,6 +15,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from ._accel import kernels
 from .errors import PoseError
 from .thresholds import thresholds
 
@@ -76,6 +77,38 @@ def as_translations(translations: ArrayLike, batch_shape: tuple[int, ...],
     return t
 
 
+def _compiled(rotation: ArrayLike, translation: ArrayLike, frame_rotation: NDArray[np.float64],
+              centre: NDArray[np.float64], inverse: bool
+              ) -> tuple[NDArray[np.float64], NDArray[np.float64]] | None:
+    """Validation and frame change in one compiled pass, for large float64 batches (else ``None``).
+
+    Where a pose is refused, the numpy validation runs to name the first bad
+    one with the standard message, so both paths say the same thing.
+    """
+    if not (isinstance(rotation, np.ndarray) and isinstance(translation, np.ndarray)
+            and rotation.dtype == np.float64 and translation.dtype == np.float64):
+        return None
+    r = rotation.reshape(*rotation.shape[:-1], 3, 3) if rotation.ndim and rotation.shape[-1] == 9 else rotation
+    t = translation[..., 0] if translation.shape[-2:] == (3, 1) else translation
+    if r.ndim < 3 or r.shape[-2:] != (3, 3) or t.shape != (*r.shape[:-2], 3):
+        return None
+    compiled = kernels(r.size // 9)
+    if compiled is None:
+        return None
+    flat_r, flat_t = np.ascontiguousarray(r.reshape(-1, 3, 3)), np.ascontiguousarray(t.reshape(-1, 3))
+    out_r, out_t = np.empty_like(flat_r), np.empty_like(flat_t)
+    bad = np.zeros(len(flat_r), dtype=np.uint8)
+    compiled.change_frame(flat_r, flat_t, np.ascontiguousarray(frame_rotation, dtype=np.float64),
+                          np.ascontiguousarray(centre, dtype=np.float64), inverse, out_r, out_t, bad,
+                          thresholds.orthonormal)
+    if bad.any():
+        as_translations(t, as_rotations(r).shape[:-2])  # raises for the first bad input pose
+        k = int(np.argmax(bad))
+        raise PoseError(f"poses[{k}]", "the converted pose is not finite (a translation near the float range?)",
+                        index=k)
+    return out_r.reshape(r.shape), out_t.reshape(t.shape)
+
+
 def to_principal(rotation: ArrayLike, translation: ArrayLike, frame_rotation: NDArray[np.float64],
                  centroid: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """Model-frame poses to PA-frame poses: ``R_pa = R V``, ``t_pa = t + R c``.
@@ -94,6 +127,9 @@ def to_principal(rotation: ArrayLike, translation: ArrayLike, frame_rotation: ND
     R_pa : (..., 3, 3) float
     t_pa : (..., 3) float
     """
+    fast = _compiled(rotation, translation, frame_rotation, centroid, inverse=False)
+    if fast is not None:
+        return fast
     r = as_rotations(rotation)
     t = as_translations(translation, r.shape[:-2])
     return r @ frame_rotation, t + r @ centroid
@@ -105,6 +141,9 @@ def to_original(rotation_pa: ArrayLike, translation_pa: ArrayLike,
                 ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """PA-frame poses to model-frame poses: ``R = R_pa Vᵀ``, ``t = t_pa − R c``
     (``validate=False`` only for poses this library just produced)."""
+    fast = _compiled(rotation_pa, translation_pa, frame_rotation, centroid, inverse=True)
+    if fast is not None:
+        return fast
     if validate:
         r_pa = as_rotations(rotation_pa)
         t_pa = as_translations(translation_pa, r_pa.shape[:-2])

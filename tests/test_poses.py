@@ -79,3 +79,38 @@ def test_bad_shapes(report_and_points):
     t[1, 0] = np.inf
     with pytest.raises(pimech.PoseError, match=r"poses\[1\]: translation"):
         report.to_original(r, t)
+
+
+@pytest.mark.parametrize("inverse", [False, True])
+def test_the_compiled_frame_change_equals_numpy_and_names_the_same_bad_pose(report_and_points, monkeypatch,
+                                                                           inverse):
+    from pimech import _accel, _kernels, poses
+
+    if not _kernels.AVAILABLE:
+        pytest.skip("numba not installed")
+    report, _ = report_and_points
+    n = _accel.COMPILED_MIN_POSES + 7
+    r, t = random_poses(n, seed=5)
+    change = poses.to_original if inverse else poses.to_principal
+    fast = change(r.reshape(n, 9), t, report.rotation, report.origin)
+    monkeypatch.setattr(_kernels, "AVAILABLE", False)
+    slow = change(r, t, report.rotation, report.origin)
+    for bad_at, make_bad, message in ((4100, lambda a, b: a.__setitem__((4100, 1, 1), np.inf), "non-finite"),
+                                      (17, lambda a, b: a.__setitem__(17, np.diag([1.0, 1, -1])), "determinant"),
+                                      (900, lambda a, b: b.__setitem__((900, 2), np.nan), "translation")):
+        rb, tb = r.copy(), t.copy()
+        make_bad(rb, tb)
+        for available in (False, True):
+            monkeypatch.setattr(_kernels, "AVAILABLE", available)
+            with pytest.raises(pimech.PoseError, match=rf"poses\[{bad_at}\]: .*{message}"):
+                change(rb, tb, report.rotation, report.origin)
+    monkeypatch.setattr(_kernels, "AVAILABLE", True)
+    np.testing.assert_allclose(fast[0], slow[0], atol=1e-14)
+    np.testing.assert_allclose(fast[1], slow[1], atol=1e-9)
+    far, rf = t.copy(), r.copy()
+    # |R c| stays under √3·1e308 < 1.797e308 for every pose; only pose 3000 adds its t to it, past the range.
+    far[3000], rf[3000] = -1e308 if inverse else 1e308, np.eye(3)
+    for available in (False, True):
+        monkeypatch.setattr(_kernels, "AVAILABLE", available)
+        with pytest.raises(pimech.PoseError, match=r"poses\[3000\]: the converted pose is not finite"):
+            pimech.labels._finite(pimech.labels.Converted(*change(rf, far, np.eye(3), np.full(3, 1e308))))

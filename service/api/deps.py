@@ -15,6 +15,7 @@ from typing import Annotated, Any
 
 from fastapi import Depends, Path, Query, Request
 
+from pimech.hashing import OBJECT_ID_PATTERN
 from pimech.options import option_fields
 from pimech.report import Report
 
@@ -23,7 +24,7 @@ from ..core.config import Settings
 from ..telemetry import Telemetry
 from .problems import Problem
 
-ObjectId = Annotated[str, Path(pattern="^[0-9a-f]{32}$", description="32 hex digits")]
+ObjectId = Annotated[str, Path(pattern=OBJECT_ID_PATTERN, description="32 hex digits")]
 
 
 async def get_settings(request: Request) -> Settings:

@@ -21,7 +21,9 @@ from starlette.exceptions import HTTPException as StarletteHTTPException
 from starlette.requests import ClientDisconnect
 
 from pimech.errors import BudgetError, FormatError, MalformedPoses, PimechError, PoseError, TooLarge
+from pimech.hashing import OBJECT_ID_PATTERN
 from pimech.io import FORMATS
+from pimech.labels import REFERENCE_PATTERN
 
 from ..analysis import CacheUnavailable
 from ..middleware import REQUEST_ID
@@ -137,6 +139,16 @@ class LastResort:
             await respond(problem, self.retry_after_s)(scope, receive, send)
 
 
+#: What a parameter's pattern asks for, in words (a regular expression is no answer to a person).
+PATTERN_WORDS = {REFERENCE_PATTERN: "must be 9 numbers (a rotation, row-major), separated by commas",
+                 OBJECT_ID_PATTERN: "must be an object id (32 hex digits)"}
+
+
+def _message(error: Any) -> str:
+    pattern = (error.get("ctx") or {}).get("pattern")
+    return PATTERN_WORDS.get(pattern, str(error.get("msg", ""))) if pattern else str(error.get("msg", ""))
+
+
 def install(app: FastAPI, telemetry: Any, retry_after_s: int) -> None:
     for kind in (Problem, PimechError, QueueFull, TaskTimeout, WorkerCrashed, CacheUnavailable, BodiesBusy):
         @app.exception_handler(kind)
@@ -152,7 +164,7 @@ def install(app: FastAPI, telemetry: Any, retry_after_s: int) -> None:
 
     @app.exception_handler(RequestValidationError)
     async def _validation(request: Request, exc: RequestValidationError) -> JSONResponse:
-        errors = [{"loc": list(e.get("loc", ())), "msg": str(e.get("msg", ""))} for e in exc.errors()]
+        errors = [{"loc": list(e.get("loc", ())), "msg": _message(e)} for e in exc.errors()]
         first = errors[0] if errors else {"loc": [], "msg": "invalid request"}
         where = ".".join(str(x) for x in first["loc"])
         status = 400 if any(e.get("type") == "json_invalid" for e in exc.errors()) else 422
