@@ -304,7 +304,7 @@ def _serve_settings() -> dict[str, tuple[type, str]]:
     return out
 
 
-def _write_bytes(data: bytes, output: str | None) -> None:
+def _write_bytes(data: bytes | bytearray, output: str | None) -> None:
     if output:
         try:
             write_atomic(Path(output), data)

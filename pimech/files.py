@@ -34,7 +34,7 @@ def _umask() -> int:
     return mask
 
 
-def write_atomic(path: Path, data: bytes, mode: int | None = None) -> None:
+def write_atomic(path: Path, data: bytes | bytearray, mode: int | None = None) -> None:
     """Write ``data`` to ``path`` through a temporary file in the same folder and
     a rename, so a reader (or a resumed run) never sees a half-written file.
 

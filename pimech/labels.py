@@ -116,8 +116,12 @@ def convert(report: Report, operation: str, rotation: ArrayLike, translation: Ar
 
 
 def _finite(out: Converted) -> Converted:
-    """The converted poses, refused when one overflowed (a translation near the float range)."""
-    bad = ~(np.isfinite(out.rotation.reshape(-1, 9)).all(1) & np.isfinite(out.translation.reshape(-1, 3)).all(1))
+    """The converted poses, refused when one overflowed (a translation near the float range).
+
+    Only translations can: a rotation is a product of validated rotations, so its
+    entries stay within [-1, 1].
+    """
+    bad = ~np.isfinite(out.translation.reshape(-1, 3)).all(1)
     if bad.any():
         k = int(np.argmax(bad))
         raise PoseError(f"poses[{k}]", "the converted pose is not finite (a translation near the float range?)",

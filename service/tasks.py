@@ -94,7 +94,7 @@ SERVED_TYPES = [m for f in poseio.POSE_FORMATS.values() if f.served for m in f.m
 
 
 def convert_poses(media_type: str, body: bytes, report: Any, operation: str, frame: str, reference: Any,
-                  limits: Limits) -> tuple[bytes, str, int]:
+                  limits: Limits) -> tuple[bytes | bytearray, str, int]:
     """Parse, convert (:func:`pimech.poseio.convert_table`) and serialise one pose body.
 
     Returns ``(body, media type, poses)``. The count limit is checked before

@@ -27,7 +27,16 @@ from ..errors import OptionError, PoseError
 from ..files import read_regular
 from ..labels import check_operation, convert
 from . import arrow, npy, records
-from ._table import ROTATION_KEY, SYM_ANGLE, SYM_INDEX, TRANSLATION_KEY, Limits, PoseTable, Update
+from ._table import (
+    ROTATION_KEY,
+    SYM_ANGLE,
+    SYM_INDEX,
+    TRANSLATION_KEY,
+    Encoded,
+    Limits,
+    PoseTable,
+    Update,
+)
 
 if TYPE_CHECKING:
     from ..report import Report
@@ -55,7 +64,7 @@ class PoseFormat:
     suffixes: tuple[str, ...]
     media_types: tuple[str, ...]
     read: Callable[[bytes, str, Limits], PoseTable]
-    write: Callable[[PoseTable, Update, bool], bytes]
+    write: Callable[[PoseTable, Update, bool], Encoded]
     served: bool = True
 
     @property
@@ -105,7 +114,7 @@ def read_path(path: str | Path, limits: Limits = UNLIMITED) -> PoseTable:
     return fmt.read(data, str(path), limits)
 
 
-def write_as(table: PoseTable, update: Update, fmt: PoseFormat, pretty: bool = False) -> bytes:
+def write_as(table: PoseTable, update: Update, fmt: PoseFormat, pretty: bool = False) -> Encoded:
     return fmt.write(table, update, pretty)
 
 

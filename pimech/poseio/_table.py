@@ -23,6 +23,10 @@ SYM_INDEX = "sym_index"
 SYM_ANGLE = "sym_angle_deg"
 
 
+#: A written pose table: ``bytes``, or a ``bytearray`` where the writer filled one buffer in place
+#: (both read as bytes; turning one into the other would copy the whole answer).
+Encoded = bytes | bytearray
+
 @dataclass(frozen=True)
 class Limits:
     """Bounds checked while a table is read, before its rows are materialised.
@@ -78,6 +82,16 @@ class Update:
 
     def record(self, rows: NDArray[np.bool_], converted: Converted) -> None:
         """Store ``converted`` (one pose per true entry of ``rows``, in order)."""
+        if rows.all() and not self.rows.any():  # every row at once: kept as it is, not copied
+            self.rows = rows.copy()
+            self.rotation = converted.rotation.reshape(-1, 3, 3)
+            self.translation = converted.translation.reshape(-1, 3)
+            if self.sym_index is not None and self.sym_angle_deg is not None:
+                if converted.sym_index is None or converted.sym_angle_deg is None:
+                    raise ValueError("a conversion without symmetry recorded into an update with symmetry")
+                self.sym_index = converted.sym_index.reshape(-1)
+                self.sym_angle_deg = converted.sym_angle_deg.reshape(-1)
+            return
         self.rows |= rows
         self.rotation[rows] = converted.rotation.reshape(-1, 3, 3)
         self.translation[rows] = converted.translation.reshape(-1, 3)

@@ -17,7 +17,17 @@ from numpy.typing import NDArray
 
 from ..errors import MalformedPoses, OptionError, PimechError, PoseError, TooLarge
 from ._ipc import batch_rows, decoded_size
-from ._table import ROTATION_KEY, SYM_ANGLE, SYM_INDEX, TRANSLATION_KEY, Limits, ObjectIds, PoseTable, Update
+from ._table import (
+    ROTATION_KEY,
+    SYM_ANGLE,
+    SYM_INDEX,
+    TRANSLATION_KEY,
+    Encoded,
+    Limits,
+    ObjectIds,
+    PoseTable,
+    Update,
+)
 
 
 def _pa() -> Any:
@@ -53,7 +63,8 @@ def _column(table: Any, name: str, width: int, where: str) -> NDArray[np.float64
     values = col.flatten()
     if values.null_count:
         raise PoseError(where, f"{name} holds null values")
-    return values.to_numpy(zero_copy_only=False).astype(np.float64).reshape(len(col), width)
+    # A float64 column is read where Arrow holds it (read-only): no copy per pose.
+    return values.to_numpy(zero_copy_only=False).astype(np.float64, copy=False).reshape(len(col), width)
 
 
 def poses_of(table: Any, where: str = "poses") -> tuple[NDArray[np.float64], NDArray[np.float64]]:
@@ -130,14 +141,16 @@ class ArrowTable(PoseTable):
 
     def poses(self, rows: NDArray[np.bool_]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         rot, tra = self.all_poses()
-        return rot[rows], tra[rows]
+        return (rot, tra) if rows.all() else (rot[rows], tra[rows])
 
     def converted(self, update: Update) -> Any:
         """The table with the converted rows' poses replaced (and the symmetry columns set)."""
-        rot, tra = self.all_poses()
-        keep = ~update.rows
-        rotation, translation = update.rotation.copy(), update.translation.copy()
-        rotation[keep], translation[keep] = rot[keep], tra[keep]
+        rotation, translation = update.rotation, update.translation
+        if not update.rows.all():  # rows of other objects keep their poses
+            rot, tra = self.all_poses()
+            keep = ~update.rows
+            rotation, translation = rotation.copy(), translation.copy()
+            rotation[keep], translation[keep] = rot[keep], tra[keep]
         return with_poses(self.table, rotation, translation, update.sym_index, update.sym_angle_deg)
 
 
@@ -219,20 +232,26 @@ def read_parquet(data: bytes, where: str, limits: Limits) -> ArrowTable:
     return _validated(_guarded(where, read), where, limits)
 
 
-def _ipc(table: PoseTable, update: Update, writer: Any) -> bytes:
+def _ipc(table: PoseTable, update: Update, writer: Any) -> Encoded:
     """The converted table through an IPC ``writer`` (``new_stream`` or ``new_file``)."""
+    pa = _pa()
     out = _table_of(table).converted(update)
-    sink = _pa().BufferOutputStream()
-    with writer(sink, out.schema) as w:
+    # Sized first (a mock stream copies nothing), then written once into its own buffer: a growing
+    # stream would copy the whole answer each time it doubles.
+    size = pa.MockOutputStream()
+    with writer(size, out.schema) as w:
         w.write_table(out)
-    return bytes(sink.getvalue())
+    data = bytearray(size.size())
+    with writer(pa.FixedSizeBufferWriter(pa.py_buffer(data)), out.schema) as w:
+        w.write_table(out)
+    return data
 
 
-def write_stream(table: PoseTable, update: Update, pretty: bool = False) -> bytes:
+def write_stream(table: PoseTable, update: Update, pretty: bool = False) -> Encoded:
     return _ipc(table, update, _pa().ipc.new_stream)
 
 
-def write_file(table: PoseTable, update: Update, pretty: bool = False) -> bytes:
+def write_file(table: PoseTable, update: Update, pretty: bool = False) -> Encoded:
     return _ipc(table, update, _pa().ipc.new_file)
 
 

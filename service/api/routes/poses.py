@@ -49,7 +49,7 @@ async def _handle(operation: str, object_id: str, request: Request, settings: An
     out, out_type, count = await state.converter.run(kind, body, report, operation, frame, ref, limits)
     telemetry.poses.labels(operation).inc(count)
     if len(out) <= STREAM_CHUNK:
-        return Response(out, media_type=out_type)
+        return Response(bytes(out), media_type=out_type)
 
     async def slices() -> AsyncIterator[bytes]:
         # A large answer goes out a slice at a time, so the event loop serves
