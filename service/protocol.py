@@ -1,4 +1,4 @@
-"""uvicorn's h11 protocol with a deadline on request headers and a connection limit.
+"""uvicorn's httptools protocol with a deadline on request headers and a connection limit.
 
 uvicorn cancels its keep-alive timer on every byte received, so headers
 dripped a byte at a time would hold a connection for ever. Here each request's
@@ -15,8 +15,7 @@ import asyncio
 import json
 from typing import Any
 
-import h11
-from uvicorn.protocols.http.h11_impl import H11Protocol
+from uvicorn.protocols.http.httptools_impl import HttpToolsProtocol
 
 from .middleware import new_request_id
 
@@ -35,13 +34,17 @@ def _problem(status: int, title: str, detail: str, headers: str = "") -> bytes:
 LATE = (408, "Request Timeout", "the request headers did not arrive in time")
 
 
-class HeaderDeadlineProtocol(H11Protocol):
-    """:class:`H11Protocol` whose request headers have a deadline."""
+class HeaderDeadlineProtocol(HttpToolsProtocol):
+    """uvicorn's httptools protocol (a C parser: request bodies are never parsed in Python) whose
+    request headers have a deadline, whose connections have a limit, and whose malformed requests
+    are answered with a problem."""
 
     header_timeout_s = 10.0
     max_connections: int | None = None
     busy: tuple[int, str, str, str] = (503, "Service Unavailable", "too many connections; retry later", "")
     _header_timer: asyncio.TimerHandle | None = None
+    #: Between the connection's opening (or the last response) and a request's complete headers.
+    _awaiting_headers = True
 
     def connection_made(self, transport: Any) -> None:
         super().connection_made(transport)
@@ -56,28 +59,34 @@ class HeaderDeadlineProtocol(H11Protocol):
         self._disarm()
         super().connection_lost(exc)
 
-    def handle_events(self) -> None:
-        super().handle_events()
-        if self.conn.their_state is not h11.IDLE:  # the headers are in: the body has its own limits
-            self._disarm()
+    def on_headers_complete(self) -> None:
+        self._disarm()  # the headers are in: the body has its own limits
+        super().on_headers_complete()
 
     def on_response_complete(self) -> None:
         super().on_response_complete()
-        if not self.transport.is_closing() and self.conn.their_state is h11.IDLE:
+        # A pipelined request whose headers came in already is answered next: nothing to wait for.
+        if not self.transport.is_closing() and (self.cycle is None or self.cycle.response_complete):
             self._arm()
+
+    def send_400_response(self, msg: str) -> None:
+        self.transport.write(_problem(400, "Bad Request", msg.rstrip(".").lower()))
+        self.transport.close()
 
     def _arm(self) -> None:
         self._disarm()
+        self._awaiting_headers = True
         self._header_timer = self.loop.call_later(self.header_timeout_s, self._headers_late)
 
     def _disarm(self) -> None:
+        self._awaiting_headers = False
         if self._header_timer is not None:
             self._header_timer.cancel()
             self._header_timer = None
 
     def _headers_late(self) -> None:
         self._header_timer = None
-        if not self.transport.is_closing() and self.conn.their_state is h11.IDLE:
+        if self._awaiting_headers and not self.transport.is_closing():
             self.transport.write(_problem(*LATE))
             self.transport.close()
 

@@ -69,7 +69,10 @@ async def read_limited(request: Request, settings: Any) -> bytes:
     if declared is not None and declared.isdigit() and int(declared) > limit:
         raise Problem(413, f"body of {declared} bytes exceeds the limit of {limit} bytes", limit=limit)
     memory: BodyMemory = request.app.state.body_memory
-    buffer, taken = bytearray(), 0
+    # Chunks are kept as they come and joined once: a growing bytearray copies all it holds each
+    # time it outgrows its allocation (about eight times the body in all).
+    chunks: list[bytes] = []
+    taken = 0
     deadline = time.monotonic() + settings.body_deadline_s
     stream = request.stream().__aiter__()
     try:
@@ -78,21 +81,22 @@ async def read_limited(request: Request, settings: Any) -> bytes:
             try:
                 chunk = await asyncio.wait_for(stream.__anext__(), max(min(settings.body_timeout_s, remaining), 0.0))
             except StopAsyncIteration:
-                # A bytearray reads like bytes everywhere below; converting would copy it.
-                return buffer  # type: ignore[return-value]
+                body = chunks[0] if len(chunks) == 1 else b"".join(chunks)
+                chunks.clear()
+                return body
             except asyncio.TimeoutError:
                 # Which limit bounded this wait, not the clock afterwards: the loop's
                 # timers may fire up to its clock resolution early.
                 late = remaining <= settings.body_timeout_s
                 raise Problem(408, f"the request body took longer than {settings.body_deadline_s:g} s" if late
                               else f"the request body stalled for {settings.body_timeout_s:g} s") from None
-            if len(buffer) + len(chunk) > limit:
+            if taken + len(chunk) > limit:
                 raise Problem(413, f"body exceeds the limit of {limit} bytes", limit=limit)
             memory.take(len(chunk))
             taken += len(chunk)
-            buffer += chunk
+            chunks.append(chunk)
     except BaseException:
-        buffer.clear()  # freed now, whoever still holds the frame
+        chunks.clear()  # freed now, whoever still holds the frame
         raise
     finally:
         memory.give(taken)

@@ -51,12 +51,12 @@ async def _handle(operation: str, object_id: str, request: Request, settings: An
     if len(out) <= STREAM_CHUNK:
         return Response(bytes(out), media_type=out_type)
 
-    async def slices() -> AsyncIterator[bytes]:
+    async def slices() -> AsyncIterator[memoryview]:
         # A large answer goes out a slice at a time, so the event loop serves
         # other requests between slices instead of copying it in one go.
-        view = memoryview(out)
+        view = memoryview(out)  # slices of it, never copies
         for start in range(0, len(view), STREAM_CHUNK):
-            yield bytes(view[start:start + STREAM_CHUNK])
+            yield view[start:start + STREAM_CHUNK]
 
     return StreamingResponse(slices(), media_type=out_type, headers={"Content-Length": str(len(out))})
 
