@@ -20,7 +20,6 @@ import json
 import subprocess
 import sys
 import tempfile
-import time
 from pathlib import Path
 
 import httpx
@@ -31,8 +30,9 @@ from scipy.spatial.transform import Rotation
 from benchmarks.canonicalize import best_of
 from benchmarks.service import start_server
 from pimech import poseio
+from pimech.analysis import analyze
 from pimech.client import poses_stream
-from pimech.report import Report, analyze
+from pimech.report import Report
 from tests.support import shapes
 from tests.support.servers import free_port, ply_bytes
 

@@ -10,15 +10,47 @@ hold one concern each (``io`` model loaders, ``poseio`` pose formats,
 >>> R_pa, t_pa = report.to_principal(R, t)             # doctest: +SKIP
 """
 
+from __future__ import annotations
+
+import importlib
+from typing import TYPE_CHECKING, Any
+
+# Light modules, loaded at once; ``thresholds`` is also this facade's name for the thresholds object
+# (the module of the same name would shadow it once imported).
 from .errors import BudgetError, FormatError, GeometryError, OptionError, PimechError, PimechWarning, PoseError
-from .geometry import Geometry
-from .io import FORMATS, load
-from .labels import OPERATIONS, convert
-from .mass import MASS_MODELS
-from .options import AnalysisOptions
-from .report import Report, analyze
-from .symmetry import GROUP_TYPES, SymmetryGroup
 from .thresholds import ALGORITHM_VERSION, Thresholds, thresholds
+
+if TYPE_CHECKING:
+    from .analysis import analyze
+    from .geometry import Geometry
+    from .io import FORMATS, load
+    from .labels import OPERATIONS, convert
+    from .mass import MASS_MODELS
+    from .options import AnalysisOptions
+    from .report import Report
+    from .symmetry import GROUP_TYPES, SymmetryGroup
+
+#: Each public name and the module that defines it. The facade loads a module when one of its
+#: names is first used (PEP 562), so ``import pimech.cli`` or ``import pimech.tokens`` does not
+#: load Open3D, trimesh and scipy for a command that never analyses a model.
+EXPORTS = {
+    "Geometry": "geometry", "FORMATS": "io", "load": "io", "OPERATIONS": "labels", "convert": "labels",
+    "MASS_MODELS": "mass", "AnalysisOptions": "options", "Report": "report", "analyze": "analysis",
+    "GROUP_TYPES": "symmetry", "SymmetryGroup": "symmetry",
+}
+
+
+def __getattr__(name: str) -> Any:
+    if name not in EXPORTS:
+        raise AttributeError(f"module 'pimech' has no attribute {name!r}")
+    value = getattr(importlib.import_module(f".{EXPORTS[name]}", __name__), name)
+    globals()[name] = value  # looked up once
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted([*globals(), *EXPORTS])
+
 
 __version__ = "0.2.0"
 

@@ -1,8 +1,10 @@
-"""``pimech.analyze``: the one entry point, and the report it returns."""
+"""The report of an object (:class:`Report`), and finding one in a report cache without
+parsing the model again (:func:`lookup`). Making one is :mod:`pimech.analysis`'s."""
 
 from __future__ import annotations
 
 import json
+import os
 from dataclasses import dataclass, replace
 from typing import Any
 
@@ -13,18 +15,13 @@ from . import poses, store
 from .cache import open_cache
 from .canonical import canonicalize
 from .errors import OptionError
-from .frame import Frame, FrameSelector, principal_frame
-from .geometry import Geometry
-from .hashing import object_id
-from .io import load
+from .frame import Frame
+from .io import format_of, read_file
 from .labels import convert
-from .mass import evaluation_set, mass_properties
-from .measure import diameter
 from .normalize import Normalization
 from .options import AnalysisOptions
-from .symmetry import SymmetryGroup, detect
 from .symmetry.given import GivenSymmetries
-from .symmetry.known import apply_given
+from .symmetry.result import SymmetryGroup
 from .thresholds import ALGORITHM_VERSION
 
 
@@ -181,87 +178,12 @@ class Report:
         )
 
 
-def analyze_geometry(geometry: Geometry, options: AnalysisOptions) -> Report:
-    """Analyse loaded geometry with (resolved or not) options."""
-    opts = options.resolved(geometry)
-    model = opts.inertia
-    assert model is not None
-    mass = mass_properties(geometry, model)
-    points, weights = evaluation_set(geometry, model)
-    selector = FrameSelector(points, weights, mass.centroid)
-    frame = principal_frame(mass.tensor, mass.centroid, selector)
-    size_points = geometry.vertices
-    size = diameter(size_points)
-    group = None
-    if opts.symmetry:
-        if opts.symmetries is not None:
-            group, frame = apply_given(geometry, frame, selector, size, opts.symmetries, opts.tolerance,
-                                       opts.detail_area)
-        else:
-            group, frame = detect(geometry, frame, selector, size, opts.tolerance, opts.detail_area,
-                                  opts.angle_step_deg, opts.max_fold)
-    return Report(
-        object_id=object_id(geometry, opts.key()),
-        kind=geometry.kind,
-        inertia=model,
-        mass=mass.mass,
-        frame=frame,
-        diameter=size,
-        bbox_min=size_points.min(axis=0),
-        bbox_size=size_points.max(axis=0) - size_points.min(axis=0),
-        source=geometry.source,
-        n_vertices=int(geometry.vertices.shape[0]),
-        n_faces=0 if geometry.faces is None else int(geometry.faces.shape[0]),
-        normalization=geometry.normalization,
-        options=opts,
-        symmetry=group,
-    )
-
-
-def analyze(source: Any, inertia: str | None = None, *, format: str | None = None, name: str | None = None,
-            options: AnalysisOptions | None = None, cache: Any = None, **option_values: Any) -> Report:
-    """Analyse a model: principal frame, symmetry group, BOP symmetries.
-
-    Parameters
-    ----------
-    source : path, bytes (with ``format``), (n, 3) array, (vertices, faces),
-        trimesh / Open3D geometry, or a :class:`~pimech.geometry.Geometry`.
-    inertia : {"surface", "volume", "vertices", "points"}, optional
-        Mass model; default ``"surface"`` for meshes, ``"points"`` for clouds.
-    format : str, optional
-        File format of ``source`` when it is bytes.
-    name : str, optional
-        Name used in messages and as the report's ``source``.
-    options : AnalysisOptions, optional
-        All options at once; or give them as keywords (``symmetry=False``,
-        ``tolerance=0.02``, ``detail_area=0.15``, ``angle_step_deg=5``,
-        ``max_fold=24``, ``symmetries=<BOP entry>``): see
-        :class:`~pimech.options.AnalysisOptions`.
-    cache : ReportCache or str, optional
-        A report cache (or its URL, see :func:`pimech.cache.open_cache`): a
-        report found there by object id is returned, a new one is stored
-        (the cache the service and batch jobs share).
-
-    Returns
-    -------
-    Report
-    """
-    if options is None:
-        options = AnalysisOptions.from_kwargs(inertia=inertia, **option_values)
-    elif inertia is not None or option_values:
-        raise OptionError("options", "give either an AnalysisOptions or keyword options, not both")
-    geometry: Geometry = load(source, format=format, name=name)
-    if cache is None:
-        return analyze_geometry(geometry, options)
-    return _through_cache(geometry, options, cache)
-
-
-def _through_cache(geometry: Geometry, options: AnalysisOptions, cache: Any) -> Report:
+def lookup(source: Any, options: AnalysisOptions, cache: Any) -> Report | None:
+    """The cached report of a model file analysed with ``options``, found by the file's content
+    (:func:`pimech.store.alias_key`) without parsing it; ``None`` for other sources or a miss."""
+    if cache is None or not isinstance(source, (str, os.PathLike)):
+        return None
     reports = open_cache(cache) if isinstance(cache, str) else cache
-    opts = options.resolved(geometry)
-    body = store.get_report(reports, object_id(geometry, opts.key()))
-    if body is not None:
-        return replace(Report.from_dict(json.loads(body)), source=geometry.source)
-    report = analyze_geometry(geometry, opts)
-    store.put(reports, store.stored(geometry, report))
-    return report
+    data = read_file(source)
+    body = store.get_by_alias(reports, store.alias_key(data, format_of(str(source)), options))
+    return None if body is None else replace(Report.from_dict(json.loads(body)), source=str(source))

@@ -15,6 +15,7 @@ from typing import Any
 import numpy as np
 
 from pimech import poseio, store
+from pimech.analysis import analyze_geometry
 from pimech.errors import FormatError, GeometryError, PimechWarning
 from pimech.geometry import Geometry, make_geometry
 from pimech.hashing import object_id
@@ -22,7 +23,6 @@ from pimech.io import load_bytes
 from pimech.options import AnalysisOptions
 from pimech.poseio import Limits
 from pimech.poseio.records import parse_json
-from pimech.report import analyze_geometry
 
 
 @dataclass(frozen=True)

@@ -251,3 +251,25 @@ def test_serve_help_says_what_each_flag_sets_its_default_and_variable():
         else:
             assert "(default " in help_text and help_text.rstrip().endswith(f"; {variable})"), help_text
     assert "(default 256; PIMECH_MAX_UPLOAD_MB)" in text and "(default none; PIMECH_CACHE_MAX_AGE_DAYS)" in text
+
+
+def test_light_commands_load_no_analysis_engine(tmp_path, model):
+    """``--help``, ``token`` and ``poses`` on a cached report load neither Open3D, trimesh, plotly
+    nor numba, and a cached report is found by its file without parsing the model."""
+    probe = ("import sys, runpy; sys.argv = ['pimech', *sys.argv[1:]]\n"
+             "try:\n    runpy.run_module('pimech.cli', run_name='__main__')\n"
+             "except SystemExit:\n    pass\n"
+             "heavy = sorted({m.split('.')[0] for m in sys.modules} & {'open3d', 'trimesh', 'plotly', 'numba'})\n"
+             "sys.stderr.write('LOADED ' + ','.join(heavy) + '\\n')\n")
+    cache = f"sqlite:///{tmp_path / 'c.sqlite3'}"
+    poses = tmp_path / "one.json"
+    poses.write_text('[{"cam_R_m2c": [1, 0, 0, 0, 1, 0, 0, 0, 1], "cam_t_m2c": [0, 0, 500]}]')
+    first = run("poses", "to-principal", str(model), "--input", str(poses), "--cache", cache)
+    assert first[0] == 0, first[2]
+    for args in (["--help"], ["poses", "canonicalize", "--help"], ["token", "list", "--help"],
+                 ["poses", "to-principal", str(model), "--input", str(poses), "--cache", cache]):
+        proc = subprocess.run([sys.executable, "-c", probe, *args], capture_output=True, text=True, timeout=60)
+        loaded = proc.stderr.strip().splitlines()[-1]
+        assert loaded.strip() == "LOADED", (args, loaded)
+        if args[0] == "poses" and "--help" not in args:
+            assert proc.stdout == first[1]  # the same answer as the call that analysed

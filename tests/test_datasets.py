@@ -16,6 +16,7 @@ import pytest
 from scipy.spatial import cKDTree
 
 import pimech
+import pimech.analysis
 from pimech import poseio
 from pimech.datasets.collection import models_info
 from pimech.datasets.engine import DaskEngine, LocalEngine
@@ -452,7 +453,7 @@ def test_a_batch_job_and_the_service_share_the_cache(models_dir, tmp_path, monke
     def must_not_compute(*args, **kwargs):
         raise AssertionError("analysed again instead of served from the cache")
 
-    monkeypatch.setattr(pimech.report, "analyze_geometry", must_not_compute)
+    monkeypatch.setattr(pimech.analysis, "analyze_geometry", must_not_compute)
     report = pimech.analyze(ply_bytes(v, f), format="ply", name="pyramid.ply", cache=url)
     assert report.object_id == fresh.json()["object_id"] and report.source == "pyramid.ply"
 

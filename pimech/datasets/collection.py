@@ -18,12 +18,13 @@ from pathlib import Path
 from typing import Any
 
 from .. import store
+from ..analysis import analyze_geometry
 from ..bop import model_files, model_info
 from ..cache import ReportCache
 from ..errors import PimechError, internal_error
 from ..io import load_bytes, read_file
 from ..options import AnalysisOptions
-from ..report import Report, analyze_geometry
+from ..report import Report
 from ..symmetry.given import GivenSymmetries, override_for
 from .engine import Engine, LocalEngine
 

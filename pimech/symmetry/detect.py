@@ -36,8 +36,8 @@ from ..rotations import axis_angle, nearest_rotation, rotation_angle, rotation_a
 from ..thresholds import thresholds
 from .candidates import critical_directions, twofold_candidates
 from .groups import MAX_POLYHEDRAL_ORDER, close_group, cyclic, dihedral, element_axes, name_of
+from .lines import Line
 from .oracle import SurfaceOracle
-from .refine import Line
 from .result import AxisTest, SymmetryGroup
 from .review import decide
 from .rule import Rule

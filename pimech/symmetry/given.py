@@ -25,7 +25,7 @@ from ..errors import OptionError, PimechWarning
 from ..io import read_file
 from ..rotations import nearest_rotation
 from ..thresholds import thresholds
-from .refine import Line
+from .lines import Line
 
 
 def _where(where: str | None) -> str:

@@ -23,8 +23,8 @@ from ..thresholds import thresholds
 from .detect import Problem, frame_group
 from .given import GivenSymmetries
 from .groups import close_group, name_of
+from .lines import Line
 from .oracle import SurfaceOracle
-from .refine import Line
 from .result import SymmetryGroup
 from .rule import Rule
 

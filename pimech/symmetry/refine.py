@@ -23,7 +23,6 @@ dihedral group, which must meet the main axis at a right angle).
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
@@ -31,31 +30,8 @@ from numpy.typing import NDArray
 from ..frame import perpendicular_basis
 from ..rotations import axis_angle
 from ..thresholds import thresholds
+from .lines import Line
 from .oracle import SurfaceOracle, move
-
-
-@dataclass(frozen=True)
-class Line:
-    """An axis: unit direction ``u`` through point ``p`` (local coordinates)."""
-
-    u: NDArray[np.float64]
-    p: NDArray[np.float64]
-
-    def rotations(self, angles: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-        """``(k, 3, 3)`` rotations by ``angles`` and their ``(k, 3)`` centres."""
-        rot = axis_angle(self.u, np.asarray(angles, dtype=np.float64).reshape(-1))
-        return rot, np.broadcast_to(self.p, (rot.shape[0], 3)).copy()
-
-    def nearest_point(self, x: NDArray[np.float64]) -> NDArray[np.float64]:
-        """The point of the line nearest to ``x``."""
-        return self.p + float((x - self.p) @ self.u) * self.u
-
-    def same_as(self, other: Line, angle: float, distance: float) -> bool:
-        """Parallel within ``angle`` (radians, either sense) and within ``distance`` of each other."""
-        if abs(float(self.u @ other.u)) < np.cos(angle):
-            return False
-        gap = other.p - self.p
-        return bool(np.linalg.norm(gap - (gap @ self.u) * self.u) <= distance)
 
 
 def _free(line: Line, scale: float) -> Callable[[NDArray[np.float64]], Line]:

@@ -22,9 +22,11 @@ from numpy.typing import NDArray
 from ..frame import perpendicular_basis
 from ..rotations import axis_angle
 from ..thresholds import thresholds
-from .evidence import Evidence, locate
+from .evidence import Evidence
+from .lines import Line
 from .oracle import SurfaceOracle, move
-from .refine import Line, refine
+from .refine import refine
+from .regions import locate
 from .result import FoldTest
 from .rule import Rule, Statistics, fits_better, prefer_subgroup
 

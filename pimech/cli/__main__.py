@@ -1,0 +1,5 @@
+"""``python -m pimech.cli``."""
+
+from . import main
+
+raise SystemExit(main())

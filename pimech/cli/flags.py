@@ -1,0 +1,201 @@
+"""Every command's flags, built from light modules only: analysis flags from
+:mod:`pimech.options`, the service's from its settings; and the flag that
+sets a field a library error names."""
+
+from __future__ import annotations
+
+import argparse
+import os
+from typing import Any
+
+from ..cache import default_cache_url
+from ..errors import PimechError
+from ..io import FORMATS
+from ..labels import FRAMES, OPERATIONS
+from ..options import option_fields
+from ..tokens import SCOPES
+from . import Parser
+from .common import serve_settings
+
+
+def flag_of(field: str) -> str:
+    """The flag of a field the library names in an error (``detail_area`` -> ``--detail-area``)."""
+    booleans = {f.name for f in option_fields() if f.kind is bool}
+    return f"--no-{field.replace('_', '-')}" if field in booleans else "--" + field.replace("_", "-")
+
+
+#: Fields that library errors name and that are this CLI's flags (analysis options come from their table).
+FLAG_FIELDS = {"to", "frame", "reference", "input", "output", "scheduler", "obj_id", "split", "symmetries", "jobs"}
+
+
+def error_message(exc: PimechError) -> str:
+    """An error as the CLI says it: fields become the flags that set them."""
+    if exc.where in FLAG_FIELDS or exc.where in {f.name for f in option_fields()}:
+        return f"{flag_of(exc.where)}: {exc.what}"
+    return str(exc)
+
+
+def add_option_flags(p: argparse.ArgumentParser) -> None:
+    """One flag per analysis option; unset flags leave the option's own default."""
+    for f in option_fields():
+        flag = "--" + f.name.replace("_", "-")
+        if f.kind is bool:
+            p.add_argument(f"--no-{f.name.replace('_', '-')}", dest=f.name, action="store_false", default=None,
+                           help=f"do not {f.spec.help}")
+        elif f.spec.choices is not None:
+            p.add_argument(flag, choices=list(f.spec.choices), default=None, help=f.spec.help)
+        else:
+            p.add_argument(flag, type=f.kind, default=None, metavar="X",
+                           help=f"{f.spec.help} (default {f.default:g}, range {f.spec.describe_range()})")
+
+
+def add_engine_flags(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--jobs", type=int, default=None, metavar="N",
+                   help="local worker processes (default: one per core)")
+    p.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                   help="run the models on a Dask cluster, e.g. tcp://host:8786")
+
+
+def add_cache_flag(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--cache", default=None, metavar="URL",
+                   help=f"report cache shared with the service: sqlite:///path or redis://host:port/db, "
+                        f"or 'off' (default {default_cache_url()})")
+
+
+def add_review_flags(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--symmetries", metavar="FILE",
+                   help="symmetries a person chose (a models_info.json subset keyed by obj id, e.g. from "
+                        "'pimech review'); the other models are detected")
+    p.add_argument("--review-out", metavar="FILE",
+                   help="write the models flagged for review, with their alternatives, as JSON")
+
+
+def add_analyze(sub: Any, name: str, text: str) -> None:
+    a = sub.add_parser(name, help=text)
+    a.add_argument("model", help=f"a model file ({', '.join(FORMATS)})")
+    add_option_flags(a)
+    a.add_argument("--json", action="store_true", help="print the JSON report (default: summary)")
+    a.add_argument("--explain", action="store_true", help="print every symmetry decision with its margin")
+    a.add_argument("--html", metavar="OUT.html", help="write the interactive report page (one file)")
+    a.add_argument("--symmetries", metavar="FILE",
+                   help="use these symmetries (BOP models_info.json: this model's entry by obj id or file "
+                        "stem; or one entry) instead of detecting them")
+    a.add_argument("--obj-id", type=int, default=None,
+                   help="entry of --symmetries (default: from an obj_NNNNNN file name)")
+    add_cache_flag(a)
+
+
+def add_poses(sub: Any, name: str, text: str) -> None:
+    p = sub.add_parser(name, help=text)
+    psub = p.add_subparsers(dest="operation", required=True, parser_class=Parser)
+    texts = {"to-principal": "model-frame poses into the PA frame",
+             "to-original": "PA-frame poses back into the model frame",
+             "canonicalize": "model-frame labels to canonical labels"}
+    for name in OPERATIONS:
+        q = psub.add_parser(name, help=texts[name])
+        q.add_argument("model")
+        q.add_argument("--input", required=True, help="pose records (.json: a list, scene_gt.json or "
+                       "{\"poses\": [...]}), NPY rows (.npy) or a pose table (.parquet, .arrow, .feather, .arrows)")
+        q.add_argument("--output", help="output file, in the input's format (default: stdout for JSON; other "
+                                        "formats need one)")
+        q.add_argument("--obj-id", type=int, default=None,
+                       help="convert records of this obj_id (default: from obj_NNNNNN file name)")
+        q.add_argument("--symmetries", metavar="FILE",
+                       help="use these symmetries (BOP models_info.json, its entry for this model by obj id or "
+                            "file stem, or one entry) instead of detecting them")
+        add_option_flags(q)
+        add_cache_flag(q)
+        if name == "canonicalize":
+            q.add_argument("--frame", choices=list(FRAMES), default=FRAMES[0],
+                           help="express canonical labels in the PA frame (default) or the model frame")
+            q.add_argument("--reference", metavar="R",
+                           help="R_ref of the canonical labels: 9 numbers, row-major, comma-separated "
+                                "(default identity; a JSON body's \"reference\" is read too)")
+
+
+def add_models_info(sub: Any, name: str, text: str) -> None:
+    m = sub.add_parser(name, help=text)
+    m.add_argument("models_dir")
+    m.add_argument("--output", help="output file (default: stdout)")
+    add_option_flags(m)
+    add_engine_flags(m)
+    add_cache_flag(m)
+    m.add_argument("--keep-going", action="store_true",
+                   help="analyse the other models when one fails (list failures, exit 1)")
+    add_review_flags(m)
+
+
+#: ``bop convert --to`` names the labels each operation writes (the flag's words; the library
+#: speaks operations).
+LABELS = {"principal": "to-principal", "canonical": "canonicalize", "original": "to-original"}
+
+
+def add_bop(sub: Any, name: str, text: str) -> None:
+    b = sub.add_parser(name, help=text)
+    bsub = b.add_subparsers(dest="bop_command", required=True, parser_class=Parser)
+    c = bsub.add_parser("convert", help="convert every scene_gt.json of a BOP dataset")
+    c.add_argument("dataset_dir")
+    c.add_argument("output_dir")
+    c.add_argument("--to", required=True, choices=[*LABELS, *OPERATIONS], metavar="LABELS",
+                   help=f"the labels to write: {', '.join(LABELS)} (or the operation: {', '.join(OPERATIONS)})")
+    c.add_argument("--frame", choices=list(FRAMES), default=None,
+                   help="frame of canonical labels (default: model, usable with the dataset's models)")
+    c.add_argument("--split", action="append", default=None, metavar="NAME",
+                   help="a split folder to convert (repeatable; default: every split)")
+    c.add_argument("--models", default=None, help="models folder (default: DATASET_DIR/models)")
+    c.add_argument("--resume", action="store_true", help="skip scenes already converted from the same input")
+    c.add_argument("--quiet", action="store_true", help="no progress bar")
+    add_review_flags(c)
+    add_option_flags(c)
+    add_engine_flags(c)
+    add_cache_flag(c)
+    add_audit(bsub)
+
+
+def add_audit(bsub: Any) -> None:
+    a = bsub.add_parser("audit", help="re-measure every symmetry of a published models_info.json on its model")
+    a.add_argument("dataset_dir", nargs="?", help="a BOP dataset (its models/ folder and models/models_info.json)")
+    a.add_argument("--models-info", metavar="FILE", help="the published models_info.json (instead of a dataset)")
+    a.add_argument("--models", metavar="DIR", help="its models folder (default: the folder of --models-info)")
+    a.add_argument("--out", metavar="AUDIT.json", help="write the findings per obj id (default: stdout)")
+    a.add_argument("--html", metavar="AUDIT.html", help="write the review page of the disagreements")
+    a.add_argument("--strict", action="store_true", help="exit 1 when any object disagrees")
+    add_option_flags(a)
+    add_engine_flags(a)
+    add_cache_flag(a)
+
+
+def add_review(sub: Any, name: str, text: str) -> None:
+    r = sub.add_parser(name, help=text)
+    r.add_argument("models", nargs="+", help="model files or folders of them")
+    r.add_argument("--out", required=True, metavar="REVIEW.html", help="the page to write")
+    r.add_argument("--all", action="store_true", help="every model, flagged first (default: the flagged ones)")
+    add_option_flags(r)
+    add_engine_flags(r)
+    add_cache_flag(r)
+
+
+def add_serve(sub: Any, name: str, text: str) -> None:
+    """``serve``'s flags, one per scalar setting of the service (its ``PIMECH_*`` variables)."""
+    s = sub.add_parser(name, help=text)
+    for name, (kind, text) in serve_settings().items():
+        if kind is list:  # a list setting is a repeatable flag named in the singular
+            s.add_argument("--" + name.removesuffix("s").replace("_", "-"), action="append", default=None,
+                           dest=name, help=text)
+        else:
+            s.add_argument("--" + name.replace("_", "-"), type=kind, default=None, dest=name, help=text)
+
+
+def add_token(sub: Any, name: str, text: str) -> None:
+    t = sub.add_parser(name, help=text)
+    tsub = t.add_subparsers(dest="token_command", required=True, parser_class=Parser)
+    new = tsub.add_parser("new", help="make a token, print it once, append its line to the tokens file")
+    new.add_argument("--scope", required=True, choices=SCOPES, help="read, or write (which includes read)")
+    new.add_argument("--name", required=True, help="who holds it (one word; shown in logs and listings)")
+    listing = tsub.add_parser("list", help="the names and scopes in a tokens file")
+    revoke = tsub.add_parser("revoke", help="remove a token from the tokens file (a running service: SIGHUP)")
+    revoke.add_argument("--name", required=True)
+    for p in (new, listing, revoke):
+        p.add_argument("--tokens-file", default=os.environ.get("PIMECH_TOKENS_FILE"), metavar="FILE",
+                       required="PIMECH_TOKENS_FILE" not in os.environ,
+                       help="the tokens file (default: PIMECH_TOKENS_FILE)")
