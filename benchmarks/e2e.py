@@ -16,6 +16,7 @@ Each line prints the measured seconds, the floor, their ratio and the target of 
 from __future__ import annotations
 
 import argparse
+import http.client
 import json
 import subprocess
 import sys
@@ -40,9 +41,16 @@ ROOT = Path(__file__).resolve().parent.parent
 ARROW = poseio.POSE_FORMATS["arrow-stream"]
 
 
-def line(what: str, seconds: float, floor_name: str, floor: float, target: float | None) -> None:
+def line(what: str, seconds: float, floor_name: str, floor: float, target: float | None,
+         limit_s: float | None = None) -> None:
+    """One measurement next to its floor; the target is a ratio, or a wall time (``limit_s``)."""
     ratio = seconds / floor
-    verdict = "" if target is None else (f"  target <= {target:g}x: " + ("met" if ratio <= target else "NOT met"))
+    if limit_s is not None:
+        verdict = f"  target <= {limit_s:g} s: " + ("met" if seconds <= limit_s else "NOT met")
+    elif target is not None:
+        verdict = f"  target <= {target:g}x: " + ("met" if ratio <= target else "NOT met")
+    else:
+        verdict = ""
     print(f"{what:<52} {seconds * 1e3:9.1f} ms   {floor_name:<28} {floor * 1e3:8.1f} ms   {ratio:6.2f}x{verdict}")
 
 
@@ -69,25 +77,40 @@ def pipeline(report: Report, n: int, repeats: int) -> float:
 
 
 def over_http(url: str, object_id: str, n: int, repeats: int, local: float) -> None:
+    """Client side, loopback: with the standard library's client (the leanest framing Python has)
+    and with httpx (what pimech.client uses), each against the pipeline in process."""
     r, t = poses(n)
     arrow = poses_stream(r, t)
     records = json.dumps({"poses": [{"cam_R_m2c": a.tolist(), "cam_t_m2c": b.tolist()}
                                     for a, b in zip(r.reshape(-1, 9), t, strict=True)]}).encode()
-    target = f"{url}/v1/objects/{object_id}/poses/canonicalize"
-    with httpx.Client(timeout=300) as client:
-        def send(body: bytes, kind: str) -> None:
-            answer = client.post(target, content=body, headers={"Content-Type": kind})
-            answer.raise_for_status()
-            if kind == ARROW.media_type:
-                pa.ipc.open_stream(answer.content).read_all()
-            else:
-                answer.json()
+    path = f"/v1/objects/{object_id}/poses/canonicalize"
+    host, port = url.removeprefix("http://").split(":")
+    lean = http.client.HTTPConnection(host, int(port), timeout=300)
 
-        send(arrow, ARROW.media_type)  # the pose worker's kernels warm
-        as_arrow = best_of(lambda: send(arrow, ARROW.media_type), repeats)
-        as_json = best_of(lambda: send(records, "application/json"), max(1, repeats // 2))
-    line(f"{n} poses as Arrow over HTTP (client side)", as_arrow, "the pipeline in process", local, 1.5)
-    line(f"{n} poses as JSON over HTTP (client side)", as_json, "Arrow over HTTP", as_arrow, 3.0)
+    def stdlib(body: bytes, kind: str) -> None:
+        lean.request("POST", path, body=body, headers={"Content-Type": kind})
+        answer = lean.getresponse()
+        data = answer.read()
+        assert answer.status == 200, data[:300]
+        if kind == ARROW.media_type:
+            pa.ipc.open_stream(data).read_all()
+        else:
+            json.loads(data)
+
+    with httpx.Client(timeout=300) as client:
+        def with_httpx(body: bytes) -> None:
+            answer = client.post(url + path, content=body, headers={"Content-Type": ARROW.media_type})
+            answer.raise_for_status()
+            pa.ipc.open_stream(answer.content).read_all()
+
+        stdlib(arrow, ARROW.media_type)  # the pose path's kernels warm
+        as_arrow = best_of(lambda: stdlib(arrow, ARROW.media_type), repeats)
+        as_httpx = best_of(lambda: with_httpx(arrow), repeats)
+        as_json = best_of(lambda: stdlib(records, "application/json"), max(1, repeats // 2))
+    lean.close()
+    line(f"{n} poses as Arrow over HTTP (http.client)", as_arrow, "the pipeline in process", local, 1.5)
+    line(f"{n} poses as Arrow over HTTP (httpx)", as_httpx, "the pipeline in process", local, 1.5)
+    line(f"{n} poses as JSON over HTTP (http.client)", as_json, "Arrow over HTTP", as_arrow, 3.0)
 
 
 def whole_process(args: list[str], repeats: int) -> float:
@@ -101,18 +124,17 @@ def whole_process(args: list[str], repeats: int) -> float:
 def command_line(repeats: int, model: Path, cache: str) -> None:
     empty = whole_process([sys.executable, "-c", "pass"], repeats)
     pimech = [sys.executable, "-m", "pimech.cli"]
-    for what, args in (("pimech --help", ["--help"]), ("pimech poses canonicalize --help",
-                                                        ["poses", "canonicalize", "--help"])):
+    for args in (["--help"], ["poses", "canonicalize", "--help"], ["bop", "convert", "--help"],
+                 ["token", "new", "--help"], ["serve", "--help"]):
         took = whole_process([*pimech, *args], repeats)
-        line(f"{what} (whole process)", took, "python -c pass", empty, 0.3 / empty)
+        line(f"pimech {' '.join(args)} (whole process)", took, "python -c pass", empty, None, 0.3)
     with tempfile.TemporaryDirectory() as folder:
         pose = Path(folder) / "one.json"
         pose.write_text(json.dumps([{"cam_R_m2c": [1, 0, 0, 0, 1, 0, 0, 0, 1], "cam_t_m2c": [0, 0, 500]}]))
         args = [*pimech, "poses", "canonicalize", str(model), "--input", str(pose), "--cache", cache,
                 "--output", str(Path(folder) / "out.json")]
         took = whole_process(args, repeats)
-    line("pimech poses canonicalize, cached report, 1 pose", took, "python -c pass", empty, 0.5 / empty)
-    print(f"{'':<52} (targets: --help <= 0.3 s, a small poses call <= 0.5 s wall)")
+    line("pimech poses canonicalize, cached report, 1 pose", took, "python -c pass", empty, None, 0.5)
 
 
 def main() -> None:

@@ -132,7 +132,8 @@ def to_principal(rotation: ArrayLike, translation: ArrayLike, frame_rotation: ND
         return fast
     r = as_rotations(rotation)
     t = as_translations(translation, r.shape[:-2])
-    return r @ frame_rotation, t + r @ centroid
+    with np.errstate(over="ignore"):  # an overflow is refused by the caller, naming the pose
+        return r @ frame_rotation, t + r @ centroid
 
 
 def to_original(rotation_pa: ArrayLike, translation_pa: ArrayLike,
@@ -150,4 +151,5 @@ def to_original(rotation_pa: ArrayLike, translation_pa: ArrayLike,
     else:
         r_pa, t_pa = np.asarray(rotation_pa, np.float64), np.asarray(translation_pa, np.float64)
     r = r_pa @ frame_rotation.T
-    return r, t_pa - r @ centroid
+    with np.errstate(over="ignore"):  # an overflow is refused by the caller, naming the pose
+        return r, t_pa - r @ centroid
