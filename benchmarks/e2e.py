@@ -5,9 +5,11 @@
 * the same over HTTP (client side, loopback) against the pipeline in process, and JSON over
   HTTP against Arrow over HTTP;
 * the command line's start (``pimech --help``, a subcommand's ``--help``, ``pimech poses`` on a
-  cached report with one pose) against an empty interpreter, by a whole-process timer.
+  cached report with one pose) against an empty interpreter, by a whole-process timer;
+* ``bop convert`` (models already in the cache) against the orjson parse of the same files;
+* ``models-info`` with 2 local workers, and on a 2-worker Dask cluster, against 1 worker.
 
-    python -m benchmarks.e2e [--poses 100000] [--repeats 5]
+    python -m benchmarks.e2e [--poses 100000] [--repeats 5] [--records 300000] [--models 24] [--calls-only]
 
 Each line prints the measured seconds, the floor, their ratio and the target of the issue.
 (Run as a module from the repository root.)
@@ -18,6 +20,7 @@ from __future__ import annotations
 import argparse
 import http.client
 import json
+import shutil
 import subprocess
 import sys
 import tempfile
@@ -25,16 +28,20 @@ from pathlib import Path
 
 import httpx
 import numpy as np
+import orjson
 import pyarrow as pa
 from scipy.spatial.transform import Rotation
 
 from benchmarks.canonicalize import best_of
+from benchmarks.datasets import dask_cluster, run_cli
 from benchmarks.service import start_server
 from pimech import poseio
 from pimech.analysis import analyze
 from pimech.client import poses_stream
 from pimech.report import Report
 from tests.support import shapes
+from tests.support.bop_dataset import write_dataset
+from tests.support.formats import write_mesh
 from tests.support.servers import free_port, ply_bytes
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -137,10 +144,57 @@ def command_line(repeats: int, model: Path, cache: str) -> None:
     line("pimech poses canonicalize, cached report, 1 pose", took, "python -c pass", empty, None, 0.5)
 
 
+def bop_convert(records: int, scenes: int, folder: Path) -> None:
+    """``bop convert`` with the models already in the cache, against the orjson parse of the same files."""
+    per_image = 10
+    dataset = write_dataset(folder / "ds", splits={"train_pbr": scenes}, images=max(1, records // (scenes * per_image)),
+                            per_image=per_image, unknown=None)
+    files = sorted(dataset.glob("*/*/scene_gt.json"))
+    parse = best_of(lambda: [orjson.loads(f.read_bytes()) for f in files], 3)
+    cache = f"sqlite:///{folder}/bop.sqlite3"
+    run_cli("bop", "convert", str(dataset), str(folder / "warm"), "--to", "canonical", "--jobs", "1", "--cache",
+            cache, "--quiet")  # every model analysed once, into the cache
+    for jobs in (1, 2):
+        out = folder / f"out{jobs}"
+        seconds, _ = run_cli("bop", "convert", str(dataset), str(out), "--to", "canonical", "--jobs", str(jobs),
+                             "--cache", cache, "--quiet")
+        shutil.rmtree(out)
+        line(f"bop convert, {records} records in {scenes} scenes, {jobs} job{'s' if jobs > 1 else ''}", seconds,
+             "orjson parse of the files", parse, 2.0 if jobs == 1 else None)
+
+
+def collection(models: int, folder: Path) -> None:
+    """``models-info`` on ``models`` models, start-up included: 2 workers against 1."""
+    makers = [lambda: shapes.prism(6), lambda: shapes.cylinder(), lambda: shapes.cone(),
+              lambda: shapes.asymmetric(), lambda: shapes.box(1, 2, 3), lambda: shapes.pyramid(5)]
+    target = folder / "models"
+    target.mkdir()
+    for i in range(models):
+        v, f = makers[i % len(makers)]()
+        write_mesh(v * (20 + i), f, target / f"obj_{i + 1:06d}", "ply")
+    one, _ = run_cli("models-info", str(target), "--output", str(folder / "mi.json"), "--cache", "off", "--jobs", "1")
+    two, _ = run_cli("models-info", str(target), "--output", str(folder / "mi.json"), "--cache", "off", "--jobs", "2")
+    address, procs = dask_cluster(2)
+    try:
+        cluster, _ = run_cli("models-info", str(target), "--output", str(folder / "mi.json"), "--cache", "off",
+                             "--scheduler", address)
+    finally:
+        for p in procs[::-1]:
+            p.terminate()
+            p.wait()
+    # A speed-up is the floor over the time: printed as its inverse against the target's.
+    line(f"models-info, {models} models, 2 local workers", two, "1 local worker", one, 1 / 1.6)
+    line(f"models-info, {models} models, Dask (2 workers)", cluster, "1 local worker", one, 1 / 1.5)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--poses", type=int, default=100_000)
     parser.add_argument("--repeats", type=int, default=5)
+    parser.add_argument("--records", type=int, default=300_000, help="bop convert: records in all")
+    parser.add_argument("--scenes", type=int, default=30)
+    parser.add_argument("--models", type=int, default=24, help="models-info: models")
+    parser.add_argument("--calls-only", action="store_true", help="skip the dataset and collection lines")
     args = parser.parse_args()
     v, f = shapes.prism(6, 20.0, 30.0)
     with tempfile.TemporaryDirectory() as folder:
@@ -161,6 +215,9 @@ def main() -> None:
             server.terminate()
             server.wait()
         command_line(args.repeats, model, cache)
+        if not args.calls_only:
+            bop_convert(args.records, args.scenes, Path(folder))
+            collection(args.models, Path(folder))
 
 
 if __name__ == "__main__":
