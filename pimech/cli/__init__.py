@@ -30,11 +30,9 @@ EXIT_FAILED = 1
 COMMANDS: dict[str, tuple[str, str, str, str]] = {
     "analyze": ("principal frame and symmetry report of a model", "add_analyze", "analyze", "run"),
     "poses": ("convert pose labels", "add_poses", "poses", "run"),
-    "models-info": ("BOP models_info.json for a folder of models", "add_models_info", "collections",
-                    "run_models_info"),
+    "models-info": ("BOP models_info.json for a folder of models", "add_models_info", "models_info", "run"),
     "bop": ("whole BOP datasets", "add_bop", "bop", "run"),
-    "review": ("one offline page of the models whose symmetry is a close call", "add_review", "collections",
-               "run_review"),
+    "review": ("one offline page of the models whose symmetry is a close call", "add_review", "review", "run"),
     "serve": ("run the HTTP service (flags override PIMECH_* variables)", "add_serve", "serve", "run"),
     "token": ("the service's access tokens (a tokens file holds their SHA-256 only)", "add_token", "token", "run"),
 }

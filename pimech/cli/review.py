@@ -1,4 +1,4 @@
-"""``pimech models-info`` and ``pimech review``: folders of models."""
+"""``pimech review``: one offline page of the models whose symmetry is a close call."""
 
 from __future__ import annotations
 
@@ -6,27 +6,13 @@ import argparse
 import sys
 from pathlib import Path
 
-from ..datasets.collection import analyze_collection, models_info
+from ..datasets.collection import analyze_collection
 from ..datasets.engine import open_engine
 from ..errors import OptionError
 from ..io import FORMATS, load
 from ..view.review import review_entry, write_review
 from . import BatchFailed
-from .common import cache_of, options_of, overrides_of, report_failures, report_review, write_json
-
-
-def run_models_info(args: argparse.Namespace) -> None:
-    engine = open_engine(args.jobs, args.scheduler)
-    try:
-        info, result = models_info(args.models_dir, options_of(args), engine=engine, cache=cache_of(args),
-                                   keep_going=args.keep_going, progress=True, overrides=overrides_of(args))
-    finally:
-        engine.close()
-    write_json(info, args.output)
-    report_review(result.flagged(), args.review_out)
-    report_failures(result.failures)
-    if result.failures:
-        raise BatchFailed(f"{len(result.failures)} of {len(result.failures) + len(result.reports)} models failed")
+from .common import cache_of, options_of, report_failures
 
 
 def _model_paths(items: list[str]) -> list[Path]:
@@ -45,7 +31,7 @@ def _model_paths(items: list[str]) -> list[Path]:
     return unique
 
 
-def run_review(args: argparse.Namespace) -> None:
+def run(args: argparse.Namespace) -> None:
     paths = _model_paths(args.models)
     engine = open_engine(args.jobs, args.scheduler)
     try:
