@@ -55,7 +55,7 @@ def line(what: str, seconds: float, floor_name: str, floor: float, target: float
     if limit_s is not None:
         verdict = f"  target <= {limit_s:g} s: " + ("met" if seconds <= limit_s else "NOT met")
     elif target is not None:
-        verdict = f"  target <= {target:g}x: " + ("met" if ratio <= target else "NOT met")
+        verdict = f"  target <= {target:.3g}x: " + ("met" if ratio <= target else "NOT met")
     else:
         verdict = ""
     print(f"{what:<52} {seconds * 1e3:9.1f} ms   {floor_name:<28} {floor * 1e3:8.1f} ms   {ratio:6.2f}x{verdict}")
