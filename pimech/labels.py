@@ -20,7 +20,7 @@ from __future__ import annotations
 
 import re
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any
+from typing import Any, Protocol
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -30,12 +30,36 @@ from .canonical import canonicalize
 from .errors import OptionError, PoseError
 from .poses import as_rotations
 
-if TYPE_CHECKING:
-    from .report import Report
-
 OPERATIONS = ("to-principal", "to-original", "canonicalize")
 #: The frames canonical labels can be expressed in.
 FRAMES = ("principal", "model")
+
+
+@dataclass(frozen=True)
+class PoseFrame:
+    """What pose labels of one object are converted with: its PA frame ``x_model = c + V x_pa``
+    and, where it was analysed for symmetry, its group in the PA frame.
+
+    A :class:`~pimech.report.Report` hands its own down (``report.pose_frame``); the
+    pipeline needs nothing else of it.
+    """
+
+    rotation: NDArray[np.float64]
+    origin: NDArray[np.float64]
+    discrete: list[NDArray[np.float64]] | None = None
+    continuous_axes: list[NDArray[np.float64]] | None = None
+
+    def symmetry(self) -> tuple[list[NDArray[np.float64]], list[NDArray[np.float64]]]:
+        if self.discrete is None or self.continuous_axes is None:
+            raise OptionError("symmetry", "this report was made without symmetry detection")
+        return self.discrete, self.continuous_axes
+
+
+class HasPoseFrame(Protocol):
+    """Anything that hands down a :class:`PoseFrame` (a report)."""
+
+    @property
+    def pose_frame(self) -> PoseFrame: ...
 
 
 @dataclass(frozen=True)
@@ -89,13 +113,14 @@ def check_operation(operation: str, frame: str = "principal", reference: object 
         raise OptionError("reference", f"applies to canonicalize only, not to {operation}")
 
 
-def convert(report: Report, operation: str, rotation: ArrayLike, translation: ArrayLike, *,
+def convert(report: HasPoseFrame | PoseFrame, operation: str, rotation: ArrayLike, translation: ArrayLike, *,
             frame: str = "principal", reference: ArrayLike | None = None) -> Converted:
     """Apply ``operation`` to a batch of poses of the object of ``report``.
 
     Parameters
     ----------
-    report : Report
+    report : Report or PoseFrame
+        The object's report (it hands down its :class:`PoseFrame`), or that frame.
     operation : {"to-principal", "to-original", "canonicalize"}
     rotation : (..., 3, 3) or (..., 9) float
     translation : (..., 3) float
@@ -129,22 +154,24 @@ def _finite(out: Converted) -> Converted:
     return out
 
 
-def _convert(report: Report, operation: str, rotation: ArrayLike, translation: ArrayLike, frame: str,
-             reference: ArrayLike | None) -> Converted:
+def _convert(report: HasPoseFrame | PoseFrame, operation: str, rotation: ArrayLike, translation: ArrayLike,
+             frame: str, reference: ArrayLike | None) -> Converted:
+    pose_frame = report if isinstance(report, PoseFrame) else report.pose_frame
+    v, c = pose_frame.rotation, pose_frame.origin
     if operation == "to-principal":
-        return Converted(*report.to_principal(rotation, translation))
+        return Converted(*poses.to_principal(rotation, translation, v, c))
     if operation == "to-original":
-        return Converted(*report.to_original(rotation, translation))
-    sym = report.require_symmetry()
+        return Converted(*poses.to_original(rotation, translation, v, c))
+    discrete, axes = pose_frame.symmetry()
     ref = None
     if reference is not None:
         ref = as_rotations(reference, "reference")
         if ref.size != 9:
             raise OptionError("reference", f"must be one rotation (9 numbers), got shape {ref.shape}")
         ref = ref.reshape(3, 3)
-    r_pa, t_pa = report.to_principal(rotation, translation)  # validates the poses
-    result = canonicalize(r_pa, sym.discrete, sym.continuous_axes, ref, validate=False)
+    r_pa, t_pa = poses.to_principal(rotation, translation, v, c)  # validates the poses
+    result = canonicalize(r_pa, discrete, axes, ref, validate=False)
     r, t = result.rotation, t_pa
     if frame == "model":  # canonical rotations are proper by construction: not validated again
-        r, t = poses.to_original(r, t, report.rotation, report.origin, validate=False)
+        r, t = poses.to_original(r, t, v, c, validate=False)
     return Converted(r, t, result.index, np.degrees(result.angle))

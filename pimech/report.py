@@ -11,13 +11,13 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from . import poses, store
+from . import store
 from .cache import open_cache
 from .canonical import canonicalize
 from .errors import OptionError
 from .frame import Frame
 from .io import format_of, read_file
-from .labels import convert
+from .labels import PoseFrame, convert
 from .normalize import Normalization
 from .options import AnalysisOptions
 from .symmetry.given import GivenSymmetries
@@ -82,15 +82,25 @@ class Report:
         return self.normalization.degenerate_faces + self.normalization.duplicate_faces
 
     # ------------------------------------------------------------------ poses
+    @property
+    def pose_frame(self) -> PoseFrame:
+        """What the pose pipeline (:func:`pimech.labels.convert`) needs of this report: the PA
+        frame and, with symmetry analysis, the group."""
+        sym = self.symmetry
+        return PoseFrame(self.rotation, self.origin, None if sym is None else sym.discrete,
+                         None if sym is None else sym.continuous_axes)
+
     def to_principal(self, rotation: ArrayLike, translation: ArrayLike
                      ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         """Model-frame poses ``(..., 3, 3), (..., 3)`` into the PA frame: ``R V``, ``t + R c``."""
-        return poses.to_principal(rotation, translation, self.rotation, self.origin)
+        out = convert(self.pose_frame, "to-principal", rotation, translation)
+        return out.rotation, out.translation
 
     def to_original(self, rotation_pa: ArrayLike, translation_pa: ArrayLike
                     ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         """PA-frame poses back into the model frame: ``R_pa Vᵀ``, ``t_pa − R c``."""
-        return poses.to_original(rotation_pa, translation_pa, self.rotation, self.origin)
+        out = convert(self.pose_frame, "to-original", rotation_pa, translation_pa)
+        return out.rotation, out.translation
 
     def canonicalize(self, rotation_pa: ArrayLike, reference: ArrayLike | None = None,
                      return_symmetry: bool = False) -> Any:
@@ -108,7 +118,7 @@ class Report:
                             reference: ArrayLike | None = None
                             ) -> tuple[NDArray[np.float64], NDArray[np.float64], list[dict[str, Any]]]:
         """Model-frame labels to canonical labels, with the applied symmetry per pose."""
-        out = convert(self, "canonicalize", rotation, translation, frame=frame, reference=reference)
+        out = convert(self.pose_frame, "canonicalize", rotation, translation, frame=frame, reference=reference)
         return out.rotation, out.translation, out.symmetry_records()
 
     def require_symmetry(self) -> SymmetryGroup:

@@ -18,14 +18,14 @@ from __future__ import annotations
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from ..errors import OptionError, PoseError
 from ..files import read_regular
-from ..labels import check_operation, convert
+from ..labels import HasPoseFrame, PoseFrame, check_operation, convert
 from . import arrow, npy, records
 from ._table import (
     ROTATION_KEY,
@@ -37,9 +37,6 @@ from ._table import (
     PoseTable,
     Update,
 )
-
-if TYPE_CHECKING:
-    from ..report import Report
 
 __all__ = ["MAX_FILE_BYTES", "POSE_FORMATS", "ROTATION_KEY", "SYM_ANGLE", "SYM_INDEX", "TRANSLATION_KEY",
            "UNLIMITED", "Limits", "PoseFormat", "PoseTable", "Update", "convert_rows", "convert_table",
@@ -149,8 +146,8 @@ def _located(table: PoseTable, exc: PoseError, rows: NDArray[np.bool_] | None) -
     return type(exc)(table.locate(row), exc.what, row)
 
 
-def convert_rows(table: PoseTable, report: Report, operation: str, rows: NDArray[np.bool_], update: Update, *,
-                 frame: str = "principal", reference: ArrayLike | None = None) -> None:
+def convert_rows(table: PoseTable, report: HasPoseFrame | PoseFrame, operation: str, rows: NDArray[np.bool_],
+                 update: Update, *, frame: str = "principal", reference: ArrayLike | None = None) -> None:
     """Convert the poses of ``rows`` with ``report`` into ``update``."""
     if not rows.any():
         return
@@ -165,7 +162,7 @@ def convert_rows(table: PoseTable, report: Report, operation: str, rows: NDArray
     update.record(rows, out)
 
 
-def convert_table(table: PoseTable, report: Report, operation: str, *, obj_id: int | None = None,
+def convert_table(table: PoseTable, report: HasPoseFrame | PoseFrame, operation: str, *, obj_id: int | None = None,
                   frame: str = "principal", reference: ArrayLike | None = None,
                   rows: NDArray[np.bool_] | None = None) -> Update:
     """:func:`pimech.labels.convert` on the rows of ``obj_id`` (see :func:`select`), or

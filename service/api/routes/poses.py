@@ -46,7 +46,8 @@ async def _handle(operation: str, object_id: str, request: Request, settings: An
     ref = None if reference is None else parse_reference(reference)
     body = await read_limited(request, settings)
     limits = Limits(poses=settings.max_poses, decoded_bytes=settings.max_upload_bytes)
-    out, out_type, count = await state.converter.run(kind, body, report, operation, frame, ref, limits)
+    # The pipeline needs the frame and the group alone (less to send to a pose process).
+    out, out_type, count = await state.converter.run(kind, body, report.pose_frame, operation, frame, ref, limits)
     telemetry.poses.labels(operation).inc(count)
     if len(out) <= STREAM_CHUNK:
         return Response(bytes(out), media_type=out_type)
