@@ -14,11 +14,11 @@ from .errors import OptionError
 from .frame import FrameSelector, principal_frame
 from .geometry import Geometry
 from .hashing import object_id
-from .io import format_of, load, load_bytes, read_file
+from .io import load, load_bytes
 from .mass import evaluation_set, mass_properties
 from .measure import diameter
 from .options import AnalysisOptions
-from .report import Report, lookup
+from .report import Report, by_alias, file_alias
 from .symmetry.detect import detect
 from .symmetry.known import apply_given
 
@@ -96,21 +96,21 @@ def analyze(source: Any, inertia: str | None = None, *, format: str | None = Non
         return analyze_geometry(load(source, format=format, name=name), options)
     reports = open_cache(cache) if isinstance(cache, str) else cache
     if isinstance(source, (str, os.PathLike)) and format is None:
-        found = lookup(source, options, reports)  # by the file's content: no parsing
+        data, fmt, alias = file_alias(source, options)
+        found = by_alias(reports, alias, name or str(source))  # by the file's content: no parsing
         if found is not None:
             return found
-        data, fmt = read_file(source), format_of(str(source))
-        geometry = load_bytes(data, fmt, name or str(source))
-        return _through_cache(geometry, options, reports, store.alias_key(data, fmt, options))
+        return _through_cache(load_bytes(data, fmt, name or str(source)), options, reports, alias)
     return _through_cache(load(source, format=format, name=name), options, reports)
 
 
 def _through_cache(geometry: Geometry, options: AnalysisOptions, reports: Any, alias: str | None = None) -> Report:
     opts = options.resolved(geometry)
-    body = store.get_report(reports, object_id(geometry, opts.key()))
+    oid = object_id(geometry, opts.key())
+    body = store.get_report(reports, oid)
     if body is not None:
         if alias is not None:  # found by its geometry: next time by its file
-            reports.put(alias, json.loads(body)["object_id"].encode())
+            reports.put(alias, oid.encode())
         return replace(Report.from_dict(json.loads(body)), source=geometry.source)
     report = analyze_geometry(geometry, opts)
     store.put(reports, store.stored(geometry, report, alias))

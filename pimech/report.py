@@ -188,12 +188,22 @@ class Report:
         )
 
 
+def file_alias(path: str | os.PathLike[str], options: AnalysisOptions) -> tuple[bytes, str, str]:
+    """A model file's bytes, its format and the key of its alias (:func:`pimech.store.alias_key`)."""
+    data, fmt = read_file(path), format_of(str(path))
+    return data, fmt, store.alias_key(data, fmt, options)
+
+
+def by_alias(reports: Any, alias: str, source: str) -> Report | None:
+    """The report an alias points to, named ``source``; ``None`` on a miss."""
+    body = store.get_by_alias(reports, alias)
+    return None if body is None else replace(Report.from_dict(json.loads(body)), source=source)
+
+
 def lookup(source: Any, options: AnalysisOptions, cache: Any) -> Report | None:
     """The cached report of a model file analysed with ``options``, found by the file's content
-    (:func:`pimech.store.alias_key`) without parsing it; ``None`` for other sources or a miss."""
+    without parsing it; ``None`` for other sources or a miss."""
     if cache is None or not isinstance(source, (str, os.PathLike)):
         return None
     reports = open_cache(cache) if isinstance(cache, str) else cache
-    data = read_file(source)
-    body = store.get_by_alias(reports, store.alias_key(data, format_of(str(source)), options))
-    return None if body is None else replace(Report.from_dict(json.loads(body)), source=str(source))
+    return by_alias(reports, file_alias(source, options)[2], str(source))
