@@ -172,7 +172,8 @@ if njit is not None:
 
         ``R V`` and ``t + R c``, or with ``inverse`` ``R Vᵀ`` and ``t − (R Vᵀ) c``.
         ``bad[p]`` is 1 for a pose that is not a proper rotation with a finite
-        translation, 2 for one whose result overflowed.
+        translation. A translation that overflows is left for the caller to refuse,
+        as numpy's path leaves it (:func:`pimech.labels.convert`).
         """
         for p in prange(r.shape[0]):
             ok = _proper(r, p, orth_tol)
@@ -190,11 +191,8 @@ if njit is not None:
                         out_r[p, i, j] = r[p, i, 0] * v[0, j] + r[p, i, 1] * v[1, j] + r[p, i, 2] * v[2, j]
             for i in range(3):
                 if inverse:
-                    value = t[p, i] - (out_r[p, i, 0] * c[0] + out_r[p, i, 1] * c[1] + out_r[p, i, 2] * c[2])
+                    out_t[p, i] = t[p, i] - (out_r[p, i, 0] * c[0] + out_r[p, i, 1] * c[1] + out_r[p, i, 2] * c[2])
                 else:
-                    value = t[p, i] + (r[p, i, 0] * c[0] + r[p, i, 1] * c[1] + r[p, i, 2] * c[2])
-                out_t[p, i] = value
-                if not math.isfinite(value):
-                    bad[p] = 2
+                    out_t[p, i] = t[p, i] + (r[p, i, 0] * c[0] + r[p, i, 1] * c[1] + r[p, i, 2] * c[2])
 
 AVAILABLE = njit is not None

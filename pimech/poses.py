@@ -82,8 +82,9 @@ def _compiled(rotation: ArrayLike, translation: ArrayLike, frame_rotation: NDArr
               ) -> tuple[NDArray[np.float64], NDArray[np.float64]] | None:
     """Validation and frame change in one compiled pass, for large float64 batches (else ``None``).
 
-    Where a pose is refused, the numpy validation runs to name the first bad
-    one with the standard message, so both paths say the same thing.
+    Where the kernel refuses a pose it returns ``None`` too: numpy's path then
+    names the first bad pose with the standard message, so both paths say the
+    same thing. An overflowed translation is returned, as numpy's path returns it.
     """
     if not (isinstance(rotation, np.ndarray) and isinstance(translation, np.ndarray)
             and rotation.dtype == np.float64 and translation.dtype == np.float64):
@@ -102,10 +103,7 @@ def _compiled(rotation: ArrayLike, translation: ArrayLike, frame_rotation: NDArr
                           np.ascontiguousarray(centre, dtype=np.float64), inverse, out_r, out_t, bad,
                           thresholds.orthonormal)
     if bad.any():
-        as_translations(t, as_rotations(r).shape[:-2])  # raises for the first bad input pose
-        k = int(np.argmax(bad))
-        raise PoseError(f"poses[{k}]", "the converted pose is not finite (a translation near the float range?)",
-                        index=k)
+        return None
     return out_r.reshape(r.shape), out_t.reshape(t.shape)
 
 
