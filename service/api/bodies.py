@@ -55,16 +55,16 @@ class BodyMemory:
             self.gauge.set(held)
 
 
-async def read_limited(request: Request, settings: Any) -> bytes:
+async def read_limited(request: Request, settings: Any, limit: int | None = None) -> bytes:
     """The whole body, within its limits.
 
-    413 as soon as it exceeds ``max_upload_bytes``; 408 when the client sends
+    413 as soon as it exceeds ``limit`` (default ``max_upload_bytes``); 408 when the client sends
     nothing for ``body_timeout_s`` or the whole body takes longer than
     ``body_deadline_s``; 503 when bodies being received hold the service's
     body memory. A client that leaves raises ``ClientDisconnect`` with the
     buffer already freed (a traceback would keep it alive until the cyclic GC).
     """
-    limit = settings.max_upload_bytes
+    limit = settings.max_upload_bytes if limit is None else limit
     declared = request.headers.get("content-length")
     if declared is not None and declared.isdigit() and int(declared) > limit:
         raise Problem(413, f"body of {declared} bytes exceeds the limit of {limit} bytes", limit=limit)

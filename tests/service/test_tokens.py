@@ -113,6 +113,12 @@ def test_the_page_session_signs_in_by_form_and_writes_only_from_the_service_itse
     assert away.headers["location"].startswith("/")  # never sent off the service
 
 
+def test_a_login_form_is_read_within_the_body_limits(guarded):
+    too_long = httpx.post(guarded.url + "/login", content=b"token=" + b"x" * 5000,
+                          headers={"content-type": "application/x-www-form-urlencoded"})
+    assert problem(too_long, 413)["limit"] == 4096
+
+
 def test_a_person_with_a_token_opens_the_report_page_in_chromium(browser, guarded, tokens_file, object_id):
     page, errors, outside = open_page(browser, guarded.url + f"/v1/objects/{object_id}/view", (guarded.url,))
     page.wait_for_selector("#token", timeout=PAGE_TIMEOUT_MS)  # sent to sign in first

@@ -15,6 +15,7 @@ from fastapi import APIRouter, Query, Request, Response
 from fastapi.responses import HTMLResponse, RedirectResponse
 
 from ..access import SESSION_COOKIE, SignInFirst
+from ..bodies import read_limited
 from .views import PAGE_POLICY
 
 router = APIRouter(include_in_schema=False)
@@ -60,12 +61,9 @@ async def login_form(next: Annotated[str | None, Query(max_length=2048)] = None)
 
 
 async def _form_fields(request: Request) -> dict[str, str]:
-    body = bytearray()
-    async for chunk in request.stream():
-        body += chunk
-        if len(body) > MAX_FORM_BYTES:
-            return {}
-    fields = parse_qs(body.decode("utf-8", "replace"), max_num_fields=4)
+    """The form's fields, its body read within the service's body limits (and 413 past a form's size)."""
+    body = await read_limited(request, request.app.state.settings, MAX_FORM_BYTES)
+    fields = parse_qs(bytes(body).decode("utf-8", "replace"), max_num_fields=4)
     return {k: v[0] for k, v in fields.items()}
 
 
