@@ -12,7 +12,7 @@ import pytest
 
 from pimech.datasets.audit import read_models_info
 from tests.support import shapes
-from tests.support.browser import PAGE_TIMEOUT_MS, open_page
+from tests.support.browser import PAGE_TIMEOUT_MS, choose_and_save, open_page
 from tests.support.formats import write_mesh
 
 
@@ -119,13 +119,7 @@ def test_the_published_choice_saved_in_a_browser_feeds_symmetries(audited, brows
     try:
         page.wait_for_selector("body[data-ready]", timeout=PAGE_TIMEOUT_MS)
         assert page.get_attribute("body", "data-ready") == "true" and errors == [] and outside == []
-        topped = page.locator("article[data-key='2']")
-        topped.locator("button[data-group='D2']").click()
-        assert topped.get_attribute("data-chosen") == "D2"
-        with page.expect_download() as download:
-            page.click("#save-overrides")
-        saved = tmp_path / "choices.json"
-        download.value.save_as(saved)
+        saved = choose_and_save(page, "2", "D2", tmp_path / "choices.json")
     finally:
         page.close()
     assert list(json.loads(saved.read_text())) == ["2"]

@@ -210,7 +210,7 @@ def test_collections_say_which_models_need_review(tmp_path):
 
 
 def test_the_review_page_in_a_browser(browser, tmp_path):
-    from tests.support.browser import PAGE_TIMEOUT_MS, open_page
+    from tests.support.browser import PAGE_TIMEOUT_MS, choose_and_save, open_page
 
     folder = tmp_path / "models"
     for name, family in [("mug", "mug"), ("plate", "box_with_end_plate"), ("obj_000003", "can_with_seam")]:
@@ -227,13 +227,7 @@ def test_the_review_page_in_a_browser(browser, tmp_path):
         articles = page.locator("article[data-object-id]")
         assert articles.count() == 3
         assert articles.nth(2).get_attribute("data-key") == "3"  # unflagged last, keyed by obj id
-        mug = page.locator("article[data-key='mug']")
-        mug.locator("button[data-group='C_inf']").click()
-        assert mug.get_attribute("data-chosen") == "C_inf"
-        with page.expect_download() as download:
-            page.click("#save-overrides")
-        saved = tmp_path / "overrides.json"
-        download.value.save_as(saved)
+        saved = choose_and_save(page, "mug", "C_inf", tmp_path / "overrides.json")
     finally:
         page.close()
     assert list(json.loads(saved.read_text())) == ["mug"]

@@ -37,3 +37,14 @@ def open_page(browser, url: str, allowed: tuple[str, ...]):
     # start SwiftShader; the tests then wait on the page's own ready flag, not on "load".
     page.goto(url, wait_until="domcontentloaded", timeout=PAGE_TIMEOUT_MS)
     return page, errors, outside
+
+
+def choose_and_save(page, key: str, group: str, target):
+    """On a review page, pick ``group`` for the model ``key`` and save the choices to ``target``."""
+    article = page.locator(f"article[data-key='{key}']")
+    article.locator(f"button[data-group='{group}']").click()
+    assert article.get_attribute("data-chosen") == group
+    with page.expect_download() as download:
+        page.click("#save-overrides")
+    download.value.save_as(target)
+    return target
