@@ -33,6 +33,8 @@ from .poses import as_rotations
 OPERATIONS = ("to-principal", "to-original", "canonicalize")
 #: The frames canonical labels can be expressed in.
 FRAMES = ("principal", "model")
+#: Why an object analysed without symmetry detection has no canonical labels.
+NO_SYMMETRY = "this report was made without symmetry detection"
 
 
 @dataclass(frozen=True)
@@ -51,7 +53,7 @@ class PoseFrame:
 
     def symmetry(self) -> tuple[list[NDArray[np.float64]], list[NDArray[np.float64]]]:
         if self.discrete is None or self.continuous_axes is None:
-            raise OptionError("symmetry", "this report was made without symmetry detection")
+            raise OptionError("symmetry", NO_SYMMETRY)
         return self.discrete, self.continuous_axes
 
 

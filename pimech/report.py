@@ -17,7 +17,7 @@ from .canonical import canonicalize
 from .errors import OptionError
 from .frame import Frame
 from .io import format_of, read_file
-from .labels import PoseFrame, convert
+from .labels import NO_SYMMETRY, PoseFrame, convert
 from .normalize import Normalization
 from .options import AnalysisOptions
 from .symmetry.given import GivenSymmetries
@@ -123,7 +123,7 @@ class Report:
 
     def require_symmetry(self) -> SymmetryGroup:
         if self.symmetry is None:
-            raise OptionError("symmetry", "this report was made without symmetry detection")
+            raise OptionError("symmetry", NO_SYMMETRY)
         return self.symmetry
 
     def model_to_principal_points(self, points: ArrayLike) -> NDArray[np.float64]:
