@@ -23,16 +23,17 @@ from dataclasses import dataclass
 from multiprocessing.connection import Connection
 from typing import Any
 
-import numpy as np
-
-import pimech
 from pimech.poseio import POSE_FORMATS
 from pimech.process import configure_process, spawn_context
 
-from .tasks import convert_poses
+from .tasks import Upload, analyze, convert_poses, identify
 
 #: What a worker can run, by name (resolved in the worker: tasks are module-level functions).
 TASKS = ("pimech_service.tasks:identify", "pimech_service.tasks:analyze")
+#: A tetrahedron as an ASCII PLY file: what a fresh worker analyses before it counts as ready.
+WARM_UP_PLY = (b"ply\nformat ascii 1.0\nelement vertex 4\nproperty float x\nproperty float y\nproperty float z\n"
+               b"element face 4\nproperty list uchar int vertex_indices\nend_header\n"
+               b"0 0 0\n1 0 0\n0 2 0\n0 0 3\n3 0 2 1\n3 0 1 3\n3 0 3 2\n3 1 2 3\n")
 
 
 class QueueFull(Exception):
@@ -86,8 +87,10 @@ def _worker_main(conn: Connection, parent: int) -> None:
     for task in TASKS:
         module, name = task.split(":")
         resolved[task] = getattr(importlib.import_module(module), name)
-    pimech.analyze((np.array([[0.0, 0, 0], [1, 0, 0], [0, 2, 0], [0, 0, 3]]),
-                    np.array([[0, 2, 1], [0, 1, 3], [0, 3, 2], [1, 2, 3]])))
+    # The warm-up is an upload through the tasks themselves: a model file's loader (trimesh,
+    # loaded on first use), the analysis and the preview are all paid here.
+    ident = identify(Upload("file", WARM_UP_PLY, "ply"), {})
+    analyze(ident.geometry, ident.options)
     conn.send(("ready", None))
     while True:
         try:
