@@ -22,10 +22,12 @@ from .thresholds import ALGORITHM_VERSION, Thresholds, thresholds
 
 if TYPE_CHECKING:
     from .analysis import analyze
+    from .formats import FORMATS
     from .geometry import Geometry
-    from .io import FORMATS, load
-    from .labels import OPERATIONS, convert
-    from .mass import MASS_MODELS
+    from .io import load
+    from .labels import convert
+    from .operations import OPERATIONS
+    from .option_table import MASS_MODELS
     from .options import AnalysisOptions
     from .report import Report
     from .symmetry import GROUP_TYPES, SymmetryGroup
@@ -34,8 +36,8 @@ if TYPE_CHECKING:
 #: names is first used (PEP 562), so ``import pimech.cli`` or ``import pimech.tokens`` does not
 #: load Open3D, trimesh and scipy for a command that never analyses a model.
 EXPORTS = {
-    "Geometry": "geometry", "FORMATS": "io", "load": "io", "OPERATIONS": "labels", "convert": "labels",
-    "MASS_MODELS": "mass", "AnalysisOptions": "options", "Report": "report", "analyze": "analysis",
+    "Geometry": "geometry", "FORMATS": "formats", "load": "io", "OPERATIONS": "operations", "convert": "labels",
+    "MASS_MODELS": "option_table", "AnalysisOptions": "options", "Report": "report", "analyze": "analysis",
     "GROUP_TYPES": "symmetry", "SymmetryGroup": "symmetry",
 }
 

@@ -9,7 +9,7 @@ from pathlib import Path
 from typing import Any
 
 from .errors import PimechError
-from .io import FORMATS
+from .formats import FORMATS
 
 
 def object_number(model_path: str | Path) -> int | None:

@@ -32,7 +32,7 @@ import pyarrow as pa
 from numpy.typing import ArrayLike, NDArray
 
 from .io import LOADERS
-from .labels import OPERATIONS
+from .operations import OPERATIONS
 from .poseio import ROTATION_KEY, SYM_ANGLE, SYM_INDEX, TRANSLATION_KEY
 
 log = logging.getLogger("pimech.client")

@@ -28,11 +28,9 @@ from numpy.typing import ArrayLike, NDArray
 from . import poses
 from .canonical import canonicalize
 from .errors import OptionError, PoseError
+from .operations import FRAMES, OPERATIONS
 from .poses import as_rotations
 
-OPERATIONS = ("to-principal", "to-original", "canonicalize")
-#: The frames canonical labels can be expressed in.
-FRAMES = ("principal", "model")
 #: Why an object analysed without symmetry detection has no canonical labels.
 NO_SYMMETRY = "this report was made without symmetry detection"
 

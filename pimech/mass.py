@@ -25,10 +25,8 @@ from numpy.typing import NDArray
 from .errors import GeometryError, OptionError
 from .geometry import Geometry
 from .normalize import edge_defects
+from .option_table import MASS_MODELS
 from .thresholds import thresholds
-
-#: The mass models, in the order the option lists them.
-MASS_MODELS = ("surface", "volume", "vertices", "points")
 
 
 @dataclass(frozen=True)

@@ -1,64 +1,27 @@
 """The analysis options: one frozen, self-validating type.
 
-Each field carries its presentation (help text, range, choices) in its
-metadata; the CLI flags (:func:`pimech.cli`), the FastAPI query parameters and
-enums (``service``), the object id and the JSON report's ``options`` are all
-built from this one table, so an option exists in exactly one place.
+Each scalar field is declared from :mod:`pimech.option_table`, which holds its
+default and presentation (help text, range, choices); the CLI flags
+(:mod:`pimech.cli`), the FastAPI query parameters and enums (``service``), the
+object id and the JSON report's ``options`` are all built from that one table,
+so an option exists in exactly one place.
 """
 
 from __future__ import annotations
 
-import math
 from collections.abc import Iterator
-from dataclasses import MISSING, dataclass, field, fields, replace
+from dataclasses import dataclass, field, fields, replace
 from typing import TYPE_CHECKING, Any
 
 from .errors import OptionError
-from .mass import MASS_MODELS, check_model, default_model
+from .mass import check_model, default_model
+from .option_table import OPTION_FIELDS, OptionField, OptionSpec, declared, option_fields
 from .symmetry.given import GivenSymmetries
 
 if TYPE_CHECKING:
     from .geometry import Geometry
 
-
-@dataclass(frozen=True)
-class OptionSpec:
-    """How one option is presented and checked.
-
-    ``low``/``high`` bound a number (``open_low``/``open_high``: strictly);
-    ``choices`` list the allowed strings; ``needs_symmetry`` options only
-    matter (and only enter the object id) when symmetry is detected.
-    """
-
-    help: str
-    low: float | None = None
-    high: float | None = None
-    open_low: bool = False
-    open_high: bool = False
-    choices: tuple[str, ...] | None = None
-    needs_symmetry: bool = False
-    unit: str = ""
-
-    def describe_range(self) -> str:
-        if self.low is None and self.high is None:
-            return ""
-        lo = "(" if self.open_low else "["
-        hi = ")" if self.open_high else "]"
-        return f"{lo}{self.low:g}, {self.high:g}{hi}"
-
-    def check(self, name: str, value: Any) -> None:
-        if self.choices is not None and value is not None and value not in self.choices:
-            raise OptionError(name, f"must be one of {', '.join(self.choices)}, got {value!r}")
-        if self.low is None or value is None:
-            return
-        bad = (not math.isfinite(value) or value < self.low or value > self.high
-               or (self.open_low and value == self.low) or (self.open_high and value == self.high))
-        if bad:
-            raise OptionError(name, f"must be in {self.describe_range()}{self.unit}, got {value!r}")
-
-
-def _option(default: Any, spec: OptionSpec) -> Any:
-    return field(default=default, metadata={"spec": spec})
+__all__ = ["AnalysisOptions", "OptionField", "OptionSpec", "option_fields"]
 
 
 @dataclass(frozen=True)
@@ -87,20 +50,12 @@ class AnalysisOptions:
         detection and enters the object id.
     """
 
-    inertia: str | None = _option(None, OptionSpec(
-        "mass model (default: surface for meshes, points for clouds)", choices=MASS_MODELS))
-    symmetry: bool = _option(True, OptionSpec("detect the rotational symmetry group"))
-    tolerance: float = _option(0.02, OptionSpec(
-        "symmetry tolerance: a rotated copy must come back within this fraction of the diameter",
-        low=0.0, high=0.5, open_low=True, open_high=True, needs_symmetry=True, unit=" of the diameter"))
-    detail_area: float = _option(0.15, OptionSpec(
-        "fraction of the surface area that may deviate more (small details: notches, holes, lettering)",
-        low=0.0, high=0.5, open_high=True, needs_symmetry=True))
-    angle_step_deg: float = _option(5.0, OptionSpec(
-        "step of the per-axis deviation profile, degrees", low=1.0, high=90.0, needs_symmetry=True,
-        unit="°"))
-    max_fold: int = _option(24, OptionSpec(
-        "largest N tested exactly as 360°/N", low=2, high=60, needs_symmetry=True))
+    inertia: str | None = declared("inertia")
+    symmetry: bool = declared("symmetry")
+    tolerance: float = declared("tolerance")
+    detail_area: float = declared("detail_area")
+    angle_step_deg: float = declared("angle_step_deg")
+    max_fold: int = declared("max_fold")
     symmetries: GivenSymmetries | None = field(default=None, compare=True)
 
     def __post_init__(self) -> None:
@@ -158,21 +113,12 @@ def _specs() -> Iterator[tuple[Any, OptionSpec]]:
             yield f, f.metadata["spec"]
 
 
-@dataclass(frozen=True)
-class OptionField:
-    """One scalar option, for front ends that build their parameters from the table."""
-
-    name: str
-    kind: type
-    default: Any
-    spec: OptionSpec
-
-
-def option_fields() -> list[OptionField]:
-    """The scalar options in declaration order (``symmetries`` is a document, not a scalar)."""
+def _check_table() -> None:
+    """The dataclass declares exactly the table's scalar options, in its order and of its types."""
     kinds = {"str | None": str, "bool": bool, "float": float, "int": int}
-    out = []
-    for f, spec in _specs():
-        default = None if f.default is MISSING else f.default
-        out.append(OptionField(f.name, kinds[str(f.type)], default, spec))
-    return out
+    declared_here = [(f.name, kinds.get(str(f.type))) for f, _ in _specs()]
+    if declared_here != [(f.name, f.kind) for f in OPTION_FIELDS]:
+        raise TypeError(f"AnalysisOptions declares {declared_here}, the option table other fields")
+
+
+_check_table()

@@ -10,7 +10,7 @@ from scipy.spatial import cKDTree
 from scipy.spatial.transform import Rotation
 
 import pimech
-from pimech.cli import main
+from pimech.cli import COMMANDS, main
 from tests.support import shapes
 from tests.support.bad_files import BAD_FILES
 from tests.support.formats import write_mesh
@@ -254,21 +254,28 @@ def test_serve_help_says_what_each_flag_sets_its_default_and_variable():
 
 
 def test_light_commands_load_no_analysis_engine(tmp_path, model):
-    """``--help``, ``token`` and ``poses`` on a cached report load neither Open3D, trimesh, plotly
-    nor numba, and a cached report is found by its file without parsing the model."""
-    probe = ("import sys, runpy; sys.argv = ['pimech', *sys.argv[1:]]\n"
+    """Every ``--help`` loads neither numpy nor pydantic (its flags come from light tables), ``token``
+    and ``poses`` on a cached report load neither Open3D, trimesh, plotly nor numba, and a cached
+    report is found by its file without parsing the model."""
+    probe = ("import sys, runpy; watched = set(sys.argv[1].split(',')); sys.argv = ['pimech', *sys.argv[2:]]\n"
              "try:\n    runpy.run_module('pimech.cli', run_name='__main__')\n"
              "except SystemExit:\n    pass\n"
-             "heavy = sorted({m.split('.')[0] for m in sys.modules} & {'open3d', 'trimesh', 'plotly', 'numba'})\n"
+             "heavy = sorted({m.split('.')[0] for m in sys.modules} & watched)\n"
              "sys.stderr.write('LOADED ' + ','.join(heavy) + '\\n')\n")
+    engine = "open3d,trimesh,plotly,numba"
     cache = f"sqlite:///{tmp_path / 'c.sqlite3'}"
     poses = tmp_path / "one.json"
     poses.write_text('[{"cam_R_m2c": [1, 0, 0, 0, 1, 0, 0, 0, 1], "cam_t_m2c": [0, 0, 500]}]')
     first = run("poses", "to-principal", str(model), "--input", str(poses), "--cache", cache)
     assert first[0] == 0, first[2]
-    for args in (["--help"], ["poses", "canonicalize", "--help"], ["token", "list", "--help"],
-                 ["poses", "to-principal", str(model), "--input", str(poses), "--cache", cache]):
-        proc = subprocess.run([sys.executable, "-c", probe, *args], capture_output=True, text=True, timeout=60)
+    helps = [["--help"], *([name, "--help"] for name in COMMANDS), ["poses", "canonicalize", "--help"],
+             ["bop", "convert", "--help"], ["bop", "audit", "--help"], ["token", "list", "--help"]]
+    runs = [(f"{engine},numpy,scipy,pydantic", args) for args in helps] + [
+        (engine, ["token", "list", "--tokens-file", str(tmp_path / "none")]),
+        (engine, ["poses", "to-principal", str(model), "--input", str(poses), "--cache", cache])]
+    for modules, args in runs:
+        proc = subprocess.run([sys.executable, "-c", probe, modules, *args], capture_output=True, text=True,
+                              timeout=60)
         loaded = proc.stderr.strip().splitlines()[-1]
         assert loaded.strip() == "LOADED", (args, loaded)
         if args[0] == "poses" and "--help" not in args:

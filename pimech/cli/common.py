@@ -7,7 +7,7 @@ import argparse
 import json
 import sys
 from pathlib import Path
-from typing import Any, Literal, get_origin
+from typing import Any
 
 from ..bop import object_number
 from ..cache import CacheError, default_cache_url, open_cache
@@ -76,25 +76,3 @@ def write_bytes(data: bytes | bytearray, output: str | None) -> None:
 
 def write_json(data: Any, output: str | None) -> None:
     write_bytes((json.dumps(data, indent=2) + "\n").encode(), output)
-
-
-def serve_settings() -> dict[str, tuple[type, str]]:
-    """The service's scalar settings: their types and one line each of what it sets, its default
-    and its variable (none without the service extra)."""
-    try:
-        from pimech_service.core.config import Settings
-    except ImportError:  # `pimech serve` then says the extra is missing
-        return {}
-    out: dict[str, tuple[type, str]] = {}
-    for name, field in Settings.model_fields.items():
-        annotation = field.annotation
-        kinds = [k for k in (annotation, *getattr(annotation, "__args__", ())) if k in (int, float, str)]
-        if get_origin(annotation) is Literal:  # a choice among words: the settings check it
-            kinds = [str]
-        if getattr(annotation, "__origin__", None) is list:
-            out[name] = (list, f"{field.description} (PIMECH_{name.upper()})")
-        elif kinds:
-            default = field.get_default(call_default_factory=True)
-            shown = "none" if default is None else f"{default:g}" if isinstance(default, float) else default
-            out[name] = (kinds[0], f"{field.description} (default {shown}; PIMECH_{name.upper()})")
-    return out

@@ -1,6 +1,8 @@
-"""Every command's flags, built from light modules only: analysis flags from
-:mod:`pimech.options`, the service's from its settings; and the flag that
-sets a field a library error names."""
+"""Every command's flags, built from light tables only (no numpy, no pydantic):
+the analysis flags from :mod:`pimech.option_table`, the formats from
+:mod:`pimech.formats`, the operations from :mod:`pimech.operations`, the
+service's flags from its settings table; and the flag that sets a field a
+library error names."""
 
 from __future__ import annotations
 
@@ -8,14 +10,15 @@ import argparse
 import os
 from typing import Any
 
+from pimech_service.core.setting_table import SETTINGS
+
 from ..cache import default_cache_url
 from ..errors import PimechError
-from ..io import FORMATS
-from ..labels import FRAMES, OPERATIONS
-from ..options import option_fields
+from ..formats import FORMATS
+from ..operations import FRAMES, OPERATIONS
+from ..option_table import option_fields
 from ..tokens import SCOPES
 from . import Parser
-from .common import serve_settings
 
 
 def flag_of(field: str) -> str:
@@ -199,3 +202,18 @@ def add_token(sub: Any, name: str, text: str) -> None:
         p.add_argument("--tokens-file", default=os.environ.get("PIMECH_TOKENS_FILE"), metavar="FILE",
                        required="PIMECH_TOKENS_FILE" not in os.environ,
                        help="the tokens file (default: PIMECH_TOKENS_FILE)")
+
+
+def serve_settings() -> dict[str, tuple[type, str]]:
+    """The service's settings: each one's flag type and its line of help, with its default and
+    its variable (from the light table: no pydantic is loaded to list them)."""
+    out: dict[str, tuple[type, str]] = {}
+    for setting in SETTINGS:
+        variable = f"PIMECH_{setting.name.upper()}"
+        if setting.kind is list:
+            out[setting.name] = (list, f"{setting.description} ({variable})")
+            continue
+        default = setting.machine_default()
+        shown = "none" if default is None else f"{default:g}" if isinstance(default, float) else default
+        out[setting.name] = (setting.kind, f"{setting.description} (default {shown}; {variable})")
+    return out

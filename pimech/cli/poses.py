@@ -8,7 +8,8 @@ from typing import Any
 from .. import poseio
 from ..bop import object_number
 from ..errors import OptionError
-from ..labels import FRAMES, parse_reference
+from ..labels import parse_reference
+from ..operations import FRAMES
 from ..report import lookup
 from . import loaded
 from .common import cache_of, options_of, write_bytes

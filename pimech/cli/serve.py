@@ -6,7 +6,7 @@ import argparse
 
 from pimech_service.server import serve
 
-from .common import serve_settings
+from .flags import serve_settings
 
 
 def run(args: argparse.Namespace) -> None:

@@ -39,7 +39,7 @@ from .. import poseio
 from ..bop import model_files, model_info
 from ..errors import OptionError, OutputError, PoseError, internal_error
 from ..files import read_regular
-from ..labels import FRAMES, OPERATIONS
+from ..operations import FRAMES, OPERATIONS
 from ..poseio import UNLIMITED, Update, records
 from ..poseio.records import RecordsTable
 from .collection import analyze_collection, progress_bar

@@ -1,9 +1,11 @@
 """Reading models: files, in-memory bytes with a declared format, arrays.
 
-One loader table, :data:`LOADERS`, joins the per-family tables (``meshes``,
-``clouds``, ``gltf``), the way trimesh's ``exchange`` modules register theirs.
-Everything else — the list of formats in error messages, the CLI's help, the
-HTTP media types and the OpenAPI enum — is built from it.
+One loader table, :data:`LOADERS`, joins each format of
+:data:`pimech.formats.MODEL_FORMATS` with the reader its family registers
+(``meshes``, ``clouds``, ``gltf``), the way trimesh's ``exchange`` modules
+register theirs. Everything else — the list of formats in error messages, the
+CLI's help, the HTTP media types and the OpenAPI enum — is built from that
+table of formats.
 
 Meshes: PLY (ascii/binary), OBJ, STL (ascii/binary), OFF, GLB/glTF (a scene is
 flattened into one mesh, node transforms applied). Point clouds: PLY without
@@ -23,16 +25,18 @@ import numpy as np
 
 from ..errors import FormatError, GeometryError
 from ..files import read_regular
+from ..formats import FORMATS, MEDIA_TYPES, MESH_FORMATS, MODEL_FORMATS
 from ..geometry import Geometry, make_geometry
 from . import clouds, gltf, meshes
 from ._format import FileFormat, RawModel
 
-#: Every readable format, by lower-case file suffix.
-LOADERS: dict[str, FileFormat] = {**meshes.LOADERS, **gltf.LOADERS, **clouds.LOADERS}
-FORMATS: tuple[str, ...] = tuple(LOADERS)
-MESH_FORMATS: tuple[str, ...] = tuple(k for k, v in LOADERS.items() if "mesh" in v.holds)
-#: Media type -> format, for uploads that declare one.
-MEDIA_TYPES: dict[str, str] = {m: k for k, v in LOADERS.items() for m in v.media_types}
+_READERS = {**meshes.READERS, **gltf.READERS, **clouds.READERS}
+if set(_READERS) != set(MODEL_FORMATS):  # a format without its reader, or a reader of no format
+    raise TypeError(f"readers {sorted(_READERS)} do not match the formats {sorted(MODEL_FORMATS)}")
+#: Every readable format, by lower-case file suffix, with its reader.
+LOADERS: dict[str, FileFormat] = {
+    name: FileFormat(fmt.name, fmt.description, fmt.holds, fmt.media_types, _READERS[name])
+    for name, fmt in MODEL_FORMATS.items()}
 
 #: Refuse files larger than this before reading them (2 GiB).
 MAX_FILE_BYTES = 2 * 1024**3

@@ -10,7 +10,7 @@ from typing import Any
 import numpy as np
 
 from ..errors import GeometryError
-from ._format import FileFormat, RawModel
+from ._format import RawModel
 
 #: An NPY header may declare any shape; refuse before allocating beyond this.
 MAX_NPY_POINTS = 50_000_000
@@ -91,8 +91,5 @@ def read_pcd(data: bytes, where: str) -> RawModel:
     return np.asarray(points, dtype=np.float64), None
 
 
-LOADERS = {
-    "pcd": FileFormat("pcd", "Point Cloud Data (ascii or binary)", "point cloud", (), read_pcd),
-    "xyz": FileFormat("xyz", "text, one 'x y z' point per line", "point cloud", (), read_xyz),
-    "npy": FileFormat("npy", "NumPy array of shape (n, 3)", "point cloud", ("application/x-npy",), read_npy),
-}
+#: This family's readers, by format (:data:`pimech.formats.MODEL_FORMATS`).
+READERS = {"pcd": read_pcd, "xyz": read_xyz, "npy": read_npy}

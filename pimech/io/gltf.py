@@ -23,7 +23,7 @@ from numpy.typing import NDArray
 
 from ..errors import GeometryError
 from ..geometry import MAX_FACES, MAX_VERTICES
-from ._format import FileFormat, RawModel
+from ._format import RawModel
 
 _GLB_MAGIC = 0x46546C67
 _CHUNK_JSON = 0x4E4F534A
@@ -285,9 +285,5 @@ def _triangles(idx: NDArray[np.int64], mode: Any) -> NDArray[np.int64] | None:
     return None
 
 
-LOADERS = {
-    "glb": FileFormat("glb", "binary glTF 2.0 (scenes flattened)", "mesh or point cloud",
-                      ("model/gltf-binary",), read_glb),
-    "gltf": FileFormat("gltf", "glTF 2.0 JSON with embedded buffers", "mesh or point cloud",
-                       ("model/gltf+json",), read_gltf),
-}
+#: This family's readers, by format (:data:`pimech.formats.MODEL_FORMATS`).
+READERS = {"glb": read_glb, "gltf": read_gltf}

@@ -14,7 +14,7 @@ from typing import Any
 import numpy as np
 
 from ..errors import GeometryError
-from ._format import FileFormat, RawModel
+from ._format import RawModel
 
 #: An OBJ face index with this many digits does not fit an int64.
 _HUGE_OBJ_INDEX = re.compile(rb"^f[ \t][^\n]*?(?<![\d.])-?\d{19,}", re.MULTILINE)
@@ -85,12 +85,5 @@ def _reader(fmt: str):
     return read
 
 
-LOADERS = {
-    "ply": FileFormat("ply", "Stanford PLY, ascii or binary (mesh, or points without faces)",
-                      "mesh or point cloud", ("model/ply", "application/ply"), _reader("ply")),
-    "obj": FileFormat("obj", "Wavefront OBJ (materials skipped)", "mesh or point cloud",
-                      ("model/obj",), _reader("obj")),
-    "stl": FileFormat("stl", "STL, ascii or binary (welded on load)", "mesh",
-                      ("model/stl", "model/x.stl-binary", "model/x.stl-ascii"), _reader("stl")),
-    "off": FileFormat("off", "Object File Format", "mesh or point cloud", ("model/x-off",), _reader("off")),
-}
+#: This family's readers, by format (:data:`pimech.formats.MODEL_FORMATS`).
+READERS = {fmt: _reader(fmt) for fmt in ("ply", "obj", "stl", "off")}

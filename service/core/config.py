@@ -1,14 +1,26 @@
-"""Service settings: flags of ``pimech serve`` and ``PIMECH_*`` environment variables."""
+"""Service settings, declared from :mod:`pimech_service.core.setting_table`: the flags of ``pimech serve``
+and the ``PIMECH_*`` environment variables."""
 
 from __future__ import annotations
 
-import os
-from typing import Annotated, Literal
+from typing import Annotated, Any, Literal, get_args, get_origin
 
 from pydantic import Field, field_validator
 from pydantic_settings import BaseSettings, NoDecode, SettingsConfigDict
 
-from pimech.cache import default_cache_url
+from .setting_table import SETTINGS
+
+_BY_NAME = {s.name: s for s in SETTINGS}
+
+
+def declared(name: str) -> Any:
+    """The pydantic field of the setting ``name``, from its entry in the table."""
+    setting = _BY_NAME[name]
+    default = setting.default
+    if callable(default):
+        return Field(default_factory=default, description=setting.description, gt=setting.above,
+                     ge=setting.at_least)
+    return Field(default, description=setting.description, gt=setting.above, ge=setting.at_least)
 
 
 class Settings(BaseSettings):
@@ -16,48 +28,27 @@ class Settings(BaseSettings):
 
     model_config = SettingsConfigDict(env_prefix="PIMECH_", extra="ignore")
 
-    host: str = Field("127.0.0.1", description="address to listen on")
-    port: int = Field(8000, description="port to listen on")
-    cache: str = Field(default_factory=default_cache_url,
-                       description="report cache: sqlite:///path (the CLI's own file by default, so the two share "
-                                   "one) or redis://host:port/db (shared by replicas and batch jobs)")
-    cache_max_mb: float | None = Field(1024.0, gt=0, description="reports kept at most, in MB (oldest dropped "
-                                                                   "first; SQLite)")
-    cache_max_age_days: float | None = Field(None, gt=0, description="reports kept at most this many days (both "
-                                                                       "backends)")
-    max_upload_mb: float = Field(256.0, gt=0, description="largest model upload, in MB (decoded)")
-    max_poses: int = Field(1_000_000, gt=0, description="most poses in one request")
-    workers: int = Field(default_factory=lambda: max(1, min(4, os.cpu_count() or 1)), gt=0,
-                         description="analysis worker processes (spawned: Open3D is not fork-safe)")
-    max_queue: int = Field(8, ge=0, description="analyses waiting beyond the running ones before new ones get 503")
-    analysis_timeout_s: float = Field(60.0, gt=0, description="seconds one analysis (or one upload's parsing) may "
-                                                                "take; past it the worker is stopped, the client "
-                                                                "gets 422 and nothing is cached")
-    claim_ttl_s: float = Field(10.0, gt=0, description="seconds a replica's claim on an object lives unless renewed "
-                                                         "(a dead replica blocks an object at most this long)")
-    body_timeout_s: float = Field(30.0, gt=0, description="seconds a request body may send nothing before it is "
-                                                            "answered 408")
-    body_deadline_s: float = Field(600.0, gt=0, description="seconds a whole request body must arrive within")
-    header_timeout_s: float = Field(10.0, gt=0, description="seconds a request's headers must arrive within, or the "
-                                                              "connection is closed")
-    max_connections: int = Field(256, gt=0, description="open connections at most; past it new requests get 503")
-    max_body_memory_mb: float = Field(512.0, gt=0, description="MB all request bodies being received may hold "
-                                                                 "together (at least one largest upload); past it a "
-                                                                 "new chunk gets 503")
-    pose_processes: int = Field(1, gt=0, description="processes that parse, convert and serialise large pose "
-                                                       "batches, off the event loop")
-    retry_after_s: int = Field(5, gt=0, description="seconds a client is told to wait (Retry-After) when the service "
-                                                      "is busy")
-    log_format: Literal["text", "json"] = Field("text", description="log lines: uvicorn's text, or one JSON "
-                                                                    "object per line with the request id and, per "
-                                                                    "request, method, route, status and duration")
-    tokens_file: str | None = Field(None, description="tokens file (`pimech token new` writes it): with it every "
-                                                       "/v1 route needs a bearer token, uploads a write one; read "
-                                                       "again on SIGHUP (default none: open to all)")
-    cors_origins: Annotated[list[str], NoDecode] = Field(
-        default_factory=list, description="an origin (scheme://host[:port]) whose pages may call the service from a "
-                                          "browser; repeat the flag, or separate them by commas in the variable "
-                                          "(default none: no cross-origin access)")
+    host: str = declared("host")
+    port: int = declared("port")
+    cache: str = declared("cache")
+    cache_max_mb: float | None = declared("cache_max_mb")
+    cache_max_age_days: float | None = declared("cache_max_age_days")
+    max_upload_mb: float = declared("max_upload_mb")
+    max_poses: int = declared("max_poses")
+    workers: int = declared("workers")
+    max_queue: int = declared("max_queue")
+    analysis_timeout_s: float = declared("analysis_timeout_s")
+    claim_ttl_s: float = declared("claim_ttl_s")
+    body_timeout_s: float = declared("body_timeout_s")
+    body_deadline_s: float = declared("body_deadline_s")
+    header_timeout_s: float = declared("header_timeout_s")
+    max_connections: int = declared("max_connections")
+    max_body_memory_mb: float = declared("max_body_memory_mb")
+    pose_processes: int = declared("pose_processes")
+    retry_after_s: int = declared("retry_after_s")
+    log_format: Literal["text", "json"] = declared("log_format")
+    tokens_file: str | None = declared("tokens_file")
+    cors_origins: Annotated[list[str], NoDecode] = declared("cors_origins")
 
     @field_validator("cors_origins", mode="before")
     @classmethod
@@ -88,3 +79,24 @@ class Settings(BaseSettings):
     @property
     def cache_max_age_s(self) -> float | None:
         return None if self.cache_max_age_days is None else self.cache_max_age_days * 86400.0
+
+
+def _kind(annotation: Any) -> tuple[type, bool, tuple[str, ...] | None]:
+    """A field's flag type, whether it may be ``None``, and its choices."""
+    args = [a for a in get_args(annotation) if a is not type(None)]
+    if get_origin(annotation) is Literal:
+        return str, False, get_args(annotation)
+    if get_origin(annotation) is Annotated or get_origin(annotation) is list:
+        return list, False, None
+    return (args[0] if args else annotation), type(None) in get_args(annotation), None
+
+
+def _check_table() -> None:
+    """The class declares exactly the table's settings, in its order, of its types and choices."""
+    here = [(name, *_kind(f.annotation)) for name, f in Settings.model_fields.items()]
+    table = [(s.name, s.kind, s.optional, s.choices) for s in SETTINGS]
+    if here != table:
+        raise TypeError(f"Settings declares {here}, the settings table {table}")
+
+
+_check_table()

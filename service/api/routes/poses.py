@@ -13,7 +13,8 @@ from typing import Annotated, Any
 from fastapi import APIRouter, Query, Request, Response
 from fastapi.responses import StreamingResponse
 
-from pimech.labels import FRAMES, REFERENCE_PATTERN, parse_reference
+from pimech.labels import REFERENCE_PATTERN, parse_reference
+from pimech.operations import FRAMES
 from pimech.poseio import Limits
 
 from ...tasks import SERVED_TYPES
