@@ -3,9 +3,13 @@ the service's workers apply the same one."""
 
 from __future__ import annotations
 
+import gc
 import logging
 import multiprocessing
 import os
+import threading
+from collections.abc import Iterator
+from contextlib import contextmanager
 from typing import Any
 
 
@@ -18,6 +22,44 @@ def configure_process() -> None:
     """
     logging.getLogger("trimesh").setLevel(logging.ERROR)
     os.environ.setdefault("NUMBA_THREADING_LAYER_PRIORITY", "omp workqueue tbb")
+
+
+class _CollectionPause:
+    """How many threads hold the collector paused, and whether it ran before the first did."""
+
+    def __init__(self) -> None:
+        self.lock = threading.Lock()
+        self.holders = 0
+        self.was_enabled = False
+
+
+_pause = _CollectionPause()
+
+
+@contextmanager
+def collection_paused() -> Iterator[None]:
+    """The cyclic garbage collector paused while pose records are parsed, converted and written.
+
+    A parsed JSON document is a tree: it holds no cycle to collect, and its
+    hundreds of thousands of dicts and lists make every collection that the
+    conversion's own allocations trigger walk all of them again (about 40 %
+    of a 10,000-record scene's conversion). Reference counting still frees
+    everything; a cycle made meanwhile waits for the next collection. Threads
+    share the pause: the collector runs again when the last of them is done
+    (unless it was off before the first).
+    """
+    with _pause.lock:
+        if _pause.holders == 0:
+            _pause.was_enabled = gc.isenabled()
+            gc.disable()
+        _pause.holders += 1
+    try:
+        yield
+    finally:
+        with _pause.lock:
+            _pause.holders -= 1
+            if _pause.holders == 0 and _pause.was_enabled:
+                gc.enable()
 
 
 #: The variables that size the thread pools of OpenMP (Open3D), BLAS and numba.

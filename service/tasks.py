@@ -23,6 +23,7 @@ from pimech.io import load_bytes
 from pimech.options import AnalysisOptions
 from pimech.poseio import Limits
 from pimech.poseio.records import parse_json
+from pimech.process import collection_paused
 
 
 @dataclass(frozen=True)
@@ -105,6 +106,7 @@ def convert_poses(media_type: str, body: bytes, report: Any, operation: str, fra
     fmt = poseio.format_of_media_type(media_type)
     if fmt is None:
         raise FormatError("poses", f"poses must be one of {', '.join(SERVED_TYPES)}")
-    table = poseio.read_bytes(body, fmt, limits)
-    update = poseio.convert_table(table, report, operation, frame=frame, reference=reference)
-    return poseio.write_as(table, update, fmt), fmt.media_type, table.size
+    with collection_paused():  # a JSON body's records are a tree of containers: nothing to collect
+        table = poseio.read_bytes(body, fmt, limits)
+        update = poseio.convert_table(table, report, operation, frame=frame, reference=reference)
+        return poseio.write_as(table, update, fmt), fmt.media_type, table.size

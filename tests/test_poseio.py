@@ -132,6 +132,50 @@ def test_a_bad_pose_is_named_by_its_row(hexagon, fmt):
     assert info.value.index == 6
 
 
+def test_json_records_odd_object_ids_are_named(hexagon):
+    """Only an obj_id that is a 64-bit integer names an object: a boolean, a float, a string, a
+    null or an integer past 64 bits is an odd id, and a conversion names its record."""
+    fmt = poseio.POSE_FORMATS["json"]
+    r, t = poses(8, seed=5)
+    odd = [True, 1.0, "1", None, 2**63, -(2**63) - 1]
+    recs = [{"cam_R_m2c": a.reshape(9).tolist(), "cam_t_m2c": b.tolist()} for a, b in zip(r, t, strict=True)]
+    for rec, value in zip(recs[1:7], odd, strict=True):
+        rec["obj_id"] = value
+    recs[0]["obj_id"] = 1  # recs[7] names none
+    table = poseio.read_bytes(json.dumps(recs).encode(), fmt)
+    ids = table.object_ids()
+    assert ids.named.tolist() == [True] * 7 + [False]
+    assert ids.odd.tolist() == [False] + [True] * 6 + [False]
+    assert ids.ids[0] == 1
+    with pytest.raises(PoseError, match=r"poses\[1\]: obj_id must be a whole number"):
+        poseio.convert_table(table, hexagon, "to-principal", obj_id=1)
+    every = json.dumps([{**recs[0], "obj_id": 1}, {**recs[1], "obj_id": 2**63}]).encode()
+    assert poseio.read_bytes(every, fmt).object_ids().odd.tolist() == [False, True]  # integers, one too large
+    plain = json.dumps([{**rec, "obj_id": 7 + i} for i, rec in enumerate(recs)]).encode()
+    ids = poseio.read_bytes(plain, fmt).object_ids()
+    assert ids.ids.tolist() == list(range(7, 15)) and ids.named.all() and not ids.odd.any()
+
+
+def test_json_rotations_flat_or_in_rows_mixed(hexagon):
+    """Rotations of 9 numbers and of 3 rows may be mixed in one document; a record of another
+    length, or with a string or a boolean in it, is named."""
+    fmt = poseio.POSE_FORMATS["json"]
+    r, t = poses(6, seed=6)
+    recs = [{"cam_R_m2c": a.tolist() if i % 2 else a.reshape(9).tolist(), "cam_t_m2c": b.tolist()}
+            for i, (a, b) in enumerate(zip(r, t, strict=True))]
+    table = poseio.read_bytes(json.dumps(recs).encode(), fmt)
+    got = table.poses(np.ones(6, bool))
+    np.testing.assert_array_equal(got[0], r)
+    np.testing.assert_array_equal(got[1], t)
+    for bad in ([1.0] * 8, [1.0] * 10, ["1"] * 9, [True] + [0.0] * 8, "123456789", 7):
+        broken = [dict(rec) for rec in recs]
+        broken[4]["cam_R_m2c"] = bad
+        table = poseio.read_bytes(json.dumps(broken).encode(), fmt)
+        with pytest.raises(PoseError, match=r"poses\[4\]") as info:
+            table.poses(np.ones(6, bool))
+        assert info.value.index == 4, bad
+
+
 def test_a_scene_gt_names_image_and_record(hexagon):
     r, t = poses(4, seed=4)
     r[3] = r[3] * 1.1

@@ -10,6 +10,7 @@ from ..bop import object_number
 from ..errors import OptionError
 from ..labels import parse_reference
 from ..operations import FRAMES
+from ..process import collection_paused
 from ..report import lookup
 from . import loaded
 from .common import cache_of, options_of, write_bytes
@@ -27,15 +28,16 @@ def run(args: argparse.Namespace) -> None:
     if target.family != "records" and not args.output:
         raise OptionError("output", f"a {source.name} table is written to a file: give one ending in "
                                     f"{', '.join(_suffixes(source.family))}")
-    table = poseio.read_path(args.input)
-    rows = poseio.select(table, obj_id)  # before the analysis: a wrong object id costs nothing
     options, cache = options_of(args, args.model), cache_of(args)
-    report = lookup(args.model, options, cache)
-    if report is None:  # not cached: only now is the analysis engine loaded
-        report = loaded("analyze", "analyze")(args.model, options=options, cache=cache)
-    update = poseio.convert_table(table, report, args.operation, rows=rows,
-                                  frame=getattr(args, "frame", FRAMES[0]), reference=_reference(args))
-    write_bytes(poseio.write_as(table, update, target, pretty=True), args.output)
+    with collection_paused():  # a JSON file's records are a tree of containers: nothing to collect
+        table = poseio.read_path(args.input)
+        rows = poseio.select(table, obj_id)  # before the analysis: a wrong object id costs nothing
+        report = lookup(args.model, options, cache)
+        if report is None:  # not cached: only now is the analysis engine loaded
+            report = loaded("analyze", "analyze")(args.model, options=options, cache=cache)
+        update = poseio.convert_table(table, report, args.operation, rows=rows,
+                                      frame=getattr(args, "frame", FRAMES[0]), reference=_reference(args))
+        write_bytes(poseio.write_as(table, update, target, pretty=True), args.output)
 
 
 def _reference(args: argparse.Namespace) -> Any:

@@ -36,12 +36,14 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .. import poseio
+from .._accel import expect
 from ..bop import model_files, model_info
 from ..errors import OptionError, OutputError, PoseError, internal_error
 from ..files import read_regular
 from ..operations import FRAMES, OPERATIONS
 from ..poseio import UNLIMITED, Update, records
 from ..poseio.records import RecordsTable
+from ..process import collection_paused
 from .collection import analyze_collection, progress_bar
 from .engine import LocalEngine, open_engine
 from .outputs import check_replaceable, is_complete, refuse_inside, write_owned
@@ -142,7 +144,12 @@ def _objects(table: RecordsTable, reports: dict[int, Any], result: SceneResult) 
 def convert_scene(input_path: str, out_dir: str, reports: dict[int, Any], operation: str, frame: str,
                   resume: bool) -> SceneResult:
     """Convert one ``scene_gt.json`` (a worker task; writes its outputs, then its manifest)."""
-    src, dst = Path(input_path), Path(out_dir)
+    with collection_paused():  # the scene's records are a tree of containers: nothing to collect
+        return _convert_scene(Path(input_path), Path(out_dir), reports, operation, frame, resume)
+
+
+def _convert_scene(src: Path, dst: Path, reports: dict[int, Any], operation: str, frame: str,
+                   resume: bool) -> SceneResult:
     name = f"{src.parent.parent.name}/{src.parent.name}"
     result = SceneResult(name)
     try:
@@ -156,6 +163,7 @@ def convert_scene(input_path: str, out_dir: str, reports: dict[int, Any], operat
         result.skipped, result.passed_through = True, 0
         return result
     update = Update.nothing(table.size, symmetry=operation == "canonicalize")
+    expect(table.size)  # the scene's poses come object by object: all of them compiled
     for obj, rows in objects.items():
         try:
             poseio.convert_rows(table, reports[obj], operation, rows, update, frame=frame)

@@ -10,6 +10,7 @@ another object, is written back as it was read, in the shape it was read.
 from __future__ import annotations
 
 import json
+from itertools import chain
 from typing import Any
 
 import numpy as np
@@ -39,10 +40,13 @@ def pose_arrays(records: list[Any], where: str = "poses", check_booleans: bool =
     """
     n = len(records)
     try:
-        rot = np.asarray([rec[ROTATION_KEY] for rec in records])
-        tra = np.asarray([rec[TRANSLATION_KEY] for rec in records])
-        ok = (rot.dtype.kind in "iuf" and tra.dtype.kind in "iuf" and rot.shape in ((n, 9), (n, 3, 3))
-              and tra.shape in ((n, 3), (n, 3, 1)))
+        rotations = [rec[ROTATION_KEY] for rec in records]
+        translations = [rec[TRANSLATION_KEY] for rec in records]
+        rot, tra = _numbers(rotations, 9), _numbers(translations, 3)
+        if rot is None or tra is None:  # rows of a matrix ([[3], [3], [3]]), or nothing to read
+            rot, tra = np.asarray(rotations), np.asarray(translations)
+        ok = (rot.dtype.kind in "iuf" and tra.dtype.kind in "iuf" and rot.size == 9 * n and tra.size == 3 * n
+              and rot.shape in ((9 * n,), (n, 9), (n, 3, 3)) and tra.shape in ((3 * n,), (n, 3), (n, 3, 1)))
     except (TypeError, ValueError, KeyError, IndexError):
         ok = False
     if ok and check_booleans:
@@ -54,8 +58,23 @@ def pose_arrays(records: list[Any], where: str = "poses", check_booleans: bool =
             if not _record_ok(rec):
                 raise PoseError(f"{where}[{i}]", f"needs {ROTATION_KEY} (9 numbers) and {TRANSLATION_KEY} "
                                                  "(3 numbers)", index=i)
-        raise PoseError(where, "pose records are malformed")
+        # Every record is well formed, in more than one shape (9 numbers, or 3 rows of 3).
+        rot = np.asarray([_flat(rec[ROTATION_KEY]) for rec in records], dtype=np.float64)
+        tra = np.asarray([_flat(rec[TRANSLATION_KEY]) for rec in records], dtype=np.float64)
+    assert rot is not None and tra is not None
     return rot.astype(np.float64).reshape(n, 3, 3), tra.astype(np.float64).reshape(n, 3)
+
+
+def _numbers(values: list[Any], size: int) -> NDArray[Any] | None:
+    """``values``, each a flat list of ``size`` entries, as one flat array (of whatever numpy makes
+    of the entries: the caller checks the kind); ``None`` unless every value has ``size`` entries.
+
+    Flattening first lets numpy read one list of scalars, about twice as fast as a list of lists.
+    """
+    if not values or set(map(len, values)) != {size}:
+        return None
+    flat = np.asarray(list(chain.from_iterable(values)))
+    return flat if flat.shape == (size * len(values),) else None
 
 
 def _flat(value: Any) -> list[Any]:
@@ -125,25 +144,27 @@ class RecordsTable(PoseTable):
         #: A scene_gt.json mapping, whose rows are named by image and record.
         self.scene = not (isinstance(data, list) or "poses" in data)
         self.records = [rec for group in groups.values() for rec in group]
-        # (image, record) of each row, kept for mappings only: a million-pose body needs no
-        # million tuples.
-        self.places = [(image, k) for image, group in groups.items() for k in range(len(group))] if self.scene \
-            else []
         self.size = len(self.records)
-        for i, rec in enumerate(self.records):
-            if not isinstance(rec, dict):
-                raise PoseError(self.locate(i), "every pose record must be a JSON object", index=i)
+        if not all(type(rec) is dict for rec in self.records):  # a JSON parser makes plain dicts
+            i = next(i for i, rec in enumerate(self.records) if not isinstance(rec, dict))
+            raise PoseError(self.locate(i), "every pose record must be a JSON object", index=i)
 
     def _id(self, rec: dict[str, Any]) -> int | None:
         value = rec.get("obj_id")
         return value if type(value) is int and _INT64[0] <= value <= _INT64[1] else None
 
     def object_ids(self) -> ObjectIds:
+        ids = [rec.get("obj_id") for rec in self.records]
+        if set(map(type, ids)) <= {int}:  # every record names an integer, the usual case: one conversion
+            try:
+                return ObjectIds(np.array(ids, dtype=np.int64), np.ones(self.size, bool), np.zeros(self.size, bool))
+            except OverflowError:
+                pass
         named = np.fromiter(("obj_id" in rec for rec in self.records), dtype=bool, count=self.size)
-        found = [self._id(rec) for rec in self.records]  # one pass: None where none or no 64-bit integer
-        ids = np.fromiter((0 if x is None else x for x in found), dtype=np.int64, count=self.size)
+        found = [self._id(rec) for rec in self.records]  # None where none or no 64-bit integer
+        known = np.fromiter((0 if x is None else x for x in found), dtype=np.int64, count=self.size)
         odd = named & np.fromiter((x is None for x in found), dtype=bool, count=self.size)
-        return ObjectIds(ids, named, odd)
+        return ObjectIds(known, named, odd)
 
     def poses(self, rows: NDArray[np.bool_]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         where = np.flatnonzero(rows)
@@ -157,24 +178,38 @@ class RecordsTable(PoseTable):
     def locate(self, row: int) -> str:
         if not self.scene:
             return super().locate(row)
-        image, k = self.places[row]
+        image, k = self._place(row)
         return f"{self.where}: image {image}, record {k}" if self.where else f"image {image}, record {k}"
+
+    def _place(self, row: int) -> tuple[str, int]:
+        """(image, record) of a row of a scene_gt.json mapping (found when asked: a million-pose
+        body needs no million tuples)."""
+        for image, group in self.groups.items():
+            if row < len(group):
+                return image, row
+            row -= len(group)
+        raise IndexError(row)
 
     def symmetries(self, update: Update) -> dict[str, list[Any]]:
         """A ``scene_gt_sym.json``: per record, the applied symmetry, or ``None`` if not converted."""
-        sym: dict[str, list[Any]] = {image: [None] * len(group) for image, group in self.groups.items()}
+        entries: list[Any] = [None] * self.size
         if update.sym_index is not None and update.sym_angle_deg is not None:
             index, angle = update.sym_index.tolist(), update.sym_angle_deg.tolist()
             for i in np.flatnonzero(update.rows).tolist():
-                image, k = self.places[i] if self.scene else ("", i)
-                sym[image][k] = {SYM_INDEX: index[i], SYM_ANGLE: angle[i]}
-        return sym
+                entries[i] = {SYM_INDEX: index[i], SYM_ANGLE: angle[i]}
+        return self._regrouped(entries)
+
+    def _regrouped(self, rows: list[Any]) -> Any:
+        """``rows`` (one per record, in document order) in the document's groups."""
+        out, start = {}, 0
+        for image, group in self.groups.items():
+            out[image], start = rows[start:start + len(group)], start + len(group)
+        return out
 
     def converted(self, update: Update) -> Any:
         """The document with the converted records replaced (copies; the rest as read)."""
-        # Rows of C-contiguous arrays: orjson writes them without Python floats.
-        rot = np.ascontiguousarray(update.rotation.reshape(-1, 9))
-        tra = np.ascontiguousarray(update.translation)
+        # Python lists: orjson writes them faster than numpy rows, and the same digits.
+        rot, tra = update.rotation.reshape(-1, 9).tolist(), update.translation.tolist()
         records = list(self.records)
         symmetric = update.sym_index is not None and update.sym_angle_deg is not None
         index = update.sym_index.tolist() if update.sym_index is not None else []
@@ -188,17 +223,16 @@ class RecordsTable(PoseTable):
             return records
         if not self.scene:
             return {**self.data, "poses": records}
-        out, start = {}, 0
-        for image, group in self.groups.items():
-            out[image], start = records[start:start + len(group)], start + len(group)
-        return out
+        return self._regrouped(records)
 
 
 def read(data: bytes, where: str, limits: Limits) -> RecordsTable:
     """A JSON pose document; more than ``limits.poses`` records is refused before the parse."""
-    count = data.count(f'"{ROTATION_KEY}"'.encode())
-    if limits.poses is not None and count > limits.poses:
-        raise TooLarge(where or "poses", f"{count} poses exceed the limit of {limits.poses}", limit=limits.poses)
+    if limits.poses is not None:
+        count = data.count(f'"{ROTATION_KEY}"'.encode())
+        if count > limits.poses:
+            raise TooLarge(where or "poses", f"{count} poses exceed the limit of {limits.poses}",
+                           limit=limits.poses)
     table = RecordsTable(parse_json(data, where or "poses"), where, b"true" in data or b"false" in data)
     if limits.poses is not None and table.size > limits.poses:
         raise TooLarge(where or "poses", f"{table.size} poses exceed the limit of {limits.poses}",
