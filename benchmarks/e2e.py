@@ -20,6 +20,8 @@ from __future__ import annotations
 import argparse
 import http.client
 import json
+import os
+import resource
 import shutil
 import subprocess
 import sys
@@ -172,7 +174,15 @@ def collection(models: int, folder: Path) -> None:
     for i in range(models):
         v, f = makers[i % len(makers)]()
         write_mesh(v * (20 + i), f, target / f"obj_{i + 1:06d}", "ply")
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
     one, _ = run_cli("models-info", str(target), "--output", str(folder / "mi.json"), "--cache", "off", "--jobs", "1")
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    # One worker is not one core: Open3D's queries run on a thread pool of their own (TBB, which
+    # OMP_NUM_THREADS does not bound). On C cores, W workers can beat one by C / (cores it used).
+    used = (after.ru_utime + after.ru_stime - before.ru_utime - before.ru_stime) / one
+    cores = os.cpu_count() or 1
+    print(f"models-info, 1 local worker: {used:.2f} cores busy on average; 2 workers on {cores} cores can be at most "
+          f"{min(2, cores) / max(used, 1.0):.2f}x faster")
     two, _ = run_cli("models-info", str(target), "--output", str(folder / "mi.json"), "--cache", "off", "--jobs", "2")
     address, procs = dask_cluster(2)
     try:
