@@ -26,6 +26,7 @@ import shutil
 import subprocess
 import sys
 import tempfile
+import time
 from pathlib import Path
 
 import httpx
@@ -117,9 +118,41 @@ def over_http(url: str, object_id: str, n: int, repeats: int, local: float) -> N
         as_httpx = best_of(lambda: with_httpx(arrow), repeats)
         as_json = best_of(lambda: stdlib(records, "application/json"), max(1, repeats // 2))
     lean.close()
+    echo = bare_echo(arrow, repeats)
     line(f"{n} poses as Arrow over HTTP (http.client)", as_arrow, "the pipeline in process", local, 1.5)
+    line("  the same bytes echoed by a bare uvicorn app", echo, "the pipeline in process", local, None)
+    line("  Arrow over HTTP, beyond echo + pipeline", as_arrow - echo - local, "the pipeline in process", local, None)
     line(f"{n} poses as Arrow over HTTP (httpx)", as_httpx, "the pipeline in process", local, 1.5)
     line(f"{n} poses as JSON over HTTP (http.client)", as_json, "Arrow over HTTP", as_arrow, 3.0)
+
+
+def bare_echo(body: bytes, repeats: int) -> float:
+    """``body`` in and out through uvicorn's httptools protocol and nothing else (:mod:`benchmarks.echo`):
+    what any service on this stack pays to move it, before routing, limits or work."""
+    port = free_port()
+    server = subprocess.Popen([sys.executable, "-m", "uvicorn", "benchmarks.echo:app", "--http", "httptools",
+                               "--port", str(port), "--log-level", "warning"], cwd=ROOT)
+    try:
+        for _ in range(300):
+            try:
+                httpx.get(f"http://127.0.0.1:{port}/", timeout=1)
+                break
+            except httpx.HTTPError:
+                time.sleep(0.1)
+        lean = http.client.HTTPConnection("127.0.0.1", port, timeout=300)
+
+        def echo() -> None:
+            lean.request("POST", "/", body=body, headers={"Content-Type": "application/octet-stream"})
+            answer = lean.getresponse()
+            assert len(answer.read()) == len(body)
+
+        echo()
+        took = best_of(echo, repeats)
+        lean.close()
+        return took
+    finally:
+        server.terminate()
+        server.wait()
 
 
 def whole_process(args: list[str], repeats: int) -> float:
