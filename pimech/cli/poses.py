@@ -29,12 +29,14 @@ def run(args: argparse.Namespace) -> None:
         raise OptionError("output", f"a {source.name} table is written to a file: give one ending in "
                                     f"{', '.join(_suffixes(source.family))}")
     options, cache = options_of(args, args.model), cache_of(args)
-    with collection_paused():  # a JSON file's records are a tree of containers: nothing to collect
+    # A JSON file's records are a tree of containers, nothing to collect; an analysis is not.
+    with collection_paused():
         table = poseio.read_path(args.input)
         rows = poseio.select(table, obj_id)  # before the analysis: a wrong object id costs nothing
-        report = lookup(args.model, options, cache)
-        if report is None:  # not cached: only now is the analysis engine loaded
-            report = loaded("analyze", "analyze")(args.model, options=options, cache=cache)
+    report = lookup(args.model, options, cache)
+    if report is None:  # not cached: only now is the analysis engine loaded
+        report = loaded("analyze", "analyze")(args.model, options=options, cache=cache)
+    with collection_paused():
         update = poseio.convert_table(table, report, args.operation, rows=rows,
                                       frame=getattr(args, "frame", FRAMES[0]), reference=_reference(args))
         write_bytes(poseio.write_as(table, update, target, pretty=True), args.output)
