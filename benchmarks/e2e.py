@@ -97,11 +97,13 @@ def over_http(url: str, object_id: str, n: int, repeats: int, local: float) -> N
     host, port = url.removeprefix("http://").split(":")
     lean = http.client.HTTPConnection(host, int(port), timeout=300)
 
-    def stdlib(body: bytes, kind: str) -> None:
+    def stdlib(body: bytes, kind: str, decode: bool = True) -> None:
         lean.request("POST", path, body=body, headers={"Content-Type": kind})
         answer = lean.getresponse()
         data = answer.read()
         assert answer.status == 200, data[:300]
+        if not decode:
+            return
         if kind == ARROW.media_type:
             pa.ipc.open_stream(data).read_all()
         else:
@@ -117,6 +119,7 @@ def over_http(url: str, object_id: str, n: int, repeats: int, local: float) -> N
         as_arrow = best_of(lambda: stdlib(arrow, ARROW.media_type), repeats)
         as_httpx = best_of(lambda: with_httpx(arrow), repeats)
         as_json = best_of(lambda: stdlib(records, "application/json"), max(1, repeats // 2))
+        json_served = best_of(lambda: stdlib(records, "application/json", decode=False), max(1, repeats // 2))
     lean.close()
     echo = bare_echo(arrow, repeats)
     line(f"{n} poses as Arrow over HTTP (http.client)", as_arrow, "the pipeline in process", local, 1.5)
@@ -124,6 +127,7 @@ def over_http(url: str, object_id: str, n: int, repeats: int, local: float) -> N
     line("  Arrow over HTTP, beyond echo + pipeline", as_arrow - echo - local, "the pipeline in process", local, None)
     line(f"{n} poses as Arrow over HTTP (httpx)", as_httpx, "the pipeline in process", local, 1.5)
     line(f"{n} poses as JSON over HTTP (http.client)", as_json, "Arrow over HTTP", as_arrow, 3.0)
+    line("  the same, the answer received but not decoded", json_served, "Arrow over HTTP", as_arrow, None)
 
 
 def bare_echo(body: bytes, repeats: int) -> float:
