@@ -65,6 +65,13 @@ def add_cache_flag(p: argparse.ArgumentParser) -> None:
                         f"or 'off' (default {default_cache_url()})")
 
 
+def add_collection_flags(p: argparse.ArgumentParser) -> None:
+    """What every command over many models takes: the analysis options, where they run, the cache."""
+    add_option_flags(p)
+    add_engine_flags(p)
+    add_cache_flag(p)
+
+
 def add_review_flags(p: argparse.ArgumentParser) -> None:
     p.add_argument("--symmetries", metavar="FILE",
                    help="symmetries a person chose (a models_info.json subset keyed by obj id, e.g. from "
@@ -120,9 +127,7 @@ def add_models_info(sub: Any, name: str, text: str) -> None:
     m = sub.add_parser(name, help=text)
     m.add_argument("models_dir")
     m.add_argument("--output", help="output file (default: stdout)")
-    add_option_flags(m)
-    add_engine_flags(m)
-    add_cache_flag(m)
+    add_collection_flags(m)
     m.add_argument("--keep-going", action="store_true",
                    help="analyse the other models when one fails (list failures, exit 1)")
     add_review_flags(m)
@@ -149,9 +154,7 @@ def add_bop(sub: Any, name: str, text: str) -> None:
     c.add_argument("--resume", action="store_true", help="skip scenes already converted from the same input")
     c.add_argument("--quiet", action="store_true", help="no progress bar")
     add_review_flags(c)
-    add_option_flags(c)
-    add_engine_flags(c)
-    add_cache_flag(c)
+    add_collection_flags(c)
     add_audit(bsub)
 
 
@@ -163,9 +166,7 @@ def add_audit(bsub: Any) -> None:
     a.add_argument("--out", metavar="AUDIT.json", help="write the findings per obj id (default: stdout)")
     a.add_argument("--html", metavar="AUDIT.html", help="write the review page of the disagreements")
     a.add_argument("--strict", action="store_true", help="exit 1 when any object disagrees")
-    add_option_flags(a)
-    add_engine_flags(a)
-    add_cache_flag(a)
+    add_collection_flags(a)
 
 
 def add_review(sub: Any, name: str, text: str) -> None:
@@ -173,9 +174,7 @@ def add_review(sub: Any, name: str, text: str) -> None:
     r.add_argument("models", nargs="+", help="model files or folders of them")
     r.add_argument("--out", required=True, metavar="REVIEW.html", help="the page to write")
     r.add_argument("--all", action="store_true", help="every model, flagged first (default: the flagged ones)")
-    add_option_flags(r)
-    add_engine_flags(r)
-    add_cache_flag(r)
+    add_collection_flags(r)
 
 
 def add_serve(sub: Any, name: str, text: str) -> None:
