@@ -15,13 +15,11 @@ from typing import TYPE_CHECKING, Any
 
 from .errors import OptionError
 from .mass import check_model, default_model
-from .option_table import OPTION_FIELDS, OptionField, OptionSpec, declared, option_fields
+from .option_table import OPTION_FIELDS, OptionSpec, declared
 from .symmetry.given import GivenSymmetries
 
 if TYPE_CHECKING:
     from .geometry import Geometry
-
-__all__ = ["AnalysisOptions", "OptionField", "OptionSpec", "option_fields"]
 
 
 @dataclass(frozen=True)

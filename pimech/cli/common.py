@@ -13,7 +13,8 @@ from ..bop import object_number
 from ..cache import CacheError, default_cache_url, open_cache
 from ..errors import OptionError, PimechError
 from ..files import write_atomic
-from ..options import AnalysisOptions, option_fields
+from ..option_table import option_fields
+from ..options import AnalysisOptions
 from ..symmetry.given import GivenSymmetries
 
 

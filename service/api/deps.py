@@ -16,7 +16,7 @@ from typing import Annotated, Any
 from fastapi import Depends, Path, Query, Request
 
 from pimech.hashing import OBJECT_ID_PATTERN
-from pimech.options import option_fields
+from pimech.option_table import option_fields
 from pimech.report import Report
 
 from ..analysis import Analyzer, AsyncCache
