@@ -138,11 +138,9 @@ def test_json_records_odd_object_ids_are_named(hexagon):
     fmt = poseio.POSE_FORMATS["json"]
     r, t = poses(8, seed=5)
     odd = [True, 1.0, "1", None, 2**63, -(2**63) - 1]
-    recs = [{"cam_R_m2c": a.reshape(9).tolist(), "cam_t_m2c": b.tolist()} for a, b in zip(r, t, strict=True)]
-    for rec, value in zip(recs[1:7], odd, strict=True):
-        rec["obj_id"] = value
-    recs[0]["obj_id"] = 1  # recs[7] names none
-    table = poseio.read_bytes(json.dumps(recs).encode(), fmt)
+    body = encoded(fmt, r, t, [1, *odd])  # the last record names none
+    recs = json.loads(body)
+    table = poseio.read_bytes(body, fmt)
     ids = table.object_ids()
     assert ids.named.tolist() == [True] * 7 + [False]
     assert ids.odd.tolist() == [False] + [True] * 6 + [False]
