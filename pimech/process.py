@@ -66,6 +66,23 @@ def collection_paused() -> Iterator[None]:
 THREAD_VARIABLES = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "NUMBA_NUM_THREADS")
 
 
+def limit_open3d(o3d: Any) -> None:
+    """Bound Open3D's own thread pool (oneTBB, which no variable reaches) to ``OMP_NUM_THREADS``
+    when that is set: in this package's workers (:func:`spawn_context`), in a Dask nanny's
+    workers (which set it to 1) and wherever a user set it.
+
+    Unbounded, each of two workers on two cores runs its raycasting on both and
+    the machine is oversubscribed; one thread costs an analysis no more CPU
+    time in all (13.8 s against 14.3–14.9 s for 24 models here).
+    """
+    try:
+        threads = int(os.environ.get("OMP_NUM_THREADS", ""))
+    except ValueError:  # unset, or not one number (OpenMP also reads lists per nesting level)
+        return
+    if threads >= 1 and o3d.utility.get_max_threads() != threads:
+        o3d.utility.set_max_threads(threads)
+
+
 class _LimitedProcess(multiprocessing.get_context("spawn").Process):  # type: ignore[misc]
     """A spawned process whose interpreter starts with ``threads`` threads per pool."""
 
@@ -98,9 +115,10 @@ class _LimitedContext(type(multiprocessing.get_context("spawn"))):  # type: igno
 def spawn_context(threads: int) -> Any:
     """A spawn context whose children start with ``threads`` threads per pool.
 
-    One analysis keeps ~1.7 cores busy through Open3D, BLAS and numba, yet runs
-    faster on one core; several workers each single-threaded (or ``cores /
-    workers``) are what scales. The limits must be in a child's environment
+    One analysis keeps ~1.4 cores busy through Open3D, BLAS and numba, at no
+    less CPU time in all than on one core; several workers each
+    single-threaded (or ``cores / workers``) are what scales, Open3D's pool
+    included (:func:`limit_open3d` reads the same variable). The limits must be in a child's environment
     before its interpreter starts (BLAS reads them as numpy loads), so they
     are set around each start only: this process's environment is left as it
     was, and limits the user set are kept.

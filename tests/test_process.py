@@ -1,9 +1,15 @@
 """Process-wide settings: the collector's pause is shared by threads and restores what it found."""
 
 import gc
+import os
 import threading
 
-from pimech.process import collection_paused
+import open3d
+import pytest
+
+from pimech.datasets.engine import LocalEngine
+from pimech.process import collection_paused, limit_open3d
+from tests.support.workers import open3d_threads_around_an_oracle
 
 
 def test_collection_pause_restores_the_collector():
@@ -42,3 +48,41 @@ def test_collection_pause_ends_with_the_last_thread():
     other.join(10)
     states.append(gc.isenabled())
     assert states == [False, True]
+
+
+def _open3d_threads_in_a_worker(jobs: int) -> list[tuple[int, int]]:
+    """Open3D's thread limit in each of ``jobs`` local workers, before and after a surface oracle."""
+    engine = LocalEngine(jobs)
+    try:
+        return [result for _, result, error in engine.map_unordered(open3d_threads_around_an_oracle,
+                                                                    [(i, ()) for i in range(jobs)])
+                if error is None]
+    finally:
+        engine.close()
+
+
+@pytest.mark.skipif((os.cpu_count() or 1) < 2, reason="one core: every pool already has one thread")
+def test_workers_bound_open3d_to_their_share_of_the_cores():
+    # OMP_NUM_THREADS does not reach Open3D's pool (oneTBB): unbounded, two workers each run
+    # their queries on every core and oversubscribe the machine.
+    cores = os.cpu_count() or 1
+    found = _open3d_threads_in_a_worker(2)
+    assert len(found) == 2
+    for before, after in found:
+        assert before == cores  # a fresh worker: Open3D's own default
+        assert after == max(1, cores // 2)
+
+
+@pytest.mark.skipif((os.cpu_count() or 1) < 2, reason="one core: every pool already has one thread")
+def test_open3d_follows_omp_num_threads_only_when_it_is_one_number(monkeypatch):
+    cores = os.cpu_count() or 1
+    monkeypatch.setenv("OMP_NUM_THREADS", "4,2")  # OpenMP's per-level list: not ours to read
+    limit_open3d(open3d)
+    assert open3d.utility.get_max_threads() == cores
+    try:
+        monkeypatch.setenv("OMP_NUM_THREADS", "1")
+        limit_open3d(open3d)
+        assert open3d.utility.get_max_threads() == 1
+    finally:
+        open3d.utility.set_max_threads(0)  # this test process's default again
+    assert open3d.utility.get_max_threads() == cores

@@ -31,6 +31,7 @@ from scipy.spatial import cKDTree
 
 from ..geometry import Geometry
 from ..normalize import edge_defects, signed_volume
+from ..process import limit_open3d
 from ..thresholds import thresholds
 
 #: Bytes of query results an oracle remembers (one model's runs need ~10-40 MB).
@@ -101,6 +102,7 @@ class SurfaceOracle:
         import open3d
 
         o3d: Any = open3d
+        limit_open3d(o3d)
         self._o3d = o3d
         self.centre = np.asarray(centre, dtype=np.float64)
         local = geometry.vertices - self.centre
