@@ -147,6 +147,29 @@ def test_canonical_pa_frame_labels_express_the_model_frame_ones(dataset, convert
                 np.testing.assert_allclose(rb["cam_t_m2c"], np.asarray(ra["cam_t_m2c"]) - r @ c, atol=1e-8)
 
 
+#: What a conversion whose models all come from the cache has no use for: the analysis and its
+#: geometry libraries, the review page's, and the compiled kernels (a few scenes never pay their load).
+NOT_FOR_A_CACHED_CONVERSION = ("open3d", "trimesh", "plotly", "scipy", "numba", "fast_simplification",
+                               "pimech.analysis", "pimech._kernels", "pimech.view.review")
+
+
+def test_a_dataset_whose_models_are_cached_converts_without_loading_the_analysis(dataset, tmp_path):
+    cache = f"sqlite:///{tmp_path / 'c.sqlite3'}"
+    args = ["bop", "convert", str(dataset), "OUT", "--to", "canonical", "--jobs", "1", "--cache", cache, "--quiet"]
+    first = run(*[str(tmp_path / "first") if a == "OUT" else a for a in args])
+    assert first[0] == 0, first[2]
+    probe = ("import sys, runpy; sys.argv = ['pimech', *sys.argv[1:]]\n"
+             "try:\n    runpy.run_module('pimech.cli', run_name='__main__')\n"
+             "except SystemExit as exc:\n    assert not exc.code, exc.code\n"
+             f"unused = {set(NOT_FOR_A_CACHED_CONVERSION)!r}\n"
+             "sys.stderr.write('LOADED ' + ','.join(sorted(set(sys.modules) & unused)))\n")
+    proc = subprocess.run([sys.executable, "-c", probe, *[str(tmp_path / "again") if a == "OUT" else a for a in args]],
+                          capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stderr.strip().splitlines()[-1] == "LOADED", proc.stderr
+    assert tree(tmp_path / "again") == tree(tmp_path / "first")  # the same output as the run that analysed
+
+
 def test_bad_scenes_and_models_are_listed_and_do_not_stop_the_others(tmp_path):
     ds = write_dataset(tmp_path / "ds", splits={"test": 3})
     (ds / "test" / "000000" / "scene_gt.json").write_text("{broken")

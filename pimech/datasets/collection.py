@@ -18,21 +18,17 @@ from pathlib import Path
 from typing import Any
 
 from .. import store
-from ..analysis import analyze_geometry
 from ..bop import model_files, model_info
 from ..cache import ReportCache
 from ..errors import PimechError, internal_error
-from ..io import load_bytes, read_file
+from ..io import read_file
 from ..options import AnalysisOptions
 from ..report import Report
 from ..symmetry.given import GivenSymmetries, override_for
-from .engine import Engine, LocalEngine
+from .engine import Engine, LocalEngine, NamedTask
 
-
-def analyze_bytes(data: bytes, fmt: str, name: str, options: AnalysisOptions, alias: str) -> store.Stored:
-    """Worker task: the cache entries of one model file's bytes."""
-    geometry = load_bytes(data, fmt, name)
-    return store.stored(geometry, analyze_geometry(geometry, options), alias)
+#: The worker task: loaded where a model is analysed, never by a run served from the cache.
+ANALYZE_BYTES = NamedTask("pimech.datasets.analysis_task", "analyze_bytes")
 
 
 @dataclass
@@ -112,7 +108,7 @@ def analyze_collection(files: list[tuple[int, Path]], options: AnalysisOptions, 
             yield (number, path), (data, fmt, str(path), opts, alias)
 
     try:
-        for (number, path), entry, error in engine.map_unordered(analyze_bytes, pending()):
+        for (number, path), entry, error in engine.map_unordered(ANALYZE_BYTES, pending()):
             if error is not None:
                 fail(path, _describe(error))
                 continue

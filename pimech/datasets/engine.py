@@ -9,8 +9,10 @@ their input bytes, so Dask workers need no shared filesystem.
 from __future__ import annotations
 
 import concurrent.futures
+import importlib
 import os
 from collections.abc import Callable, Iterable, Iterator
+from dataclasses import dataclass
 from typing import Any, Protocol
 
 from ..errors import OptionError
@@ -18,6 +20,19 @@ from ..process import configure_process, spawn_context
 
 #: How long a scheduler may take to answer before it counts as unreachable.
 CONNECT_TIMEOUT_S = 20.0
+
+
+@dataclass(frozen=True)
+class NamedTask:
+    """A module-level function named by its module, loaded where it runs: in a worker, or in
+    this process when the engine runs tasks here (one job). Whoever only submits it, or
+    submits nothing because every answer was cached, never loads that module."""
+
+    module: str
+    function: str
+
+    def __call__(self, *args: Any) -> Any:
+        return getattr(importlib.import_module(self.module), self.function)(*args)
 
 
 class Engine(Protocol):
