@@ -25,7 +25,7 @@ if TYPE_CHECKING:
     from .formats import FORMATS
     from .geometry import Geometry
     from .io import load
-    from .labels import convert
+    from .labels import convert, load_kernels
     from .operations import OPERATIONS
     from .option_table import MASS_MODELS
     from .options import AnalysisOptions
@@ -38,7 +38,7 @@ if TYPE_CHECKING:
 EXPORTS = {
     "Geometry": "geometry", "FORMATS": "formats", "load": "io", "OPERATIONS": "operations", "convert": "labels",
     "MASS_MODELS": "option_table", "AnalysisOptions": "options", "Report": "report", "analyze": "analysis",
-    "GROUP_TYPES": "symmetry", "SymmetryGroup": "symmetry",
+    "GROUP_TYPES": "symmetry", "SymmetryGroup": "symmetry", "load_kernels": "labels",
 }
 
 
@@ -78,5 +78,6 @@ __all__ = [
     "analyze",
     "convert",
     "load",
+    "load_kernels",
     "thresholds",
 ]

@@ -1,10 +1,15 @@
-"""The compiled kernels (:mod:`pimech._kernels`), for batches large enough to pay for them.
+"""The compiled kernels (:mod:`pimech._kernels`), for work large enough to pay for them.
 
-numba takes about a second to import and to load its cached kernels. A call on
-a few poses (a CLI run, one annotation) must not pay that, so the kernels are
-loaded here, on the first batch of :data:`COMPILED_MIN_POSES` poses or more
-(or when a caller :func:`expect` s as many in smaller batches): the package's
-one deliberate late import. Until then numpy converts.
+Loading numba and its cached kernels takes 0.7–1.1 s in a fresh process here
+(numba's import, which loads SciPy's BLAS, then each kernel's cached code on
+its first call), while a compiled conversion saves 0.8–1.3 µs per pose over
+numpy's (1M poses: 56 against 853 ms to change frame, 138 against 1472 ms to
+canonicalise). A process that may end soon (a CLI run, a script, one scene of
+``bop convert``) must not pay that for less than it saves, so the kernels load
+once this process has converted :data:`COMPILED_MIN_POSES` poses in all, in
+batches of any size; until then numpy converts. A long-lived process (the
+service, a notebook) calls :func:`preload` instead: the package's one
+deliberate late import.
 """
 
 from __future__ import annotations
@@ -12,14 +17,17 @@ from __future__ import annotations
 import importlib
 from types import ModuleType
 
-#: Batches from this size on load the kernels: past it the load (about 0.4 s over numpy's
-#: import) is paid back within a few batches.
-COMPILED_MIN_POSES = 4096
+#: Poses converted in this process, in all, past which the kernels load: about where the
+#: load (0.7–1.1 s) is paid back by what they save (0.8–1.3 µs per pose).
+COMPILED_MIN_POSES = 1_000_000
 #: Once loaded, batches from this size on run compiled: numpy's chain of calls costs tens of
 #: microseconds per batch, a compiled call a few.
 LOADED_MIN_POSES = 64
 
 _loaded: list[ModuleType] = []
+#: Poses this process has asked about while the kernels were not loaded (the GIL keeps it
+#: close enough: one pose more or less changes nothing).
+_seen = [0]
 
 
 def _load() -> ModuleType | None:
@@ -28,15 +36,24 @@ def _load() -> ModuleType | None:
     return _loaded[0] if _loaded[0].AVAILABLE else None
 
 
+def _count(poses: int) -> None:
+    """Count ``poses`` to convert; load the kernels once the process's total pays for them."""
+    if not _loaded:
+        _seen[0] += poses
+        if _seen[0] >= COMPILED_MIN_POSES:
+            _load()
+
+
 def kernels(poses: int) -> ModuleType | None:
-    """The kernels module for a batch of ``poses``, or ``None`` (small batch, or no numba)."""
-    if poses < LOADED_MIN_POSES or (poses < COMPILED_MIN_POSES and not _loaded):
+    """The kernels module for a batch of ``poses``, or ``None`` (small batch, not yet paid
+    for, or no numba)."""
+    _count(poses)
+    if poses < LOADED_MIN_POSES or not _loaded:
         return None
     return _load()
 
 
-def expect(poses: int) -> None:
-    """Load the kernels now if ``poses`` poses are coming in batches of any size (a scene
-    converted object by object), so that every batch of them runs compiled."""
-    if poses >= COMPILED_MIN_POSES:
-        _load()
+def preload() -> None:
+    """Load the kernels now, for a long-lived process: every batch of
+    :data:`LOADED_MIN_POSES` poses or more then runs compiled."""
+    _load()

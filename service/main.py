@@ -13,6 +13,7 @@ from fastapi.middleware.cors import CORSMiddleware
 
 from pimech import __version__
 from pimech.cache import open_cache
+from pimech.labels import load_kernels
 
 from .analysis import Analyzer, AsyncCache
 from .api import problems
@@ -66,7 +67,9 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         analyzer = Analyzer(settings, cache)
         app.state.cache, app.state.analyzer = cache, analyzer
         app.state.converter = Converter(settings.pose_processes, settings.max_queue)
-        await analyzer.start()
+        # A server lives long: its compiled conversions load while the analysis workers start,
+        # so that from the first request every batch of poses takes the same (compiled) path.
+        await asyncio.gather(analyzer.start(), asyncio.to_thread(load_kernels))
         hangup = tokens.enabled and reload_on_hangup(tokens)
         if not tokens.enabled:
             log.warning("no tokens file: anyone who reaches this port can upload models (see --tokens-file)")

@@ -23,6 +23,7 @@ from dataclasses import dataclass
 from multiprocessing.connection import Connection
 from typing import Any
 
+from pimech.labels import load_kernels
 from pimech.poseio import POSE_FORMATS
 from pimech.process import configure_process, spawn_context
 
@@ -247,6 +248,7 @@ def _converter_init(parent: int) -> None:
     _die_with_parent(parent)
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     configure_process()
+    load_kernels()  # the server's path: a large JSON body gets the bits a binary one gets
 
 
 class Converter:

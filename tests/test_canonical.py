@@ -9,7 +9,7 @@ from scipy.spatial import cKDTree
 from scipy.spatial.transform import Rotation
 
 import pimech
-from pimech._accel import COMPILED_MIN_POSES
+from pimech._accel import LOADED_MIN_POSES, preload
 from pimech.canonical import canonicalize
 from pimech.rotations import axis_angle
 from pimech.symmetry import group_order, name_of, standard_group
@@ -142,8 +142,9 @@ def test_compiled_kernel_matches_numpy_path(name, monkeypatch):
     if not _kernels.AVAILABLE:
         pytest.skip("numba not installed")
     discrete, axes = GROUPS[name]
+    preload()
     rng = np.random.default_rng(9)
-    r = Rotation.random(COMPILED_MIN_POSES + 10, random_state=rng).as_matrix()
+    r = Rotation.random(LOADED_MIN_POSES + 4096, random_state=rng).as_matrix()
     ref = Rotation.random(random_state=rng).as_matrix()
     for reference in (None, ref):
         fast = canonicalize(r, discrete, axes, reference)
@@ -156,8 +157,8 @@ def test_compiled_kernel_matches_numpy_path(name, monkeypatch):
 
 
 def test_compiled_kernel_rejects_bad_rotations():
-
-    r = Rotation.random(COMPILED_MIN_POSES + 5, random_state=np.random.default_rng(1)).as_matrix()
+    preload()
+    r = Rotation.random(4101, random_state=np.random.default_rng(1)).as_matrix()
     r[4000, 0, 0] = np.nan
     with pytest.raises(pimech.PoseError, match=r"poses\[4000\]: rotation has a non-finite"):
         canonicalize(r, *GROUPS["D7"])

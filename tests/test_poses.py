@@ -1,10 +1,14 @@
 """Pose conversion: round trips, the camera-frame identity, validation."""
 
+import subprocess
+import sys
+
 import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
 import pimech
+from pimech import _kernels
 from tests.support import shapes
 
 
@@ -88,8 +92,9 @@ def test_the_compiled_frame_change_equals_numpy_and_names_the_same_bad_pose(repo
 
     if not _kernels.AVAILABLE:
         pytest.skip("numba not installed")
+    _accel.preload()
     report, _ = report_and_points
-    n = _accel.COMPILED_MIN_POSES + 7
+    n = 4103  # past the bad poses below, and past the size that runs compiled once loaded
     r, t = random_poses(n, seed=5)
     change = poses.to_original if inverse else poses.to_principal
     fast = change(r.reshape(n, 9), t, report.rotation, report.origin)
@@ -114,3 +119,27 @@ def test_the_compiled_frame_change_equals_numpy_and_names_the_same_bad_pose(repo
         monkeypatch.setattr(_kernels, "AVAILABLE", available)
         with pytest.raises(pimech.PoseError, match=r"poses\[3000\]: the converted pose is not finite"):
             pimech.labels._finite(pimech.labels.Converted(*change(rf, far, np.eye(3), np.full(3, 1e308))))
+
+
+def test_the_kernels_load_once_the_process_has_converted_enough_poses_in_all():
+    """A short run never pays numba's load for less than it saves; batches of any size add up."""
+    probe = (
+        "import sys\n"
+        "import numpy as np\n"
+        "from pimech import _accel, poses\n"
+        "r, t = np.tile(np.eye(3), (10_000, 1, 1)), np.zeros((10_000, 3))\n"
+        "for _ in range(10):\n"
+        "    poses.to_principal(r, t, np.eye(3), np.zeros(3))\n"
+        "print('numba' in sys.modules)\n"
+        "_accel.COMPILED_MIN_POSES = 250_000\n"
+        "for _ in range(15):\n"
+        "    poses.to_principal(r, t, np.eye(3), np.zeros(3))\n"
+        "    print('numba' in sys.modules)\n"
+        "print(_accel.kernels(_accel.LOADED_MIN_POSES) is not None, _accel.kernels(_accel.LOADED_MIN_POSES - 1))\n")
+    out = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, timeout=300)
+    assert out.returncode == 0, out.stderr
+    lines = out.stdout.split("\n")
+    assert lines[0] == "False"  # 100k poses: numpy all along
+    # 100k before, then 10k per batch: the 15th batch reaches 250k and loads the kernels.
+    assert lines[1:16] == ["False"] * 14 + ["True"]
+    assert lines[16] == ("True None" if _kernels.AVAILABLE else "False None")

@@ -36,7 +36,6 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .. import poseio
-from .._accel import expect
 from ..bop import model_files, model_info
 from ..errors import OptionError, OutputError, PoseError, internal_error
 from ..files import read_regular
@@ -163,7 +162,6 @@ def _convert_scene(src: Path, dst: Path, reports: dict[int, Any], operation: str
         result.skipped, result.passed_through = True, 0
         return result
     update = Update.nothing(table.size, symmetry=operation == "canonicalize")
-    expect(table.size)  # the scene's poses come object by object: all of them compiled
     for obj, rows in objects.items():
         try:
             poseio.convert_rows(table, reports[obj], operation, rows, update, frame=frame)
