@@ -6,7 +6,8 @@
   HTTP against Arrow over HTTP;
 * the command line's start (``pimech --help``, a subcommand's ``--help``, ``pimech poses`` on a
   cached report with one pose) against an empty interpreter, by a whole-process timer;
-* ``bop convert`` (models already in the cache) against the orjson parse of the same files;
+* ``bop convert`` (models already in the cache) against the orjson parse of the same files,
+  one at a time;
 * ``models-info`` with 2 local workers, and on a 2-worker Dask cluster, against 1 worker.
 
     python -m benchmarks.e2e [--poses 100000] [--repeats 5] [--records 300000] [--models 24] [--calls-only]
@@ -41,6 +42,8 @@ from benchmarks.service import start_server
 from pimech import poseio
 from pimech.analysis import analyze
 from pimech.client import poses_stream
+from pimech.labels import load_kernels
+from pimech.process import collection_paused
 from pimech.report import Report
 from tests.support import shapes
 from tests.support.bop_dataset import write_dataset
@@ -80,7 +83,8 @@ def pipeline(report: Report, n: int, repeats: int) -> float:
     other = Rotation.random(random_state=np.random.default_rng(1)).as_matrix()
     floor = best_of(lambda: np.matmul(r, other), repeats)
     body = poses_stream(r, t)
-    in_process(report, body)  # compiled kernels loaded and warm
+    load_kernels()  # a long-lived process, as the service is: the compiled conversions loaded
+    in_process(report, body)  # and warm
     took = best_of(lambda: in_process(report, body), repeats)
     line(f"{n} poses Arrow -> canonicalize -> Arrow, in process", took, "one batch matmul", floor, 2.0)
     return took
@@ -183,13 +187,22 @@ def command_line(repeats: int, model: Path, cache: str) -> None:
     line("pimech poses canonicalize, cached report, 1 pose", took, "python -c pass", empty, None, 0.5)
 
 
+def parse_one_at_a_time(files: list[Path]) -> None:
+    """Each file read and parsed, then dropped, with the cyclic collector paused: as a conversion
+    holds one scene at a time. Holding every parsed file at once, with the collector running,
+    takes about twice as long (each collection walks the files parsed before), a floor too lenient."""
+    with collection_paused():
+        for f in files:
+            orjson.loads(f.read_bytes())
+
+
 def bop_convert(records: int, scenes: int, folder: Path) -> None:
     """``bop convert`` with the models already in the cache, against the orjson parse of the same files."""
     per_image = 10
     dataset = write_dataset(folder / "ds", splits={"train_pbr": scenes}, images=max(1, records // (scenes * per_image)),
                             per_image=per_image, unknown=None)
     files = sorted(dataset.glob("*/*/scene_gt.json"))
-    parse = best_of(lambda: [orjson.loads(f.read_bytes()) for f in files], 3)
+    parse = best_of(lambda: parse_one_at_a_time(files), 3)
     cache = f"sqlite:///{folder}/bop.sqlite3"
     run_cli("bop", "convert", str(dataset), str(folder / "warm"), "--to", "canonical", "--jobs", "1", "--cache",
             cache, "--quiet")  # every model analysed once, into the cache
