@@ -22,12 +22,14 @@ ARG SOURCE_DIGEST=""
 LABEL org.opencontainers.image.title="pimech" org.opencontainers.image.licenses="MIT" \
       io.pimech.source-digest="${SOURCE_DIGEST}"
 ENV DEBIAN_FRONTEND=noninteractive PYTHONDONTWRITEBYTECODE=1 PYTHONUNBUFFERED=1 \
-    PIP_NO_CACHE_DIR=1 PIP_DISABLE_PIP_VERSION_CHECK=1
+    PIP_NO_CACHE_DIR=1 PIP_DISABLE_PIP_VERSION_CHECK=1 NUMBA_CACHE_DIR=/opt/pimech-numba
 
 # The very set-up the README's commands run (system packages, venv, pip), on a
 # copy of the sources that is deleted in the same step: the image keeps the
 # installed venv and no sources, build trees, pip or apt caches. Only the
-# service's runtime extras; Open3D's CPU-only wheel (no CUDA: 321 MB, not 907 MB).
+# service's runtime extras; Open3D's CPU-only wheel (no CUDA: 321 MB, not 907 MB). numba's
+# compiled kernels and JSON scanner go into NUMBA_CACHE_DIR, owned by the service's user: a
+# container starts on them, and does not compile them on its first start.
 RUN --mount=type=bind,target=/mnt/pimech-src --mount=type=secret,id=pip_cert,required=false \
     set -eu; echo "sources ${SOURCE_DIGEST:-unknown}"; \
     if [ -z "${PIP_CERT}" ]; then unset PIP_CERT; fi; \
@@ -41,6 +43,7 @@ RUN --mount=type=bind,target=/mnt/pimech-src --mount=type=secret,id=pip_cert,req
     rm -rf /tmp/pimech-build /opt/pimech/.pimech-installed /root/.cache /var/lib/apt/lists/* \
         /var/cache/debconf/*-old /var/log/apt /var/log/dpkg.log /usr/share/doc /usr/share/man /usr/share/info; \
     useradd --system --uid 10001 --user-group --home-dir /var/lib/pimech --create-home pimech; \
+    mkdir -p /opt/pimech-numba; chown -R pimech:pimech /opt/pimech-numba; \
     /opt/pimech/bin/python -c "import open3d, pimech, pimech_service.main"
 
 USER pimech

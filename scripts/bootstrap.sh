@@ -89,5 +89,9 @@ PY
     fi
     touch "$stamp"
 fi
+# numba compiles pimech's kernels and JSON scanner once per install (tens of seconds), into its
+# cache: here, not in the first service start or the first large conversion. A no-op when cached.
+"$venv/bin/python" -c "from pimech import poseio; poseio.load_kernels()" 2>/dev/null \
+    || echo "bootstrap: numba's kernels not compiled now (they compile on first use)" >&2
 case "$venv" in /*) ;; *) venv="$PWD/$venv" ;; esac
 export PATH="$venv/bin:$PATH"
