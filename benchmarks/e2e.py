@@ -42,7 +42,6 @@ from benchmarks.service import start_server
 from pimech import poseio
 from pimech.analysis import analyze
 from pimech.client import poses_stream
-from pimech.labels import load_kernels
 from pimech.process import collection_paused
 from pimech.report import Report
 from tests.support import shapes
@@ -83,7 +82,7 @@ def pipeline(report: Report, n: int, repeats: int) -> float:
     other = Rotation.random(random_state=np.random.default_rng(1)).as_matrix()
     floor = best_of(lambda: np.matmul(r, other), repeats)
     body = poses_stream(r, t)
-    load_kernels()  # a long-lived process, as the service is: the compiled conversions loaded
+    poseio.load_kernels()  # a long-lived process, as the service is: the compiled conversions loaded
     in_process(report, body)  # and warm
     took = best_of(lambda: in_process(report, body), repeats)
     line(f"{n} poses Arrow -> canonicalize -> Arrow, in process", took, "one batch matmul", floor, 2.0)

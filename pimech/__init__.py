@@ -25,10 +25,11 @@ if TYPE_CHECKING:
     from .formats import FORMATS
     from .geometry import Geometry
     from .io import load
-    from .labels import convert, load_kernels
+    from .labels import convert
     from .operations import OPERATIONS
     from .option_table import MASS_MODELS
     from .options import AnalysisOptions
+    from .poseio import load_kernels
     from .report import Report
     from .symmetry import GROUP_TYPES, SymmetryGroup
 
@@ -38,7 +39,7 @@ if TYPE_CHECKING:
 EXPORTS = {
     "Geometry": "geometry", "FORMATS": "formats", "load": "io", "OPERATIONS": "operations", "convert": "labels",
     "MASS_MODELS": "option_table", "AnalysisOptions": "options", "Report": "report", "analyze": "analysis",
-    "GROUP_TYPES": "symmetry", "SymmetryGroup": "symmetry", "load_kernels": "labels",
+    "GROUP_TYPES": "symmetry", "SymmetryGroup": "symmetry", "load_kernels": "poseio",
 }
 
 

@@ -24,6 +24,14 @@ COMPILED_MIN_POSES = 1_000_000
 #: microseconds per batch, a compiled call a few.
 LOADED_MIN_POSES = 64
 
+#: JSON pose text that ``bop convert``'s scenes must total for its workers to load the kernels
+#: and the compiled scanner. Both save about 15 ms per MB of scenes, while loading them costs a
+#: process 1–1.5 s. The decision is on the whole run, so that every worker takes the same path
+#: whatever ``--jobs`` is, and a resumed run writes the bits an uninterrupted one does. 256 MB
+#: pays at up to two jobs per 256 MB. Measured on 93 MB: 8 % faster with 1 job, 30 % slower
+#: with 2, so such a run stays on numpy.
+COMPILED_MIN_JSON_BYTES = 256 << 20
+
 _loaded: list[ModuleType] = []
 #: Poses this process has asked about while the kernels were not loaded (the GIL keeps it
 #: close enough: one pose more or less changes nothing).
@@ -33,6 +41,7 @@ _seen = [0]
 def _load() -> ModuleType | None:
     if not _loaded:
         _loaded.append(importlib.import_module("pimech._kernels"))
+        _loaded.append(importlib.import_module("pimech._jsonscan"))
     return _loaded[0] if _loaded[0].AVAILABLE else None
 
 
@@ -53,7 +62,20 @@ def kernels(poses: int) -> ModuleType | None:
     return _load()
 
 
+def expect_json(size: int) -> None:
+    """Load the kernels now if this process is about to read ``size`` bytes of JSON poses,
+    enough to pay for them."""
+    if size >= COMPILED_MIN_JSON_BYTES:
+        _load()
+
+
 def preload() -> None:
     """Load the kernels now, for a long-lived process: every batch of
     :data:`LOADED_MIN_POSES` poses or more then runs compiled."""
     _load()
+
+
+def scanner() -> ModuleType | None:
+    """The compiled JSON scanner (:mod:`pimech._jsonscan`) once the kernels are loaded: it pays
+    in the processes they pay in; ``None`` before, or without numba."""
+    return _loaded[1] if _loaded and _loaded[1].AVAILABLE else None

@@ -26,7 +26,6 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from . import poses
-from ._accel import preload
 from .canonical import canonicalize
 from .errors import OptionError, PoseError
 from .operations import FRAMES, OPERATIONS
@@ -112,14 +111,6 @@ def check_operation(operation: str, frame: str = "principal", reference: object 
         raise OptionError("frame", f"must be one of {', '.join(FRAMES)}, got {frame!r}")
     if reference is not None and operation != "canonicalize":
         raise OptionError("reference", f"applies to canonicalize only, not to {operation}")
-
-
-def load_kernels() -> None:
-    """Load the compiled conversions now (0.7–1.1 s), for a process that lives long enough
-    to convert many batches (a service, a notebook): from then on every batch of 64 poses
-    or more runs compiled. Without it they load by themselves once this process has
-    converted a million poses, where they have paid for their load."""
-    preload()
 
 
 def convert(report: HasPoseFrame | PoseFrame, operation: str, rotation: ArrayLike, translation: ArrayLike, *,

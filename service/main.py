@@ -13,7 +13,7 @@ from fastapi.middleware.cors import CORSMiddleware
 
 from pimech import __version__
 from pimech.cache import open_cache
-from pimech.labels import load_kernels
+from pimech.poseio import load_kernels
 
 from .analysis import Analyzer, AsyncCache
 from .api import problems

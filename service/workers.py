@@ -23,8 +23,7 @@ from dataclasses import dataclass
 from multiprocessing.connection import Connection
 from typing import Any
 
-from pimech.labels import load_kernels
-from pimech.poseio import POSE_FORMATS
+from pimech.poseio import POSE_FORMATS, load_kernels
 from pimech.process import configure_process, spawn_context
 
 from .tasks import Upload, analyze, convert_poses, identify

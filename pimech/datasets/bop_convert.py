@@ -23,6 +23,7 @@ models, and no file the run did not write is replaced.
 
 from __future__ import annotations
 
+import contextlib
 import fcntl
 import hashlib
 import json
@@ -36,12 +37,13 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .. import poseio
+from .._accel import expect_json
 from ..bop import model_files, model_info
 from ..errors import OptionError, OutputError, PoseError, internal_error
 from ..files import read_regular
 from ..operations import FRAMES, OPERATIONS
 from ..poseio import UNLIMITED, Update, records
-from ..poseio.records import RecordsTable
+from ..poseio.records import JsonTable
 from ..process import collection_paused
 from .collection import analyze_collection, progress_bar
 from .engine import LocalEngine, open_engine
@@ -121,7 +123,7 @@ def _manifest(digest: str, models: dict[str, str], operation: str, frame: str) -
     return {"input_sha256": digest, "models": models, "to": operation, "frame": frame}
 
 
-def _read_scene(src: Path, name: str) -> tuple[RecordsTable, str]:
+def _read_scene(src: Path, name: str) -> tuple[JsonTable, str]:
     """The scene's records and the input's hash; a ``PoseError`` names what is wrong."""
     raw = read_regular(src, poseio.MAX_FILE_BYTES, f"{name}/{SCENE_GT}", error=PoseError)
     table = records.read(raw, f"{name}/{SCENE_GT}", UNLIMITED)
@@ -130,7 +132,7 @@ def _read_scene(src: Path, name: str) -> tuple[RecordsTable, str]:
     return table, hashlib.sha256(raw).hexdigest()
 
 
-def _objects(table: RecordsTable, reports: dict[int, Any], result: SceneResult) -> dict[int, NDArray[np.bool_]]:
+def _objects(table: JsonTable, reports: dict[int, Any], result: SceneResult) -> dict[int, NDArray[np.bool_]]:
     """The rows of each known object; every other record passes through (and is counted)."""
     rows = table.object_ids()
     ids, named, odd = rows.ids, rows.named, rows.odd
@@ -141,8 +143,13 @@ def _objects(table: RecordsTable, reports: dict[int, Any], result: SceneResult) 
 
 
 def convert_scene(input_path: str, out_dir: str, reports: dict[int, Any], operation: str, frame: str,
-                  resume: bool) -> SceneResult:
-    """Convert one ``scene_gt.json`` (a worker task; writes its outputs, then its manifest)."""
+                  resume: bool, expected_json: int) -> SceneResult:
+    """Convert one ``scene_gt.json`` (a worker task; writes its outputs, then its manifest).
+
+    ``expected_json``: the bytes of all the run's scenes, which decide whether the compiled
+    scanner and kernels load (in every worker alike: their answers differ from numpy's in
+    the last bits, and the same run must not depend on ``--jobs``)."""
+    expect_json(expected_json)
     with collection_paused():  # the scene's records are a tree of containers: nothing to collect
         return _convert_scene(Path(input_path), Path(out_dir), reports, operation, frame, resume)
 
@@ -247,11 +254,20 @@ def _write_models_info(output: Path, reports: dict[int, Any]) -> None:
     write_owned(output, RUN_MANIFEST, {"written_by": "pimech bop convert"}, {MODELS_INFO: info, FRAMES_FILE: frames})
 
 
-def _convert_scenes(work: Any, jobs: int | None, summary: ConvertSummary, progress: bool, started: float) -> None:
+def _scene_bytes(dataset: Path, scenes: list[tuple[str, str]]) -> int:
+    """The bytes of the scenes' ``scene_gt.json`` files (those that can be read)."""
+    total = 0
+    for split, scene in scenes:
+        with contextlib.suppress(OSError):
+            total += os.stat(dataset / split / scene / SCENE_GT).st_size
+    return total
+
+
+def _convert_scenes(work: Any, local: LocalEngine, summary: ConvertSummary, progress: bool, started: float
+                    ) -> None:
     bar = None
     if progress:
         bar = progress_bar(summary.scenes, "scene")
-    local = LocalEngine(jobs)  # scenes are read and written here: local processes
     try:
         for _, res, error in local.map_unordered(convert_scene, work):
             if error is not None:
@@ -305,10 +321,13 @@ def convert_dataset(dataset: Path, output: Path, operation: str, frame: str | No
         summary.failures += [f"{path}: {message.removeprefix(path + ': ')}" for path, message in result.failures]
         summary.flagged = result.flagged()
         _write_models_info(output, result.reports)
+        local = LocalEngine(jobs)  # scenes are read and written here: local processes
+        # Every worker decides on the whole dataset, so that --jobs never changes an output's bits.
+        each = _scene_bytes(dataset, scenes)
         work = (((split, scene), (str(dataset / split / scene / SCENE_GT), str(output / split / scene),
-                                  result.reports, operation, frame, resume))
+                                  result.reports, operation, frame, resume, each))
                 for split, scene in scenes)
-        _convert_scenes(work, jobs, summary, progress, started)
+        _convert_scenes(work, local, summary, progress, started)
         summary.seconds = time.perf_counter() - started
         return summary
     finally:

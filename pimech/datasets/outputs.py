@@ -24,7 +24,7 @@ from ..files import read_regular, remove_temporaries, write_atomic
 MANIFEST_LIMIT = 1 << 20
 
 
-def _sha256(data: bytes) -> str:
+def _sha256(data: bytes | bytearray) -> str:
     return hashlib.sha256(data).hexdigest()
 
 
@@ -101,7 +101,7 @@ def check_replaceable(folder: Path, manifest: str, names: list[str]) -> dict[str
     return present
 
 
-def write_owned(folder: Path, manifest: str, core: dict[str, Any], files: dict[str, bytes]) -> None:
+def write_owned(folder: Path, manifest: str, core: dict[str, Any], files: dict[str, bytes | bytearray]) -> None:
     """Write ``files`` into ``folder`` (atomically each), recorded with ``core`` in ``manifest``.
 
     Raises :class:`OutputError`, before writing anything, when a target exists

@@ -23,10 +23,11 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from .._accel import preload
 from ..errors import OptionError, PoseError
 from ..files import read_regular
 from ..labels import HasPoseFrame, PoseFrame, check_operation, convert
-from . import arrow, npy, records
+from . import _scanned, arrow, npy, records
 from ._table import (
     ROTATION_KEY,
     SYM_ANGLE,
@@ -38,9 +39,28 @@ from ._table import (
     Update,
 )
 
-__all__ = ["MAX_FILE_BYTES", "POSE_FORMATS", "ROTATION_KEY", "SYM_ANGLE", "SYM_INDEX", "TRANSLATION_KEY",
-           "UNLIMITED", "Limits", "PoseFormat", "PoseTable", "Update", "convert_rows", "convert_table",
-           "format_of_media_type", "format_of_path", "read_bytes", "read_path", "select", "write_as"]
+__all__ = [
+    "MAX_FILE_BYTES",
+    "POSE_FORMATS",
+    "ROTATION_KEY",
+    "SYM_ANGLE",
+    "SYM_INDEX",
+    "TRANSLATION_KEY",
+    "UNLIMITED",
+    "Limits",
+    "PoseFormat",
+    "PoseTable",
+    "Update",
+    "convert_rows",
+    "convert_table",
+    "format_of_media_type",
+    "format_of_path",
+    "load_kernels",
+    "read_bytes",
+    "read_path",
+    "select",
+    "write_as",
+]
 
 #: A pose file is read whole; this bounds one (BOP's largest scene_gt.json are tens of MB).
 MAX_FILE_BYTES = 2 << 30
@@ -79,6 +99,17 @@ POSE_FORMATS = {f.name: f for f in (
     PoseFormat("parquet", "arrow", (".parquet",), ("application/vnd.apache.parquet",),
                arrow.read_parquet, arrow.write_parquet, served=False),
 )}
+
+
+def load_kernels() -> None:
+    """Load the compiled conversions and JSON scanner now (0.7–1.1 s; the first time after an
+    install, their compilation: tens of seconds), for a process that lives long enough to
+    convert many batches (a service, a notebook). From then on every batch of 64 poses or
+    more converts compiled, and every large JSON document is scanned. Without it they load
+    by themselves once this process has converted a million poses, where they have paid for
+    their load."""
+    preload()
+    _scanned.warm_up()
 
 
 def format_of_path(path: str | Path, field: str = "input") -> PoseFormat:

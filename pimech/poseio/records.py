@@ -17,7 +17,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..errors import MalformedPoses, PoseError, TooLarge
-from ._table import ROTATION_KEY, SYM_ANGLE, SYM_INDEX, TRANSLATION_KEY, Limits, ObjectIds, PoseTable, Update
+from ._scanned import ScannedTable, scan
+from ._table import ROTATION_KEY, SYM_ANGLE, SYM_INDEX, TRANSLATION_KEY, Encoded, Limits, ObjectIds, PoseTable, Update
 
 try:  # the service's extra: several times faster on large bodies; the stdlib does the same job
     import orjson
@@ -226,21 +227,33 @@ class RecordsTable(PoseTable):
         return self._regrouped(records)
 
 
-def read(data: bytes, where: str, limits: Limits) -> RecordsTable:
-    """A JSON pose document; more than ``limits.poses`` records is refused before the parse."""
+#: A table read from JSON, by either path.
+JsonTable = RecordsTable | ScannedTable
+
+
+def read(data: bytes, where: str, limits: Limits) -> JsonTable:
+    """A JSON pose document; more than ``limits.poses`` records is refused before the parse.
+
+    The usual large document is read by the compiled scanner where it is loaded
+    (:mod:`pimech.poseio._scanned`); any other by orjson and the records.
+    """
     if limits.poses is not None:
         count = data.count(f'"{ROTATION_KEY}"'.encode())
         if count > limits.poses:
             raise TooLarge(where or "poses", f"{count} poses exceed the limit of {limits.poses}",
                            limit=limits.poses)
-    table = RecordsTable(parse_json(data, where or "poses"), where, b"true" in data or b"false" in data)
+    table: JsonTable | None = scan(data, where)
+    if table is None:
+        table = RecordsTable(parse_json(data, where or "poses"), where, b"true" in data or b"false" in data)
     if limits.poses is not None and table.size > limits.poses:
         raise TooLarge(where or "poses", f"{table.size} poses exceed the limit of {limits.poses}",
                        limit=limits.poses)
     return table
 
 
-def write(table: PoseTable, update: Update, pretty: bool = False) -> bytes:
+def write(table: PoseTable, update: Update, pretty: bool = False) -> Encoded:
+    if isinstance(table, ScannedTable):
+        return table.encoded(update, pretty, b"\n" if pretty else b"")
     if not isinstance(table, RecordsTable):
         raise TypeError("JSON output needs a table read from JSON")
     return dumps(table.converted(update), pretty) + (b"\n" if pretty else b"")

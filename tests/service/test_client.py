@@ -14,7 +14,7 @@ import pytest
 import trimesh
 from scipy.spatial.transform import Rotation
 
-from pimech import labels
+from pimech import labels, poseio
 from pimech.client import (
     BadRequest,
     Client,
@@ -75,7 +75,7 @@ def test_100k_poses_each_way_equal_the_library(service, d5, operation):
     reference = Rotation.random(random_state=rng).as_matrix() if operation == "canonicalize" else None
     with Client(srv.url, token=tokens["read"]) as client:
         out = client.poses(d5["object_id"], operation, rotations, translations, reference=reference)
-    labels.load_kernels()  # the server's path (compiled conversions); numpy's agrees to an ulp or two
+    poseio.load_kernels()  # the server's path (compiled conversions); numpy's agrees to an ulp or two
     local = labels.convert(Report.from_dict(d5), operation, rotations, translations, reference=reference)
     assert out["cam_R_m2c"].shape == (100_000, 3, 3) and out["cam_t_m2c"].shape == (100_000, 3)
     np.testing.assert_array_equal(out["cam_R_m2c"], local.rotation)

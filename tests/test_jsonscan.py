@@ -1,0 +1,212 @@
+"""The compiled JSON scanner: numbers read exactly, the same tables and bytes as the general
+path (orjson and the records), and every unusual document left to the general path."""
+
+from __future__ import annotations
+
+import json
+import random
+import struct
+import tracemalloc
+
+import numpy as np
+import orjson
+import pytest
+from scipy.spatial.transform import Rotation
+
+from pimech import _accel, _kernels, poseio
+from pimech.analysis import analyze
+from pimech.datasets import bop_convert
+from pimech.errors import PimechError
+from pimech.geometry import Geometry
+from pimech.poseio import UNLIMITED, Update, _scanned, records
+from pimech.poseio.records import RecordsTable, parse_json
+from tests.support import shapes
+
+pytestmark = pytest.mark.skipif(not _kernels.AVAILABLE, reason="numba not installed")
+
+
+@pytest.fixture(scope="module", autouse=True)
+def scanner_loaded():
+    poseio.load_kernels()
+
+
+def general(data: bytes) -> RecordsTable:
+    return RecordsTable(parse_json(data, "s"), "s", b"true" in data or b"false" in data)
+
+
+def scanned(data: bytes) -> _scanned.ScannedTable:
+    table = _scanned.scan(data, "s")
+    assert table is not None, data[:200]
+    return table
+
+
+def number_texts(rng: random.Random, n: int) -> list[str]:
+    """Numbers as JSON writers write them, and as people do: reprs of random doubles, short
+    decimals, long digit strings, exponents, halfway cases between two doubles."""
+    out = []
+    for _ in range(n):
+        kind = rng.randrange(5)
+        if kind == 0:  # any double's shortest text, from its bits
+            x = struct.unpack("<d", struct.pack("<Q", rng.getrandbits(64)))[0]
+            if x != x or abs(x) == float("inf") or (x != 0 and not 1e-290 < abs(x) < 1e290):
+                x = rng.uniform(-1, 1)
+            out.append(repr(x))
+        elif kind == 1:  # a pose entry, at full or cut precision
+            out.append(f"{rng.uniform(-1, 1):.{rng.randint(1, 17)}g}")
+        elif kind == 2:  # 1 to 19 significant digits, any decimal exponent in range
+            digits = str(rng.randrange(1, 10 ** rng.randint(1, 19)))
+            out.append(f"{'-' if rng.random() < 0.5 else ''}{digits[0]}.{digits[1:] or '0'}e{rng.randint(-280, 280)}")
+        elif kind == 3:  # exactly between two doubles (54 significant bits): round half to even
+            m = rng.getrandbits(52) | (1 << 52)
+            out.append(f"{'-' if rng.random() < 0.5 else ''}{(2 * m + 1) << rng.randint(0, 6)}.0")
+        else:  # millimetres with a fixed number of decimals
+            out.append(f"{rng.uniform(-3000, 3000):.{rng.randint(0, 9)}f}")
+    return out
+
+
+def test_numbers_are_read_to_the_bit_as_python_reads_them():
+    rng = random.Random(24)
+    texts = number_texts(rng, 60_000)
+    texts += ["0.0", "-0.0", "1e23", "9007199254740993.0", "9007199254740995.0", "0.30000000000000004",
+              "1.7976931348623157e290", "123456789012345678.0", "0.1", "1.0000000000000002", "5e-300"]
+    texts += [f"{m}e{e}" for m in ("1", "9999999999999999999", "4.9406564584124654") for e in range(-300, 281, 7)]
+    texts = texts[: len(texts) // 12 * 12]
+    rows = [texts[i:i + 12] for i in range(0, len(texts), 12)]
+    doc = "[" + ",".join(f'{{"cam_R_m2c": [{",".join(r[:9])}], "cam_t_m2c": [{",".join(r[9:])}]}}'
+                         for r in rows) + "]"
+    table = scanned(doc.encode())
+    rot, tra = table.poses(np.ones(table.size, dtype=bool))
+    got = np.concatenate([rot.reshape(-1, 9), tra], axis=1).reshape(-1)
+    expected = np.array([float(t) for t in texts])
+    assert got.view(np.uint64).tolist() == expected.view(np.uint64).tolist()
+
+
+def scene_document(seed: int) -> dict[str, list[dict]]:
+    """A scene_gt.json with what real ones hold and what the general path must keep: other keys
+    (strings, whole numbers, booleans, null), whole numbers in poses, records without obj_id."""
+    rng = np.random.default_rng(seed)
+    doc: dict[str, list[dict]] = {}
+    for image in range(40):
+        recs = []
+        for k in range(int(rng.integers(0, 8))):
+            rec: dict = {"cam_R_m2c": Rotation.random(random_state=rng).as_matrix().reshape(-1).tolist(),
+                         "cam_t_m2c": (rng.normal(size=3) * 500).tolist(), "obj_id": int(rng.integers(1, 6))}
+            if k % 3 == 0:
+                rec["cam_R_m2c"] = [1, 0, 0, 0, -1, 0, 0, 0, -1]
+                rec["cam_t_m2c"][2] = int(rec["cam_t_m2c"][2])
+            if k % 4 == 1:
+                rec.update(visib=True, note=f"i{image}k{k}", gone=None, count=-k)
+            if k % 5 == 2:
+                del rec["obj_id"]
+            recs.append(rec)
+        doc[str(image * 3)] = recs
+    return doc
+
+
+def an_update(table: RecordsTable, symmetry: bool) -> Update:
+    """New poses for the records of odd objects; the others pass through."""
+    ids = table.object_ids()
+    rows = ids.named & (ids.ids % 2 == 1)
+    update = Update.nothing(table.size, symmetry)
+    update.rows = rows
+    m = int(rows.sum())
+    update.rotation[rows] = Rotation.random(m, random_state=np.random.default_rng(3)).as_matrix()
+    update.translation[rows] = np.random.default_rng(4).normal(size=(m, 3)) * 300
+    if update.sym_index is not None and update.sym_angle_deg is not None:
+        update.sym_index[rows] = np.arange(m) % 6
+        update.sym_angle_deg[rows] = np.linspace(-179.5, 180.0, m)
+    return update
+
+
+@pytest.mark.parametrize("layout", ["compact", "indent", "body", "list"])
+def test_the_scanned_table_reads_and_writes_what_the_general_path_does(layout):
+    doc = scene_document(7)
+    flat = [rec for recs in doc.values() for rec in recs]
+    data = {"compact": lambda: json.dumps(doc, separators=(",", ":")), "indent": lambda: json.dumps(doc, indent=3),
+            "body": lambda: json.dumps({"poses": flat}), "list": lambda: json.dumps(flat)}[layout]().encode()
+    data += b" " * max(0, _scanned.SCAN_MIN_BYTES - len(data))  # large enough to be scanned
+    fast, slow = scanned(data), general(data)
+    assert fast.size == slow.size and fast.scene == slow.scene
+    a, b = fast.object_ids(), slow.object_ids()
+    for x, y in ((a.ids, b.ids), (a.named, b.named), (a.odd, b.odd)):
+        np.testing.assert_array_equal(x, y)
+    rows = np.arange(fast.size) % 3 != 1
+    for x, y in zip(fast.poses(rows), slow.poses(rows), strict=True):
+        assert x.shape == y.shape and x.tobytes() == y.tobytes()
+    assert [fast.locate(i) for i in range(0, fast.size, 17)] == [slow.locate(i) for i in range(0, slow.size, 17)]
+    for symmetry in (False, True):
+        update = an_update(slow, symmetry)
+        for pretty in (False, True):
+            assert records.write(fast, update, pretty) == records.write(slow, update, pretty)
+        if slow.scene:
+            assert orjson.dumps(fast.symmetries(update)) == orjson.dumps(slow.symmetries(update))
+
+
+@pytest.mark.parametrize("change", [
+    lambda t: t.replace('"note": "i0k1"', '"note": "caf\\u00e9"', 1),  # an escape
+    lambda t: t.replace('"note": "i0k1"', '"note": "café"', 1),  # not ASCII
+    lambda t: t.replace('"note": "i0k1"', '"note": 1.5', 1),  # a float beside the poses
+    lambda t: t.replace('"note": "i0k1"', '"note": [1]', 1),  # a list beside the poses
+    lambda t: t.replace('"obj_id": ', '"obj_id": 2, "obj_id": ', 1),  # a key twice
+    lambda t: t.replace('"obj_id": ', '"obj_id": 1.0, "x": ', 1),  # an obj_id that is no whole number
+    lambda t: t.replace('"cam_R_m2c": [', '"cam_R_m2c": [[1, 0, 0], [0, 1, 0], [0, 0, 1]], "x": [', 1),  # rows
+    lambda t: t.replace('"cam_t_m2c": [', '"cam_t_m2c": [0, ', 1),  # four numbers
+    lambda t: t.replace("[1, 0, 0, 0, -1", "[1, -0, 0, 0, -1", 1),  # an int 0 to the general path
+    lambda t: t.replace('"cam_t_m2c": [', '"cam_t_m2c": [1e400, ', 1),  # past the float range
+    lambda t: t.replace('"cam_t_m2c": [', '"cam_t_m2c": [12345678901234567890.5, ', 1),  # 21 digits
+    lambda t: t.replace('"cam_t_m2c": [', '"cam_t_m2c": [NaN, ', 1),  # not JSON
+    lambda t: t.replace('"cam_t_m2c": [', '"cam_t_m2c": [01, ', 1),  # not JSON
+    lambda t: t.replace('"obj_id": ', '"sym_index": 1, "obj_id": ', 1),  # canonical labels already
+    lambda t: t.replace('{"0": [', '{"0": [], "0": [', 1),  # an image twice
+    lambda t: t.replace('{"0": [', '{"poses": [], "0": [', 1),  # a body's key among images
+    lambda t: t[:-1],  # cut short
+    lambda t: t + "]",  # something after the document
+], ids=lambda _: "")
+def test_unusual_documents_are_left_to_the_general_path(change):
+    text = json.dumps(scene_document(5))
+    changed = change(text)
+    assert changed != text
+    data = changed.encode() + b" " * _scanned.SCAN_MIN_BYTES
+    assert _scanned.scan(data, "s") is None
+    try:  # the general path reads it, or names what is wrong: as before the scanner
+        table = records.read(data, "s", UNLIMITED)
+    except PimechError as exc:
+        assert str(exc)
+    else:
+        assert isinstance(table, RecordsTable)
+
+
+def test_a_scene_converts_to_the_same_files_scanned_or_not(tmp_path, monkeypatch):
+    src = tmp_path / "train" / "000000" / "scene_gt.json"
+    src.parent.mkdir(parents=True)
+    src.write_bytes(json.dumps(scene_document(11)).encode() + b" " * _scanned.SCAN_MIN_BYTES)
+    vertices, faces = shapes.prism(6, 20.0, 30.0)
+    prism = analyze(Geometry(vertices, faces))  # D6: canonical labels with a symmetry applied
+    reports = {1: prism, 3: prism}  # objects 2, 4 and 5, and records without obj_id, pass through
+    out = {}
+    for name, minimum in (("scanned", _scanned.SCAN_MIN_BYTES), ("general", 1 << 62)):
+        monkeypatch.setattr(_scanned, "SCAN_MIN_BYTES", minimum)
+        result = bop_convert.convert_scene(str(src), str(tmp_path / name), reports, "canonicalize", "model", False,
+                                           _accel.COMPILED_MIN_JSON_BYTES)
+        assert result.error is None and result.converted > 0
+        out[name] = {p.name: p.read_bytes() for p in (tmp_path / name).iterdir()}
+    assert out["scanned"] == out["general"]
+
+
+@pytest.mark.parametrize("body", [
+    b"[" + b"{" * 400_000 + b'"cam_R_m2c"' * 40_000,  # braces and rotation keys by the hundred thousand
+    b'[{"cam_R_m2c": [' + b":" * 600_000 + b"]}]",  # colons
+    b"{" + b'"":[' * 200_000,  # lists after colons: groups by the hundred thousand
+])
+def test_the_scanner_takes_no_more_memory_than_a_few_times_the_document(body):
+    """Its arrays are sized from counts of braces, colons and lists: where those would make them
+    larger than MEMORY_FACTOR times the body, the general path (and its limits) reads it."""
+    assert len(body) >= _scanned.SCAN_MIN_BYTES
+    _scanned.scan(body, "s")  # numba's one-time costs of a first call in this process, not the body's
+    tracemalloc.start()
+    try:
+        assert _scanned.scan(body, "s") is None
+        peak = tracemalloc.get_traced_memory()[1]
+    finally:
+        tracemalloc.stop()
+    assert peak <= (_scanned.MEMORY_FACTOR + 1) * len(body)
