@@ -23,10 +23,11 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from .._accel import preload
+from .._accel import LOADED_MIN_POSES, preload
 from ..errors import OptionError, PoseError
 from ..files import read_regular
 from ..labels import HasPoseFrame, PoseFrame, check_operation, convert
+from ..operations import OPERATIONS
 from . import _scanned, arrow, npy, records
 from ._table import (
     ROTATION_KEY,
@@ -109,7 +110,21 @@ def load_kernels() -> None:
     by themselves once this process has converted a million poses, where they have paid for
     their load."""
     preload()
+    _warm_conversions()
     _scanned.warm_up()
+
+
+def _warm_conversions() -> None:
+    """Each compiled conversion called once (a frame change each way, canonical labels of a
+    finite group and of one with an axis): the first request does not compile or load them."""
+    half_turn = np.diag([-1.0, -1.0, 1.0])
+    frames = (PoseFrame(np.eye(3), np.zeros(3), [np.eye(3), half_turn], []),
+              PoseFrame(np.eye(3), np.zeros(3), [np.eye(3)], [np.array([0.0, 0.0, 1.0])]))
+    rotations, translations = np.tile(np.eye(3), (LOADED_MIN_POSES, 1, 1)), np.zeros((LOADED_MIN_POSES, 3))
+    for frame in frames:
+        for operation in OPERATIONS:
+            convert(frame, operation, rotations, translations)
+        convert(frame, "canonicalize", rotations, translations, reference=half_turn)
 
 
 def format_of_path(path: str | Path, field: str = "input") -> PoseFormat:
