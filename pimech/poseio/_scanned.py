@@ -84,7 +84,7 @@ class ScannedTable(PoseTable):
         bounds = self._bounds()
         return {image: entries[bounds[g]:bounds[g + 1]] for g, image in enumerate(self._images())}
 
-    def encoded(self, update: Update, pretty: bool, end: bytes = b"") -> bytearray:
+    def encoded(self, update: Update, pretty: bool, end: bytes = b"") -> bytes:
         """The document with the converted records replaced, then ``end``: the bytes
         :meth:`RecordsTable.converted` gives through orjson."""
         numbers = self._numbers.copy()
@@ -106,14 +106,14 @@ class ScannedTable(PoseTable):
         # (comma, new line, indent, colon, brackets) around each group, record, key and number.
         bound = len(self._data) + len(text) + len(sym_text) + len(end) + 64 + 30 * (
             len(self._groups) + len(self._keys) + (3 + self._module.NUMBERS) * self.size)
-        written = bytearray(bound)  # filled in place, then cut: the answer is never copied
-        out = np.frombuffer(written, dtype=np.uint8)
+        # Not a zero-filled buffer of the bound (a bytearray's): only the pages written are
+        # ever resident, so the answer costs its own size twice at most, not the bound.
+        out = np.empty(bound, dtype=np.uint8)
         size = self._module.emit(out, pretty, self._data, self._meta, self._groups, self._keys, self._obj,
                                  spans, original, self._tok_s, self._tok_e, text, with_sym, rows, sym_text,
                                  sym_spans)
-        del out
-        written[size:] = end
-        return written
+        out[size:size + len(end)] = np.frombuffer(end, dtype=np.uint8)
+        return out[:size + len(end)].tobytes()
 
     def _texts(self, values: NDArray[Any]) -> tuple[NDArray[np.uint8], NDArray[np.int64]]:
         """orjson's text of ``values`` (its numpy path writes the digits of its float path, four
