@@ -315,6 +315,18 @@ if njit is not None:
         return -1, 0
 
     @njit(cache=True)
+    def _after(buf, i, close):  # pragma: no cover - compiled
+        """After a member at ``i``: ``(next member, False)`` past a comma, ``(end, True)`` past the
+        ``close`` byte, ``(-1, True)`` for anything else."""
+        n = buf.shape[0]
+        i = _space(buf, i)
+        if i < n and buf[i] == 44:
+            return _space(buf, i + 1), False
+        if i < n and buf[i] == close:
+            return i + 1, True
+        return -1, True
+
+    @njit(cache=True)
     def _record(buf, i, r, out):  # pragma: no cover - compiled
         """The record at ``i`` (a ``{``) as row ``r``; its end, or -1 if it is not of the usual shape."""
         n = buf.shape[0]
@@ -358,13 +370,9 @@ if njit is not None:
                 if _spans_equal(buf, keys[k, 0], keys[k, 1], ks, ke):
                     return -1
             meta[3] = nk + 1
-            i = _space(buf, i)
-            if i < n and buf[i] == 44:
-                i = _space(buf, i + 1)
-                continue
-            if i < n and buf[i] == 125 and seen_rotation and seen_translation:
-                return i + 1
-            return -1
+            i, closed = _after(buf, i, 125)
+            if closed:
+                return i if seen_rotation and seen_translation else -1
 
     @njit(cache=True)
     def _records(buf, i, out):  # pragma: no cover - compiled
@@ -385,13 +393,9 @@ if njit is not None:
             if i < 0:
                 return -1
             meta[2] = r + 1
-            i = _space(buf, i)
-            if i < n and buf[i] == 44:
-                i = _space(buf, i + 1)
-                continue
-            if i < n and buf[i] == 93:
-                return i + 1
-            return -1
+            i, closed = _after(buf, i, 93)
+            if closed:
+                return i
 
     @njit(cache=True)
     def scan(buf, meta, groups, keys, bits, tok_s, tok_e, tok_int, obj):  # pragma: no cover - compiled
@@ -441,14 +445,9 @@ if njit is not None:
                     i = _records(buf, i, out)
                     if i < 0:
                         return NOT_MINE
-                    i = _space(buf, i)
-                    if i < n and buf[i] == 44:
-                        i = _space(buf, i + 1)
-                        continue
-                    if i < n and buf[i] == 125:
-                        i += 1
+                    i, closed = _after(buf, i, 125)
+                    if closed:
                         break
-                    return NOT_MINE
         else:
             return NOT_MINE
         if i < 0 or _space(buf, i) != n:

@@ -263,11 +263,11 @@ def _scene_bytes(dataset: Path, scenes: list[tuple[str, str]]) -> int:
     return total
 
 
-def _convert_scenes(work: Any, local: LocalEngine, summary: ConvertSummary, progress: bool, started: float
-                    ) -> None:
+def _convert_scenes(work: Any, jobs: int | None, summary: ConvertSummary, progress: bool, started: float) -> None:
     bar = None
     if progress:
         bar = progress_bar(summary.scenes, "scene")
+    local = LocalEngine(jobs)  # scenes are read and written here: local processes
     try:
         for _, res, error in local.map_unordered(convert_scene, work):
             if error is not None:
@@ -321,13 +321,12 @@ def convert_dataset(dataset: Path, output: Path, operation: str, frame: str | No
         summary.failures += [f"{path}: {message.removeprefix(path + ': ')}" for path, message in result.failures]
         summary.flagged = result.flagged()
         _write_models_info(output, result.reports)
-        local = LocalEngine(jobs)  # scenes are read and written here: local processes
         # Every worker decides on the whole dataset, so that --jobs never changes an output's bits.
-        each = _scene_bytes(dataset, scenes)
+        scene_bytes = _scene_bytes(dataset, scenes)
         work = (((split, scene), (str(dataset / split / scene / SCENE_GT), str(output / split / scene),
-                                  result.reports, operation, frame, resume, each))
+                                  result.reports, operation, frame, resume, scene_bytes))
                 for split, scene in scenes)
-        _convert_scenes(work, local, summary, progress, started)
+        _convert_scenes(work, jobs, summary, progress, started)
         summary.seconds = time.perf_counter() - started
         return summary
     finally:

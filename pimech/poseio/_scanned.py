@@ -20,7 +20,7 @@ except ImportError:  # pragma: no cover - exercised without the service extra
     orjson = None  # type: ignore[assignment]
 
 from .._accel import scanner
-from ._table import SYM_ANGLE, SYM_INDEX, ObjectIds, PoseTable, Update
+from ._table import ObjectIds, PoseTable, Update, symmetry_entries
 
 #: Documents from this size on are scanned (where the scanner is loaded): below it, a few
 #: records parse as fast through orjson, and the arrays would not pay for themselves.
@@ -76,12 +76,7 @@ class ScannedTable(PoseTable):
 
     def symmetries(self, update: Update) -> dict[str, list[Any]]:
         """A ``scene_gt_sym.json`` (see :meth:`RecordsTable.symmetries`)."""
-        entries: list[Any] = [None] * self.size
-        if update.sym_index is not None and update.sym_angle_deg is not None:
-            index, angle = update.sym_index.tolist(), update.sym_angle_deg.tolist()
-            for i in np.flatnonzero(update.rows).tolist():
-                entries[i] = {SYM_INDEX: index[i], SYM_ANGLE: angle[i]}
-        bounds = self._bounds()
+        entries, bounds = symmetry_entries(update, self.size), self._bounds()
         return {image: entries[bounds[g]:bounds[g + 1]] for g, image in enumerate(self._images())}
 
     def encoded(self, update: Update, pretty: bool, end: bytes = b"") -> bytes:

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 from abc import ABC, abstractmethod
 from dataclasses import dataclass, replace
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -124,3 +125,15 @@ class PoseTable(ABC):
     def locate(self, row: int) -> str:
         """How error messages name row ``row``."""
         return f"{self.where}: poses[{row}]" if self.where else f"poses[{row}]"
+
+
+def symmetry_entries(update: Update, size: int) -> list[Any]:
+    """Per row of a ``size``-row table, in order: the applied symmetry
+    (``{"sym_index": k, "sym_angle_deg": a}``), or ``None`` where the row was not converted
+    (every row, for a conversion without symmetry)."""
+    entries: list[Any] = [None] * size
+    if update.sym_index is not None and update.sym_angle_deg is not None:
+        index, angle = update.sym_index.tolist(), update.sym_angle_deg.tolist()
+        for i in np.flatnonzero(update.rows).tolist():
+            entries[i] = {SYM_INDEX: index[i], SYM_ANGLE: angle[i]}
+    return entries

@@ -18,7 +18,18 @@ from numpy.typing import NDArray
 
 from ..errors import MalformedPoses, PoseError, TooLarge
 from ._scanned import ScannedTable, scan
-from ._table import ROTATION_KEY, SYM_ANGLE, SYM_INDEX, TRANSLATION_KEY, Encoded, Limits, ObjectIds, PoseTable, Update
+from ._table import (
+    ROTATION_KEY,
+    SYM_ANGLE,
+    SYM_INDEX,
+    TRANSLATION_KEY,
+    Encoded,
+    Limits,
+    ObjectIds,
+    PoseTable,
+    Update,
+    symmetry_entries,
+)
 
 try:  # the service's extra: several times faster on large bodies; the stdlib does the same job
     import orjson
@@ -193,12 +204,7 @@ class RecordsTable(PoseTable):
 
     def symmetries(self, update: Update) -> dict[str, list[Any]]:
         """A ``scene_gt_sym.json``: per record, the applied symmetry, or ``None`` if not converted."""
-        entries: list[Any] = [None] * self.size
-        if update.sym_index is not None and update.sym_angle_deg is not None:
-            index, angle = update.sym_index.tolist(), update.sym_angle_deg.tolist()
-            for i in np.flatnonzero(update.rows).tolist():
-                entries[i] = {SYM_INDEX: index[i], SYM_ANGLE: angle[i]}
-        return self._regrouped(entries)
+        return self._regrouped(symmetry_entries(update, self.size))
 
     def _regrouped(self, rows: list[Any]) -> Any:
         """``rows`` (one per record, in document order) in the document's groups."""
