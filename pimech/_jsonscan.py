@@ -173,7 +173,71 @@ if njit is not None:
 
     @njit(cache=True)
     def _number(buf, i):  # pragma: no cover - compiled
-        """``(end, bits, is_integer, integer, ok)`` of the JSON number at ``i``."""
+        """``(end, bits, is_integer, integer, ok)`` of the JSON number at ``i``.
+
+        Every digit goes into one 64-bit significand, as fast_float reads: exact while there are
+        at most 19 digits (a pose's number has 16 or 17), and Eisel–Lemire rounds ``w · 10^q``
+        correctly whatever trailing zeros ``w`` holds. Anything else (more digits, no number,
+        a leading zero, a bare point) is read again, digit by digit, by :func:`_number_held`."""
+        n = buf.shape[0]
+        start = i
+        negative = i < n and buf[i] == 45
+        if negative:
+            i += 1
+        if i >= n or buf[i] < 48 or buf[i] > 57:
+            return _number_held(buf, start)
+        w, digits, q = np.uint64(0), 0, 0
+        if buf[i] == 48:
+            i += 1
+        else:
+            while i < n and 48 <= buf[i] <= 57:
+                w = w * np.uint64(10) + np.uint64(buf[i] - 48)
+                digits += 1
+                i += 1
+        integer = True
+        if i < n and buf[i] == 46:
+            integer = False
+            i += 1
+            fraction = i
+            while i < n and 48 <= buf[i] <= 57:
+                w = w * np.uint64(10) + np.uint64(buf[i] - 48)
+                i += 1
+            q, digits = fraction - i, digits + i - fraction
+            if q == 0:
+                return _number_held(buf, start)
+        if digits > 19 or (i < n and 48 <= buf[i] <= 57):
+            return _number_held(buf, start)
+        if i < n and (buf[i] == 101 or buf[i] == 69):
+            integer = False
+            i += 1
+            exp_negative = False
+            if i < n and (buf[i] == 43 or buf[i] == 45):
+                exp_negative = buf[i] == 45
+                i += 1
+            if i >= n or buf[i] < 48 or buf[i] > 57 or i - start > 400:
+                return _number_held(buf, start)
+            e = 0
+            while i < n and 48 <= buf[i] <= 57:
+                if e < 100000:
+                    e = e * 10 + (buf[i] - 48)
+                i += 1
+            q += -e if exp_negative else e
+        if integer:
+            if w > np.uint64(1) << np.uint64(53) or (negative and w == 0):
+                return _number_held(buf, start)
+            bits, ok = _double_bits(w, 0, negative)
+            return i, bits, True, -np.int64(w) if negative else np.int64(w), ok
+        if i - start > 400:
+            return _number_held(buf, start)
+        bits, ok = _double_bits(w, q, negative)
+        if not ok:
+            return _number_held(buf, start)  # its exponent may be in range once zeros are held back
+        return i, bits, False, 0, ok
+
+    @njit(cache=True)
+    def _number_held(buf, i):  # pragma: no cover - compiled
+        """:func:`_number`, digit by digit, trailing zeros held back until a digit follows (any
+        number JSON allows; ``ok`` False where the general path must read it)."""
         n = buf.shape[0]
         start = i
         negative = i < n and buf[i] == 45

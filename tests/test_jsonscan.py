@@ -81,6 +81,24 @@ def test_numbers_are_read_to_the_bit_as_python_reads_them():
     assert got.view(np.uint64).tolist() == expected.view(np.uint64).tolist()
 
 
+def test_numbers_past_one_64_bit_significand_are_read_exactly():
+    """Twenty digits and more do not fit the fast reading's significand: zeros (leading, or
+    trailing) that leave at most 19 significant digits are still read, and to the bit."""
+    texts = ["1234567890123456789.0", "0.1234567890123456789", "0.00000000000000000001234",
+             "1.0000000000000000000000", "12345678901234567890000e-30", "9999999999999999999e-10",
+             "0.99999999999999999990", "1e-20", "1E+5", "1.5e0", "0.0e0", "-0.0e10", "123.456e-2",
+             "900719925474099300000e-5", "0.000000000000000000000000000000000000000000000000001",
+             "4.9406564584124654e-300", "2.5", "-7"]
+    texts += texts[: -len(texts) % 12]
+    rows = [texts[i:i + 12] for i in range(0, len(texts), 12)]
+    doc = "[" + ",".join(f'{{"cam_R_m2c": [{",".join(r[:9])}], "cam_t_m2c": [{",".join(r[9:])}]}}'
+                         for r in rows) + "]"
+    table = scanned(doc.encode() + b" " * _scanned.SCAN_MIN_BYTES)
+    rot, tra = table.poses(np.ones(table.size, dtype=bool))
+    got = np.concatenate([rot.reshape(-1, 9), tra], axis=1).reshape(-1)
+    assert got.view(np.uint64).tolist() == np.array([float(t) for t in texts]).view(np.uint64).tolist()
+
+
 def scene_document(seed: int) -> dict[str, list[dict]]:
     """A scene_gt.json with what real ones hold and what the general path must keep: other keys
     (strings, whole numbers, booleans, null), whole numbers in poses, records without obj_id."""
