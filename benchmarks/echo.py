@@ -1,6 +1,7 @@
 """A bare ASGI app that answers a request with its own body: the floor of moving a body in and
 out through uvicorn's httptools protocol, with no framework, routing or work (for
-:mod:`benchmarks.e2e`).
+:mod:`benchmarks.e2e`). Its process keeps its heap as pimech's processes do
+(:func:`pimech.process.keep_heap`): the floor of a service set up as well.
 
     python -m uvicorn benchmarks.echo:app --http httptools --port 8010
 """
@@ -8,6 +9,10 @@ out through uvicorn's httptools protocol, with no framework, routing or work (fo
 from __future__ import annotations
 
 from typing import Any
+
+from pimech.process import keep_heap
+
+keep_heap()
 
 
 async def app(scope: dict[str, Any], receive: Any, send: Any) -> None:

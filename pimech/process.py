@@ -3,6 +3,7 @@ the service's workers apply the same one."""
 
 from __future__ import annotations
 
+import ctypes
 import gc
 import logging
 import multiprocessing
@@ -12,16 +13,39 @@ from collections.abc import Iterator
 from contextlib import contextmanager
 from typing import Any
 
+#: glibc's ``mallopt`` parameters (malloc.h).
+_M_TRIM_THRESHOLD, _M_TOP_PAD, _M_MMAP_THRESHOLD = -1, -2, -3
+#: How an application's C heap keeps the blocks that bodies, tables and answers take. By default
+#: glibc maps each block over 128 KB to itself, raising that bound only to the size of the blocks
+#: freed, and gives memory back as soon as 128 KB lie free at the top of the heap: every
+#: request, scene or table of some megabytes then faults its pages in afresh (about 0.7 ms per
+#: MB here; 6.2 ms to join a 9.6 MB body, 0.8 ms once its pages are kept). Blocks up to 64 MB
+#: now come from the heap, which grows 64 MB at a time and keeps up to 256 MB free.
+HEAP = {_M_MMAP_THRESHOLD: 64 << 20, _M_TOP_PAD: 64 << 20, _M_TRIM_THRESHOLD: 256 << 20}
+
 
 def configure_process() -> None:
     """Process-wide settings that an application (this CLI, a service worker) owns.
 
     trimesh reports texture and material problems that are not the user's
     business here; numba should prefer OpenMP (libgomp, which Open3D needs
-    too) over a TBB that some machines carry and numba finds too old.
+    too) over a TBB that some machines carry and numba finds too old; the
+    C heap keeps the memory of large blocks (:data:`HEAP`).
     """
     logging.getLogger("trimesh").setLevel(logging.ERROR)
     os.environ.setdefault("NUMBA_THREADING_LAYER_PRIORITY", "omp workqueue tbb")
+    keep_heap()
+
+
+def keep_heap() -> bool:
+    """Apply :data:`HEAP` to glibc's malloc; ``False`` where the C library has no ``mallopt``
+    (macOS) or refuses (musl's does nothing)."""
+    try:
+        mallopt = ctypes.CDLL(None).mallopt
+    except (OSError, AttributeError):
+        return False
+    mallopt.argtypes, mallopt.restype = [ctypes.c_int, ctypes.c_int], ctypes.c_int
+    return all([mallopt(parameter, value) == 1 for parameter, value in HEAP.items()])
 
 
 class _CollectionPause:

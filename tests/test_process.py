@@ -2,6 +2,8 @@
 
 import gc
 import os
+import subprocess
+import sys
 import threading
 
 import open3d
@@ -86,3 +88,35 @@ def test_open3d_follows_omp_num_threads_only_when_it_is_one_number(monkeypatch):
     finally:
         open3d.utility.set_max_threads(0)  # this test process's default again
     assert open3d.utility.get_max_threads() == cores
+
+
+FREED_RSS = """
+import sys
+from pimech.process import keep_heap
+kept = keep_heap() if sys.argv[1] == "kept" else None
+
+def rss():
+    with open("/proc/self/statm") as f:
+        return int(f.read().split()[1]) * 4096
+
+block = b"x" * (40 << 20)  # every page touched
+before = rss()
+del block
+print(kept, before - rss())
+"""
+
+
+@pytest.mark.skipif(not os.path.exists("/proc/self/statm"), reason="reads /proc")
+def test_a_pimech_process_keeps_the_pages_of_a_large_block_it_freed():
+    """A 40 MB block freed stays in a pimech process's heap for the next body or table (by
+    default glibc maps such a block to itself and unmaps it on free)."""
+    def freed(mode: str) -> tuple[str, int]:
+        out = subprocess.run([sys.executable, "-c", FREED_RSS, mode], capture_output=True, text=True, check=True)
+        kept, released = out.stdout.split()
+        return kept, int(released)
+
+    kept, released = freed("kept")
+    if kept != "True":
+        pytest.skip("this C library has no mallopt (not glibc)")
+    assert released < 4 << 20
+    assert freed("default")[1] > 36 << 20  # what the setting changes: the pages go back by default
