@@ -211,7 +211,7 @@ class WorkerPool:
             try:
                 worker.conn.send((task, args))
                 kind, value = await asyncio.wait_for(self._recv(worker), timeout)
-            except asyncio.TimeoutError:
+            except TimeoutError:
                 self._replace(worker)
                 raise TaskTimeout(timeout) from None
             except (EOFError, OSError, BrokenPipeError):

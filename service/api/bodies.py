@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import asyncio
-import time
 from dataclasses import dataclass
 from typing import Any
 
@@ -73,33 +72,40 @@ async def read_limited(request: Request, settings: Any, limit: int | None = None
     # time it outgrows its allocation (about eight times the body in all).
     chunks: list[bytes] = []
     taken = 0
-    deadline = time.monotonic() + settings.body_deadline_s
-    stream = request.stream().__aiter__()
+    loop = asyncio.get_running_loop()
+    deadline = loop.time() + settings.body_deadline_s
+    # One timer for the whole body, moved on as each chunk arrives (a wait_for per chunk would
+    # make a task and a timer of its own for each, a few hundred per megabyte).
+    wait, by_deadline = _next_wait(loop.time(), deadline, settings.body_timeout_s)
     try:
-        while True:
-            remaining = deadline - time.monotonic()
-            try:
-                chunk = await asyncio.wait_for(stream.__anext__(), max(min(settings.body_timeout_s, remaining), 0.0))
-            except StopAsyncIteration:
-                body = chunks[0] if len(chunks) == 1 else b"".join(chunks)
-                chunks.clear()
-                return body
-            except asyncio.TimeoutError:
-                # Which limit bounded this wait, not the clock afterwards: the loop's
-                # timers may fire up to its clock resolution early.
-                late = remaining <= settings.body_timeout_s
-                raise Problem(408, f"the request body took longer than {settings.body_deadline_s:g} s" if late
-                              else f"the request body stalled for {settings.body_timeout_s:g} s") from None
-            if taken + len(chunk) > limit:
-                raise Problem(413, f"body exceeds the limit of {limit} bytes", limit=limit)
-            memory.take(len(chunk))
-            taken += len(chunk)
-            chunks.append(chunk)
+        async with asyncio.timeout_at(wait) as window:
+            async for chunk in request.stream():
+                if taken + len(chunk) > limit:
+                    raise Problem(413, f"body exceeds the limit of {limit} bytes", limit=limit)
+                memory.take(len(chunk))
+                taken += len(chunk)
+                chunks.append(chunk)
+                wait, by_deadline = _next_wait(loop.time(), deadline, settings.body_timeout_s)
+                window.reschedule(wait)
+        body = chunks[0] if len(chunks) == 1 else b"".join(chunks)
+        chunks.clear()
+        return body
+    except TimeoutError:
+        chunks.clear()
+        raise Problem(408, f"the request body took longer than {settings.body_deadline_s:g} s" if by_deadline
+                      else f"the request body stalled for {settings.body_timeout_s:g} s") from None
     except BaseException:
         chunks.clear()  # freed now, whoever still holds the frame
         raise
     finally:
         memory.give(taken)
+
+
+def _next_wait(now: float, deadline: float, timeout_s: float) -> tuple[float, bool]:
+    """When the wait for the next chunk ends, and whether the whole body's deadline ends it (which
+    limit bounded the wait decides the message, not the clock afterwards: the loop's timers may
+    fire up to its clock resolution early)."""
+    return min(now + timeout_s, deadline), deadline <= now + timeout_s
 
 
 def check_format(fmt: str | None) -> str | None:

@@ -4,7 +4,7 @@
 from __future__ import annotations
 
 import json
-from enum import Enum
+from enum import StrEnum
 from functools import lru_cache
 from pathlib import Path
 
@@ -32,7 +32,7 @@ PAGE_POLICY = {"Content-Security-Policy": "default-src 'none'; script-src 'self'
 ASSET_CACHE = {"Cache-Control": "public, max-age=86400"}
 
 
-class PreviewFormat(str, Enum):
+class PreviewFormat(StrEnum):
     glb = "glb"
     ply = "ply"
 
