@@ -19,6 +19,7 @@ Each line prints the measured seconds, the floor, their ratio and the target of 
 from __future__ import annotations
 
 import argparse
+import hashlib
 import http.client
 import json
 import os
@@ -122,6 +123,7 @@ def over_http(url: str, object_id: str, n: int, repeats: int, local: float) -> N
         as_arrow = best_of(lambda: stdlib(arrow, ARROW.media_type), repeats)
         as_httpx = best_of(lambda: with_httpx(arrow), repeats)
         as_json = best_of(lambda: stdlib(records, "application/json"), max(1, repeats // 2))
+        json_floor = best_of(lambda: orjson.dumps(orjson.loads(records)), max(1, repeats // 2))
         json_served = best_of(lambda: stdlib(records, "application/json", decode=False), max(1, repeats // 2))
     lean.close()
     echo = bare_echo(arrow, repeats)
@@ -131,6 +133,7 @@ def over_http(url: str, object_id: str, n: int, repeats: int, local: float) -> N
     line(f"{n} poses as Arrow over HTTP (httpx)", as_httpx, "the pipeline in process", local, 1.5)
     line(f"{n} poses as JSON over HTTP (http.client)", as_json, "Arrow over HTTP", as_arrow, 3.0)
     line("  the same, the answer received but not decoded", json_served, "Arrow over HTTP", as_arrow, None)
+    line("  JSON's own floor: orjson parse + write, in process", json_floor, "Arrow over HTTP", as_arrow, None)
 
 
 def bare_echo(body: bytes, repeats: int) -> float:
@@ -195,6 +198,23 @@ def parse_one_at_a_time(files: list[Path]) -> None:
             orjson.loads(f.read_bytes())
 
 
+def parse_and_write(files: list[Path], folder: Path) -> None:
+    """What any conversion that writes a verified output pays beside the parse: each file parsed,
+    written back pretty-printed by orjson, both hashed (a resumable run's manifest) and written
+    atomically and durably (a temporary file, fsync, rename), with nothing converted."""
+    with collection_paused():
+        for f in files:
+            raw = f.read_bytes()
+            out = orjson.dumps(orjson.loads(raw), option=orjson.OPT_INDENT_2)
+            hashlib.sha256(raw).hexdigest(), hashlib.sha256(out).hexdigest()
+            tmp = folder / f".{f.parent.name}.tmp"
+            with open(tmp, "wb") as fh:
+                fh.write(out)
+                fh.flush()
+                os.fsync(fh.fileno())
+            os.replace(tmp, folder / f"{f.parent.name}.json")
+
+
 def bop_convert(records: int, scenes: int, folder: Path) -> None:
     """``bop convert`` with the models already in the cache, against the orjson parse of the same files."""
     per_image = 10
@@ -202,6 +222,10 @@ def bop_convert(records: int, scenes: int, folder: Path) -> None:
                             per_image=per_image, unknown=None)
     files = sorted(dataset.glob("*/*/scene_gt.json"))
     parse = best_of(lambda: parse_one_at_a_time(files), 3)
+    written = folder / "written"
+    written.mkdir()
+    rewrite = best_of(lambda: parse_and_write(files, written), 3)
+    shutil.rmtree(written)
     cache = f"sqlite:///{folder}/bop.sqlite3"
     run_cli("bop", "convert", str(dataset), str(folder / "warm"), "--to", "canonical", "--jobs", "1", "--cache",
             cache, "--quiet")  # every model analysed once, into the cache
@@ -212,6 +236,7 @@ def bop_convert(records: int, scenes: int, folder: Path) -> None:
         shutil.rmtree(out)
         line(f"bop convert, {records} records in {scenes} scenes, {jobs} job{'s' if jobs > 1 else ''}", seconds,
              "orjson parse of the files", parse, 2.0 if jobs == 1 else None)
+    line("  parse, write back, hash, durable write (no conversion)", rewrite, "orjson parse of the files", parse, None)
 
 
 def collection(models: int, folder: Path) -> None:
@@ -223,16 +248,21 @@ def collection(models: int, folder: Path) -> None:
     for i in range(models):
         v, f = makers[i % len(makers)]()
         write_mesh(v * (20 + i), f, target / f"obj_{i + 1:06d}", "ply")
-    before = resource.getrusage(resource.RUSAGE_CHILDREN)
-    one, _ = run_cli("models-info", str(target), "--output", str(folder / "mi.json"), "--cache", "off", "--jobs", "1")
-    after = resource.getrusage(resource.RUSAGE_CHILDREN)
-    # One worker is not one core: Open3D's queries run on a thread pool of their own (TBB, which
-    # OMP_NUM_THREADS does not bound). On C cores, W workers can beat one by C / (cores it used).
-    used = (after.ru_utime + after.ru_stime - before.ru_utime - before.ru_stime) / one
-    cores = os.cpu_count() or 1
-    print(f"models-info, 1 local worker: {used:.2f} cores busy on average; 2 workers on {cores} cores can be at most "
-          f"{min(2, cores) / max(used, 1.0):.2f}x faster")
-    two, _ = run_cli("models-info", str(target), "--output", str(folder / "mi.json"), "--cache", "off", "--jobs", "2")
+    def timed(*args: str) -> tuple[float, float]:
+        """Wall and CPU seconds (children's user and system time) of one models-info run."""
+        before = resource.getrusage(resource.RUSAGE_CHILDREN)
+        wall, _ = run_cli("models-info", str(target), "--output", str(folder / "mi.json"), "--cache", "off", *args)
+        after = resource.getrusage(resource.RUSAGE_CHILDREN)
+        return wall, after.ru_utime + after.ru_stime - before.ru_utime - before.ru_stime
+
+    one, cpu_one = timed("--jobs", "1")
+    two, cpu_two = timed("--jobs", "2")
+    # One worker is not one core: Open3D's queries run on a thread pool of their own. What bounds
+    # W workers on C cores is the CPU time they take in all (imports in each worker included):
+    # they cannot finish before it is spread over min(W, C) cores.
+    cores = min(2, os.cpu_count() or 1)
+    print(f"models-info, 1 local worker: {cpu_one:.1f} CPU-s in {one:.1f} s ({cpu_one / one:.2f} cores busy); "
+          f"2 workers: {cpu_two:.1f} CPU-s, so on {cores} cores at most {one * cores / cpu_two:.2f}x faster")
     address, procs = dask_cluster(2)
     try:
         cluster, _ = run_cli("models-info", str(target), "--output", str(folder / "mi.json"), "--cache", "off",
