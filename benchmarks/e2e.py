@@ -43,7 +43,7 @@ from benchmarks.service import start_server
 from pimech import poseio
 from pimech.analysis import analyze
 from pimech.client import poses_stream
-from pimech.process import collection_paused
+from pimech.process import collection_paused, keep_heap
 from pimech.report import Report
 from tests.support import shapes
 from tests.support.bop_dataset import write_dataset
@@ -285,6 +285,10 @@ def main() -> None:
     parser.add_argument("--models", type=int, default=24, help="models-info: models")
     parser.add_argument("--calls-only", action="store_true", help="skip the dataset and collection lines")
     args = parser.parse_args()
+    # This process's floors and pipeline run under the C heap policy of the processes they are
+    # compared with (the CLI, the service): otherwise a floor's speed depends on what was freed
+    # before it (the parse of the same files took 266 or 466 ms by the order of the lines).
+    keep_heap()
     v, f = shapes.prism(6, 20.0, 30.0)
     with tempfile.TemporaryDirectory() as folder:
         model = Path(folder) / "prism.ply"
