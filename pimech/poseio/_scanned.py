@@ -119,9 +119,11 @@ class ScannedTable(PoseTable):
         return text, spans
 
 
-def scan(data: bytes, where: str) -> ScannedTable | None:
+def scan(data: bytes, where: str, rotation_keys: int | None = None) -> ScannedTable | None:
     """``data`` read by the scanner, or ``None``: the scanner is not loaded, the document is small
-    or not of the usual shape, or two images share an id (the general path reads it then)."""
+    or not of the usual shape, or two images share an id (the general path reads it then).
+    ``rotation_keys``: how many ``"cam_R_m2c"`` it holds, where the caller counted them already
+    (a count reads the whole document: 11 ms for 28 MB here)."""
     module = scanner() if orjson is not None and len(data) >= SCAN_MIN_BYTES else None
     if module is None:
         return None
@@ -129,8 +131,9 @@ def scan(data: bytes, where: str) -> ScannedTable | None:
     # MAX_KEYS keys, each after a colon; every group but a list's one follows a colon. A document
     # that would need more than MEMORY_FACTOR times its size (rotation keys or colons by the
     # million, say) is left to the general path and its own limits. (Each count reads the whole
-    # document: two of them, not more.)
-    records, colons = data.count(b'"cam_R_m2c"'), data.count(b":")
+    # document: two of them at most.)
+    records = data.count(b'"cam_R_m2c"') if rotation_keys is None else rotation_keys
+    colons = data.count(b":")
     keys = min(colons, module.MAX_KEYS * records)
     groups_bound = colons + 1
     if records * (25 * module.NUMBERS + 24) + 40 * keys + 24 * groups_bound > MEMORY_FACTOR * len(data):

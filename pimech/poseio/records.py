@@ -243,12 +243,13 @@ def read(data: bytes, where: str, limits: Limits) -> JsonTable:
     The usual large document is read by the compiled scanner where it is loaded
     (:mod:`pimech.poseio._scanned`); any other by orjson and the records.
     """
+    count = None
     if limits.poses is not None:
         count = data.count(f'"{ROTATION_KEY}"'.encode())
         if count > limits.poses:
             raise TooLarge(where or "poses", f"{count} poses exceed the limit of {limits.poses}",
                            limit=limits.poses)
-    table: JsonTable | None = scan(data, where)
+    table: JsonTable | None = scan(data, where, count)
     if table is None:
         table = RecordsTable(parse_json(data, where or "poses"), where, b"true" in data or b"false" in data)
     if limits.poses is not None and table.size > limits.poses:
