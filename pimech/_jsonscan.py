@@ -92,11 +92,12 @@ if njit is not None:
 
     @njit(cache=True)
     def _clz(w):  # pragma: no cover - compiled
+        """Leading zero bits of ``w`` (not 0), by halves: six steps, not one per bit."""
         n = 0
-        top = np.uint64(1) << np.uint64(63)
-        while w & top == 0:
-            w = w << np.uint64(1)
-            n += 1
+        for bits in (32, 16, 8, 4, 2, 1):
+            if w >> np.uint64(64 - bits) == 0:
+                w = w << np.uint64(bits)
+                n += bits
         return n
 
     @njit(cache=True)
