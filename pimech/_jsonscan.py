@@ -173,6 +173,23 @@ if njit is not None:
         return w * np.uint64(10) + np.uint64(d), digits + zeros + 1, 0, True
 
     @njit(cache=True)
+    def _exponent(buf, i):  # pragma: no cover - compiled
+        """``(end, power)`` of a number's exponent after its ``e``, at ``i``; ``end`` -1 where no
+        digit follows the sign. A power past 100000 stops growing: any number is out of range then."""
+        n = buf.shape[0]
+        negative = i < n and buf[i] == 45
+        if i < n and (buf[i] == 43 or negative):
+            i += 1
+        if i >= n or buf[i] < 48 or buf[i] > 57:
+            return -1, 0
+        e = 0
+        while i < n and 48 <= buf[i] <= 57:
+            if e < 100000:
+                e = e * 10 + (buf[i] - 48)
+            i += 1
+        return i, -e if negative else e
+
+    @njit(cache=True)
     def _number(buf, i):  # pragma: no cover - compiled
         """``(end, bits, is_integer, integer, ok)`` of the JSON number at ``i``.
 
@@ -210,19 +227,10 @@ if njit is not None:
             return _number_held(buf, start)
         if i < n and (buf[i] == 101 or buf[i] == 69):
             integer = False
-            i += 1
-            exp_negative = False
-            if i < n and (buf[i] == 43 or buf[i] == 45):
-                exp_negative = buf[i] == 45
-                i += 1
-            if i >= n or buf[i] < 48 or buf[i] > 57 or i - start > 400:
+            i, e = _exponent(buf, i + 1)
+            if i < 0:
                 return _number_held(buf, start)
-            e = 0
-            while i < n and 48 <= buf[i] <= 57:
-                if e < 100000:
-                    e = e * 10 + (buf[i] - 48)
-                i += 1
-            q += -e if exp_negative else e
+            q += e
         if integer:
             if w > np.uint64(1) << np.uint64(53) or (negative and w == 0):
                 return _number_held(buf, start)
@@ -275,19 +283,10 @@ if njit is not None:
         q += zeros
         if i < n and (buf[i] == 101 or buf[i] == 69):
             integer = False
-            i += 1
-            exp_negative = False
-            if i < n and (buf[i] == 43 or buf[i] == 45):
-                exp_negative = buf[i] == 45
-                i += 1
-            if i >= n or buf[i] < 48 or buf[i] > 57:
-                return i, np.uint64(0), False, 0, False
-            e = 0
-            while i < n and 48 <= buf[i] <= 57:
-                if e < 100000:
-                    e = e * 10 + (buf[i] - 48)
-                i += 1
-            q += -e if exp_negative else e
+            end, e = _exponent(buf, i + 1)
+            if end < 0:
+                return i + 1, np.uint64(0), False, 0, False
+            i, q = end, q + e
         if integer:
             # A whole number: a Python int to the general path. Only those a double holds
             # exactly are taken, and not "-0" (an int 0 there, a -0.0 here).

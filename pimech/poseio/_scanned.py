@@ -20,7 +20,7 @@ except ImportError:  # pragma: no cover - exercised without the service extra
     orjson = None  # type: ignore[assignment]
 
 from .._accel import scanner
-from ._table import ObjectIds, PoseTable, Update, symmetry_entries
+from ._table import ROTATION_KEY, ObjectIds, PoseTable, Update, symmetry_entries
 
 #: Documents from this size on are scanned (where the scanner is loaded): below it, a few
 #: records parse as fast through orjson, and the arrays would not pay for themselves.
@@ -132,7 +132,7 @@ def scan(data: bytes, where: str, rotation_keys: int | None = None) -> ScannedTa
     # that would need more than MEMORY_FACTOR times its size (rotation keys or colons by the
     # million, say) is left to the general path and its own limits. (Each count reads the whole
     # document: two of them at most.)
-    records = data.count(b'"cam_R_m2c"') if rotation_keys is None else rotation_keys
+    records = data.count(f'"{ROTATION_KEY}"'.encode()) if rotation_keys is None else rotation_keys
     colons = data.count(b":")
     keys = min(colons, module.MAX_KEYS * records)
     groups_bound = colons + 1
