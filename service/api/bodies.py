@@ -87,17 +87,12 @@ async def read_limited(request: Request, settings: Any, limit: int | None = None
                 chunks.append(chunk)
                 wait, by_deadline = _next_wait(loop.time(), deadline, settings.body_timeout_s)
                 window.reschedule(wait)
-        body = chunks[0] if len(chunks) == 1 else b"".join(chunks)
-        chunks.clear()
-        return body
+        return chunks[0] if len(chunks) == 1 else b"".join(chunks)
     except TimeoutError:
-        chunks.clear()
         raise Problem(408, f"the request body took longer than {settings.body_deadline_s:g} s" if by_deadline
                       else f"the request body stalled for {settings.body_timeout_s:g} s") from None
-    except BaseException:
-        chunks.clear()  # freed now, whoever still holds the frame
-        raise
     finally:
+        chunks.clear()  # freed now, whoever still holds the frame (a traceback does)
         memory.give(taken)
 
 
