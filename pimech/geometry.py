@@ -9,6 +9,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from .appearance import Appearance
 from .errors import GeometryError
 from .normalize import Normalization, drop_degenerate, drop_duplicates, orient, weld
 from .thresholds import thresholds
@@ -18,6 +19,8 @@ MAX_VERTICES = 50_000_000
 #: The fewest points that bound a solid (a tetrahedron).
 MIN_POINTS = 4
 MAX_FACES = 50_000_000
+#: The corner order of a face that :func:`pimech.normalize.orient` turned outwards.
+_FLIPPED = np.array([0, 2, 1])
 
 
 @dataclass(frozen=True)
@@ -37,6 +40,11 @@ class Geometry:
         dropped, orientation flipped (see :mod:`pimech.normalize`).
     unreferenced_vertices : int
         Vertices no face used, removed during validation.
+    appearance : Appearance or None
+        The colour on the faces (corner data, in the order of ``faces``),
+        where the model carries any (:mod:`pimech.appearance`).
+    appearance_problem : str or None
+        Why colour the file refers to could not be read (a missing texture).
     """
 
     vertices: NDArray[np.float64]
@@ -45,6 +53,8 @@ class Geometry:
     normalization: Normalization = field(default_factory=Normalization)
     unreferenced_vertices: int = 0
     input_vertices: NDArray[np.float64] | None = field(default=None, repr=False)
+    appearance: Appearance | None = field(default=None, repr=False)
+    appearance_problem: str | None = None
 
     @property
     def kind(self) -> str:
@@ -143,6 +153,8 @@ def make_geometry(
     vertices: object,
     faces: object | None = None,
     source: str = "<array>",
+    appearance: Appearance | None = None,
+    appearance_problem: str | None = None,
 ) -> Geometry:
     """Validate raw arrays and build a :class:`Geometry`.
 
@@ -154,6 +166,10 @@ def make_geometry(
         Triangle vertex indices; ``None`` or empty for a point cloud.
     source : str
         Name used in error messages.
+    appearance : Appearance, optional
+        Colour as corner data of ``faces`` (it follows them through clean-up).
+    appearance_problem : str, optional
+        Why the colour the file refers to is missing.
 
     Raises
     ------
@@ -165,9 +181,12 @@ def make_geometry(
         raise GeometryError(source, f"coordinates have shape {v.shape}, expected (n, 3)")
     if faces is None or np.size(faces) == 0:  # type: ignore[arg-type]
         _check_points(v, source)
-        return Geometry(np.ascontiguousarray(v), None, source)
+        return Geometry(np.ascontiguousarray(v), None, source, appearance_problem=appearance_problem)
 
     f = _checked_faces(faces, v, source)
+    if appearance is not None and appearance.faces != f.shape[0]:
+        raise GeometryError(source, f"has colour for {appearance.faces} faces, not its {f.shape[0]}")
+    kept_faces = np.arange(f.shape[0])
     used = _used_vertices(f, v.shape[0])
     _check_points(v[used], source)
     extent = float(np.linalg.norm(v[used].max(axis=0) - v[used].min(axis=0)))
@@ -179,12 +198,12 @@ def make_geometry(
     f = representative[f]
     good = drop_degenerate(v, f, extent)
     degenerate = int(f.shape[0] - good.sum())
-    f = f[good]
+    f, kept_faces = f[good], kept_faces[good]
     if f.shape[0] == 0:
         raise GeometryError(source, "every face has zero area")
     unique = drop_duplicates(f)
     duplicates = int(f.shape[0] - unique.sum())
-    f = f[unique]
+    f, kept_faces = f[unique], kept_faces[unique]
     f, flipped = orient(v, f)
     used = _used_vertices(f, v.shape[0])
     remap = np.full(v.shape[0], -1, dtype=np.int64)
@@ -198,4 +217,6 @@ def make_geometry(
         normalization=Normalization(welded, degenerate, duplicates, flipped),
         unreferenced_vertices=int(v.shape[0] - used.size),
         input_vertices=None if used.size == v.shape[0] else np.ascontiguousarray(v),
+        appearance=None if appearance is None else appearance.take(kept_faces, _FLIPPED if flipped else None),
+        appearance_problem=appearance_problem,
     )

@@ -9,10 +9,13 @@ table of formats.
 
 Meshes: PLY (ascii/binary), OBJ, STL (ascii/binary), OFF, GLB/glTF (a scene is
 flattened into one mesh, node transforms applied). Point clouds: PLY without
-faces, PCD, XYZ, ``.npy`` of shape (n, 3). Only positions and triangles are
-read, so a model whose texture image is missing still loads its geometry.
-Every loaded model is validated and normalised by
-:func:`pimech.geometry.make_geometry` (welded, cleaned, oriented).
+faces, PCD, XYZ, ``.npy`` of shape (n, 3). With positions and triangles comes
+the colour a mesh carries (:mod:`pimech.appearance`); the files it refers to
+(an OBJ's MTL and texture, a PLY's ``TextureFile``) are read from beside a
+model file, or given as ``assets`` with bytes (:mod:`.assets`). A model whose
+texture is missing still loads its geometry, with the problem recorded
+(``Geometry.appearance_problem``). Every loaded model is validated and
+normalised by :func:`pimech.geometry.make_geometry` (welded, cleaned, oriented).
 """
 
 from __future__ import annotations
@@ -29,6 +32,7 @@ from ..formats import FORMATS, MEDIA_TYPES, MESH_FORMATS, MODEL_FORMATS
 from ..geometry import Geometry, make_geometry
 from . import clouds, gltf, meshes
 from ._format import FileFormat, RawModel
+from .assets import Assets, gather
 
 _READERS = {**meshes.READERS, **gltf.READERS, **clouds.READERS}
 if set(_READERS) != set(MODEL_FORMATS):  # a format without its reader, or a reader of no format
@@ -41,8 +45,21 @@ LOADERS: dict[str, FileFormat] = {
 #: Refuse files larger than this before reading them (2 GiB).
 MAX_FILE_BYTES = 2 * 1024**3
 
-__all__ = ["FORMATS", "LOADERS", "MAX_FILE_BYTES", "MEDIA_TYPES", "MESH_FORMATS", "FileFormat", "RawModel",
-           "format_of", "load", "load_bytes", "read_file"]
+__all__ = [
+    "FORMATS",
+    "LOADERS",
+    "MAX_FILE_BYTES",
+    "MEDIA_TYPES",
+    "MESH_FORMATS",
+    "Assets",
+    "FileFormat",
+    "RawModel",
+    "format_of",
+    "gather",
+    "load",
+    "load_bytes",
+    "read_file",
+]
 
 
 def _unsupported(where: str, fmt: str) -> FormatError:
@@ -63,7 +80,8 @@ def read_file(path: str | os.PathLike[str], limit: int = MAX_FILE_BYTES, where: 
     return read_regular(path, limit, where, error)
 
 
-def load(source: Any, format: str | None = None, name: str | None = None) -> Geometry:
+def load(source: Any, format: str | None = None, name: str | None = None,
+         assets: Assets | dict[str, bytes] | None = None) -> Geometry:
     """Load, validate and normalise a model.
 
     Parameters
@@ -75,6 +93,9 @@ def load(source: Any, format: str | None = None, name: str | None = None) -> Geo
         paths when omitted.
     name : str, optional
         Name used in error messages (default: the path, or ``<bytes>``).
+    assets : Assets or dict of name to bytes, optional
+        The files the model refers to (its MTL, its textures), for bytes;
+        a model file's are read from its directory.
 
     Returns
     -------
@@ -90,11 +111,12 @@ def load(source: Any, format: str | None = None, name: str | None = None) -> Geo
         path = Path(source)
         where = name or str(path)
         fmt = (format or format_of(path.name, where)).lower()
-        return load_bytes(read_file(path, where=where), fmt, where)
+        data = read_file(path, where=where)
+        return load_bytes(data, fmt, where, gather(data, fmt, path.parent))
     if isinstance(source, (bytes, bytearray, memoryview)):
         if format is None:
             raise FormatError(name or "<bytes>", "bytes need a declared format")
-        return load_bytes(bytes(source), format.lower(), name or "<bytes>")
+        return load_bytes(bytes(source), format.lower(), name or "<bytes>", assets)
     where = name or "<array>"
     if isinstance(source, tuple) and len(source) == 2:
         return make_geometry(source[0], source[1], where)
@@ -107,13 +129,16 @@ def load(source: Any, format: str | None = None, name: str | None = None) -> Geo
     return make_geometry(source, None, where)
 
 
-def load_bytes(data: bytes, format: str, name: str = "<bytes>") -> Geometry:
-    """Load a model from the bytes of a file in ``format`` (see :data:`FORMATS`)."""
+def load_bytes(data: bytes, format: str, name: str = "<bytes>",
+               assets: Assets | dict[str, bytes] | None = None) -> Geometry:
+    """Load a model from the bytes of a file in ``format`` (see :data:`FORMATS`), with the
+    files it refers to in ``assets``."""
     fmt = format.lower().lstrip(".")
     loader = LOADERS.get(fmt)
     if loader is None:
         raise _unsupported(name, fmt)
     if len(data) == 0:
         raise GeometryError(name, "file is empty")
-    vertices, faces = loader.read(data, name)
-    return make_geometry(vertices, faces, name)
+    files = assets if isinstance(assets, Assets) else Assets(assets)
+    raw = loader.read(data, name, files)
+    return make_geometry(raw.vertices, raw.faces, name, raw.appearance, raw.appearance_problem)

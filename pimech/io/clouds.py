@@ -11,6 +11,7 @@ import numpy as np
 
 from ..errors import GeometryError
 from ._format import RawModel
+from .assets import Assets
 
 #: An NPY header may declare any shape; refuse before allocating beyond this.
 MAX_NPY_POINTS = 50_000_000
@@ -39,7 +40,7 @@ def npy_header(data: bytes, where: str) -> tuple[tuple[int, ...], np.dtype[Any],
     return tuple(shape), dtype, stream.tell()
 
 
-def read_npy(data: bytes, where: str) -> RawModel:
+def read_npy(data: bytes, where: str, assets: Assets | None = None) -> RawModel:
     """An ``.npy`` array of shape ``(n, 3)`` and a real numeric dtype (no pickles)."""
     shape, dtype, _ = npy_header(data, where)
     if len(shape) != 2 or shape[1] != 3:
@@ -52,10 +53,10 @@ def read_npy(data: bytes, where: str) -> RawModel:
         arr = np.load(io.BytesIO(data), allow_pickle=False)
     except Exception as exc:  # same parser as above
         raise GeometryError(where, f"not a valid .npy array ({exc})") from None
-    return np.asarray(arr, dtype=np.float64), None
+    return RawModel(np.asarray(arr, dtype=np.float64), None)
 
 
-def read_xyz(data: bytes, where: str) -> RawModel:
+def read_xyz(data: bytes, where: str, assets: Assets | None = None) -> RawModel:
     """Whitespace- or comma-separated ``x y z`` lines (more columns ignored, ``#`` comments)."""
     rows = []
     for lineno, raw in enumerate(data.decode("utf-8", "replace").splitlines(), start=1):
@@ -71,10 +72,10 @@ def read_xyz(data: bytes, where: str) -> RawModel:
             raise GeometryError(where, f"line {lineno} is not numeric: {raw.strip()[:40]!r}") from None
     if not rows:
         raise GeometryError(where, "no points")
-    return np.array(rows, dtype=np.float64), None
+    return RawModel(np.array(rows, dtype=np.float64), None)
 
 
-def read_pcd(data: bytes, where: str) -> RawModel:
+def read_pcd(data: bytes, where: str, assets: Assets | None = None) -> RawModel:
     """PCD (ascii or binary), through Open3D."""
     if not data.lstrip().startswith((b"#", b"VERSION", b"FIELDS")):
         raise GeometryError(where, "not a PCD file (no PCD header)")
@@ -88,7 +89,7 @@ def read_pcd(data: bytes, where: str) -> RawModel:
     points = np.asarray(cloud.points)
     if points.shape[0] == 0:
         raise GeometryError(where, "no points could be read (empty or truncated PCD)")
-    return np.asarray(points, dtype=np.float64), None
+    return RawModel(np.asarray(points, dtype=np.float64), None)
 
 
 #: This family's readers, by format (:data:`pimech.formats.MODEL_FORMATS`).

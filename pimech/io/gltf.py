@@ -7,8 +7,13 @@ cycle, a node with two parents) is a clear error, and the instanced size is
 checked against the geometry limits *before* any vertex is transformed, so
 a small file that instances one mesh a million times is refused at once.
 
-Only positions and triangles (or points) are read; materials, textures and
-animations are skipped.
+Positions and triangles (or points) are read, and the colour of each
+triangle primitive (:mod:`pimech.appearance`): its ``COLOR_0`` (linear, as
+glTF stores it) times its material's ``baseColorFactor``, times the
+``baseColorTexture`` at ``TEXCOORD_0`` where it has one (an image in a
+buffer view, a data URI, or a file beside the model through
+:class:`.assets.Assets`). Animations, normals and the other PBR maps are
+skipped.
 """
 
 from __future__ import annotations
@@ -21,9 +26,11 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from ..appearance import Appearance, Texture, concatenate, decode_texture, is_uniform
 from ..errors import GeometryError
 from ..geometry import MAX_FACES, MAX_VERTICES
 from ._format import RawModel
+from .assets import Assets
 
 _GLB_MAGIC = 0x46546C67
 _CHUNK_JSON = 0x4E4F534A
@@ -35,7 +42,7 @@ _UNSUPPORTED = ("KHR_draco_mesh_compression", "EXT_meshopt_compression")
 MAX_NODES = 100_000
 
 
-def read_glb(data: bytes, where: str) -> RawModel:
+def read_glb(data: bytes, where: str, assets: Assets | None = None) -> RawModel:
     if len(data) < 20:
         raise GeometryError(where, "not a GLB file (too short)")
     magic, version, _length = struct.unpack_from("<III", data, 0)
@@ -58,11 +65,11 @@ def read_glb(data: bytes, where: str) -> RawModel:
         offset += 8 + size
     if doc is None:
         raise GeometryError(where, "GLB file has no JSON chunk")
-    return _Scene(doc, where, glb_binary=binary).flatten()
+    return _Scene(doc, where, glb_binary=binary, assets=assets).flatten()
 
 
-def read_gltf(data: bytes, where: str) -> RawModel:
-    return _Scene(_parse_json(data, where), where, glb_binary=None).flatten()
+def read_gltf(data: bytes, where: str, assets: Assets | None = None) -> RawModel:
+    return _Scene(_parse_json(data, where), where, glb_binary=None, assets=assets).flatten()
 
 
 def _parse_json(data: bytes, where: str) -> Any:
@@ -90,16 +97,22 @@ def _node_matrix(node: dict[str, Any]) -> NDArray[np.float64]:
     return m
 
 
+_Mesh = tuple[list[NDArray[np.float64]], list[NDArray[np.int64]], list[NDArray[np.float64]],
+              list[Appearance | None]]
+
+
 class _Scene:
-    def __init__(self, doc: dict[str, Any], where: str, glb_binary: bytes | None) -> None:
+    def __init__(self, doc: dict[str, Any], where: str, glb_binary: bytes | None, assets: Assets | None = None
+                 ) -> None:
         self.doc, self.where, self.glb = doc, where, glb_binary
+        self.assets = assets or Assets()
+        self._textures: dict[int, Texture | None] = {}
         required = set(doc.get("extensionsRequired") or [])
         bad = sorted(required.intersection(_UNSUPPORTED))
         if bad:
             raise GeometryError(where, f"compressed glTF ({', '.join(bad)}) is not supported")
         self._buffers: dict[int, bytes] = {}
-        self._meshes: dict[int, tuple[list[NDArray[np.float64]], list[NDArray[np.int64]],
-                                      list[NDArray[np.float64]]]] = {}
+        self._meshes: dict[int, _Mesh] = {}
 
     def _fail(self, what: str) -> GeometryError:
         return GeometryError(self.where, what)
@@ -174,13 +187,13 @@ class _Scene:
             values /= float(np.iinfo(np.dtype(dtype)).max)
         return values
 
-    def _mesh(self, index: int) -> tuple[list[NDArray[np.float64]], list[NDArray[np.int64]],
-                                         list[NDArray[np.float64]]]:
+    def _mesh(self, index: int) -> _Mesh:
         if index not in self._meshes:
             mesh = self._item("meshes", index)
             tri_v: list[NDArray[np.float64]] = []
             tri_f: list[NDArray[np.int64]] = []
             points: list[NDArray[np.float64]] = []
+            tri_a: list[Appearance | None] = []
             for prim in mesh.get("primitives", []) or []:
                 if not isinstance(prim, dict) or "POSITION" not in (prim.get("attributes") or {}):
                     continue
@@ -200,8 +213,63 @@ class _Scene:
                     continue  # lines
                 tri_v.append(pos)
                 tri_f.append(faces)
-            self._meshes[index] = (tri_v, tri_f, points)
+                tri_a.append(self._appearance(prim, pos.shape[0], faces))
+            self._meshes[index] = (tri_v, tri_f, points, tri_a)
         return self._meshes[index]
+
+    # ------------------------------------------------------------- colour
+    def _appearance(self, prim: dict[str, Any], count: int, faces: NDArray[np.int64]) -> Appearance | None:
+        """A triangle primitive's colour: ``COLOR_0 × baseColorFactor × baseColorTexture``, or ``None``
+        where it has neither vertex colours nor a material."""
+        attributes = prim["attributes"]
+        material = self._item("materials", prim["material"]) if "material" in prim else None
+        pbr = (material or {}).get("pbrMetallicRoughness") or {}
+        factor = np.asarray(pbr.get("baseColorFactor", [1, 1, 1, 1]), dtype=np.float64).reshape(-1)[:3]
+        colour = np.ones((count, 3)) * factor
+        if "COLOR_0" in attributes:
+            colour = colour * self._accessor(attributes["COLOR_0"], ("VEC3", "VEC4"))[:, :3]
+        if material is None and "COLOR_0" not in attributes:
+            return None
+        corners = np.clip(colour, 0.0, 1.0).astype(np.float32)[faces]
+        texture_ref = pbr.get("baseColorTexture")
+        if not isinstance(texture_ref, dict) or "index" not in texture_ref:
+            kind = "vertex_colors" if "COLOR_0" in attributes else "face_colors"
+            return Appearance(kind, np.ascontiguousarray(corners))
+        texture = self._texture(texture_ref["index"])
+        uv_name = f"TEXCOORD_{texture_ref.get('texCoord', 0)}"
+        if texture is None or uv_name not in attributes:
+            return None
+        # glTF puts v = 0 at the image's top; pimech's textures, as OBJ and PLY, at its bottom.
+        uv = self._accessor(attributes[uv_name], ("VEC2",)) * np.array([1.0, -1.0]) + np.array([0.0, 1.0])
+        return Appearance("texture", np.ascontiguousarray(corners), np.ascontiguousarray(uv.astype(np.float32)[faces]),
+                          np.zeros(faces.shape[0], dtype=np.int32), (texture,))
+
+    def _texture(self, index: Any) -> Texture | None:
+        """The image a texture shows (``None``, and a problem recorded, if it cannot be had)."""
+        if not isinstance(index, int) or index in self._textures:
+            return self._textures.get(index) if isinstance(index, int) else None
+        source = self._item("textures", index).get("source")
+        image = self._item("images", source)
+        name = f"images[{source}]"
+        if "bufferView" in image:
+            view = self._item("bufferViews", image["bufferView"])
+            data = self._buffer(view.get("buffer", 0))
+            start = int(view.get("byteOffset", 0))
+            raw: bytes | None = data[start: start + int(view.get("byteLength", 0))]
+        elif isinstance(image.get("uri"), str) and image["uri"].startswith("data:") and ";base64," in image["uri"]:
+            try:
+                raw = base64.b64decode(image["uri"].split(";base64,", 1)[1], validate=True)
+            except ValueError:
+                raise self._fail(f"{name} has invalid base64 data") from None
+        else:
+            name = str(image.get("uri"))
+            raw = self.assets.get(name)
+        texture = None
+        if raw is not None and self.assets.bounded(name, raw):
+            texture = decode_texture(raw, name, self.where)
+        self.assets.check(self.where)
+        self._textures[index] = texture
+        return texture
 
     def _roots(self) -> list[int]:
         nodes = self._list("nodes")
@@ -244,7 +312,7 @@ class _Scene:
             stack.extend((c, world) for c in reversed(children))
         total_v = total_f = 0
         for mesh, _ in instances:
-            tri_v, tri_f, pts = self._mesh(mesh)
+            tri_v, tri_f, pts, _ = self._mesh(mesh)
             total_v += sum(v.shape[0] for v in tri_v) + sum(p.shape[0] for p in pts)
             total_f += sum(f.shape[0] for f in tri_f)
         if total_v > MAX_VERTICES or total_f > MAX_FACES:
@@ -253,19 +321,34 @@ class _Scene:
         out_v: list[NDArray[np.float64]] = []
         out_f: list[NDArray[np.int64]] = []
         out_p: list[NDArray[np.float64]] = []
+        out_a: list[Appearance | None] = []
         base = 0
         for mesh, world in instances:
-            tri_v, tri_f, pts = self._mesh(mesh)
-            for v, f in zip(tri_v, tri_f, strict=True):
+            tri_v, tri_f, pts, tri_a = self._mesh(mesh)
+            for v, f, a in zip(tri_v, tri_f, tri_a, strict=True):
                 out_v.append(v @ world[:3, :3].T + world[:3, 3])
                 out_f.append(f + base)
+                out_a.append(a)
                 base += v.shape[0]
             out_p.extend(p @ world[:3, :3].T + world[:3, 3] for p in pts)
         if out_f and sum(f.shape[0] for f in out_f):
-            return np.concatenate(out_v), np.concatenate(out_f)
+            return RawModel(np.concatenate(out_v), np.concatenate(out_f), *self._colour(out_a, out_f))
         if out_p:
-            return np.concatenate(out_p), None
+            return RawModel(np.concatenate(out_p), None)
         raise self._fail("glTF file contains no geometry")
+
+    def _colour(self, parts: list[Appearance | None], faces: list[NDArray[np.int64]]
+                ) -> tuple[Appearance | None, str | None]:
+        """The scene's appearance (primitives without colour are white, glTF's default), and its problem."""
+        problem = "; ".join(self.assets.problems) or None
+        if all(a is None for a in parts) or problem is not None:
+            return None, problem
+        joined = concatenate([a if a is not None else _white(f.shape[0]) for a, f in zip(parts, faces, strict=True)])
+        return (None if is_uniform(joined) else joined), None
+
+
+def _white(count: int) -> Appearance:
+    return Appearance("face_colors", np.ones((count, 3, 3), dtype=np.float32))
 
 
 def _triangles(idx: NDArray[np.int64], mode: Any) -> NDArray[np.int64] | None:

@@ -1,8 +1,13 @@
 """Mesh readers through trimesh: PLY, OBJ, STL, OFF.
 
-PLY, OBJ and OFF files without faces are read as point clouds. Only positions
-and triangles are read (``process=False``: pimech welds and cleans the mesh
-itself, see :mod:`pimech.normalize`); materials and textures are skipped.
+PLY, OBJ and OFF files without faces are read as point clouds. Positions and
+triangles are read with ``process=False`` (pimech welds and cleans the mesh
+itself, see :mod:`pimech.normalize`), and with them the colour the file
+carries (:mod:`pimech.appearance`): vertex or face colours (PLY, OFF), or a
+texture with per-vertex texture coordinates (OBJ with its MTL, BOP's PLY
+with ``comment TextureFile``), its files asked of :class:`.assets.Assets`.
+A texture that cannot be had leaves the geometry and a problem that names
+the file (``RawModel.appearance_problem``).
 """
 
 from __future__ import annotations
@@ -13,20 +18,34 @@ from typing import Any
 
 import numpy as np
 
+from ..appearance import (
+    Appearance,
+    concatenate,
+    from_face_colours,
+    from_uv,
+    from_vertex_colours,
+    is_uniform,
+    texture_of_image,
+)
 from ..errors import GeometryError
 from ._format import RawModel
+from .assets import Assets, material_references, references
 
 #: An OBJ face index with this many digits does not fit an int64.
 _HUGE_OBJ_INDEX = re.compile(rb"^f[ \t][^\n]*?(?<![\d.])-?\d{19,}", re.MULTILINE)
 
 
-def _read(data: bytes, fmt: str, where: str) -> RawModel:
+def _read(data: bytes, fmt: str, where: str, assets: Assets | None) -> RawModel:
     import trimesh
 
     if fmt == "obj" and _HUGE_OBJ_INDEX.search(data):
         raise GeometryError(where, "an OBJ face index is out of range (more than 18 digits)")
+    assets = assets or Assets()
+    named = references(data, fmt)
     kwargs: dict[str, Any] = {"file_type": fmt, "process": False}
-    if fmt == "obj":
+    if named:
+        kwargs["resolver"] = assets.trimesh_resolver()
+    else:
         kwargs["skip_materials"] = True
     try:
         loaded = trimesh.load(io.BytesIO(data), **kwargs)
@@ -36,28 +55,68 @@ def _read(data: bytes, fmt: str, where: str) -> RawModel:
         text = str(exc).strip()
         detail = text.splitlines()[0][:120] if text else type(exc).__name__
         raise GeometryError(where, f"cannot parse {fmt.upper()} ({detail})") from None
+    parts = [loaded]
     if isinstance(loaded, trimesh.Scene):
         geoms = list(loaded.geometry.values())  # OBJ groups: no node transforms to apply
-        meshes = [g for g in geoms if isinstance(g, trimesh.Trimesh) and len(g.faces)]
+        parts = [g for g in geoms if isinstance(g, trimesh.Trimesh) and len(g.faces)]
         clouds = [g for g in geoms if isinstance(g, trimesh.PointCloud)]
-        if meshes:
-            loaded = trimesh.util.concatenate(meshes)
-        elif clouds:
-            loaded = clouds[0]
-        else:
+        if not parts and not clouds:
             raise GeometryError(where, f"{fmt.upper()} file contains no geometry")
+        loaded = parts[0] if parts else clouds[0]
     if isinstance(loaded, trimesh.PointCloud):
-        return np.asarray(loaded.vertices, dtype=np.float64), None
+        return RawModel(np.asarray(loaded.vertices, dtype=np.float64), None)
     if not isinstance(loaded, trimesh.Trimesh):
         raise GeometryError(where, f"{fmt.upper()} file contains no geometry")
-    faces = np.asarray(loaded.faces, dtype=np.int64)
-    vertices = np.asarray(loaded.vertices, dtype=np.float64)
+    vertices = np.concatenate([np.asarray(p.vertices, dtype=np.float64) for p in parts])
+    offsets = np.cumsum([0] + [len(p.vertices) for p in parts])
+    faces = np.concatenate([np.asarray(p.faces, dtype=np.int64) + o for p, o in zip(parts, offsets, strict=False)])
     if faces.size == 0:
         if fmt in ("ply", "obj", "off") and vertices.shape[0] > 0:
-            return vertices, None
+            return RawModel(vertices, None)
         raise GeometryError(where, f"{fmt.upper()} file contains no faces")
     _check_declared_counts(data, fmt, where, vertices.shape[0])
-    return vertices, faces
+    assets.check(where)
+    found = [_appearance(p, where) for p in parts]
+    problem = "; ".join(assets.problems) or None
+    if named and any(f is None for f in found):
+        problem = problem or f"refers to {', '.join(repr(n) for n in _images(named, assets))}, but its " \
+                             "texture could not be read"
+    if all(f is None for f in found) or (problem and any(f is None for f in found)):
+        return RawModel(vertices, faces, None, problem)
+    appearance = concatenate([f if f is not None else _white(len(p.faces)) for f, p in zip(found, parts, strict=True)])
+    return RawModel(vertices, faces, None if is_uniform(appearance) else appearance, problem)
+
+
+def _appearance(mesh: Any, where: str) -> Appearance | None:
+    """The colour of one loaded trimesh (``None``: it carries none, or its texture could not be read)."""
+    visual = mesh.visual
+    faces = np.asarray(mesh.faces, dtype=np.int64)
+    if visual.kind == "texture":
+        material = getattr(visual, "material", None)
+        image = getattr(material, "image", None)
+        uv = getattr(visual, "uv", None)
+        if image is None or uv is None or len(uv) != len(mesh.vertices):
+            return None
+        # The texture alone, as most renderers show it: an MTL's Kd beside a map_Kd is often an
+        # exporter's default (0.8 grey), and a PLY's material holds trimesh's default, not the file's.
+        name = getattr(image, "filename", "") or "texture"
+        return from_uv(np.asarray(uv, dtype=np.float64), faces, texture_of_image(image, name, where))
+    if visual.kind == "vertex":
+        return from_vertex_colours(np.asarray(visual.vertex_colors), faces)
+    if visual.kind == "face" and len(visual.face_colors) == len(faces):
+        return from_face_colours(np.asarray(visual.face_colors))
+    return None
+
+
+def _white(count: int) -> Appearance:
+    """A part that carries no colour of its own, among parts that do: white, as glTF's default."""
+    return from_face_colours(np.full((count, 3), 255, dtype=np.uint8))
+
+
+def _images(named: list[str], assets: Assets) -> list[str]:
+    """The texture files a model names through its MTL files, or the files it names itself."""
+    mtl = [k for k, v in assets.used.items() if v is not None and k.lower().endswith(".mtl")]
+    return [n for k in mtl for n in material_references(assets.used[k] or b"")] or named
 
 
 def _check_declared_counts(data: bytes, fmt: str, where: str, nv: int) -> None:
@@ -78,8 +137,8 @@ def _check_declared_counts(data: bytes, fmt: str, where: str, nv: int) -> None:
 
 
 def _reader(fmt: str):
-    def read(data: bytes, where: str) -> RawModel:
-        return _read(data, fmt, where)
+    def read(data: bytes, where: str, assets: Assets | None = None) -> RawModel:
+        return _read(data, fmt, where, assets)
 
     read.__name__ = f"read_{fmt}"
     return read
