@@ -9,12 +9,14 @@ from dataclasses import replace
 from typing import Any
 
 from . import store
+from .appearance import surface_colours
 from .cache import open_cache
 from .errors import OptionError
 from .frame import FrameSelector, principal_frame
 from .geometry import Geometry
 from .hashing import object_id
 from .io import load, load_bytes
+from .io.assets import missing
 from .mass import evaluation_set, mass_properties
 from .measure import diameter
 from .options import AnalysisOptions
@@ -30,7 +32,11 @@ def analyze_geometry(geometry: Geometry, options: AnalysisOptions) -> Report:
     assert model is not None
     mass = mass_properties(geometry, model)
     points, weights = evaluation_set(geometry, model)
-    selector = FrameSelector(points, weights, mass.centroid)
+    colour = None
+    if opts.symmetry and opts.convention == "appearance" and geometry.appearance is not None:
+        assert geometry.faces is not None
+        colour = surface_colours(geometry.vertices, geometry.faces, geometry.face_areas, geometry.appearance)
+    selector = FrameSelector(points, weights, mass.centroid, colour=colour)
     frame = principal_frame(mass.tensor, mass.centroid, selector)
     size_points = geometry.vertices
     size = diameter(size_points)
@@ -38,10 +44,10 @@ def analyze_geometry(geometry: Geometry, options: AnalysisOptions) -> Report:
     if opts.symmetry:
         if opts.symmetries is not None:
             group, frame = apply_given(geometry, frame, selector, size, opts.symmetries, opts.tolerance,
-                                       opts.detail_area)
+                                       opts.detail_area, opts.convention or "geometry")
         else:
             group, frame = detect(geometry, frame, selector, size, opts.tolerance, opts.detail_area,
-                                  opts.angle_step_deg, opts.max_fold)
+                                  opts.angle_step_deg, opts.max_fold, opts.convention or "geometry")
     return Report(
         object_id=object_id(geometry, opts.key()),
         kind=geometry.kind,
@@ -96,11 +102,13 @@ def analyze(source: Any, inertia: str | None = None, *, format: str | None = Non
         return analyze_geometry(load(source, format=format, name=name), options)
     reports = open_cache(cache) if isinstance(cache, str) else cache
     if isinstance(source, (str, os.PathLike)) and format is None:
-        data, fmt, alias = file_alias(source, options)
+        data, fmt, alias, assets = file_alias(source, options)
         found = by_alias(reports, alias, name or str(source))  # by the file's content: no parsing
         if found is not None:
+            for problem in missing(data, fmt, assets)[:1]:  # as the analysis said when it was made
+                options.colour_missing(name or str(source), problem)
             return found
-        return _through_cache(load_bytes(data, fmt, name or str(source)), options, reports, alias)
+        return _through_cache(load_bytes(data, fmt, name or str(source), assets), options, reports, alias)
     return _through_cache(load(source, format=format, name=name), options, reports)
 
 

@@ -17,6 +17,14 @@ Every quantity involved is computed from weighted points that move rigidly with
 the model, so moving the input moves every candidate with it and the same one
 wins: the PA-frame geometry is the same point set. Candidates that tie exactly
 are related by a symmetry of the shape, and either choice is equally correct.
+
+**Colour.** In the appearance convention the signature ends with moments of
+the colour (each CIELAB channel's first and second moments about the
+centroid, :func:`pimech.appearance.surface_colours`): where the shape ties
+candidates that its colour tells apart (a cube with one red face), the
+colour chooses, and a moved copy with its colour gets the same frame. The
+shape's entries come first, so a colour never overrides what the shape
+decides.
 """
 
 from __future__ import annotations
@@ -115,8 +123,10 @@ class FrameSelector:
     """
 
     def __init__(self, points: NDArray[np.float64], weights: NDArray[np.float64],
-                 centroid: NDArray[np.float64], limits: Thresholds = thresholds) -> None:
+                 centroid: NDArray[np.float64], limits: Thresholds = thresholds,
+                 colour: tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float32]] | None = None) -> None:
         self.limits = limits
+        self.colour_dipoles, self.colour_quadrupoles = np.zeros((0, 3)), np.zeros((0, 3, 3))
         x = points - centroid
         w = weights / weights.sum()
         rms = float(np.sqrt(np.einsum("i,ij,ij->", w, x, x)))
@@ -142,6 +152,33 @@ class FrameSelector:
         # centre, which is what distinguishes orientations.
         om = ws[keep] * r[keep] ** 2
         self.omega = om / om.sum()
+        if colour is not None:
+            self._colour_moments(*colour, centroid, rms)
+
+    def _colour_moments(self, points: NDArray[np.float64], weights: NDArray[np.float64], lab: NDArray[np.float32],
+                        centroid: NDArray[np.float64], rms: float) -> None:
+        """Per CIELAB channel, the first and (traceless) second moments of its deviation from the mean
+        colour, over ``points`` scaled like the shape's (colour in units of 100 ΔE)."""
+        w = weights / weights.sum()
+        x = (points - centroid) / rms
+        c = (lab.astype(np.float64) - w @ lab) / 100.0
+        self.colour_dipoles = (c * w[:, None]).T @ x
+        quad = np.einsum("nc,ni,nj->cij", c * w[:, None], x, x)
+        self.colour_quadrupoles = quad - np.einsum("cii->c", quad)[:, None, None] * np.eye(3) / 3.0
+
+    def colour_axes(self) -> list[NDArray[np.float64]]:
+        """Directions the colour singles out: each channel's first moment, and the axis of its second
+        moment that stands out most (candidate symmetry axes the shape alone does not fix)."""
+        out: list[NDArray[np.float64]] = []
+        scale = max(float(np.abs(self.colour_quadrupoles).max(initial=0.0)),
+                    float(np.abs(self.colour_dipoles).max(initial=0.0)), 1e-300)
+        for dipole, quad in zip(self.colour_dipoles, self.colour_quadrupoles, strict=True):
+            values, vectors = np.linalg.eigh(quad)
+            k = int(np.argmax(np.abs(values)))
+            for d, size in ((dipole, np.linalg.norm(dipole)), (vectors[:, k], abs(values[k]))):
+                if size > 1e-3 * scale:
+                    out.append(_unit(d))
+        return out
 
     # ------------------------------------------------------------------ profiles
     def sphere_profile(self, directions: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -247,16 +284,31 @@ class FrameSelector:
         t4 = np.einsum("abcd,ai,bj,ck,dl->ijkl", self.t4, rotation, rotation, rotation, rotation)
         m3 = [t3[i] for i in _MONOMIALS_3]
         m4 = [t4[i] for i in _MONOMIALS_4]
-        return np.concatenate([probes / (probes.max() + 1e-300), m3, m4])
+        dipoles = (self.colour_dipoles @ rotation).ravel()
+        quads = np.einsum("cab,ai,bj->cij", self.colour_quadrupoles, rotation, rotation)[:, _PAIR_A, _PAIR_B].ravel()
+        return np.concatenate([probes / (probes.max() + 1e-300), m3, m4, dipoles, quads])
+
+    def _greater(self, sig: NDArray[np.float64], than: NDArray[np.float64]) -> bool:
+        """Is ``sig`` greater in the tolerant lexicographic order? The shape's entries first; where
+        they tie within ``colour_tie`` (a float32 file's round-off) and the model has colour, the
+        colour's entries decide, and only where those tie too, the shape's within ``signature``."""
+        diff = sig - than
+        order = [(diff, self.limits.signature)]
+        shape = diff.size - self.colour_dipoles.size - 6 * self.colour_quadrupoles.shape[0]
+        if shape < diff.size and np.all(np.abs(diff[:shape]) <= self.limits.colour_tie):
+            order = [(diff[shape:], self.limits.signature), (diff[:shape], self.limits.signature)]
+        for part, tolerance in order:
+            big = np.flatnonzero(np.abs(part) > tolerance)
+            if big.size:
+                return bool(part[big[0]] > 0)
+        return False
 
     def best(self, candidates: list[NDArray[np.float64]]) -> NDArray[np.float64]:
-        """The candidate whose signature is greatest (tolerant lexicographic order)."""
+        """The candidate whose signature is greatest (tolerant lexicographic order, :meth:`_greater`)."""
         best_rot, best_sig = candidates[0], self.signature(candidates[0])
         for rot in candidates[1:]:
             sig = self.signature(rot)
-            diff = sig - best_sig
-            big = np.flatnonzero(np.abs(diff) > self.limits.signature)
-            if big.size and diff[big[0]] > 0:
+            if self._greater(sig, best_sig):
                 best_rot, best_sig = rot, sig
         return best_rot
 

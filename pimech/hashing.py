@@ -9,6 +9,13 @@ triangle soup), OBJ or OFF by the same exporter, or re-indexed, has one id;
 moving a vertex by more than float32 resolves (~6e-8 of its magnitude) is
 another geometry. A point cloud is the set of its points in single precision.
 The options that change the result, and the algorithm version, are hashed too.
+
+**Same colour.** In the appearance convention the colour is part of the
+object: each face's corner colours (8-bit) or texture coordinates (single
+precision), in the canonical face order and from the canonical first corner,
+and the texture's decoded pixels are hashed as well. The same triangles
+coloured otherwise are another object; in the geometry convention they are
+the same one.
 """
 
 from __future__ import annotations
@@ -39,7 +46,9 @@ def _canonical_points(points: NDArray[np.float64]) -> NDArray[np.float32]:
 
 
 def _canonical_mesh(vertices: NDArray[np.float64], faces: NDArray[np.int64]
-                    ) -> tuple[NDArray[np.float32], NDArray[np.int64]]:
+                    ) -> tuple[NDArray[np.float32], NDArray[np.int64], NDArray[np.int64], NDArray[np.int64]]:
+    """Canonical vertices and faces, and how the faces were reordered: ``(vertices, faces, face
+    order, corner columns)``, so that corner data follows (``data[order][rows, cols[order]]``)."""
     single = np.ascontiguousarray(vertices, dtype="<f4")
     order = _byte_order(single)
     rank = np.empty(order.size, dtype=np.int64)
@@ -49,7 +58,8 @@ def _canonical_mesh(vertices: NDArray[np.float64], faces: NDArray[np.int64]
     shift = np.argmin(tri, axis=1)
     cols = (shift[:, None] + np.arange(3)[None, :]) % 3
     tri = np.take_along_axis(tri, cols, axis=1).astype("<i8")
-    return single[order], tri[_byte_order(tri)]
+    face_order = _byte_order(tri)
+    return single[order], tri[face_order], face_order, cols
 
 
 #: What an object id looks like (the HTTP path parameter's pattern).
@@ -68,10 +78,15 @@ def object_id(geometry: Geometry, options: dict[str, Any]) -> str:
     if geometry.faces is None:
         h.update(_canonical_points(geometry.vertices).tobytes())
     else:
-        vertices, faces = _canonical_mesh(geometry.vertices, geometry.faces)
+        vertices, faces, face_order, cols = _canonical_mesh(geometry.vertices, geometry.faces)
         h.update(vertices.tobytes())
         h.update(b"faces")
         h.update(faces.tobytes())
+        if geometry.appearance is not None and options.get("convention") == "appearance":
+            corners = geometry.appearance.corner_key()[face_order]
+            h.update(b"appearance")
+            h.update(geometry.appearance.identity())
+            h.update(np.take_along_axis(corners, cols[face_order][:, :, None], axis=1).tobytes())
         if options.get("inertia") == "vertices" and geometry.input_vertices is not None:
             h.update(b"all vertices")  # the paper's point set counts unreferenced vertices too
             h.update(_canonical_points(geometry.input_vertices).tobytes())

@@ -16,6 +16,9 @@ from .errors import OptionError
 
 #: The mass models (:mod:`pimech.mass`), in the order the ``inertia`` option lists them.
 MASS_MODELS = ("surface", "volume", "vertices", "points")
+#: The symmetry conventions: as a camera sees the model (its shape and its colour), or as a depth
+#: sensor does (its shape alone); the same for a model that carries no colour.
+CONVENTIONS = ("appearance", "geometry")
 
 
 @dataclass(frozen=True)
@@ -80,6 +83,10 @@ OPTION_FIELDS: tuple[OptionField, ...] = (
         unit="°")),
     OptionField("max_fold", int, 24, OptionSpec(
         "largest N tested exactly as 360°/N", low=2, high=60, needs_symmetry=True)),
+    OptionField("convention", str, None, OptionSpec(
+        "symmetry as a camera sees it (appearance: shape and colour) or as a depth sensor does "
+        "(geometry: shape alone); default: appearance for a model that carries colour",
+        choices=CONVENTIONS, needs_symmetry=True)),
 )
 _BY_NAME = {f.name: f for f in OPTION_FIELDS}
 

@@ -9,11 +9,12 @@ so an option exists in exactly one place.
 
 from __future__ import annotations
 
+import warnings
 from collections.abc import Iterator
 from dataclasses import dataclass, field, fields, replace
 from typing import TYPE_CHECKING, Any
 
-from .errors import OptionError
+from .errors import GeometryError, OptionError, PimechWarning
 from .mass import check_model, default_model
 from .option_table import OPTION_FIELDS, OptionSpec, declared
 from .symmetry.given import GivenSymmetries
@@ -43,6 +44,11 @@ class AnalysisOptions:
         Step of the per-axis deviation profile (the paper's 5°), degrees.
     max_fold : int
         Largest N tested exactly as 360°/N.
+    convention : {"appearance", "geometry"} or None
+        Judge symmetry by shape and colour (as a camera sees the model) or
+        by shape alone; ``None`` picks ``"appearance"`` for a model that
+        carries colour. A model without colour is judged by its shape either
+        way, and resolves to ``"geometry"`` (one object id for both).
     symmetries : GivenSymmetries or None
         A symmetry set given by a person (BOP semantics); it replaces
         detection and enters the object id.
@@ -54,6 +60,7 @@ class AnalysisOptions:
     detail_area: float = declared("detail_area")
     angle_step_deg: float = declared("angle_step_deg")
     max_fold: int = declared("max_fold")
+    convention: str | None = declared("convention")
     symmetries: GivenSymmetries | None = field(default=None, compare=True)
 
     def __post_init__(self) -> None:
@@ -88,10 +95,33 @@ class AnalysisOptions:
         return cls(**given)
 
     def resolved(self, geometry: Geometry) -> AnalysisOptions:
-        """The options with the mass model chosen and checked for ``geometry``."""
+        """The options with the mass model and the convention chosen and checked for ``geometry``.
+
+        Raises a :class:`~pimech.errors.GeometryError` when the appearance
+        convention is asked of a model whose colour could not be read (a
+        missing texture); without it, that model is judged by its shape, with a
+        :class:`~pimech.errors.PimechWarning` that names the file.
+        """
         model = self.inertia or default_model(geometry)
         check_model(geometry, model)
-        return self if model == self.inertia else replace(self, inertia=model)
+        convention = self._convention(geometry)
+        if model == self.inertia and convention == self.convention:
+            return self
+        return replace(self, inertia=model, convention=convention)
+
+    def _convention(self, geometry: Geometry) -> str:
+        if geometry.appearance is None and geometry.appearance_problem is not None:
+            self.colour_missing(geometry.source, geometry.appearance_problem)
+        return "appearance" if geometry.appearance is not None and self.convention != "geometry" else "geometry"
+
+    def colour_missing(self, source: str, problem: str) -> None:
+        """A model's colour could not be read (``problem`` names the file): an error under the appearance
+        convention, a :class:`~pimech.errors.PimechWarning` by default, nothing under geometry."""
+        if not self.symmetry or self.convention == "geometry":
+            return
+        if self.convention == "appearance":
+            raise GeometryError(source, f"{problem} (needed by convention appearance)")
+        warnings.warn(PimechWarning(f"{source}: {problem}; its symmetry is judged by its shape alone"), stacklevel=4)
 
     def key(self) -> dict[str, Any]:
         """The options that change the result, as plain JSON (hashed into the object id)."""

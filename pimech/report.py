@@ -16,7 +16,7 @@ from .cache import open_cache
 from .canonical import canonicalize
 from .errors import OptionError
 from .frame import Frame
-from .io import format_of, read_file
+from .io import format_of, gather, read_file
 from .labels import NO_SYMMETRY, PoseFrame, convert
 from .normalize import Normalization
 from .options import AnalysisOptions
@@ -188,10 +188,13 @@ class Report:
         )
 
 
-def file_alias(path: str | os.PathLike[str], options: AnalysisOptions) -> tuple[bytes, str, str]:
-    """A model file's bytes, its format and the key of its alias (:func:`pimech.store.alias_key`)."""
+def file_alias(path: str | os.PathLike[str], options: AnalysisOptions
+               ) -> tuple[bytes, str, str, dict[str, bytes]]:
+    """A model file's bytes, its format, the key of its alias (:func:`pimech.store.alias_key`) and
+    the files it refers to (:func:`pimech.io.assets.gather`)."""
     data, fmt = read_file(path), format_of(str(path))
-    return data, fmt, store.alias_key(data, fmt, options)
+    assets = gather(data, fmt, os.path.dirname(os.path.abspath(path)))
+    return data, fmt, store.alias_key(data, fmt, options, assets), assets
 
 
 def by_alias(reports: Any, alias: str, source: str) -> Report | None:

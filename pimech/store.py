@@ -22,7 +22,7 @@ from __future__ import annotations
 
 import hashlib
 import json
-from collections.abc import Iterator
+from collections.abc import Iterator, Mapping
 from dataclasses import dataclass
 from typing import Any
 
@@ -41,13 +41,16 @@ def preview_key(object_id: str) -> str:
     return PREVIEW_PREFIX + object_id
 
 
-def alias_key(data: bytes, fmt: str, options: AnalysisOptions) -> str:
-    """The key that maps a file's content, format and options to its object id."""
+def alias_key(data: bytes, fmt: str, options: AnalysisOptions, assets: Mapping[str, bytes] | None = None) -> str:
+    """The key that maps a file's content, format and options — and the content of the files it
+    refers to (its MTL, its textures: ``assets``, by name) — to its object id."""
     h = hashlib.sha256()
     for part in (ALGORITHM_VERSION, json.dumps(options.key(), sort_keys=True), fmt):
         h.update(part.encode())
         h.update(b"\0")
     h.update(data)
+    for name in sorted(assets or {}):
+        h.update(b"\0asset\0" + name.encode() + b"\0" + hashlib.sha256((assets or {})[name]).digest())
     return f"{ALIAS_PREFIX}{h.hexdigest()[:40]}"
 
 

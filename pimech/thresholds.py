@@ -48,6 +48,10 @@ class Thresholds:
     #: normalised to order one) are treated as equal and the next entry
     #: decides. Well above round-off (1e-13), well below any real difference.
     signature: float = 1e-8
+    #: ... but where a model's colour enters the signature, its shape's entries tie within this
+    #: (a float32 file's round-off, ~1e-7): candidates the shape cannot tell apart are chosen by
+    #: their colour, not by the round-off of a moved copy's coordinates.
+    colour_tie: float = 1e-5
     #: Angular harmonics of the in-plane mass profile (resolves 24-fold and more).
     harmonics: int = 36
     #: Concentration of the von Mises kernel of the spherical mass profile.
@@ -178,6 +182,28 @@ class Thresholds:
     #: the continuous test twice as bad.
     subgroup_ratio: float = 2.0
     subgroup_gap: float = 0.02
+
+    # ------------------------------------------------------ symmetry: colour
+    #: The appearance convention (:mod:`pimech.symmetry.colour`): a moved
+    #: sample whose colour differs from the surface colour where it lands by
+    #: this ΔE counts as off by the distance tolerance. CALIBRATION PENDING.
+    colour_tolerance: float = 10.0
+    #: ... or by this many times the model's own colour noise, where larger.
+    colour_noise_ratio: float = 3.0
+    #: A colour deviation counts at most this many tolerances (twice a
+    #: detail's depth limit: as far as the worst real non-symmetries deviate).
+    colour_cap: float = 13.0
+    #: ``k_L`` of the colour difference: lightness differences count half
+    #: (CMC's and CIE94's l:c = 2:1), as shading and exposure move them most.
+    colour_lightness_weight: float = 2.0
+    #: A copy lands on its colour when the surface carries it where the copy lands or within this
+    #: many tolerances of that point (1 % of the diameter by default, half the distance a copy may
+    #: be off the surface): a colour boundary moved by less is no more visible than a surface moved
+    #: by less than the tolerance, and a geometric refinement leaves an axis that a colour pattern
+    #: alone fixes (a stripe on a faceted cylinder) off by that much. Read off the nearest of the
+    #: indexed samples (``colour_neighbours`` of them).
+    colour_reach: float = 1.0
+    colour_neighbours: int = 8
 
     # ---------------------------------------------- symmetry: axis refinement
     #: Gauss-Newton iterations of a quick (screening) and a full refinement.

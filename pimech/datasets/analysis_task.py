@@ -14,7 +14,8 @@ from ..io import load_bytes
 from ..options import AnalysisOptions
 
 
-def analyze_bytes(data: bytes, fmt: str, name: str, options: AnalysisOptions, alias: str) -> store.Stored:
-    """The cache entries of one model file's bytes."""
-    geometry = load_bytes(data, fmt, name)
+def analyze_bytes(data: bytes, fmt: str, name: str, options: AnalysisOptions, alias: str,
+                  assets: dict[str, bytes] | None = None) -> store.Stored:
+    """The cache entries of one model file's bytes (and of the files it refers to, by name)."""
+    geometry = load_bytes(data, fmt, name, assets)
     return store.stored(geometry, analyze_geometry(geometry, options), alias)

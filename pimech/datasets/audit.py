@@ -6,7 +6,9 @@ box annotated ``D2`` whose flip fails, a can whose ``C_inf`` is missing), and
 no tool checks them. Per object the audit runs two analyses on the same
 engine and cache as ``models-info``: the published entry applied as given
 symmetries (each element measured with the decision rule), and detection.
-The **verdict** compares them:
+Both are judged in the analysis options' convention (:mod:`pimech.symmetry.colour`:
+a textured model's published symmetries as the camera sees it, unless
+``--convention geometry``), and every entry says which. The **verdict** compares them:
 
 * ``published_fails`` — a published element does not hold on the model;
 * ``published_misses`` — the model has a firm symmetry the file does not
@@ -28,6 +30,7 @@ from typing import Any
 from ..bop import model_files
 from ..cache import ReportCache
 from ..errors import OptionError
+from ..option_table import CONVENTIONS
 from ..options import AnalysisOptions
 from ..report import Report
 from ..symmetry import can_contain
@@ -75,6 +78,7 @@ def finding(number: int, path: str, published: Report, detected: Report) -> dict
     """The audit entry of one object."""
     given = published.require_symmetry()
     return {"obj_id": number, "file": path, "published": given.name, "detected": _detected(detected),
+            "convention": detected.require_symmetry().convention,
             "elements": [{k: e[k] for k in ("element", "holds", "margin", "outside", "mean")} for e in given.given],
             "published_symmetries": published.bop_symmetries(), "verdict": verdict(published, detected)}
 
@@ -92,17 +96,24 @@ class Audit:
     def counts(self) -> dict[str, int]:
         return {v: sum(f["verdict"] == v for f in self.findings.values()) for v in VERDICTS}
 
+    def conventions(self) -> dict[str, int]:
+        """How many objects were audited in each convention (:data:`pimech.option_table.CONVENTIONS`)."""
+        return {c: sum(f["convention"] == c for f in self.findings.values()) for c in CONVENTIONS}
+
     def disagreements(self) -> list[dict[str, Any]]:
         return [f for _, f in sorted(self.findings.items()) if f["verdict"] != "agrees"]
 
     def to_dict(self) -> dict[str, Any]:
         return {"objects": {str(k): f for k, f in sorted(self.findings.items())}, "counts": self.counts(),
+                "conventions": self.conventions(),
                 "unlisted": self.unlisted, "missing": self.missing,
                 "failures": [{"file": p, "error": m} for p, m in self.failures]}
 
     def line(self) -> str:
         counts = self.counts()
-        return (f"{len(self.findings)} objects audited: " + ", ".join(f"{counts[v]} {v}" for v in VERDICTS)
+        used = ", ".join(f"{n} in {c}" for c, n in self.conventions().items() if n)
+        return (f"{len(self.findings)} objects audited ({used or 'none'} convention): "
+                + ", ".join(f"{counts[v]} {v}" for v in VERDICTS)
                 + (f"; {len(self.failures)} failed" if self.failures else ""))
 
 

@@ -21,7 +21,8 @@ from .. import store
 from ..bop import model_files, model_info
 from ..cache import ReportCache
 from ..errors import PimechError, internal_error
-from ..io import read_file
+from ..io import gather, read_file
+from ..io.assets import missing
 from ..options import AnalysisOptions
 from ..report import Report
 from ..symmetry.given import GivenSymmetries, override_for
@@ -96,16 +97,19 @@ def analyze_collection(files: list[tuple[int, Path]], options: AnalysisOptions, 
             fmt = path.suffix.lower().lstrip(".")
             try:
                 data = read_file(path)
+                assets = gather(data, fmt, path.parent)
             except PimechError as exc:
                 fail(path, str(exc))
                 continue
-            alias = store.alias_key(data, fmt, opts)
+            alias = store.alias_key(data, fmt, opts, assets)
             body = None if cache is None else store.get_by_alias(cache, alias)
             if body is not None:
+                for problem in missing(data, fmt, assets)[:1]:  # as its analysis said when it was made
+                    opts.colour_missing(str(path), problem)
                 out.cached += 1
                 finish(number, body)
                 continue
-            yield (number, path), (data, fmt, str(path), opts, alias)
+            yield (number, path), (data, fmt, str(path), opts, alias, assets)
 
     try:
         for (number, path), entry, error in engine.map_unordered(ANALYZE_BYTES, pending()):

@@ -24,8 +24,9 @@ of :mod:`pimech.frame` makes it, as for asymmetric shapes.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from itertools import permutations
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -87,9 +88,19 @@ class Problem:
 
     @classmethod
     def create(cls, geometry: Geometry, frame: Frame, selector: FrameSelector, diameter: float, tolerance: float,
-               angle_step_deg: float = 5.0, max_fold: int = 24) -> Problem:
-        return cls(geometry, frame, selector, diameter, SurfaceOracle(geometry, frame.centroid), tolerance,
+               angle_step_deg: float = 5.0, max_fold: int = 24, convention: str = "geometry") -> Problem:
+        """The problem of one model; in the ``"appearance"`` convention its oracle sees colour."""
+        colour = tolerance * diameter if convention == "appearance" else None
+        return cls(geometry, frame, selector, diameter, SurfaceOracle(geometry, frame.centroid, colour), tolerance,
                    angle_step_deg, max_fold)
+
+    @property
+    def convention(self) -> str:
+        return "geometry" if self.oracle.colour is None else "appearance"
+
+    def geometric(self) -> Problem:
+        """The same problem judged by shape alone (sharing the oracle's answered queries)."""
+        return replace(self, oracle=self.oracle.geometric())
 
     def rule(self, detail_area: float) -> Rule:
         return Rule.for_model(self.tolerance, detail_area, self.diameter, self.oracle.floor)
@@ -139,9 +150,17 @@ class _Detection:
 
     # ---------------------------------------------------------------- frames
     def _column_of(self, u: NDArray[np.float64]) -> int:
-        if self.frame.degeneracy == "axial" and self.frame.unique_axis is not None and \
-                abs(float(self.v[:, self.frame.unique_axis] @ u)) > np.cos(np.radians(thresholds.unique_axis_deg)):
-            return self.frame.unique_axis
+        """The column of the PA frame that the axis ``u`` takes: the principal axis nearest it, or,
+        where inertia leaves that choice to the in-plane axes' arbitrary orientation (equal moments),
+        the first of the equal columns (a copy moved in space must choose the same)."""
+        unique = self.frame.unique_axis
+        if self.frame.degeneracy == "isotropic":
+            return 2
+        if self.frame.degeneracy == "axial" and unique is not None:
+            if abs(float(self.v[:, unique] @ u)) > np.cos(np.radians(thresholds.unique_axis_deg)):
+                return unique
+            if abs(float(self.v[:, unique] @ u)) < np.sin(np.radians(thresholds.unique_axis_deg)):
+                return 1 if unique == 0 else 0
         return int(np.argmax(np.abs(self.v.T @ u)))
 
     def _axial_frame(self, u: NDArray[np.float64], fold: int | None, flip: NDArray[np.float64] | None
@@ -314,6 +333,30 @@ class _Detection:
             flip = Verdict(Line(rotation_axis(flip_el), origin), "discrete", 2)
         return self.axial(Verdict(Line(u, origin), "discrete", n), flip)
 
+    def _colour_axes(self) -> list[NDArray[np.float64]]:
+        """Where inertia leaves axes free (equal moments), the directions the colour singles out
+        (:meth:`pimech.frame.FrameSelector.colour_axes`): a stripe on a cylinder's side, the red
+        face of a cube; none in the geometry convention."""
+        if self.oracle.colour is None or self.frame.degeneracy == "none":
+            return []
+        same = np.cos(np.radians(thresholds.same_axis_deg))
+        found: list[NDArray[np.float64]] = []
+        for d in self.selector.colour_axes():
+            if all(abs(float(d @ e)) < same for e in found):
+                found.append(d)
+        return found
+
+    def _principal_axis(self, e: NDArray[np.float64], colour: list[NDArray[np.float64]]) -> Verdict:
+        """The test of a principal axis; one the colour singles out too is tested along the colour's
+        direction, pinned (its refinement by shape alone would turn it in the plane of equal moments),
+        and taken off ``colour``."""
+        same = np.cos(np.radians(thresholds.same_axis_deg))
+        for k, d in enumerate(colour):
+            if abs(float(d @ e)) >= same:
+                del colour[k]
+                return self.search.axis(d * np.sign(float(d @ e)), self.zero, pinned=True)
+        return self._snap(self.search.axis(e, self.zero))
+
     # ------------------------------------------------------------------- run
     def run(self) -> tuple[SymmetryGroup, Frame]:
         eye = np.eye(3)
@@ -326,7 +369,9 @@ class _Detection:
             if found is not None:
                 return found
             self.tests = []
-        principal = [self._snap(self.search.axis(self.v[:, i], self.zero)) for i in range(3)]
+        colour = self._colour_axes()
+        principal = [self._principal_axis(self.v[:, i], colour) for i in range(3)]
+        principal += [self.search.axis(d, self.zero, pinned=True) for d in colour]
         self.tests = list(principal)
         main = max(principal, key=lambda t: t.rank)
         if main.rank >= 3:
@@ -378,8 +423,28 @@ def frame_group(problem: Problem, rule: Rule, name: str, elements: list[NDArray[
     return _Detection(problem, rule).framed(name, elements, axes, origin)
 
 
+def _decided(problem: Problem, detail_area: float) -> tuple[SymmetryGroup, Frame]:
+    group, frame = decide(lambda rule: _Detection(problem, rule).run(), problem.rule(detail_area), problem.diameter)
+    colour = problem.oracle.colour
+    rule = group.rule if colour is None else {**group.rule, **colour.to_dict()}
+    return replace(group, convention=problem.convention, rule=rule), frame
+
+
+def _geometry_alternative(shape: SymmetryGroup, frame: Frame, diameter: float) -> dict[str, Any]:
+    """The group of the shape alone, offered where colour resolved some of it."""
+    decisive = [t for a in shape.axes if a.kind != "none" for t in a.folds if t.passed and t.fold == a.fold]
+    test = min(decisive, key=lambda t: t.margin) if decisive else None
+    return {"group": shape.name, "order": shape.order, "kind": "geometry",
+            "margin": None if test is None else test.margin, "outside": None if test is None else test.outside,
+            "mean": None if test is None else test.mean, "depth": None if test is None else test.depth,
+            "reason": f"{shape.name} as a shape alone (the geometry convention, for depth-only use): its colour "
+                      f"tells the rotations apart that make it more than the group reported",
+            "symmetries": shape.bop(frame.rotation, frame.centre)}
+
+
 def detect(geometry: Geometry, frame: Frame, selector: FrameSelector, diameter: float, tolerance: float,
-           detail_area: float, angle_step_deg: float = 5.0, max_fold: int = 24) -> tuple[SymmetryGroup, Frame]:
+           detail_area: float, angle_step_deg: float = 5.0, max_fold: int = 24, convention: str = "geometry"
+           ) -> tuple[SymmetryGroup, Frame]:
     """Detect the symmetry group; return it with the frame that follows it.
 
     ``frame`` is the principal frame of inertia; the returned frame has the
@@ -387,8 +452,17 @@ def detect(geometry: Geometry, frame: Frame, selector: FrameSelector, diameter: 
     at the group's fixed point (see the module text). Where a decision that
     changes the group is a judgement call, the conservative group is
     returned, flagged for review with the alternatives
-    (:func:`pimech.symmetry.review.decide`).
+    (:func:`pimech.symmetry.review.decide`). In the ``"appearance"``
+    convention a symmetry must keep the colour too (:mod:`.colour`); where
+    the shape alone has a larger group, it is offered last, as an alternative
+    of kind ``"geometry"`` that does not flag the model.
     """
-    problem = Problem.create(geometry, frame, selector, diameter, tolerance, angle_step_deg, max_fold)
-    return decide(lambda rule: _Detection(problem, rule).run(), problem.rule(detail_area), diameter)
+    problem = Problem.create(geometry, frame, selector, diameter, tolerance, angle_step_deg, max_fold, convention)
+    group, framed = _decided(problem, detail_area)
+    if problem.convention == "appearance":
+        shape, shape_frame = _decided(problem.geometric(), detail_area)
+        if shape.name != group.name:
+            group = replace(group, alternatives=[*group.alternatives,
+                                                 _geometry_alternative(shape, shape_frame, diameter)])
+    return group, framed
 

@@ -122,13 +122,15 @@ def _measured(oracle: SurfaceOracle, rule: Rule, transforms: list[tuple[NDArray[
 
 
 def apply_given(geometry: Geometry, frame: Frame, selector: FrameSelector, diameter: float,
-                given: GivenSymmetries, tolerance: float, detail_area: float) -> tuple[SymmetryGroup, Frame]:
+                given: GivenSymmetries, tolerance: float, detail_area: float, convention: str = "geometry"
+                ) -> tuple[SymmetryGroup, Frame]:
     """The given group in the PA frame that follows it, with each element measured.
 
-    ``tolerance`` and ``detail_area`` are the rule's (:mod:`pimech.symmetry.rule`)
-    that each element is measured with; they do not change the group.
+    ``tolerance``, ``detail_area`` and ``convention`` are the rule's
+    (:mod:`pimech.symmetry.rule`, :mod:`pimech.symmetry.colour`) that each
+    element is measured with; they do not change the group.
     """
-    problem = Problem.create(geometry, frame, selector, diameter, tolerance)
+    problem = Problem.create(geometry, frame, selector, diameter, tolerance, convention=convention)
     rule = problem.rule(detail_area)
     centroid = frame.centroid
     transforms = given.transforms()
@@ -138,4 +140,5 @@ def apply_given(geometry: Geometry, frame: Frame, selector: FrameSelector, diame
     name, elements, axes = _closed_group([r for r, _ in transforms], conts)
     group, new_frame = frame_group(problem, rule, name, elements, axes, origin)
     measured = _measured(problem.oracle, rule, transforms, conts, centroid)
-    return replace(group, source="given", given=measured, reason="given by a person"), new_frame
+    return replace(group, source="given", given=measured, reason="given by a person",
+                   convention=problem.convention), new_frame

@@ -13,10 +13,16 @@ from ..rotations import axis_angle
 
 @dataclass(frozen=True)
 class Line:
-    """An axis: unit direction ``u`` through point ``p`` (local coordinates)."""
+    """An axis: unit direction ``u`` through point ``p`` (local coordinates).
+
+    A ``pinned`` line keeps its direction when it is refined (only its
+    position moves): a direction the colour fixes exactly, which the shape
+    alone does not (:meth:`pimech.frame.FrameSelector.colour_axes`).
+    """
 
     u: NDArray[np.float64]
     p: NDArray[np.float64]
+    pinned: bool = False
 
     def rotations(self, angles: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         """``(k, 3, 3)`` rotations by ``angles`` and their ``(k, 3)`` centres."""

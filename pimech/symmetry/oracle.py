@@ -17,35 +17,48 @@ index answers both.
 Everything is computed in coordinates centred on the model (``x − centre``),
 so a BOP model far from its file's origin keeps its precision in float32.
 All rotations of a batch are stacked into one query.
+
+**Colour.** An oracle made with a colour distance, of a mesh that carries
+colour, measures the appearance convention: each moved sample also compares
+its own colour with the surface colour where it lands (the closest point's
+face and barycentric coordinates; on the coarse screen, the nearest indexed
+sample's), and deviates by the larger of its distance and its colour
+deviation (:mod:`.colour`). :meth:`SurfaceOracle.geometric` is the same
+oracle without colour, sharing every query it already answered.
 """
 
 from __future__ import annotations
 
+import copy
 import hashlib
 from collections import OrderedDict
+from functools import cached_property
 from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 from scipy.spatial import cKDTree
 
+from ..appearance import decision_spacing
 from ..geometry import Geometry
 from ..normalize import edge_defects, signed_volume
 from ..process import limit_open3d
 from ..thresholds import thresholds
+from .colour import SurfaceColour
 
 #: Bytes of query results an oracle remembers (one model's runs need ~10-40 MB).
 _MEMO_BYTES = 64 * 1024 * 1024
 
 
 def _nbytes(value: Any) -> int:
-    return sum(a.nbytes for a in value) if isinstance(value, tuple) else int(value.nbytes)
+    return sum(_nbytes(a) for a in value) if isinstance(value, tuple) else int(value.nbytes)
 
 
 def surface_samples(vertices: NDArray[np.float64], faces: NDArray[np.int64], count: int,
                     areas: NDArray[np.float64] | None = None, seed: int | None = None,
                     return_faces: bool = False) -> Any:
-    """``count`` area-uniform samples with a fixed seed (and, on request, their faces).
+    """``count`` area-uniform samples with a fixed seed (and, on request, their faces and
+    barycentric coordinates ``(count, 3)``).
 
     The random numbers choose faces (by cumulative area) and barycentric
     coordinates, so the samples of a rigidly moved mesh are the moved samples.
@@ -57,10 +70,9 @@ def surface_samples(vertices: NDArray[np.float64], faces: NDArray[np.int64], cou
     cum = np.cumsum(areas)
     idx = np.minimum(np.searchsorted(cum, rng.random(count) * cum[-1]), len(areas) - 1)
     r1, r2 = np.sqrt(rng.random(count)), rng.random(count)
-    tri = faces[idx]
-    points = ((1 - r1)[:, None] * vertices[tri[:, 0]] + (r1 * (1 - r2))[:, None] * vertices[tri[:, 1]]
-              + (r1 * r2)[:, None] * vertices[tri[:, 2]])
-    return (points, idx) if return_faces else points
+    bary = np.stack([1 - r1, r1 * (1 - r2), r1 * r2], axis=1)
+    points = np.einsum("nk,nkc->nc", bary, vertices[faces[idx]])
+    return (points, idx, bary) if return_faces else points
 
 
 def move(points: NDArray[np.float64], rotations: NDArray[np.float64],
@@ -68,6 +80,26 @@ def move(points: NDArray[np.float64], rotations: NDArray[np.float64],
     """``R_k (x − p_k) + p_k`` for ``(m, 3)`` points and ``k`` motions: ``(k, m, 3)``."""
     local = points[None, :, :] - centres[:, None, :]
     return np.einsum("kij,kmj->kmi", rotations, local) + centres[:, None, :]
+
+
+class _Memo:
+    """Query results by key, least recently used dropped beyond :data:`_MEMO_BYTES`; shared by an
+    oracle and its :meth:`~SurfaceOracle.geometric` twin."""
+
+    def __init__(self) -> None:
+        self.values: OrderedDict[tuple[str, bool, bytes], Any] = OrderedDict()
+        self.bytes = 0
+
+    def get(self, key: tuple[str, bool, bytes], compute: Any) -> Any:
+        if key in self.values:
+            self.values.move_to_end(key)
+            return self.values[key]
+        value = compute()
+        self.values[key] = value
+        self.bytes += _nbytes(value)
+        while self.bytes > _MEMO_BYTES and len(self.values) > 1:
+            self.bytes -= _nbytes(self.values.popitem(last=False)[1])
+        return value
 
 
 class SurfaceOracle:
@@ -98,7 +130,8 @@ class SurfaceOracle:
         distance to the 6th nearest): what connects a region of them.
     """
 
-    def __init__(self, geometry: Geometry, centre: NDArray[np.float64]) -> None:
+    def __init__(self, geometry: Geometry, centre: NDArray[np.float64], colour_distance: float | None = None
+                 ) -> None:
         import open3d
 
         o3d: Any = open3d
@@ -109,10 +142,15 @@ class SurfaceOracle:
         self.is_mesh = geometry.faces is not None
         counts = {"coarse": thresholds.coarse_samples, "refine": thresholds.refine_samples,
                   "fine": thresholds.fine_samples}
+        self.colour: SurfaceColour | None = None
+        self.sample_lab: dict[str, NDArray[np.float32]] = {}
+        self._coloured = False  # queries record where they land (kept by the geometric twin)
+        self.reach: float | None = None
         if geometry.faces is not None:
             areas = geometry.face_areas
-            self.samples = {k: surface_samples(local, geometry.faces, n, areas, thresholds.sampling_seed + i)
-                            for i, (k, n) in enumerate(counts.items())}
+            drawn = {k: surface_samples(local, geometry.faces, n, areas, thresholds.sampling_seed + i, True)
+                     for i, (k, n) in enumerate(counts.items())}
+            self.samples = {k: points for k, (points, _, _) in drawn.items()}
             self.samples["profile"] = self.samples["coarse"][: thresholds.profile_samples]
             boundary, inconsistent = edge_defects(geometry.faces)
             self.solid = not boundary and not inconsistent and signed_volume(local, geometry.faces) > 0
@@ -123,8 +161,10 @@ class SurfaceOracle:
             # (KD-tree, point-to-plane against each sample's face): its cost
             # does not grow with the mesh, while exact queries far from the
             # surface cost several µs on a large BVH.
-            indexed, face = surface_samples(local, geometry.faces, thresholds.indexed_samples, areas,
-                                            thresholds.sampling_seed + 7, return_faces=True)
+            indexed, face, bary = surface_samples(local, geometry.faces, thresholds.indexed_samples, areas,
+                                                  thresholds.sampling_seed + 7, return_faces=True)
+            if geometry.appearance is not None and colour_distance is not None:
+                self._colour_samples(geometry, drawn, face, bary, colour_distance)
             v, f = local, geometry.faces[face]
             cross = np.cross(v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]])
             normals = cross / np.maximum(np.linalg.norm(cross, axis=1, keepdims=True), 1e-300)
@@ -148,8 +188,7 @@ class SurfaceOracle:
             self.fine_spacing = float(np.median(neighbours[:, -1]))
         else:
             self.fine_spacing = 0.0
-        self._memo: OrderedDict[tuple[str, bool, bytes], Any] = OrderedDict()
-        self._memo_bytes = 0
+        self._memo = _Memo()
         self.index = o3d.core.nns.NearestNeighborSearch(o3d.core.Tensor(indexed.astype(np.float32)))
         self.index.knn_index()
         # A point of the surface lies within about the nearest-other-sample
@@ -166,6 +205,33 @@ class SurfaceOracle:
             j = idx.numpy()[:, 1].astype(np.int64)
             self.floor = self._plane_distance(probe - indexed[j], normals[j])
 
+    def _colour_samples(self, geometry: Geometry, drawn: dict[str, Any], face: NDArray[np.int64],
+                        bary: NDArray[np.float64], colour_distance: float) -> None:
+        """The colour field at the decision samples' scale, and the colour of every sample set."""
+        assert geometry.appearance is not None
+        fine = drawn["fine"][0]
+        spacing = decision_spacing(geometry.face_areas)
+        self.colour = SurfaceColour(geometry.appearance, geometry.face_areas, spacing, colour_distance)
+        self.sample_lab = {k: self.colour.lab(f, b) for k, (_, f, b) in drawn.items()}
+        self.sample_lab["profile"] = self.sample_lab["coarse"][: thresholds.profile_samples]
+        self._indexed_lab = self.colour.lab(face, bary)
+        self._coloured = True
+        self.reach = thresholds.colour_reach * colour_distance
+        self.colour.measure_noise(fine, self.sample_lab["fine"])
+
+    def geometric(self) -> SurfaceOracle:
+        """This oracle without colour (the geometry convention), sharing the queries answered so far."""
+        if self.colour is None:
+            return self
+        twin = copy.copy(self)
+        twin.colour, twin.sample_lab = None, {}
+        return twin
+
+    @cached_property
+    def shape(self) -> SurfaceOracle:
+        """:meth:`geometric`, made once: what a screen by shape alone asks."""
+        return self.geometric()
+
     @staticmethod
     def _plane_distance(offset: NDArray[np.float64], normal: NDArray[np.float64], spacing: float = 0.0
                         ) -> NDArray[np.float64]:
@@ -181,16 +247,7 @@ class SurfaceOracle:
         digest = hashlib.blake2b(digest_size=16)
         for a in arrays:
             digest.update(np.ascontiguousarray(a).view(np.uint8).data)
-        key = (kind, flag, digest.digest())
-        if key in self._memo:
-            self._memo.move_to_end(key)
-            return self._memo[key]
-        value = compute()
-        self._memo[key] = value
-        self._memo_bytes += _nbytes(value)
-        while self._memo_bytes > _MEMO_BYTES and len(self._memo) > 1:
-            self._memo_bytes -= _nbytes(self._memo.popitem(last=False)[1])
-        return value
+        return self._memo.get((kind, flag, digest.digest()), compute)
 
     def closest(self, points: NDArray[np.float64], exact: bool = True
                 ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
@@ -234,13 +291,81 @@ class SurfaceOracle:
         rot = np.asarray(rotations, dtype=np.float64).reshape(-1, 3, 3)
         cen = np.broadcast_to(np.asarray(centres, dtype=np.float64), (rot.shape[0], 3))
         exact = which not in ("coarse", "profile") if exact is None else exact
-        return self.remembered(f"deviations:{which}", exact, (rot, np.ascontiguousarray(cen)),
-                                lambda: self._deviations(rot, cen, which, exact))
+        kind = f"deviations:{which}:{'colour' if self.colour is not None else 'shape'}"
+        return self.remembered(kind, exact, (rot, np.ascontiguousarray(cen)),
+                               lambda: self._deviations(rot, cen, which, exact))
 
     def _deviations(self, rot: NDArray[np.float64], cen: NDArray[np.float64], which: str, exact: bool
                     ) -> NDArray[np.float64]:
         pts = self.samples[which]
+        inputs = (rot, np.ascontiguousarray(cen))
+        landing = self.remembered(f"landing:{which}", exact, inputs, lambda: self._landing(pts, rot, cen, exact))
+        return self._with_colour(landing, self.sample_lab.get(which), exact).reshape(rot.shape[0], 2 * pts.shape[0])
+
+    def measure(self, points: NDArray[np.float64], rotations: NDArray[np.float64], centres: NDArray[np.float64],
+                faces: NDArray[np.int64] | None = None, bary: NDArray[np.float64] | None = None
+                ) -> NDArray[np.float64]:
+        """:meth:`deviations` of other samples (``(m, 3)`` local points, exactly): samples no
+        decision saw, to re-measure one on. In the appearance convention their ``faces`` and
+        barycentric coordinates give their colour."""
+        rot = np.asarray(rotations, dtype=np.float64).reshape(-1, 3, 3)
+        cen = np.broadcast_to(np.asarray(centres, dtype=np.float64), (rot.shape[0], 3))
+        lab = None
+        if self.colour is not None:
+            assert faces is not None and bary is not None, "a coloured oracle measures samples with their colour"
+            lab = self.colour.lab(faces, bary)
+        return self._with_colour(self._landing(points, rot, cen, True), lab, True).reshape(rot.shape[0], -1)
+
+    def _with_colour(self, landing: tuple[NDArray[np.float64], tuple[NDArray[Any], ...]],
+                     lab: NDArray[np.float32] | None, exact: bool) -> NDArray[np.float64]:
+        """The distances of moved samples of colour ``lab``, each raised to its colour deviation."""
+        distances, landed = landing
+        if self.colour is None or lab is None:
+            return distances
+        own = np.tile(lab, (distances.shape[0] // lab.shape[0], 1))
+        colours, counts = self._landed_lab(landed, exact)
+        colour = np.where(counts, self.colour.deviation(own[:, None], colours), np.inf).min(axis=1)
+        return np.maximum(distances, colour)
+
+    def _landing(self, pts: NDArray[np.float64], rot: NDArray[np.float64], cen: NDArray[np.float64], exact: bool
+                 ) -> tuple[NDArray[np.float64], tuple[NDArray[Any], ...]]:
+        """The distances of the moved samples ``pts``, and where they land (for their colour): an
+        exact query's faces and barycentric coordinates, and the indexed samples within the colour's
+        reach of the landing point (``(n, k)`` indices, and whether each is within it); nothing for
+        a shape without colour."""
         fwd = move(pts, rot, cen)
         bwd = move(pts, np.swapaxes(rot, 1, 2), cen)
         queries = np.concatenate([fwd, bwd], axis=1).reshape(-1, 3)
-        return self.distance(queries, exact=exact).reshape(rot.shape[0], 2 * pts.shape[0])
+        if not self._coloured:
+            return self.distance(queries, exact=exact), ()
+        if self.is_mesh and exact:
+            res = self.scene.compute_closest_points(self._o3d.core.Tensor(queries.astype(np.float32)))
+            landing = res["points"].numpy().astype(np.float64)
+            uv = res["primitive_uvs"].numpy()
+            bary = np.stack([1.0 - uv[:, 0] - uv[:, 1], uv[:, 0], uv[:, 1]], axis=1).astype(np.float32)
+            ids = res["primitive_ids"].numpy().astype(np.int32)
+            return np.linalg.norm(queries - landing, axis=1), (ids, bary, *self._reached(landing))
+        near, within = self._reached(queries)
+        i = near[:, 0].astype(np.int64)
+        distances = self._plane_distance(queries - self._points[i], self._normals[i], self.spacing)
+        return distances, (near, within | (np.arange(near.shape[1]) == 0))
+
+    def _reached(self, landing: NDArray[np.float64]) -> tuple[NDArray[np.int32], NDArray[np.bool_]]:
+        """The nearest indexed samples of ``(n, 3)`` landing points, and which lie within the colour's reach."""
+        idx, d2 = self.index.knn_search(self._o3d.core.Tensor(landing.astype(np.float32)),
+                                        thresholds.colour_neighbours)
+        assert self.reach is not None
+        return idx.numpy().astype(np.int32), d2.numpy() <= self.reach**2
+
+    def _landed_lab(self, landed: tuple[NDArray[Any], ...], exact: bool
+                    ) -> tuple[NDArray[np.float32], NDArray[np.bool_]]:
+        """``(n, k, 3)`` colours a copy may have landed on, and ``(n, k)`` which count: where it landed
+        (an exact query) and the indexed samples within the colour's reach of that point."""
+        if exact and self.is_mesh:
+            assert self.colour is not None
+            ids, bary, near, within = landed
+            there = self.colour.lab(ids.astype(np.int64), bary.astype(np.float64))[:, None]
+            return (np.concatenate([there, self._indexed_lab[near]], axis=1),
+                    np.concatenate([np.ones((ids.shape[0], 1), bool), within], axis=1))
+        near, within = landed
+        return self._indexed_lab[near], within

@@ -14,10 +14,13 @@ stop pulling the axis after the first iterations. Every step is one batched
 closest-point query; the Jacobian is formed by finite differences of the
 motion, which needs no query.
 
-Two parametrisations: ``free`` (two angles of the direction, two offsets of
-the position across it: any axis), and ``flip`` (a direction turning about a
+Three parametrisations: ``free`` (two angles of the direction, two offsets of
+the position across it: any axis), ``flip`` (a direction turning about a
 given main axis and a position sliding along it: the 2-fold axes of a
-dihedral group, which must meet the main axis at a right angle).
+dihedral group, which must meet the main axis at a right angle), and
+``pinned`` (the two offsets only: a direction the colour fixes exactly where
+the shape leaves it free, so that the shape's ill-conditioned fit cannot turn
+it off a colour pattern, see :class:`~.lines.Line`).
 """
 
 from __future__ import annotations
@@ -44,6 +47,15 @@ def _free(line: Line, scale: float) -> Callable[[NDArray[np.float64]], Line]:
     return make
 
 
+def _pinned(line: Line, scale: float) -> Callable[[NDArray[np.float64]], Line]:
+    e1, e2 = perpendicular_basis(line.u)
+
+    def make(x: NDArray[np.float64]) -> Line:
+        return Line(line.u, line.p + scale * (x[0] * e1 + x[1] * e2), pinned=True)
+
+    return make
+
+
 def _flip(line: Line, main: Line, scale: float) -> Callable[[NDArray[np.float64]], Line]:
     def make(x: NDArray[np.float64]) -> Line:
         return Line(axis_angle(main.u, x[0]) @ line.u, line.p + scale * x[1] * main.u)
@@ -60,7 +72,8 @@ def refine(oracle: SurfaceOracle, line: Line, angles: NDArray[np.float64], diame
     is remembered by the oracle: a close call's reruns refine the same lines.
     """
     angles = np.asarray(angles, dtype=np.float64).reshape(-1)
-    inputs: tuple[NDArray[np.float64], ...] = (line.u, line.p, angles, np.array([diameter, iterations], float))
+    inputs: tuple[NDArray[np.float64], ...] = (line.u, line.p, angles,
+                                               np.array([diameter, iterations, line.pinned], float))
     if main is not None:
         inputs += (main.u, main.p)
 
@@ -69,7 +82,7 @@ def refine(oracle: SurfaceOracle, line: Line, angles: NDArray[np.float64], diame
         return found.u, found.p
 
     u, p = oracle.remembered(f"refine:{which}", main is not None, inputs, compute)
-    return Line(u.copy(), p.copy())
+    return Line(u.copy(), p.copy(), line.pinned and main is None)
 
 
 def _refine(oracle: SurfaceOracle, line: Line, angles: NDArray[np.float64], diameter: float, which: str,
@@ -77,8 +90,11 @@ def _refine(oracle: SurfaceOracle, line: Line, angles: NDArray[np.float64], diam
     x_samples = oracle.samples[which]
     eps = 1e-7
     for it in range(iterations):
-        make = _flip(line, main, diameter) if main is not None else _free(line, diameter)
-        n_params = 2 if main is not None else 4
+        if main is not None:
+            make = _flip(line, main, diameter)
+        else:
+            make = _pinned(line, diameter) if line.pinned else _free(line, diameter)
+        n_params = 4 if main is None and not line.pinned else 2
         rot, cen = line.rotations(angles)
         z = move(x_samples, rot, cen).reshape(-1, 3)
         # The last iterations (and only they) ask exact closest points: the
@@ -107,7 +123,8 @@ def _refine(oracle: SurfaceOracle, line: Line, angles: NDArray[np.float64], diam
         except np.linalg.LinAlgError:
             break
         turn, shift = thresholds.max_turn, thresholds.max_shift
-        limits = np.array([turn, shift] if main is not None else [turn, turn, shift, shift])
+        limits = np.array([turn, shift] if main is not None else [shift, shift] if line.pinned
+                          else [turn, turn, shift, shift])
         delta *= min(1.0, float(np.min(limits / np.maximum(np.abs(delta), 1e-300))))
         line = make(delta)
         if np.abs(delta).max() < 1e-10:

@@ -149,6 +149,8 @@ class SymmetryGroup:
         BOP entry in the model frame, ready to be given back).
     reason : str
         One sentence on the decision.
+    convention : {"appearance", "geometry"}
+        Whether the decision saw colour (:mod:`pimech.symmetry.colour`).
     """
 
     name: str
@@ -162,6 +164,7 @@ class SymmetryGroup:
     review: bool = False
     alternatives: list[dict[str, Any]] = field(default_factory=list)
     reason: str = ""
+    convention: str = "geometry"
 
     @property
     def order(self) -> int | None:
@@ -171,6 +174,7 @@ class SymmetryGroup:
         out: dict[str, Any] = {
             "group": self.name,
             "order": self.order,
+            "convention": self.convention,
             "source": self.source,
             "review": self.review,
             "alternatives": self.alternatives,
@@ -191,7 +195,8 @@ class SymmetryGroup:
                    [np.asarray(a, float) for a in d["continuous_axes"]],
                    [AxisTest.from_dict(a) for a in d.get("axes", [])], float(d.get("tolerance", 0.0)),
                    dict(d.get("rule", {})), d.get("source", "detected"), list(d.get("given", [])),
-                   bool(d.get("review", False)), list(d.get("alternatives", [])), str(d.get("reason", "")))
+                   bool(d.get("review", False)), list(d.get("alternatives", [])), str(d.get("reason", "")),
+                   str(d.get("convention", "geometry")))
 
     def bop(self, rotation: NDArray[np.float64], origin: NDArray[np.float64]) -> dict[str, Any]:
         """BOP ``models_info.json`` symmetries, model frame: ``x ↦ R_s x + o`` with

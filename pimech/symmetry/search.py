@@ -158,11 +158,12 @@ class Search:
 
     # ------------------------------------------------------------------- axes
     def axis(self, u: NDArray[np.float64], p: NDArray[np.float64], max_fold: int | None = None,
-             with_profile: bool = True) -> Verdict:
-        """Test the line through ``p`` along ``u`` for every fold and for continuity."""
+             with_profile: bool = True, pinned: bool = False) -> Verdict:
+        """Test the line through ``p`` along ``u`` for every fold and for continuity (``pinned``: its
+        direction is held, only its position refined, see :class:`~.lines.Line`)."""
         max_fold = min(max_fold or self.max_fold, self.max_fold)
         folds = list(range(2, max_fold + 1))
-        start = Line(u / np.linalg.norm(u), np.asarray(p, dtype=np.float64))
+        start = Line(u / np.linalg.norm(u), np.asarray(p, dtype=np.float64), pinned)
         quick = dict(which="coarse", iterations=thresholds.quick_iterations)
         lines, fold_ok, continuous_ok = self._screen(start, folds, quick)
         slack = thresholds.coarse_slack
@@ -240,7 +241,11 @@ class Search:
         rot.append(lines[None].rotations(np.radians(np.array(thresholds.generic_angles_deg))))
         rotations = np.concatenate([r for r, _ in rot])
         centres = np.concatenate([c for _, c in rot])
-        coarse = self.rule.statistics(self.oracle.deviations(rotations, centres, "coarse"))
+        # By shape alone: N ≥ 3 folds are screened on the continuous hypothesis's line, which a
+        # shape without that symmetry fits only roughly; a colour boundary turns that misfit into a
+        # band of full colour deviations. Each fold that passes meets its colour on its own line next
+        # (:meth:`plausible`, then :meth:`decide`).
+        coarse = self.rule.statistics(self.oracle.shape.deviations(rotations, centres, "coarse"))
         passes = self.rule.passes(coarse, thresholds.coarse_slack)
         firm = self.rule.firm(coarse, thresholds.firm_slack)
         kept = {n: bool(passes[i] and (firm[i] or not self.rule.judges(n))) for i, n in enumerate(folds)}
