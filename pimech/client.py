@@ -31,7 +31,7 @@ import numpy as np
 import pyarrow as pa
 from numpy.typing import ArrayLike, NDArray
 
-from .io import LOADERS
+from .io import LOADERS, gather
 from .operations import OPERATIONS
 from .poseio import ROTATION_KEY, SYM_ANGLE, SYM_INDEX, TRANSLATION_KEY
 
@@ -232,19 +232,27 @@ class Client:
         return float(value) if value.isdigit() else 1.0
 
     def upload(self, model: Any, symmetries: Mapping[str, Any] | None = None, *, media_type: str | None = None,
-               **options: Any) -> dict[str, Any]:
+               assets: Mapping[str, bytes] | None = None, **options: Any) -> dict[str, Any]:
         """Upload a model (analysed once, cached) and return its report.
 
         ``symmetries`` is a BOP ``models_info.json`` entry that replaces
-        detection; ``options`` are analysis options (``tolerance=0.01``).
+        detection; ``assets`` the files the model refers to, by the name it
+        uses (an OBJ's MTL and textures; for a model file, those beside it
+        are sent unless given); ``options`` are analysis options
+        (``tolerance=0.01``, ``convention="geometry"``).
         """
         name, data, kind = model_body(model, media_type)
+        if assets is None and isinstance(model, (str, os.PathLike)):
+            assets = gather(data, Path(model).suffix.lower().lstrip("."), Path(model).parent)
         params = {k: (str(v).lower() if isinstance(v, bool) else v) for k, v in options.items()}
-        if symmetries is None:
+        if symmetries is None and not assets:
             response = self.request("POST", "/v1/objects", content=data, params=params,
                                     headers={"Content-Type": kind})
         else:
-            files = {"file": (name, data, kind), "symmetries": (None, json.dumps(symmetries), "application/json")}
+            files: list[tuple[str, tuple[str | None, bytes | str, str]]] = [("file", (name, data, kind))]
+            if symmetries is not None:
+                files.append(("symmetries", (None, json.dumps(symmetries), "application/json")))
+            files += [("asset", (n, b, "application/octet-stream")) for n, b in (assets or {}).items()]
             response = self.request("POST", "/v1/objects", files=files, params=params)
         result: dict[str, Any] = response.json()
         return result

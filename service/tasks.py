@@ -34,6 +34,7 @@ class Upload:
     data: bytes
     format: str | None = None
     given: Any = None  # a BOP entry for the symmetries, or None
+    assets: dict[str, bytes] | None = None  # the files the model refers to, by name
 
 
 @dataclass(frozen=True)
@@ -74,8 +75,12 @@ def identify(upload: Upload, option_values: dict[str, Any]) -> Identified:
     else:
         if upload.format is None:
             raise GeometryError(NAME, "cannot tell the model's format; pass ?format=")
-        geometry = load_bytes(upload.data, upload.format, NAME)
+        geometry = load_bytes(upload.data, upload.format, NAME, upload.assets)
     values = dict(option_values)
+    if geometry.appearance_problem is not None and values.get("convention") != "geometry":
+        # Over HTTP a file the model refers to is sent with it: one left out is an error, not a guess.
+        raise GeometryError(NAME, f"{geometry.appearance_problem}: send it as an 'asset' part of a multipart "
+                                  "upload, or analyse with convention=geometry")
     if given is not None:
         values["symmetries"] = given
     with warnings.catch_warnings():  # the answer names ignored keys (Pimech-Warning), not the worker's stderr

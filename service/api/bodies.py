@@ -9,6 +9,7 @@ from typing import Any
 from fastapi import Request
 
 from pimech.io import FORMATS, LOADERS, MEDIA_TYPES
+from pimech.io.assets import MAX_ASSETS, clean_name
 
 from ..tasks import Upload
 from .problems import BodiesBusy, Problem
@@ -19,9 +20,10 @@ JSON = "application/json"
 MULTIPART = "multipart/form-data"
 #: Every media type an upload may declare (from the loader table).
 UPLOAD_TYPES = sorted({*MEDIA_TYPES, *GENERIC_TYPES, JSON, MULTIPART})
-MAX_PARTS = 8
-#: The parts of a multipart upload: the model, and optionally its given symmetries.
-UPLOAD_PARTS = ("file", "symmetries")
+#: The parts of a multipart upload: the model, and optionally its given symmetries and the files it
+#: refers to (one ``asset`` part each, named by its filename).
+UPLOAD_PARTS = ("file", "symmetries", "asset")
+MAX_PARTS = 2 + MAX_ASSETS
 
 
 def media_type(request: Request) -> str:
@@ -185,7 +187,8 @@ MAX_SYMMETRIES_BYTES = 1 << 20
 
 
 def _multipart_upload(content_type: str, body: bytes, fmt: str | None) -> Upload:
-    """The ``file`` [+ ``symmetries``] of a multipart body (runs in a thread: parsing is Python per run)."""
+    """The ``file`` [+ ``symmetries``, + ``asset`` parts] of a multipart body (runs in a thread: parsing is
+    Python per run)."""
     parts = parse_multipart(content_type, body)
     unknown = [p.name for p in parts if p.name not in UPLOAD_PARTS]
     if unknown:
@@ -204,13 +207,28 @@ def _multipart_upload(content_type: str, body: bytes, fmt: str | None) -> Upload
                                "far smaller)", limit=MAX_SYMMETRIES_BYTES)
         given = _json_part(sym[0].data, "symmetries")
     upload = files[0]
+    assets = _assets([p for p in parts if p.name == "asset"])
     if fmt is None and upload.filename and "." in upload.filename:
         suffix = upload.filename.rsplit(".", 1)[-1].lower()
         fmt = suffix if suffix in LOADERS else None
     if fmt is None:
         raise Problem(415, "cannot tell the format of the 'file' part; pass ?format= or a filename "
                            f"with one of {', '.join(FORMATS)}", supported_formats=list(FORMATS))
-    return Upload("file", upload.data, fmt, given)
+    return Upload("file", upload.data, fmt, given, assets)
+
+
+def _assets(parts: list[Part]) -> dict[str, bytes]:
+    """The ``asset`` parts by their filenames (each a plain name inside the model's directory, once)."""
+    out: dict[str, bytes] = {}
+    for part in parts:
+        name = clean_name(part.filename or "")
+        if name is None:  # 422, as an unusable file: the body itself is well formed
+            raise Problem(422, f"an 'asset' part needs a filename inside the model's directory, got "
+                               f"{(part.filename or '')[:60]!r}")
+        if name in out:
+            raise Problem(422, f"two 'asset' parts are named {name[:60]!r}")
+        out[name] = part.data
+    return out
 
 
 async def model_upload(request: Request, body: bytes, fmt: str | None) -> Upload:

@@ -7,6 +7,7 @@ from typing import Any
 from pimech import thresholds
 from pimech.geometry import MAX_VERTICES, MIN_POINTS
 from pimech.io import FORMATS, MEDIA_TYPES
+from pimech.io.assets import MAX_ASSETS
 from pimech.poseio import POSE_FORMATS, ROTATION_KEY, TRANSLATION_KEY
 from pimech.symmetry.given import MAX_CONTINUOUS, MAX_COORDINATE
 
@@ -48,7 +49,9 @@ UPLOAD_BODY = {
         "required": True,
         "description": "A model file as the raw body with its media type (or application/octet-stream and "
                        f"?format=, one of {', '.join(FORMATS)}), a multipart field 'file' (and optionally "
-                       "'symmetries', a BOP entry as JSON), or JSON {\"points\": [[x, y, z], ...], "
+                       "'symmetries', a BOP entry as JSON, and 'asset' parts: the files the model refers to, "
+                       "an OBJ's MTL and textures, a PLY's TextureFile, each named by its filename as the "
+                       "model names it), or JSON {\"points\": [[x, y, z], ...], "
                        "\"symmetries\": {...}}. A file's format and geometry cannot be written as a schema: "
                        "an unreadable file is 415, an unusable one (fewer than 4 distinct points, all on a "
                        "line) 422.",
@@ -57,8 +60,11 @@ UPLOAD_BODY = {
             "application/octet-stream": BINARY,
             "multipart/form-data": {
                 "schema": {"type": "object", "required": ["file"], "additionalProperties": False, "properties": {
-                    "file": {"type": "string", "format": "binary"}, "symmetries": BOP_SYMMETRIES}},
-                "encoding": {"symmetries": {"contentType": "application/json"}}},
+                    "file": {"type": "string", "format": "binary"}, "symmetries": BOP_SYMMETRIES,
+                    "asset": {"type": "array", "maxItems": MAX_ASSETS,
+                              "items": {"type": "string", "format": "binary"}}}},
+                "encoding": {"symmetries": {"contentType": "application/json"},
+                             "asset": {"contentType": "application/octet-stream"}}},
             "application/json": {"schema": {"type": "object", "required": ["points"], "properties": {
                 "points": {"type": "array", "items": numbers(3), "minItems": MIN_POINTS, "maxItems": MAX_VERTICES},
                 "symmetries": BOP_SYMMETRIES}}},

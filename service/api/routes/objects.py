@@ -39,11 +39,13 @@ class AlternativeModel(BaseModel):
     model_config = ConfigDict(extra="allow")
     group: str
     order: int | None
-    kind: Literal["detail", "near_miss", "under_claim"]
-    margin: float
-    outside: float
-    mean: float
-    depth: float
+    kind: Literal["detail", "near_miss", "under_claim", "geometry"] = Field(
+        description="'geometry': the group of the shape alone, where its colour resolves more (it does not "
+                    "flag the model)")
+    margin: float | None
+    outside: float | None
+    mean: float | None
+    depth: float | None
     reason: str
     symmetries: dict[str, Any] = Field(description="its BOP entry (model frame), ready to be given back")
 
@@ -54,6 +56,9 @@ class SymmetryModel(BaseModel):
     model_config = ConfigDict(extra="allow")
     group: str
     order: int | None
+    convention: Literal["appearance", "geometry"] = Field(
+        description="whether the decision saw the model's colour (docs/conventions.md, symmetry as the camera "
+                    "sees it)")
     source: Literal["detected", "given"]
     review: bool = Field(description="a decision that changes the group was a close call: the group is the "
                                      "conservative one, the alternatives are for a person to decide")
