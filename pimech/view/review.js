@@ -1,8 +1,10 @@
-/* The pimech review page: one model per article; a person picks a group, then saves the choices. */
+/* The pimech review page: one model per article; a person picks a group, then saves the choices.
+   Keys: 1-9 pick a choice of the current model, n / p go to the next / previous flagged one. */
 (function () {
   "use strict";
   const data = JSON.parse(document.getElementById("pimech-data").textContent);
   const chosen = {};  // key -> {group, symmetries}: only what a person clicked
+  const LAYERS = { shape: "shape deviation", colour: "colour deviation", own: "own colours" };
 
   function decode(b64, Type) {
     if (b64 === null || b64 === undefined) return null;
@@ -20,19 +22,34 @@
 
   function pct(x, digits) { return (100 * x).toFixed(digits === undefined ? 1 : digits) + " %"; }
 
-  function traces(model, choice) {
+  /* What colours the model: the shape deviation (% of D), the colour deviation (ΔE) or its own colours. */
+  function painted(model, choice, layer) {
+    if (layer === "own") {
+      const rgb = decode(model.colours, Uint8Array), out = new Array(rgb.length / 3);
+      for (let n = 0; n < out.length; n++) out[n] = "rgb(" + rgb[3 * n] + "," + rgb[3 * n + 1] + "," + rgb[3 * n + 2] + ")";
+      return { vertexcolor: out, hovertemplate: "<extra>model</extra>" };
+    }
+    const colourLayer = layer === "colour";
+    const values = Array.from(decode(colourLayer ? choice.colour_deviation : choice.deviation, Float32Array),
+      function (d) { return colourLayer ? d : 100 * d; });
+    const unit = colourLayer ? "ΔE" : "% of D";
+    return { intensity: values, colorscale: [[0, "#d9dde2"], [0.15, "#fdd49e"], [0.5, "#f16913"], [1, "#7f2704"]],
+      cmin: 0, cmax: Math.max(colourLayer ? 20 : 4, Math.max.apply(null, values.concat([0]))),
+      colorbar: { title: { text: unit }, thickness: 12, len: 0.7 },
+      hovertemplate: "%{intensity:.2f} " + unit + "<extra>model</extra>" };
+  }
+
+  function traces(model, choice, layer) {
     const v = columns(decode(model.vertices, Float32Array));
     const faces = decode(model.faces, Int32Array);
-    const deviation = Array.from(decode(choice.deviation, Float32Array), function (d) { return 100 * d; });
-    const colour = { colorscale: [[0, "#d9dde2"], [0.15, "#fdd49e"], [0.5, "#f16913"], [1, "#7f2704"]], cmin: 0,
-      cmax: Math.max(4, Math.max.apply(null, deviation.concat([0]))),
-      colorbar: { title: { text: "% of D" }, thickness: 12, len: 0.7 } };
+    const paint = painted(model, choice, layer);
+    const colour = { colorscale: paint.colorscale, cmin: paint.cmin, cmax: paint.cmax, colorbar: paint.colorbar };
     const out = [];
     if (faces) {
       const n = faces.length / 3, i = new Array(n), j = new Array(n), k = new Array(n);
       for (let f = 0; f < n; f++) { i[f] = faces[3 * f]; j[f] = faces[3 * f + 1]; k[f] = faces[3 * f + 2]; }
-      out.push(Object.assign({ type: "mesh3d", x: v.x, y: v.y, z: v.z, i: i, j: j, k: k, intensity: deviation,
-        flatshading: true, name: "model", hovertemplate: "%{intensity:.2f} % of D<extra>model</extra>" }, colour));
+      out.push(Object.assign({ type: "mesh3d", x: v.x, y: v.y, z: v.z, i: i, j: j, k: k, flatshading: true,
+        name: "model" }, paint));
       if (choice.moved) {
         const m = columns(decode(choice.moved, Float32Array));
         out.push({ type: "mesh3d", x: m.x, y: m.y, z: m.z, i: i, j: j, k: k, color: "#4a78c2", opacity: 0.18,
@@ -40,7 +57,7 @@
       }
     } else {
       out.push({ type: "scatter3d", mode: "markers", x: v.x, y: v.y, z: v.z, name: "model",
-        marker: Object.assign({ size: 2, color: deviation }, colour) });
+        marker: Object.assign({ size: 2, color: paint.vertexcolor || paint.intensity }, paint.vertexcolor ? {} : colour) });
       if (choice.moved) {
         const m = columns(decode(choice.moved, Float32Array));
         out.push({ type: "scatter3d", mode: "markers", x: m.x, y: m.y, z: m.z, name: "moved copy",
@@ -55,10 +72,13 @@
     const roles = { reported: " (reported)", published: " (published)" };
     const rows = [["group", choice.group + (roles[choice.kind] || " (alternative)")],
       ["why", choice.reason || ""]];
-    if (choice.margin !== undefined) rows.push(["margin", choice.margin.toFixed(2)]);
-    if (choice.outside !== undefined) rows.push(["surface beyond the tolerance", pct(choice.outside)]);
-    if (choice.depth !== undefined) rows.push(["deepest deviations (99th percentile)", pct(choice.depth) + " of D"]);
+    if (typeof choice.margin === "number") rows.push(["margin", choice.margin.toFixed(2)]);
+    if (typeof choice.outside === "number") rows.push(["surface beyond the tolerance", pct(choice.outside)]);
+    if (choice.margin === null) rows.push(["margin", "— (the shape's group: no colour decided it)"]);
+    if (typeof choice.depth === "number") rows.push(["deepest deviations (99th percentile)", pct(choice.depth) + " of D"]);
     rows.push(["mean deviation of the moved copy", pct(choice.mean, 2) + " of D"]);
+    if (choice.colour_mean !== undefined) rows.push(["mean colour deviation of the moved copy", choice.colour_mean.toFixed(1) + " ΔE"]);
+    rows.push(["convention", model.convention]);
     rows.push(["source", model.source]);
     pimechView.fillTable(table, rows);
   }
@@ -73,36 +93,101 @@
     view.id = "view-" + n;
     const side = document.createElement("div");
     side.innerHTML = "<h2></h2><div class='id'></div><p class='reason'></p><div class='choices'></div>" +
-      "<table></table><p class='hint'>Colour: how far the copy moved by the chosen group lands from the surface " +
-      "(% of the diameter) — what that group calls details. Blue: the moved copy.</p>";
+      "<div class='layers'></div><table></table><p class='hint'></p>";
     side.querySelector("h2").textContent = model.name + ": " + model.group + (model.review ? " — review" : "");
     side.querySelector(".id").textContent = model.object_id + " · key " + model.key;
     side.querySelector(".reason").textContent = model.reason;
     const buttons = side.querySelector(".choices");
     const table = side.querySelector("table");
-    model.choices.forEach(function (choice) {
+    const hint = side.querySelector(".hint");
+    // The alternative shows what is at stake; what is shown is what is pressed, and a click decides.
+    const state = { choice: model.choices[model.choices.length > 1 ? 1 : 0],
+      layer: model.colours && model.convention === "appearance" ? "colour" : "shape" };
+    function show() {
+      buttons.querySelectorAll("button").forEach(function (o, k) {
+        o.setAttribute("aria-pressed", model.choices[k] === state.choice ? "true" : "false");
+      });
+      layers.querySelectorAll("button").forEach(function (o) {
+        o.setAttribute("aria-pressed", o.getAttribute("data-layer") === state.layer ? "true" : "false");
+      });
+      el.setAttribute("data-shown", state.choice.group);
+      stats(table, model, state.choice);
+      hint.textContent = state.layer === "own" ? "The model in its own colours. Blue: the copy moved by the shown group." :
+        state.layer === "colour" ? "Colour: how far the colour where the moved copy lands differs from the model's own " +
+          "(ΔE) — what the texture tells apart. Blue: the moved copy." :
+          "Colour: how far the copy moved by the shown group lands from the surface (% of the diameter) — what " +
+          "that group calls details. Blue: the moved copy.";
+      return traces(model, state.choice, state.layer);
+    }
+    model.choices.forEach(function (choice, k) {
       const b = document.createElement("button");
       b.type = "button";
-      b.textContent = choice.group + (choice.kind === "published" ? " (published)" : "");
+      b.textContent = (k < 9 ? (k + 1) + " · " : "") + choice.group + (choice.kind === "published" ? " (published)" :
+        choice.kind === "geometry" ? " (shape alone)" : "");
       b.setAttribute("data-group", choice.group);
-      b.setAttribute("aria-pressed", choice.kind === "reported" ? "true" : "false");
-      b.addEventListener("click", function () {
-        buttons.querySelectorAll("button").forEach(function (o) { o.setAttribute("aria-pressed", "false"); });
-        b.setAttribute("aria-pressed", "true");
-        chosen[model.key] = { group: choice.group, symmetries: choice.symmetries };
-        el.setAttribute("data-chosen", choice.group);
-        stats(table, model, choice);
-        Plotly.react(view, traces(model, choice), view.layout);
-      });
+      b.addEventListener("click", function () { decide(model, el, view, state, show, choice); });
       buttons.appendChild(b);
+    });
+    const layers = side.querySelector(".layers");
+    Object.keys(LAYERS).forEach(function (name) {
+      if (name !== "shape" && !model.colours) return;
+      const b = document.createElement("button");
+      b.type = "button";
+      b.className = "layer";
+      b.textContent = LAYERS[name];
+      b.setAttribute("data-layer", name);
+      b.addEventListener("click", function () { state.layer = name; redraw(view, show()); });
+      layers.appendChild(b);
     });
     el.appendChild(view);
     el.appendChild(side);
-    const first = model.choices[model.choices.length > 1 ? 1 : 0];  // the alternative shows what is at stake
-    stats(table, model, first);
-    buttons.querySelectorAll("button")[model.choices.indexOf(first)].setAttribute("data-shown", "true");
-    return { el: el, view: view, first: first };
+    el.addEventListener("click", function () { focus(drawn.indexOf(el), false); });
+    return { el: el, view: view, first: show(), pick: function (k) {
+      if (k < model.choices.length) decide(model, el, view, state, show, model.choices[k]);
+    } };
   }
+
+  const CONFIG = { responsive: true, displaylogo: false };
+  /* A new plot, not Plotly.react: react cannot turn a mesh coloured by intensity into one coloured per
+     vertex (it draws it black). The layout object, and so the camera, is kept. */
+  function redraw(view, traces) { return Plotly.newPlot(view, traces, view.layout, CONFIG); }
+
+  function decide(model, el, view, state, show, choice) {
+    state.choice = choice;
+    chosen[model.key] = { group: choice.group, symmetries: choice.symmetries };
+    el.setAttribute("data-chosen", choice.group);
+    redraw(view, show());
+    tally();
+  }
+
+  function tally() {
+    const decided = Object.keys(chosen).length;
+    document.getElementById("decided").textContent = decided + " decided · " +
+      data.models.filter(function (m) { return m.review && !(m.key in chosen); }).length + " flagged left";
+  }
+
+  const drawn = [];  // the articles, in page order
+  const pickers = [];
+  let current = 0;
+  function focus(k, scroll) {
+    if (k < 0 || k >= drawn.length) return;
+    drawn.forEach(function (el, j) { el.classList.toggle("current", j === k); });
+    current = k;
+    if (scroll) drawn[k].scrollIntoView({ block: "start" });
+  }
+  function step(by) {
+    for (let k = current + by; k >= 0 && k < drawn.length; k += by) {
+      if (data.models[k].review) { focus(k, true); return; }
+    }
+  }
+  document.addEventListener("keydown", function (e) {
+    if (e.ctrlKey || e.metaKey || e.altKey || /^(input|textarea|select)$/i.test(e.target.tagName)) return;
+    if (e.key >= "1" && e.key <= "9") { if (pickers[current]) pickers[current](Number(e.key) - 1); }
+    else if (e.key === "n") step(1);
+    else if (e.key === "p") step(-1);
+    else return;
+    e.preventDefault();
+  });
 
   function save() {
     const out = {};
@@ -124,13 +209,17 @@
   document.getElementById("counts").textContent = data.summary || (flagged + " of " + data.models.length +
     " models flagged: a decision that changes the group is a close call. The reported group is the conservative one.");
   document.getElementById("save-overrides").addEventListener("click", save);
-  const drawn = data.models.map(function (model, n) {
+  const plots = data.models.map(function (model, n) {
     const a = article(model, n);
     list.appendChild(a.el);
+    drawn.push(a.el);
+    pickers.push(a.pick);
     const layout = { margin: { l: 0, r: 0, t: 0, b: 0 }, showlegend: false, paper_bgcolor: "#fff", scene: { aspectmode: "data" } };
-    return Plotly.newPlot(a.view, traces(model, a.first), layout, { responsive: true, displaylogo: false });
+    return Plotly.newPlot(a.view, a.first, layout, CONFIG);
   });
-  Promise.all(drawn).then(function () {
+  focus(0, false);
+  tally();
+  Promise.all(plots).then(function () {
     document.body.setAttribute("data-ready", "true");
   }).catch(function (err) {
     document.body.setAttribute("data-ready", "error");
