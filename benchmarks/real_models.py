@@ -5,6 +5,12 @@ scan-like meshes, each moved at random), with cross-validated figures.
 
     python -m benchmarks.real_models [--realdata ../shared/realdata] [--repeats 3] [--jobs 2] [--no-corpus]
 
+The textured models (``textured/``, annotated as BOP does for textured
+sets) are analysed in both conventions: the appearance convention (their
+default) is measured against the annotations, the geometry convention beside
+it, with what an appearance analysis costs over the geometric one on the same
+model (median of ``--repeats`` runs each).
+
 Per set: **agreement** (the group is the annotation), **resolved** (agrees,
 or flagged with the annotation among the alternatives), the **review rate**
 and the **silent over-claims** (a group that is not a subgroup of the
@@ -93,6 +99,8 @@ def run_one(item: tuple[str, str, str, str, Any]) -> Outcome:
     decide = DETECT.decide
 
     def spy(run, rule, diameter):
+        if "group" in recorded:  # the appearance convention's second decision, by shape alone
+            return decide(run, rule, diameter)
         start = time.perf_counter()
         recorded["group"], _ = run(rule)
         recorded["standard_s"] = time.perf_counter() - start
@@ -211,6 +219,36 @@ def claims_hold(report, geometry) -> tuple[float, float]:
     return worst_mean, worst_within
 
 
+def textured(realdata: Path, real: list[Outcome], repeats: int) -> None:
+    """The textured models in both conventions, and the appearance analysis's cost over the geometric one."""
+    annotations = json.loads((realdata / "annotations.json").read_text())
+    rows = [o for o in real if "appearance" in annotations[o.name]]
+    if not rows:
+        return
+    print(f"\n{'textured model':<30}{'want':>6}{'appearance':>12}{'review':>8}  {'offered':<14}{'geometry':>10}"
+          f"{'review':>8}{'s (app.)':>10}{'s (geo.)':>10}{'ratio':>7}")
+    ratios = []
+    for o in rows:
+        path = realdata / o.name
+        times = {}
+        for convention in ("appearance", "geometry"):
+            runs = []
+            for _ in range(repeats):
+                start = time.perf_counter()
+                report = pimech.analyze(path, convention=convention)
+                runs.append(time.perf_counter() - start)
+            times[convention] = (float(np.median(runs)), report)
+        shape = times["geometry"][1].symmetry
+        ratio = times["appearance"][0] / times["geometry"][0]
+        ratios.append(ratio)
+        print(f"{o.name:<30}{o.want:>6}{o.found:>12}{'yes' if o.review else '':>8}  {','.join(o.offered):<14}"
+              f"{shape.name:>10}{'yes' if shape.review else '':>8}{times['appearance'][0]:>10.2f}"
+              f"{times['geometry'][0]:>10.2f}{ratio:>7.2f}")
+    print(summary("textured models (appearance)", rows))
+    print(f"an appearance analysis costs {np.median(ratios):.2f}x the geometric one (median; max "
+          f"{max(ratios):.2f}x; target <= 1.3x)")
+
+
 def real_items(realdata: Path) -> list[tuple[str, str, str, str, Any]]:
     annotations = json.loads((realdata / "annotations.json").read_text())
     return [(name, name.split("/")[0], "real", a["group"], str(realdata / name)) for name, a in annotations.items()]
@@ -253,6 +291,9 @@ def main() -> None:
               f"{'yes' if outcome.review else '':>8}  {','.join(outcome.offered):<12}{mean:>9.3f}{within:>8.1f}"
               f"{outcome.seconds:>7.2f}   {report.symmetry.reason}")
     print(summary("development set (real models)", real))
+    untextured = [o for o in real if not o.name.startswith("textured/")]
+    print(summary("  without colour", untextured))
+    textured(args.realdata, real, args.repeats)
 
     outcomes = list(real)
     if not args.no_corpus:

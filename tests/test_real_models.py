@@ -16,7 +16,7 @@ import pimech
 from pimech.rotations import axis_angle, rotation_angle, rotation_axis
 from pimech.symmetry import can_contain
 from pimech.symmetry.given import GivenSymmetries
-from pimech.symmetry.oracle import SurfaceOracle, move, surface_samples
+from pimech.symmetry.oracle import SurfaceOracle, surface_samples
 from pimech.symmetry.rule import Rule
 from pimech.thresholds import thresholds
 
@@ -69,23 +69,25 @@ SAMPLING = 0.015
 
 
 class Fresh:
-    """Exact point-to-surface deviations of a model on fresh samples, in the model frame."""
+    """Exact deviations of a model on fresh samples, in the model frame, in the report's convention
+    (a textured model's with its colour) or, with ``convention``, in that one."""
 
-    def __init__(self, name, report):
+    def __init__(self, name, report, convention=None):
         geometry = pimech.load(REALDATA / name)
         self.report, self.centre = report, report.centroid
-        self.oracle = SurfaceOracle(geometry, self.centre)
+        convention = convention or report.symmetry.convention
+        self.oracle = SurfaceOracle(geometry, self.centre, 0.02 * report.diameter if convention == "appearance"
+                                    else None)
         local = geometry.vertices - self.centre
-        self.samples = surface_samples(local, geometry.faces, FRESH_SAMPLES, geometry.face_areas, FRESH_SEED)
+        self.samples, self.faces, self.bary = surface_samples(local, geometry.faces, FRESH_SAMPLES,
+                                                              geometry.face_areas, FRESH_SEED, return_faces=True)
         self.rule = Rule.for_model(0.02, 0.15, report.diameter)
 
     def statistics(self, rotation, point):
         """The rule's statistics of ``x -> R (x - p) + p`` (model frame)."""
         p = np.asarray(point) - self.centre
-        r = np.asarray(rotation)[None]
-        queries = np.concatenate([move(self.samples, r, p[None])[0], move(self.samples, r.transpose(0, 2, 1),
-                                                                          p[None])[0]])
-        return self.rule.statistics(self.oracle.distance(queries)[None])
+        return self.rule.statistics(self.oracle.measure(self.samples, np.asarray(rotation)[None], p[None],
+                                                        self.faces, self.bary))
 
     def entry_motions(self, entry):
         return GivenSymmetries.from_entry(entry).motions(np.zeros(3))
@@ -95,7 +97,7 @@ def grown(rule: Rule, kind: str, alternative: dict) -> tuple[float, float, float
     """(area, mean, depth) limits an offered group must meet: a detail passes the standard limits,
     a near miss the limits widened by the close margin, an under-claim the limits its own
     statistics were offered within."""
-    if kind == "detail":
+    if kind in ("detail", "geometry"):  # a geometry group is measured by shape alone (test_claimed_...)
         return rule.detail_area, rule.mean_limit, rule.depth_limit
     grow = 1.0 + thresholds.close_margin
     if kind == "near_miss":
@@ -117,10 +119,12 @@ def test_claimed_symmetries_hold(name, reports):
         assert stats.mean[0] <= rule.mean_limit
         assert stats.outside[0] <= rule.detail_area + SAMPLING
         assert stats.depth[0] <= rule.depth_limit * 1.05
+    shape = Fresh(name, report, "geometry") if report.symmetry.convention == "appearance" else fresh
     for alternative in report.symmetry.alternatives:
         area, mean, depth = grown(rule, alternative["kind"], alternative)
-        for rot, point in fresh.entry_motions(alternative["symmetries"]):
-            stats = fresh.statistics(rot, point)
+        measured = shape if alternative["kind"] == "geometry" else fresh
+        for rot, point in measured.entry_motions(alternative["symmetries"]):
+            stats = measured.statistics(rot, point)
             assert stats.mean[0] <= mean * 1.05, (alternative["group"], stats.mean[0] / report.diameter)
             assert stats.outside[0] <= area + SAMPLING, (alternative["group"], stats.outside[0])
             assert stats.depth[0] <= depth * 1.05
@@ -162,6 +166,27 @@ def test_axis_position_off_the_centre(name, axis_point, reports):
         if want is not None:
             assert abs(origin[k] - want) < 0.005 * report.diameter
     assert np.linalg.norm(report.centroid[:2] - origin[:2]) > 0.001 * report.diameter
+
+
+TEXTURED = sorted(n for n, a in ANNOTATIONS.items() if "appearance" in a)
+
+
+def test_textured_models_are_judged_as_the_camera_sees_them(reports):
+    """The textured development models' target: BOP's group, at most 1 of them flagged, no silent
+    over-claim; as shapes alone each is at least as symmetric as BOP's group, and offered so."""
+    flagged = []
+    for name in TEXTURED:
+        sym = report_of(name, reports).symmetry
+        want = ANNOTATIONS[name]["group"]
+        assert sym.convention == "appearance"
+        assert sym.name == want or (sym.review and want in [a["group"] for a in sym.alternatives]), name
+        assert can_contain(want, sym.name)
+        flagged += [name] if sym.review else []
+        shape = pimech.analyze(REALDATA / name, convention="geometry").symmetry
+        assert shape.convention == "geometry" and can_contain(shape.name, sym.name)
+        offered = [a["group"] for a in sym.alternatives if a["kind"] == "geometry"]
+        assert offered == ([] if shape.name == sym.name else [shape.name])
+    assert len(flagged) <= 1, flagged
 
 
 def test_resolved_count_and_review_rate(reports):

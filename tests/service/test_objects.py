@@ -28,7 +28,7 @@ def upload_forms(tmp_path, form):
         "obj": lambda: dict(content=mesh.export(file_type="obj").encode(), headers={"content-type": "model/obj"}),
         "stl": lambda: dict(content=mesh.export(file_type="stl"), headers={"content-type": "model/stl"}),
         "glb": lambda: dict(content=textured_glb(v, f, tmp_path / "m.glb").read_bytes(),
-                            headers={"content-type": "model/gltf-binary"}),
+                            headers={"content-type": "model/gltf-binary"}, params={"convention": "geometry"}),
         "off": lambda: dict(content=mesh.export(file_type="off").encode(),
                             headers={"content-type": "application/octet-stream"}, params={"format": "off"}),
         "multipart": lambda: dict(files={"file": ("obj_000001.ply", ply_bytes(v, f), "application/octet-stream")}),
