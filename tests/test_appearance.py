@@ -76,22 +76,26 @@ def test_the_geometric_alternative_is_the_geometry_conventions_answer(tmp_path):
 
 
 def _files(fmt: str, shape: coloured.Coloured, tmp_path) -> object:
-    if fmt == "obj":
-        return shape.obj_files(tmp_path)
+    if fmt.startswith("obj"):
+        return shape.obj_files(tmp_path, texture="texture.jpg" if fmt == "obj_jpeg" else "texture.png")
     if fmt == "bop_ply":
         return shape.bop_ply_files(tmp_path)
-    path = tmp_path / ("model.glb" if fmt.startswith("glb") else "model.ply")
-    path.write_bytes(shape.glb(textured=fmt == "glb_texture") if fmt.startswith("glb") else shape.ply())
-    return path
+    written = {"glb_texture": ("model.glb", lambda: shape.glb(textured=True)),
+               "glb_colours": ("model.glb", shape.glb), "off_face_colours": ("model.off", shape.off)}
+    name, data = written.get(fmt, ("model.ply", shape.ply))
+    (tmp_path / name).write_bytes(data())
+    return tmp_path / name
 
 
-@pytest.mark.parametrize("fmt", ["obj", "bop_ply", "glb_texture", "glb_colours", "ply_colours"])
-def test_every_colour_format_gives_the_same_group(fmt, tmp_path):
-    path = _files(fmt, coloured.box_one_face(), tmp_path)
+@pytest.mark.parametrize("fmt", ["obj", "obj_jpeg", "bop_ply", "glb_texture", "glb_colours", "off_face_colours"])
+@pytest.mark.parametrize("name", list(SHAPES))
+def test_every_colour_format_gives_the_same_group(name, fmt, tmp_path):
+    group, axis, _ = SHAPES[name]
+    path = _files(fmt, getattr(coloured, name)(), tmp_path)
     geometry = load(path)
     assert geometry.appearance is not None and geometry.appearance_problem is None
     report = pimech.analyze(path)
-    assert report.symmetry.name == "C2" and _parallel(_axis(report), [1, 0, 0])
+    assert report.symmetry.name == group and _parallel(_axis(report), axis)
 
 
 def test_a_texture_is_read_where_its_coordinates_point():
@@ -273,3 +277,31 @@ def test_the_review_page_draws_colour_and_is_settled_by_keys(browser, tmp_path):
         assert box.locator("button[data-layer='own'][aria-pressed='true']").count() == 1
     finally:
         page.close()
+
+
+def test_an_off_file_carries_vertex_or_face_colours():
+    # trimesh reads neither: pimech reads COFF's and the numbers after a vertex or a face.
+    vertex = b"COFF\n4 4 0\n0 0 0 255 0 0 255\n1 0 0 0 255 0 255\n0 1 0 0 0 255 255\n0 0 1 9 9 9 255\n" \
+             b"3 0 2 1\n3 0 1 3\n3 0 3 2\n3 1 2 3\n"
+    face = (b"OFF\n4 4 0\n0 0 0\n1 0 0\n0 1 0\n0 0 1\n"
+            b"3 0 2 1 1.0 0 0\n3 0 1 3 0 1.0 0\n3 0 3 2 0 0 1.0\n3 1 2 3 0.5 0.5 0.5\n")
+    a, b = load_bytes(vertex, "off").appearance, load_bytes(face, "off").appearance
+    assert a is not None and a.kind == "vertex_colors"
+    assert b is not None and b.kind == "face_colors"
+    # Each face keeps its own colour through clean-up, whatever the order the faces end in.
+    keys = {tuple(k[0]) for k in b.corner_key()}
+    assert keys == {(255, 0, 0), (0, 255, 0), (0, 0, 255), (128, 128, 128)}
+    assert load_bytes(face.replace(b" 1.0 0 0\n", b"\n", 1), "off").appearance is None  # not every face: none
+
+
+def test_corner_colours_follow_their_vertices_when_a_mesh_is_turned_outwards():
+    colours = {(0.0, 0.0, 0.0): (255, 0, 0), (1.0, 0.0, 0.0): (0, 255, 0), (0.0, 1.0, 0.0): (0, 0, 255),
+               (0.0, 0.0, 1.0): (9, 9, 9)}
+    rows = "".join(f"{x} {y} {z} {r} {g} {b} 255\n" for (x, y, z), (r, g, b) in colours.items())
+    inwards = f"COFF\n4 4 0\n{rows}3 0 1 2\n3 0 3 1\n3 0 2 3\n3 1 3 2\n".encode()
+    geometry = load_bytes(inwards, "off")
+    assert geometry.normalization.flipped and geometry.appearance is not None
+    keys = geometry.appearance.corner_key()
+    for j, face in enumerate(geometry.faces):
+        for k, vertex in enumerate(face):
+            assert tuple(keys[j, k]) == colours[tuple(float(c) for c in geometry.vertices[vertex])]

@@ -17,6 +17,7 @@ import re
 from typing import Any
 
 import numpy as np
+from numpy.typing import NDArray
 
 from ..appearance import (
     Appearance,
@@ -76,7 +77,7 @@ def _read(data: bytes, fmt: str, where: str, assets: Assets | None) -> RawModel:
         raise GeometryError(where, f"{fmt.upper()} file contains no faces")
     _check_declared_counts(data, fmt, where, vertices.shape[0])
     assets.check(where)
-    found = [_appearance(p, where) for p in parts]
+    found = [off_colours(data, faces)] if fmt == "off" else [_appearance(p, where) for p in parts]
     problem = "; ".join(assets.problems) or None
     if named and any(f is None for f in found):
         problem = problem or f"refers to {', '.join(repr(n) for n in _images(named, assets))}, but its " \
@@ -106,6 +107,43 @@ def _appearance(mesh: Any, where: str) -> Appearance | None:
     if visual.kind == "face" and len(visual.face_colors) == len(faces):
         return from_face_colours(np.asarray(visual.face_colors))
     return None
+
+
+def off_colours(data: bytes, faces: NDArray[np.int64]) -> Appearance | None:
+    """The colours of an OFF file (trimesh reads none): per vertex (``COFF``, or numbers after a
+    vertex's coordinates) or per face (numbers after a face's indices), 8-bit or in [0, 1], for the
+    ``faces`` the file's polygons were triangulated into (each triangle takes its polygon's colour,
+    found by a directed edge of the polygon's boundary that it keeps)."""
+    lines = [ln.split("#", 1)[0].split() for ln in data.decode("utf-8", "replace").splitlines()]
+    lines = [ln for ln in lines if ln]
+    if not lines or not lines[0][0].upper().endswith("OFF"):
+        return None
+    head = lines[0][1:] if len(lines[0]) > 1 else None
+    counts, body = (head, lines[1:]) if head else (lines[1], lines[2:])
+    nv, nf = int(counts[0]), int(counts[1])
+    vertex_rows, face_rows = body[:nv], body[nv: nv + nf]
+    vertex_colour = _colour_columns([row[3:] for row in vertex_rows])
+    if vertex_colour is not None:
+        return from_vertex_colours(vertex_colour, faces)
+    polygons = [row[1: 1 + int(row[0])] for row in face_rows]
+    face_colour = _colour_columns([row[1 + int(row[0]):] for row in face_rows])
+    if face_colour is None:
+        return None
+    owner = {(int(p[k]), int(p[(k + 1) % len(p)])): i for i, p in enumerate(polygons) for k in range(len(p))}
+    index = [next((owner[e] for e in ((a, b), (b, c), (c, a)) if e in owner), 0) for a, b, c in faces.tolist()]
+    return from_face_colours(face_colour[np.asarray(index, dtype=np.int64)])
+
+
+def _colour_columns(rows: list[list[str]]) -> NDArray[np.uint8] | None:
+    """8-bit RGB from rows of 3 or 4 colour numbers each (integers 0-255, or floats in [0, 1])."""
+    if not rows or any(len(r) not in (3, 4) for r in rows):
+        return None
+    try:
+        values = np.array([r[:3] for r in rows], dtype=np.float64)
+    except ValueError:
+        return None
+    scale = 255.0 if values.max(initial=0.0) <= 1.0 and any("." in x for r in rows for x in r[:3]) else 1.0
+    return np.clip(np.round(values * scale), 0, 255).astype(np.uint8)
 
 
 def _white(count: int) -> Appearance:

@@ -64,20 +64,27 @@ class Coloured:
         face["n"], face["i"] = 3, self.faces
         return head + vert.tobytes() + face.tobytes()
 
+    def off(self) -> bytes:
+        """OFF with one 8-bit colour after each face's indices."""
+        rows = [f"OFF\n{len(self.vertices)} {len(self.faces)} 0"]
+        rows += [f"{x:.9g} {y:.9g} {z:.9g}" for x, y, z in self.vertices]
+        rows += [f"3 {a} {b} {c} {r} {g} {bl}" for (a, b, c), (r, g, bl) in zip(self.faces, self.colours, strict=True)]
+        return ("\n".join(rows) + "\n").encode()
+
     def uv(self) -> np.ndarray:
         """Per-vertex texture coordinates: every corner of a face at its colour's patch."""
         per_face = np.array([PATCH_UV[tuple(int(x) for x in c)] for c in self.colours])
         return np.repeat(per_face, 3, axis=0)
 
     def obj_files(self, directory: Path, name: str = "model", texture: str = "texture.png") -> Path:
-        """OBJ + MTL + PNG in ``directory``; the path of the OBJ."""
+        """OBJ + MTL + texture (PNG, or JPEG for a ``.jpg`` name) in ``directory``; the path of the OBJ."""
         lines = [f"mtllib {name}.mtl", "usemtl paint"]
         lines += [f"v {x:.9g} {y:.9g} {z:.9g}" for x, y, z in self.vertices]
         lines += [f"vt {u:.9g} {v:.9g}" for u, v in self.uv()]
         lines += [f"f {a + 1}/{a + 1} {b + 1}/{b + 1} {c + 1}/{c + 1}" for a, b, c in self.faces]
         (directory / f"{name}.obj").write_text("\n".join(lines) + "\n")
         (directory / f"{name}.mtl").write_text(f"newmtl paint\nKd 1 1 1\nmap_Kd {texture}\n")
-        (directory / texture).write_bytes(patch_texture())
+        (directory / texture).write_bytes(patch_texture(image_format="JPEG" if texture.endswith(".jpg") else "PNG"))
         return directory / f"{name}.obj"
 
     def bop_ply_files(self, directory: Path, name: str = "obj_000001", texture: str = "obj_000001.png") -> Path:
@@ -136,13 +143,13 @@ def png_header_only(width: int, height: int) -> bytes:
             + chunk(b"IEND", b""))
 
 
-def patch_texture(size: int = 64) -> bytes:
-    """A PNG: grey, with its top-right quadrant (u > ½, v > ½; row 0 is v = 1) red."""
+def patch_texture(size: int = 64, image_format: str = "PNG") -> bytes:
+    """A PNG (or JPEG): grey, with its top-right quadrant (u > ½, v > ½; row 0 is v = 1) red."""
     pixels = np.zeros((size, size, 3), dtype=np.uint8)
     pixels[:] = GREY
     pixels[: size // 2, size // 2:] = RED
     out = io.BytesIO()
-    Image.fromarray(pixels).save(out, format="PNG")
+    Image.fromarray(pixels).save(out, format=image_format, **({"quality": 95} if image_format == "JPEG" else {}))
     return out.getvalue()
 
 
