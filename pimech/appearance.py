@@ -24,7 +24,8 @@ from __future__ import annotations
 import hashlib
 import io
 import warnings
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
+from functools import cached_property
 from typing import Any
 
 import numpy as np
@@ -36,6 +37,9 @@ from .thresholds import thresholds
 #: Texture images of more pixels than this are refused before they are
 #: decoded (64 Mpixel: a 8192² atlas; its RGB decode takes 192 MiB).
 MAX_TEXTURE_PIXELS = 1 << 26
+#: Textures of models of up to this many faces are covered by drawing each UV triangle (0.13 s for
+#: 16k), larger ones by points (:meth:`Texture.covering`).
+RASTER_FACES = 200_000
 #: A decoded texture is reduced (by an integer box filter) to at most this
 #: many pixels a side: 4000 decision samples over a model's surface cover
 #: 17-45 texels each at 2048² (a UV atlas filling 30-100 % of it), so the
@@ -84,59 +88,133 @@ def colour_difference(lab_a: NDArray[np.floating], lab_b: NDArray[np.floating]) 
 
 @dataclass(frozen=True)
 class Texture:
-    """A texture image in linear light, with its mip pyramid.
+    """A texture image, and its mip pyramid in linear light over the texels its faces cover.
+
+    A texture atlas leaves most of its image unused (half of a scanned
+    model's, often black); a mip level averaged over those texels would bleed
+    the background into every chart's border. So each level holds the
+    coverage-weighted colour (colour × coverage, and coverage) of the texels
+    the model's triangles cover (:meth:`covering`), and a sample divides one by
+    the other.
 
     Attributes
     ----------
-    levels : list of (h, w, 3) float32
-        Level 0 is the (reduced, see :data:`TEXTURE_SIDE`) image, row 0 at
-        the top (``v = 1``); each next level averages 2×2 texels.
+    pixels : (h, w, 3) uint8
+        The (reduced, see :data:`TEXTURE_SIDE`) sRGB image, row 0 at the top (``v = 1``).
     name : str
         The file it came from, for messages.
     digest : bytes
         Of the decoded 8-bit pixels: what the object id hashes.
+    covered : (h, w) bool or None
+        The texels the faces cover (``None``: every texel).
     """
 
-    levels: list[NDArray[np.float32]]
+    pixels: NDArray[np.uint8] = field(repr=False)
     name: str
     digest: bytes
+    covered: NDArray[np.bool_] | None = field(default=None, repr=False)
 
     @classmethod
     def from_pixels(cls, pixels: NDArray[np.uint8], name: str) -> Texture:
         """From ``(h, w, 3)`` 8-bit sRGB pixels."""
         digest = hashlib.blake2b(np.ascontiguousarray(pixels).tobytes()
                                  + repr(pixels.shape).encode(), digest_size=16).digest()
-        levels = [_LINEAR_OF_BYTE[pixels]]
-        while min(levels[-1].shape[:2]) > 1:
-            top = levels[-1]
-            h, w = (top.shape[0] // 2) * 2, (top.shape[1] // 2) * 2
-            t = top[:h, :w]
-            levels.append(0.25 * (t[0::2, 0::2] + t[1::2, 0::2] + t[0::2, 1::2] + t[1::2, 1::2]))
-        return cls(levels, name, digest)
+        return cls(np.ascontiguousarray(pixels), name, digest)
 
     @property
     def size(self) -> tuple[int, int]:
         """``(width, height)`` of level 0."""
-        return self.levels[0].shape[1], self.levels[0].shape[0]
+        return self.pixels.shape[1], self.pixels.shape[0]
+
+    def covering(self, corner_uv: NDArray[np.floating]) -> Texture:
+        """The same image, its pyramid over the texels that the ``(m, 3, 2)`` UV triangles cover.
+
+        Up to :data:`RASTER_FACES` triangles are drawn (Pillow's polygon fill, outline included:
+        every texel a triangle touches); more are rasterised by points spread over each (one per
+        two texels it covers, and its corners and edge midpoints, with a fixed seed). A texel inside
+        a chart that no point hit only leaves its neighbours to stand for it: what matters is that
+        no texel outside the charts takes part.
+        """
+        import PIL.Image
+        import PIL.ImageDraw
+
+        w, h = self.size
+        uv = np.asarray(corner_uv, dtype=np.float64)
+        px = np.stack([np.mod(uv[..., 0], 1.0) * w, (1.0 - np.mod(uv[..., 1], 1.0)) * h], axis=-1)
+        if len(px) <= RASTER_FACES:
+            image = PIL.Image.new("1", (w, h), 0)
+            draw = PIL.ImageDraw.Draw(image)
+            for triangle in px.tolist():
+                draw.polygon([tuple(p) for p in triangle], fill=1, outline=1)
+            return replace(self, covered=np.asarray(image, dtype=bool))
+        e1, e2 = px[:, 1] - px[:, 0], px[:, 2] - px[:, 0]
+        area = 0.5 * np.abs(e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0])
+        count = np.minimum(np.ceil(0.5 * area).astype(np.int64), w * h // max(len(area), 1) + 1)
+        face = np.repeat(np.arange(len(area)), count)
+        rng = np.random.default_rng(thresholds.sampling_seed)
+        r1, r2 = np.sqrt(rng.random(face.size)), rng.random(face.size)
+        inside = np.stack([1 - r1, r1 * (1 - r2), r1 * r2], axis=1)
+        bary = np.concatenate([inside, np.tile(_EDGE_POINTS, (len(area), 1))])
+        face = np.concatenate([face, np.repeat(np.arange(len(area)), len(_EDGE_POINTS))])
+        corners = px[face]
+        points = bary[:, :1] * corners[:, 0] + bary[:, 1:2] * corners[:, 1] + bary[:, 2:] * corners[:, 2]
+        covered = np.zeros((h, w), dtype=bool)
+        rows, cols = points[:, 1].astype(np.int64), points[:, 0].astype(np.int64)
+        covered[np.minimum(rows, h - 1), np.minimum(cols, w - 1)] = True
+        return replace(self, covered=covered)
+
+    @cached_property
+    def levels(self) -> list[NDArray[np.float32]]:
+        """``(h, w, 4)`` per level: the coverage-weighted linear RGB and the coverage; level 0 the image,
+        each next one the sum of 2×2 texels over 4."""
+        weight = np.ones(self.pixels.shape[:2], np.float32) if self.covered is None else self.covered.astype(np.float32)
+        base = np.empty((*self.pixels.shape[:2], 4), dtype=np.float32)
+        base[..., :3] = _LINEAR_OF_BYTE[self.pixels] * weight[..., None]
+        base[..., 3] = weight
+        levels = [base]
+        while min(levels[-1].shape[:2]) > 1:
+            top = levels[-1]
+            h, w = top.shape[0] // 2, top.shape[1] // 2
+            # Pairs of rows, then pairs of columns, each a contiguous sum (4x faster than 4 strided views).
+            rows = top[: 2 * h].reshape(h, 2, top.shape[1], 4)
+            pairs = (rows[:, 0] + rows[:, 1])[:, : 2 * w].reshape(h, w, 2, 4)
+            levels.append((pairs[:, :, 0] + pairs[:, :, 1]) * np.float32(0.25))
+        return levels
 
     def sample(self, uv: NDArray[np.float64], level: NDArray[np.int64]) -> NDArray[np.float32]:
-        """Linear RGB at ``(n, 2)`` texture coordinates (wrapping), bilinear on each one's mip ``level``."""
-        out = np.empty((uv.shape[0], 3), dtype=np.float32)
+        """Linear RGB at ``(n, 2)`` texture coordinates (wrapping), bilinear on each one's mip ``level``
+        over the covered texels (the nearest texel's own colour where none is near)."""
+        out = np.empty((uv.shape[0], 4), dtype=np.float32)
         top = len(self.levels) - 1
         level = np.clip(level, 0, top)
         for lv in np.unique(level):
             rows = np.flatnonzero(level == lv)
-            image = self.levels[int(lv)]
-            h, w = image.shape[:2]
-            x = np.mod(uv[rows, 0], 1.0) * w - 0.5
-            y = (1.0 - np.mod(uv[rows, 1], 1.0)) * h - 0.5
-            x0, y0 = np.floor(x), np.floor(y)
-            fx, fy = (x - x0)[:, None], (y - y0)[:, None]
-            xa, ya = x0.astype(np.int64) % w, y0.astype(np.int64) % h
-            xb, yb = (xa + 1) % w, (ya + 1) % h
-            out[rows] = ((1 - fy) * ((1 - fx) * image[ya, xa] + fx * image[ya, xb])
-                         + fy * ((1 - fx) * image[yb, xa] + fx * image[yb, xb]))
-        return out
+            out[rows] = _bilinear(self.levels[int(lv)], uv[rows])
+        colour = (out[:, :3] / np.maximum(out[:, 3:], np.float32(1e-12))).astype(np.float32)
+        bare = np.flatnonzero(out[:, 3] < 1e-4)
+        if bare.size:
+            h, w = self.pixels.shape[:2]
+            x = np.floor(np.mod(uv[bare, 0], 1.0) * w).astype(np.int64) % w
+            y = np.floor((1.0 - np.mod(uv[bare, 1], 1.0)) * h).astype(np.int64) % h
+            colour[bare] = _LINEAR_OF_BYTE[self.pixels[y, x]]
+        return colour
+
+
+#: Barycentric points that rasterise a thin triangle: its corners and edge midpoints.
+_EDGE_POINTS = np.array([[1, 0, 0], [0, 1, 0], [0, 0, 1], [0.5, 0.5, 0], [0, 0.5, 0.5], [0.5, 0, 0.5]], float)
+
+
+def _bilinear(image: NDArray[np.float32], uv: NDArray[np.float64]) -> NDArray[np.float32]:
+    """Bilinear samples of ``image`` ``(h, w, c)`` at ``(n, 2)`` wrapping texture coordinates (v up)."""
+    h, w = image.shape[:2]
+    x = np.mod(uv[:, 0], 1.0) * w - 0.5
+    y = (1.0 - np.mod(uv[:, 1], 1.0)) * h - 0.5
+    x0, y0 = np.floor(x), np.floor(y)
+    fx, fy = (x - x0)[:, None], (y - y0)[:, None]
+    xa, ya = x0.astype(np.int64) % w, y0.astype(np.int64) % h
+    xb, yb = (xa + 1) % w, (ya + 1) % h
+    return np.asarray(((1 - fy) * ((1 - fx) * image[ya, xa] + fx * image[ya, xb])
+                       + fy * ((1 - fx) * image[yb, xa] + fx * image[yb, xb])), dtype=np.float32)
 
 
 def decode_texture(data: bytes, name: str, where: str) -> Texture:
@@ -338,9 +416,9 @@ def from_uv(uv: NDArray[np.floating], faces: NDArray[np.int64], texture: Texture
     m = faces.shape[0]
     tint = np.ones(3, dtype=np.float32) if colour is None else np.asarray(colour, dtype=np.float32)
     corners = tint[faces] if tint.ndim == 2 else np.broadcast_to(tint, (m, 3, 3))
-    return Appearance("texture", np.ascontiguousarray(corners, dtype=np.float32),
-                      np.ascontiguousarray(np.asarray(uv, dtype=np.float32)[faces]),
-                      np.zeros(m, dtype=np.int32), (texture,))
+    corner_uv = np.ascontiguousarray(np.asarray(uv, dtype=np.float32)[faces])
+    return Appearance("texture", np.ascontiguousarray(corners, dtype=np.float32), corner_uv,
+                      np.zeros(m, dtype=np.int32), (texture.covering(corner_uv),))
 
 
 def is_uniform(appearance: Appearance) -> bool:

@@ -241,8 +241,9 @@ class _Scene:
             return None
         # glTF puts v = 0 at the image's top; pimech's textures, as OBJ and PLY, at its bottom.
         uv = self._accessor(attributes[uv_name], ("VEC2",)) * np.array([1.0, -1.0]) + np.array([0.0, 1.0])
-        return Appearance("texture", np.ascontiguousarray(corners), np.ascontiguousarray(uv.astype(np.float32)[faces]),
-                          np.zeros(faces.shape[0], dtype=np.int32), (texture,))
+        corner_uv = np.ascontiguousarray(uv.astype(np.float32)[faces])
+        return Appearance("texture", np.ascontiguousarray(corners), corner_uv,
+                          np.zeros(faces.shape[0], dtype=np.int32), (texture.covering(corner_uv),))
 
     def _texture(self, index: Any) -> Texture | None:
         """The image a texture shows (``None``, and a problem recorded, if it cannot be had)."""

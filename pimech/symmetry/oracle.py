@@ -318,21 +318,28 @@ class SurfaceOracle:
 
     def _with_colour(self, landing: tuple[NDArray[np.float64], tuple[NDArray[Any], ...]],
                      lab: NDArray[np.float32] | None, exact: bool) -> NDArray[np.float64]:
-        """The distances of moved samples of colour ``lab``, each raised to its colour deviation."""
+        """The distances of moved samples of colour ``lab``, each raised to its colour deviation: off
+        the colour where it landed, and off every colour within the colour's reach of that point (the
+        nearest indexed samples, looked up for the copies whose landing colour deviates only)."""
         distances, landed = landing
         if self.colour is None or lab is None:
             return distances
         own = np.tile(lab, (distances.shape[0] // lab.shape[0], 1))
-        colours, counts = self._landed_lab(landed, exact)
-        colour = np.where(counts, self.colour.deviation(own[:, None], colours), np.inf).min(axis=1)
+        colour = self.colour.deviation(own, self._landed_lab(landed, exact))
+        off = np.flatnonzero(colour > 0.0)
+        if off.size:
+            assert self.reach is not None
+            idx, d2 = self.index.knn_search(self._o3d.core.Tensor(landed[-1][off]), thresholds.colour_neighbours)
+            near = self.colour.deviation(own[off, None], self._indexed_lab[idx.numpy().astype(np.int64)])
+            reached = np.where(d2.numpy() <= self.reach**2, near, np.inf).min(axis=1)
+            colour[off] = np.minimum(colour[off], reached)
         return np.maximum(distances, colour)
 
     def _landing(self, pts: NDArray[np.float64], rot: NDArray[np.float64], cen: NDArray[np.float64], exact: bool
                  ) -> tuple[NDArray[np.float64], tuple[NDArray[Any], ...]]:
         """The distances of the moved samples ``pts``, and where they land (for their colour): an
-        exact query's faces and barycentric coordinates, and the indexed samples within the colour's
-        reach of the landing point (``(n, k)`` indices, and whether each is within it); nothing for
-        a shape without colour."""
+        exact query's faces and barycentric coordinates, or the nearest indexed sample; and the
+        landing points (float32); nothing for a shape without colour."""
         fwd = move(pts, rot, cen)
         bwd = move(pts, np.swapaxes(rot, 1, 2), cen)
         queries = np.concatenate([fwd, bwd], axis=1).reshape(-1, 3)
@@ -340,32 +347,20 @@ class SurfaceOracle:
             return self.distance(queries, exact=exact), ()
         if self.is_mesh and exact:
             res = self.scene.compute_closest_points(self._o3d.core.Tensor(queries.astype(np.float32)))
-            landing = res["points"].numpy().astype(np.float64)
+            landing = res["points"].numpy()
             uv = res["primitive_uvs"].numpy()
             bary = np.stack([1.0 - uv[:, 0] - uv[:, 1], uv[:, 0], uv[:, 1]], axis=1).astype(np.float32)
             ids = res["primitive_ids"].numpy().astype(np.int32)
-            return np.linalg.norm(queries - landing, axis=1), (ids, bary, *self._reached(landing))
-        near, within = self._reached(queries)
-        i = near[:, 0].astype(np.int64)
+            return np.linalg.norm(queries - landing, axis=1), (ids, bary, landing)
+        idx, _ = self.index.knn_search(self._o3d.core.Tensor(queries.astype(np.float32)), 1)
+        i = idx.numpy()[:, 0].astype(np.int64)
         distances = self._plane_distance(queries - self._points[i], self._normals[i], self.spacing)
-        return distances, (near, within | (np.arange(near.shape[1]) == 0))
+        return distances, (i.astype(np.int32), queries.astype(np.float32))
 
-    def _reached(self, landing: NDArray[np.float64]) -> tuple[NDArray[np.int32], NDArray[np.bool_]]:
-        """The nearest indexed samples of ``(n, 3)`` landing points, and which lie within the colour's reach."""
-        idx, d2 = self.index.knn_search(self._o3d.core.Tensor(landing.astype(np.float32)),
-                                        thresholds.colour_neighbours)
-        assert self.reach is not None
-        return idx.numpy().astype(np.int32), d2.numpy() <= self.reach**2
-
-    def _landed_lab(self, landed: tuple[NDArray[Any], ...], exact: bool
-                    ) -> tuple[NDArray[np.float32], NDArray[np.bool_]]:
-        """``(n, k, 3)`` colours a copy may have landed on, and ``(n, k)`` which count: where it landed
-        (an exact query) and the indexed samples within the colour's reach of that point."""
+    def _landed_lab(self, landed: tuple[NDArray[Any], ...], exact: bool) -> NDArray[np.float32]:
+        """The colour where each copy landed (an exact query's point, or the nearest indexed sample)."""
         if exact and self.is_mesh:
             assert self.colour is not None
-            ids, bary, near, within = landed
-            there = self.colour.lab(ids.astype(np.int64), bary.astype(np.float64))[:, None]
-            return (np.concatenate([there, self._indexed_lab[near]], axis=1),
-                    np.concatenate([np.ones((ids.shape[0], 1), bool), within], axis=1))
-        near, within = landed
-        return self._indexed_lab[near], within
+            ids, bary, _ = landed
+            return self.colour.lab(ids.astype(np.int64), bary.astype(np.float64))
+        return self._indexed_lab[landed[0].astype(np.int64)]
