@@ -32,9 +32,9 @@ figure costs no re-analysis.
 from __future__ import annotations
 
 import argparse
+import importlib
 import itertools
 import json
-import sys
 import time
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
@@ -52,7 +52,7 @@ from pimech.thresholds import thresholds
 from tests.support import corpus, shapes
 
 ROOT = Path(__file__).resolve().parents[1]
-DETECT = sys.modules["pimech.symmetry.detect"]
+DETECT = importlib.import_module("pimech.symmetry.detect")  # the module, not the function of that name
 #: The grid of firm limits searched: surface share, depth (diameters), mean above median (diameters),
 #: and where the details are (:mod:`pimech.symmetry.evidence`): the balance about a continuous
 #: axis below which they go all around, the share of them standing out below which they are cut in.

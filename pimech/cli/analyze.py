@@ -26,7 +26,7 @@ def _summary(report: Any) -> str:
     if "symmetry" in d:
         sym = d["symmetry"]
         order = "infinite" if sym["order"] is None else sym["order"]
-        lines.append(f"symmetry   {sym['group']} (order {order}, {sym['source']})")
+        lines.append(f"symmetry   {sym['group']} (order {order}, {sym['source']}, {sym['convention']} convention)")
         if sym.get("review"):
             offered = ", ".join(a["group"] for a in sym["alternatives"])
             lines.append(f"review     yes: a close call; also consider {offered}")
@@ -44,7 +44,10 @@ def explain(report: Any) -> str:
            f"diameter) of the surface on all but {100 * rule['detail_area']:.3g} % of it, mean within "
            f"{rule['mean_limit']:.4g}, details at most {rule.get('depth_limit', 0.0):.4g} deep; exact: at most "
            f"{100 * rule['exact_area']:.2g} % beyond {rule['exact_distance']:.4g}; firm (no judgement call): at "
-           f"most {100 * rule.get('firm_area', 0.0):.3g} % outside and {rule.get('firm_depth', 0.0):.4g} deep",
+           f"most {100 * rule.get('firm_area', 0.0):.3g} % outside and {rule.get('firm_depth', 0.0):.4g} deep"
+           + (f"; appearance convention: a copy must land on its own colour too (ΔE tolerance "
+              f"{rule['colour_tolerance']:.3g}, the model's colour noise ΔE {rule['colour_noise']:.2g})"
+              if "colour_tolerance" in rule else ""),
            f"{'axis (model frame)':>26}  {'found':>9}  {'tested':>10} {'angle':>7} {'outside':>8} "
            f"{'mean %D':>8} {'depth %D':>8} {'margin':>7}  verdict"]
     for axis in sym.axes:
@@ -63,7 +66,8 @@ def explain(report: Any) -> str:
                        f"{100 * t.depth / d:8.2f} {t.margin:7.2f}  {verdict}")
     out.append(f"decision: {sym.name}{' (flagged for review)' if sym.review else ''}: {sym.reason}")
     for alt in sym.alternatives:
-        out.append(f"  alternative {alt['group']}: {alt['reason']} (margin {alt['margin']:.2f})")
+        margin = "" if alt["margin"] is None else f" (margin {alt['margin']:.2f})"
+        out.append(f"  alternative {alt['group']}: {alt['reason']}{margin}")
     return "\n".join(out)
 
 
