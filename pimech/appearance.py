@@ -217,6 +217,12 @@ def _bilinear(image: NDArray[np.float32], uv: NDArray[np.float64]) -> NDArray[np
                        + fy * ((1 - fx) * image[yb, xa] + fx * image[yb, xb])), dtype=np.float32)
 
 
+class UnreadableTexture(GeometryError):
+    """A texture whose bytes are no image, or do not decode: the model keeps its geometry, and the
+    readers record it as a problem (a warning, or an error under the appearance convention), as a
+    missing file. A texture too large to decode is refused outright (:func:`check_texture_size`)."""
+
+
 def decode_texture(data: bytes, name: str, where: str) -> Texture:
     """Decode a PNG or JPEG texture, refusing one over :data:`MAX_TEXTURE_PIXELS` before decoding it."""
     import PIL.Image
@@ -228,7 +234,7 @@ def decode_texture(data: bytes, name: str, where: str) -> Texture:
         except PIL.Image.DecompressionBombError:
             raise GeometryError(where, f"texture {name!r} has more pixels than a texture may decode to") from None
         except Exception as exc:  # Pillow raises anything from OSError to SyntaxError on a bad header
-            raise GeometryError(where, f"texture {name!r} is not a readable image ({str(exc)[:80]})") from None
+            raise UnreadableTexture(where, f"texture {name!r} is not a readable image ({str(exc)[:80]})") from None
         return texture_of_image(image, name, where)
 
 
@@ -243,7 +249,7 @@ def texture_of_image(image: Any, name: str, where: str) -> Texture:
             rgb = rgb.reduce(factor)
         pixels = np.asarray(rgb, dtype=np.uint8)
     except Exception as exc:
-        raise GeometryError(where, f"texture {name!r} does not decode ({str(exc)[:80]})") from None
+        raise UnreadableTexture(where, f"texture {name!r} does not decode ({str(exc)[:80]})") from None
     return Texture.from_pixels(pixels, name)
 
 

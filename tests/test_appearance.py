@@ -6,6 +6,7 @@ leaves of its shape's group; in the geometry convention it is the shape's.
 
 from __future__ import annotations
 
+import json
 import subprocess
 import sys
 import warnings
@@ -25,6 +26,7 @@ from pimech.rotations import rotation_axis
 from tests.support import coloured, corpus
 from tests.support.browser import PAGE_TIMEOUT_MS, open_page
 from tests.support.formats import write_mesh
+from tests.support.servers import REDIS_URL
 
 #: Each coloured shape: its group as a camera sees it, the model-frame axis of that group, and its
 #: group as a shape.
@@ -80,6 +82,8 @@ def _files(fmt: str, shape: coloured.Coloured, tmp_path) -> object:
         return shape.obj_files(tmp_path, texture="texture.jpg" if fmt == "obj_jpeg" else "texture.png")
     if fmt == "bop_ply":
         return shape.bop_ply_files(tmp_path)
+    if fmt == "gltf_file_texture":
+        return shape.gltf_files(tmp_path)
     written = {"glb_texture": ("model.glb", lambda: shape.glb(textured=True)),
                "glb_colours": ("model.glb", shape.glb), "off_face_colours": ("model.off", shape.off)}
     name, data = written.get(fmt, ("model.ply", shape.ply))
@@ -87,7 +91,8 @@ def _files(fmt: str, shape: coloured.Coloured, tmp_path) -> object:
     return tmp_path / name
 
 
-@pytest.mark.parametrize("fmt", ["obj", "obj_jpeg", "bop_ply", "glb_texture", "glb_colours", "off_face_colours"])
+@pytest.mark.parametrize("fmt", ["obj", "obj_jpeg", "bop_ply", "glb_texture", "glb_colours", "gltf_file_texture",
+                                 "off_face_colours"])
 @pytest.mark.parametrize("name", list(SHAPES))
 def test_every_colour_format_gives_the_same_group(name, fmt, tmp_path):
     group, axis, _ = SHAPES[name]
@@ -157,14 +162,18 @@ def test_a_moved_copy_with_its_colour_gets_the_same_group_and_frame(name, seed, 
     assert np.array_equal(shape.colours[face], moved.colours)
 
 
-def test_the_same_triangles_coloured_otherwise_are_another_object(tmp_path):
+@pytest.mark.parametrize("backend", ["sqlite", "redis"])
+def test_the_same_triangles_coloured_otherwise_are_another_object(backend, tmp_path):
     grey, red = tmp_path / "grey.ply", tmp_path / "red.ply"
     shape = coloured.cube_one_face()
     grey.write_bytes(_grey(shape).ply())
     red.write_bytes(shape.ply())
-    cache = f"sqlite:///{tmp_path / 'reports.sqlite3'}"
+    cache = f"sqlite:///{tmp_path / 'reports.sqlite3'}" if backend == "sqlite" else REDIS_URL
     assert pimech.analyze(grey, cache=cache).symmetry.name == "O"
     assert pimech.analyze(red, cache=cache).symmetry.name == "C4"  # not the grey cube's report
+    cli = subprocess.run([sys.executable, "-m", "pimech.cli", "analyze", str(red), "--json", "--cache", cache],
+                         capture_output=True, text=True, timeout=300)
+    assert cli.returncode == 0 and json.loads(cli.stdout)["symmetry"]["group"] == "C4"
     # Found by its geometry (bytes, no file alias): still its own report.
     assert pimech.analyze(red.read_bytes(), format="ply", cache=cache).symmetry.name == "C4"
     assert pimech.analyze(grey.read_bytes(), format="ply", cache=cache).symmetry.name == "O"
@@ -305,3 +314,15 @@ def test_corner_colours_follow_their_vertices_when_a_mesh_is_turned_outwards():
     for j, face in enumerate(geometry.faces):
         for k, vertex in enumerate(face):
             assert tuple(keys[j, k]) == colours[tuple(float(c) for c in geometry.vertices[vertex])]
+
+
+def test_a_texture_that_does_not_decode_is_named_like_a_missing_one(tmp_path):
+    path = coloured.box_one_face().obj_files(tmp_path)
+    good = (tmp_path / "texture.png").read_bytes()
+    (tmp_path / "texture.png").write_bytes(good[:60])  # a PNG header, then nothing to decode
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        assert pimech.analyze(path).symmetry.name == "D2"
+    assert any("texture" in str(w.message) for w in caught if issubclass(w.category, PimechWarning))
+    with pytest.raises(GeometryError, match="texture"):
+        pimech.analyze(path, convention="appearance")

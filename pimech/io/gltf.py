@@ -26,7 +26,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from ..appearance import Appearance, Texture, concatenate, decode_texture, is_uniform
+from ..appearance import Appearance, Texture, UnreadableTexture, concatenate, decode_texture, is_uniform
 from ..errors import GeometryError
 from ..geometry import MAX_FACES, MAX_VERTICES
 from ._format import RawModel
@@ -267,7 +267,10 @@ class _Scene:
             raw = self.assets.get(name)
         texture = None
         if raw is not None and self.assets.bounded(name, raw):
-            texture = decode_texture(raw, name, self.where)
+            try:
+                texture = decode_texture(raw, name, self.where)
+            except UnreadableTexture as exc:
+                self.assets.problems.append(exc.what)
         self.assets.check(self.where)
         self._textures[index] = texture
         return texture

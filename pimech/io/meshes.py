@@ -21,6 +21,7 @@ from numpy.typing import NDArray
 
 from ..appearance import (
     Appearance,
+    UnreadableTexture,
     concatenate,
     from_face_colours,
     from_uv,
@@ -77,7 +78,11 @@ def _read(data: bytes, fmt: str, where: str, assets: Assets | None) -> RawModel:
         raise GeometryError(where, f"{fmt.upper()} file contains no faces")
     _check_declared_counts(data, fmt, where, vertices.shape[0])
     assets.check(where)
-    found = [off_colours(data, faces)] if fmt == "off" else [_appearance(p, where) for p in parts]
+    try:
+        images = ", ".join(_images(named, assets)) or "texture"  # what a message calls the texture
+        found = [off_colours(data, faces)] if fmt == "off" else [_appearance(p, where, images) for p in parts]
+    except UnreadableTexture as exc:
+        return RawModel(vertices, faces, None, exc.what)
     problem = "; ".join(assets.problems) or None
     if named and any(f is None for f in found):
         problem = problem or f"refers to {', '.join(repr(n) for n in _images(named, assets))}, but its " \
@@ -88,7 +93,7 @@ def _read(data: bytes, fmt: str, where: str, assets: Assets | None) -> RawModel:
     return RawModel(vertices, faces, None if is_uniform(appearance) else appearance, problem)
 
 
-def _appearance(mesh: Any, where: str) -> Appearance | None:
+def _appearance(mesh: Any, where: str, images: str) -> Appearance | None:
     """The colour of one loaded trimesh (``None``: it carries none, or its texture could not be read)."""
     visual = mesh.visual
     faces = np.asarray(mesh.faces, dtype=np.int64)
@@ -100,7 +105,7 @@ def _appearance(mesh: Any, where: str) -> Appearance | None:
             return None
         # The texture alone, as most renderers show it: an MTL's Kd beside a map_Kd is often an
         # exporter's default (0.8 grey), and a PLY's material holds trimesh's default, not the file's.
-        name = getattr(image, "filename", "") or "texture"
+        name = getattr(image, "filename", "") or images
         return from_uv(np.asarray(uv, dtype=np.float64), faces, texture_of_image(image, name, where))
     if visual.kind == "vertex":
         return from_vertex_colours(np.asarray(visual.vertex_colors), faces)

@@ -7,7 +7,9 @@ vertex colours, or as a UV texture whose every face reads a solid patch.
 
 from __future__ import annotations
 
+import base64
 import io
+import json
 import struct
 import zlib
 from pathlib import Path
@@ -100,6 +102,21 @@ class Coloured:
         (directory / f"{name}.ply").write_text(head + "\n".join(rows) + "\n")
         (directory / texture).write_bytes(patch_texture())
         return directory / f"{name}.ply"
+
+    def gltf_files(self, directory: Path, texture: str = "texture.png") -> Path:
+        """A ``.gltf`` (its buffer a data URI) whose texture is a file beside it; the path of the glTF."""
+        glb = self.glb(textured=True)
+        size = struct.unpack_from("<I", glb, 12)[0]
+        doc = json.loads(glb[20: 20 + size])
+        blob = glb[20 + size + 8:]
+        image_view = doc["bufferViews"].pop()
+        doc["buffers"] = [{"byteLength": image_view["byteOffset"],
+                           "uri": "data:application/octet-stream;base64,"
+                                  + base64.b64encode(blob[: image_view["byteOffset"]]).decode()}]
+        doc["images"] = [{"uri": texture}]
+        (directory / "model.gltf").write_text(json.dumps(doc))
+        (directory / texture).write_bytes(patch_texture())
+        return directory / "model.gltf"
 
     def glb(self, textured: bool = False) -> bytes:
         """GLB with ``COLOR_0`` vertex colours, or with an embedded texture and ``TEXCOORD_0``."""
