@@ -79,11 +79,25 @@ def linear_to_lab(rgb: NDArray[np.floating]) -> NDArray[np.float32]:
     return lab.astype(np.float32)
 
 
-def colour_difference(lab_a: NDArray[np.floating], lab_b: NDArray[np.floating]) -> NDArray[np.float64]:
+def colour_difference(lab_a: NDArray[np.floating], lab_b: NDArray[np.floating], shading: float = 1.0
+                      ) -> NDArray[np.float64]:
     """ΔE between CIELAB colours ``(..., 3)``, lightness weighted by ``1/k_L``
-    (``thresholds.colour_lightness_weight``)."""
-    d = np.asarray(lab_a, dtype=np.float64) - np.asarray(lab_b, dtype=np.float64)
-    return np.sqrt((d[..., 0] / thresholds.colour_lightness_weight) ** 2 + d[..., 1] ** 2 + d[..., 2] ** 2)
+    (``thresholds.colour_lightness_weight``); with ``shading`` > 1, the least ΔE over ``lab_b`` lit
+    by any factor up to ``shading`` brighter or darker.
+
+    Lighting a surface by ``k`` (linear light) scales ``(L* + 16, a*, b*)`` by ``k^(1/3)`` (exactly,
+    above CIELAB's dark threshold): the best factor within the range is one projection.
+    """
+    a = np.asarray(lab_a, dtype=np.float64) + np.array([16.0, 0.0, 0.0])
+    b = np.asarray(lab_b, dtype=np.float64) + np.array([16.0, 0.0, 0.0])
+    weight = np.array([1.0 / thresholds.colour_lightness_weight, 1.0, 1.0])
+    if shading > 1.0:
+        wa, wb = a * weight, b * weight
+        best = np.einsum("...i,...i->...", wa, wb) / np.maximum(np.einsum("...i,...i->...", wb, wb), 1e-12)
+        scale = np.clip(best, shading ** (-1.0 / 3.0), shading ** (1.0 / 3.0))
+        b = b * scale[..., None]
+    d = (a - b) * weight
+    return np.sqrt(np.einsum("...i,...i->...", d, d))
 
 
 @dataclass(frozen=True)

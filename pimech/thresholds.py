@@ -196,6 +196,11 @@ class Thresholds:
     #: ``k_L`` of the colour difference: lightness differences count half
     #: (CMC's and CIE94's l:c = 2:1), as shading and exposure move them most.
     colour_lightness_weight: float = 2.0
+    #: ... and the same surface lit up to this much brighter or darker (linear light) is the same
+    #: colour: the shading a scan bakes into its texture, which the object does not carry. A red
+    #: scan shaded by a light from one side (0.6-1.0 of its albedo) loses its symmetry without it
+    #: (a clamp's C2, a block's D4), keeps it at 1.25; the printed models' faces differ far more.
+    colour_shading: float = 1.25
     #: A copy lands on its colour when the surface carries it where the copy lands or within this
     #: many tolerances of that point (1 % of the diameter by default, half the distance a copy may
     #: be off the surface): a colour boundary moved by less is no more visible than a surface moved

@@ -19,7 +19,7 @@ from PIL import Image
 from scipy.spatial.transform import Rotation
 
 import pimech
-from pimech.appearance import colour_difference, linear_to_lab, srgb_to_linear
+from pimech.appearance import colour_difference, linear_to_lab, linear_to_srgb8, srgb_to_linear
 from pimech.errors import GeometryError, PimechWarning
 from pimech.io import load, load_bytes
 from pimech.rotations import rotation_axis
@@ -326,3 +326,24 @@ def test_a_texture_that_does_not_decode_is_named_like_a_missing_one(tmp_path):
     assert any("texture" in str(w.message) for w in caught if issubclass(w.category, PimechWarning))
     with pytest.raises(GeometryError, match="texture"):
         pimech.analyze(path, convention="appearance")
+
+
+@pytest.mark.parametrize("name", ["cylinder_one_cap", "box_one_face"])
+def test_shading_baked_in_by_a_side_light_changes_nothing(name, tmp_path):
+    # Each face lit by one light from the side: 0.6-1.0 of its albedo (linear light), the shading
+    # the colour comparison discounts (thresholds.colour_shading); the grey patch on the red
+    # model still counts (a saturated colour is where shading moves CIELAB most).
+    shape = getattr(coloured, name)()
+    red = np.all(shape.colours == coloured.RED, axis=1)
+    shape = coloured.Coloured(shape.vertices, shape.faces,
+                              np.where(red[:, None], np.array(coloured.GREY), np.array(coloured.RED)).astype(np.uint8))
+    corners = shape.vertices[shape.faces]
+    normals = np.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0])
+    normals /= np.linalg.norm(normals, axis=1, keepdims=True)
+    light = np.array([0.6, 0.3, 0.74]) / np.linalg.norm([0.6, 0.3, 0.74])
+    shade = 0.6 + 0.4 * np.clip(normals @ light, 0.0, 1.0)
+    lit = linear_to_srgb8(srgb_to_linear(shape.colours / 255.0) * shade[:, None])
+    path = tmp_path / "lit.ply"
+    path.write_bytes(coloured.Coloured(shape.vertices, shape.faces, lit).ply())
+    report = pimech.analyze(path)
+    assert report.symmetry.name == SHAPES[name][0] and not report.symmetry.review

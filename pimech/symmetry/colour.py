@@ -77,7 +77,7 @@ class SurfaceColour:
     def deviation(self, own: NDArray[np.float32], landed: NDArray[np.float32]) -> NDArray[np.float64]:
         """The colour deviation (model units) of samples of colour ``own`` landing on ``landed``."""
         allowance = 0.5 * self.tolerance
-        excess = np.maximum(colour_difference(own, landed) - allowance, 0.0) / allowance
+        excess = np.maximum(colour_difference(own, landed, thresholds.colour_shading) - allowance, 0.0) / allowance
         return self.distance * np.minimum(excess, thresholds.colour_cap)
 
     def to_dict(self) -> dict[str, float]:
