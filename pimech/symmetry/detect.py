@@ -430,7 +430,7 @@ def _decided(problem: Problem, detail_area: float) -> tuple[SymmetryGroup, Frame
     return replace(group, convention=problem.convention, rule=rule), frame
 
 
-def _geometry_alternative(shape: SymmetryGroup, frame: Frame, diameter: float) -> dict[str, Any]:
+def _geometry_alternative(shape: SymmetryGroup, frame: Frame) -> dict[str, Any]:
     """The group of the shape alone, offered where colour resolved some of it."""
     decisive = [t for a in shape.axes if a.kind != "none" for t in a.folds if t.passed and t.fold == a.fold]
     test = min(decisive, key=lambda t: t.margin) if decisive else None
@@ -463,6 +463,6 @@ def detect(geometry: Geometry, frame: Frame, selector: FrameSelector, diameter: 
         shape, shape_frame = _decided(problem.geometric(), detail_area)
         if shape.name != group.name:
             group = replace(group, alternatives=[*group.alternatives,
-                                                 _geometry_alternative(shape, shape_frame, diameter)])
+                                                 _geometry_alternative(shape, shape_frame)])
     return group, framed
 
