@@ -84,6 +84,8 @@ def _files(fmt: str, shape: coloured.Coloured, tmp_path) -> object:
         return shape.bop_ply_files(tmp_path)
     if fmt == "gltf_file_texture":
         return shape.gltf_files(tmp_path)
+    if fmt == "obj_materials":
+        return shape.obj_material_files(tmp_path)
     written = {"glb_texture": ("model.glb", lambda: shape.glb(textured=True)),
                "glb_colours": ("model.glb", shape.glb), "off_face_colours": ("model.off", shape.off)}
     name, data = written.get(fmt, ("model.ply", shape.ply))
@@ -91,8 +93,8 @@ def _files(fmt: str, shape: coloured.Coloured, tmp_path) -> object:
     return tmp_path / name
 
 
-@pytest.mark.parametrize("fmt", ["obj", "obj_jpeg", "bop_ply", "glb_texture", "glb_colours", "gltf_file_texture",
-                                 "off_face_colours"])
+@pytest.mark.parametrize("fmt", ["obj", "obj_jpeg", "obj_materials", "bop_ply", "glb_texture", "glb_colours",
+                                 "gltf_file_texture", "off_face_colours"])
 @pytest.mark.parametrize("name", list(SHAPES))
 def test_every_colour_format_gives_the_same_group(name, fmt, tmp_path):
     group, axis, _ = SHAPES[name]
@@ -126,6 +128,13 @@ def test_colour_noise_without_a_pattern_changes_nothing(tmp_path):
 
 def _grey(shape: coloured.Coloured) -> coloured.Coloured:
     return coloured.Coloured(shape.vertices, shape.faces, np.full_like(shape.colours, 128))
+
+
+def test_an_obj_whose_material_has_no_texture_loads_without_a_word(tmp_path):
+    # A plain MTL (Kd only, one colour) names no texture: nothing is missing, and one colour is none.
+    path = _grey(coloured.box_one_face()).obj_material_files(tmp_path)
+    geometry = load(path)
+    assert geometry.appearance is None and geometry.appearance_problem is None
 
 
 def test_a_uniform_colour_is_no_colour(tmp_path):

@@ -31,10 +31,29 @@ from ..appearance import (
 )
 from ..errors import GeometryError
 from ._format import RawModel
-from .assets import Assets, material_references, references
+from .assets import Assets, clean_name, material_references, references
 
 #: An OBJ face index with this many digits does not fit an int64.
 _HUGE_OBJ_INDEX = re.compile(rb"^f[ \t][^\n]*?(?<![\d.])-?\d{19,}", re.MULTILINE)
+
+
+def _parse(data: bytes, fmt: str, where: str, assets: Assets, named: list[str]) -> Any:
+    """trimesh's reading of the file, asking ``assets`` for the files it ``named``."""
+    import trimesh
+
+    kwargs: dict[str, Any] = {"file_type": fmt, "process": False}
+    if named:
+        kwargs["resolver"] = assets.trimesh_resolver()
+    else:
+        kwargs["skip_materials"] = True
+    try:
+        return trimesh.load(io.BytesIO(data), **kwargs)
+    except RecursionError:
+        raise GeometryError(where, f"cannot parse {fmt.upper()} (nested too deeply)") from None
+    except Exception as exc:  # parsers raise anything from IndexError to KeyError
+        text = str(exc).strip()
+        detail = text.splitlines()[0][:120] if text else type(exc).__name__
+        raise GeometryError(where, f"cannot parse {fmt.upper()} ({detail})") from None
 
 
 def _read(data: bytes, fmt: str, where: str, assets: Assets | None) -> RawModel:
@@ -44,19 +63,7 @@ def _read(data: bytes, fmt: str, where: str, assets: Assets | None) -> RawModel:
         raise GeometryError(where, "an OBJ face index is out of range (more than 18 digits)")
     assets = assets or Assets()
     named = references(data, fmt)
-    kwargs: dict[str, Any] = {"file_type": fmt, "process": False}
-    if named:
-        kwargs["resolver"] = assets.trimesh_resolver()
-    else:
-        kwargs["skip_materials"] = True
-    try:
-        loaded = trimesh.load(io.BytesIO(data), **kwargs)
-    except RecursionError:
-        raise GeometryError(where, f"cannot parse {fmt.upper()} (nested too deeply)") from None
-    except Exception as exc:  # parsers raise anything from IndexError to KeyError
-        text = str(exc).strip()
-        detail = text.splitlines()[0][:120] if text else type(exc).__name__
-        raise GeometryError(where, f"cannot parse {fmt.upper()} ({detail})") from None
+    loaded = _parse(data, fmt, where, assets, named)
     parts = [loaded]
     if isinstance(loaded, trimesh.Scene):
         geoms = list(loaded.geometry.values())  # OBJ groups: no node transforms to apply
@@ -78,29 +85,43 @@ def _read(data: bytes, fmt: str, where: str, assets: Assets | None) -> RawModel:
         raise GeometryError(where, f"{fmt.upper()} file contains no faces")
     _check_declared_counts(data, fmt, where, vertices.shape[0])
     assets.check(where)
+    appearance, problem = _colour(data, fmt, where, faces, parts, _textures(fmt, named, assets), assets)
+    return RawModel(vertices, faces, appearance, problem)
+
+
+def _colour(data: bytes, fmt: str, where: str, faces: NDArray[np.int64], parts: list[Any], textures: list[str],
+            assets: Assets) -> tuple[Appearance | None, str | None]:
+    """The colour of the model's ``parts`` (in the order of ``faces``), and why colour it refers to (the
+    ``textures`` it names) could not be had."""
+    images = ", ".join(textures) or "texture"  # what a message calls the texture
+    materials = fmt == "obj" and all(assets.used.get(clean_name(n) or n) is not None for n in textures)
     try:
-        images = ", ".join(_images(named, assets)) or "texture"  # what a message calls the texture
-        found = [off_colours(data, faces)] if fmt == "off" else [_appearance(p, where, images) for p in parts]
+        found = ([off_colours(data, faces)] if fmt == "off"
+                 else [_appearance(p, where, images, materials) for p in parts])
     except UnreadableTexture as exc:
-        return RawModel(vertices, faces, None, exc.what)
+        return None, exc.what
     problem = "; ".join(assets.problems) or None
-    if named and any(f is None for f in found):
-        problem = problem or f"refers to {', '.join(repr(n) for n in _images(named, assets))}, but its " \
-                             "texture could not be read"
+    if textures and any(f is None for f in found):
+        problem = problem or f"refers to {', '.join(repr(n) for n in textures)}, but its texture could not be read"
     if all(f is None for f in found) or (problem and any(f is None for f in found)):
-        return RawModel(vertices, faces, None, problem)
+        return None, problem
     appearance = concatenate([f if f is not None else _white(len(p.faces)) for f, p in zip(found, parts, strict=True)])
-    return RawModel(vertices, faces, None if is_uniform(appearance) else appearance, problem)
+    return (None if is_uniform(appearance) else appearance), problem
 
 
-def _appearance(mesh: Any, where: str, images: str) -> Appearance | None:
-    """The colour of one loaded trimesh (``None``: it carries none, or its texture could not be read)."""
+def _appearance(mesh: Any, where: str, images: str, materials: bool) -> Appearance | None:
+    """The colour of one loaded trimesh (``None``: it carries none, or its texture could not be read);
+    with ``materials`` (an OBJ whose textures were all read), a material without an image colours
+    its part with its diffuse colour (the MTL's ``Kd``)."""
     visual = mesh.visual
     faces = np.asarray(mesh.faces, dtype=np.int64)
     if visual.kind == "texture":
         material = getattr(visual, "material", None)
         image = getattr(material, "image", None)
         uv = getattr(visual, "uv", None)
+        diffuse = getattr(material, "diffuse", None)
+        if image is None and materials and diffuse is not None:
+            return from_face_colours(np.repeat(np.asarray(diffuse)[None, :3], len(faces), axis=0))
         if image is None or uv is None or len(uv) != len(mesh.vertices):
             return None
         # The texture alone, as most renderers show it: an MTL's Kd beside a map_Kd is often an
@@ -156,10 +177,13 @@ def _white(count: int) -> Appearance:
     return from_face_colours(np.full((count, 3), 255, dtype=np.uint8))
 
 
-def _images(named: list[str], assets: Assets) -> list[str]:
-    """The texture files a model names through its MTL files, or the files it names itself."""
+def _textures(fmt: str, named: list[str], assets: Assets) -> list[str]:
+    """The texture images a model names: an OBJ through its MTL files (one without ``map_Kd`` names
+    none: its colours are the materials'), a PLY itself."""
+    if fmt != "obj":
+        return named
     mtl = [k for k, v in assets.used.items() if v is not None and k.lower().endswith(".mtl")]
-    return [n for k in mtl for n in material_references(assets.used[k] or b"")] or named
+    return [n for k in mtl for n in material_references(assets.used[k] or b"")]
 
 
 def _check_declared_counts(data: bytes, fmt: str, where: str, nv: int) -> None:

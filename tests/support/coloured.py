@@ -89,6 +89,17 @@ class Coloured:
         (directory / texture).write_bytes(patch_texture(image_format="JPEG" if texture.endswith(".jpg") else "PNG"))
         return directory / f"{name}.obj"
 
+    def obj_material_files(self, directory: Path) -> Path:
+        """OBJ + MTL whose materials carry the colours (``Kd``, no texture); the path of the OBJ."""
+        lines = ["mtllib materials.mtl"] + [f"v {x:.9g} {y:.9g} {z:.9g}" for x, y, z in self.vertices]
+        names = {GREY: "grey", RED: "red"}
+        for (a, b, c), colour in zip(self.faces, self.colours, strict=True):
+            lines += [f"usemtl {names[tuple(int(x) for x in colour)]}", f"f {a + 1} {b + 1} {c + 1}"]
+        (directory / "model.obj").write_text("\n".join(lines) + "\n")
+        (directory / "materials.mtl").write_text("".join(
+            f"newmtl {n}\nKd {c[0] / 255:.6f} {c[1] / 255:.6f} {c[2] / 255:.6f}\n" for c, n in names.items()))
+        return directory / "model.obj"
+
     def bop_ply_files(self, directory: Path, name: str = "obj_000001", texture: str = "obj_000001.png") -> Path:
         """BOP's textured PLY (``comment TextureFile``, per-vertex ``texture_u/v``) and its PNG."""
         uv = self.uv()
