@@ -21,12 +21,17 @@ import numpy as np
 
 njit: Any
 try:
-    # numba's threading layer is the host application's choice
-    # (NUMBA_THREADING_LAYER): pimech does not set process-wide configuration.
     import numba
     from numba import njit, prange
 except ImportError:  # pragma: no cover - exercised where numba is missing
     njit = None
+else:
+    # numba tries TBB first and, where an older TBB is installed (2021.5 and earlier), warns on
+    # every first parallel launch that it disabled it: a warning no user can act on. OpenMP
+    # (libgomp, which Open3D loads anyway) runs these kernels as well, then numba's own workqueue.
+    # Only where the application has not chosen (NUMBA_THREADING_LAYER[_PRIORITY]) is this set.
+    if not {"NUMBA_THREADING_LAYER", "NUMBA_THREADING_LAYER_PRIORITY"} & set(os.environ):
+        numba.config.THREADING_LAYER_PRIORITY = ["omp", "workqueue", "tbb"]  # type: ignore[attr-defined]
 
 
 def _writable(folder: Path) -> bool:
