@@ -267,11 +267,19 @@ def texture_of_image(image: Any, name: str, where: str) -> Texture:
     return Texture.from_pixels(pixels, name)
 
 
+def texture_too_large(width: int, height: int, name: str) -> str | None:
+    """Why a texture of this size is refused (its decoded size exceeds :data:`MAX_TEXTURE_PIXELS`), or ``None``."""
+    if width * height <= MAX_TEXTURE_PIXELS:
+        return None
+    return (f"texture {name!r} is {width}×{height} pixels, more than the "
+            f"{MAX_TEXTURE_PIXELS // (1 << 20)} Mpixel a texture may decode to")
+
+
 def check_texture_size(width: int, height: int, name: str, where: str) -> None:
     """Refuse a texture whose decoded size exceeds :data:`MAX_TEXTURE_PIXELS`."""
-    if width * height > MAX_TEXTURE_PIXELS:
-        raise GeometryError(where, f"texture {name!r} is {width}×{height} pixels, more than the "
-                                   f"{MAX_TEXTURE_PIXELS // (1 << 20)} Mpixel a texture may decode to")
+    refused = texture_too_large(width, height, name)
+    if refused is not None:
+        raise GeometryError(where, refused)
 
 
 @dataclass(frozen=True)
@@ -439,6 +447,11 @@ def from_uv(uv: NDArray[np.floating], faces: NDArray[np.int64], texture: Texture
     corner_uv = np.ascontiguousarray(np.asarray(uv, dtype=np.float32)[faces])
     return Appearance("texture", np.ascontiguousarray(corners, dtype=np.float32), corner_uv,
                       np.zeros(m, dtype=np.int32), (texture.covering(corner_uv),))
+
+
+def white(count: int) -> Appearance:
+    """``count`` faces that carry no colour of their own, among parts that do: white, glTF's default."""
+    return Appearance("face_colors", np.ones((count, 3, 3), dtype=np.float32))
 
 
 def is_uniform(appearance: Appearance) -> bool:

@@ -26,7 +26,7 @@ from collections.abc import Mapping
 from pathlib import Path, PurePosixPath
 from typing import Any
 
-from ..appearance import MAX_TEXTURE_PIXELS
+from ..appearance import MAX_TEXTURE_PIXELS, texture_too_large
 from ..errors import GeometryError
 from ..files import read_regular
 
@@ -159,9 +159,9 @@ class Assets:
             self._refuse(f"the files it refers to exceed {MAX_ASSET_BYTES // 1024**2} MiB")
             return False
         size = image_size(data)
-        if size is not None and size[0] * size[1] > MAX_TEXTURE_PIXELS:
-            self._refuse(f"texture {key!r} is {size[0]}×{size[1]} pixels, more than the "
-                         f"{MAX_TEXTURE_PIXELS // (1 << 20)} Mpixel a texture may decode to")
+        refused = None if size is None else texture_too_large(size[0], size[1], key)
+        if refused is not None:
+            self._refuse(refused)
             return False
         return True
 

@@ -26,7 +26,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from ..appearance import Appearance, Texture, UnreadableTexture, concatenate, decode_texture, is_uniform
+from ..appearance import Appearance, Texture, UnreadableTexture, concatenate, decode_texture, from_uv, is_uniform, white
 from ..errors import GeometryError
 from ..geometry import MAX_FACES, MAX_VERTICES
 from ._format import RawModel
@@ -230,20 +230,18 @@ class _Scene:
             colour = colour * self._accessor(attributes["COLOR_0"], ("VEC3", "VEC4"))[:, :3]
         if material is None and "COLOR_0" not in attributes:
             return None
-        corners = np.clip(colour, 0.0, 1.0).astype(np.float32)[faces]
+        colour = np.clip(colour, 0.0, 1.0)
         texture_ref = pbr.get("baseColorTexture")
         if not isinstance(texture_ref, dict) or "index" not in texture_ref:
             kind = "vertex_colors" if "COLOR_0" in attributes else "face_colors"
-            return Appearance(kind, np.ascontiguousarray(corners))
+            return Appearance(kind, np.ascontiguousarray(colour.astype(np.float32)[faces]))
         texture = self._texture(texture_ref["index"])
         uv_name = f"TEXCOORD_{texture_ref.get('texCoord', 0)}"
         if texture is None or uv_name not in attributes:
             return None
         # glTF puts v = 0 at the image's top; pimech's textures, as OBJ and PLY, at its bottom.
         uv = self._accessor(attributes[uv_name], ("VEC2",)) * np.array([1.0, -1.0]) + np.array([0.0, 1.0])
-        corner_uv = np.ascontiguousarray(uv.astype(np.float32)[faces])
-        return Appearance("texture", np.ascontiguousarray(corners), corner_uv,
-                          np.zeros(faces.shape[0], dtype=np.int32), (texture.covering(corner_uv),))
+        return from_uv(uv, faces, texture, colour)
 
     def _texture(self, index: Any) -> Texture | None:
         """The image a texture shows (``None``, and a problem recorded, if it cannot be had)."""
@@ -347,12 +345,8 @@ class _Scene:
         problem = "; ".join(self.assets.problems) or None
         if all(a is None for a in parts) or problem is not None:
             return None, problem
-        joined = concatenate([a if a is not None else _white(f.shape[0]) for a, f in zip(parts, faces, strict=True)])
+        joined = concatenate([a if a is not None else white(f.shape[0]) for a, f in zip(parts, faces, strict=True)])
         return (None if is_uniform(joined) else joined), None
-
-
-def _white(count: int) -> Appearance:
-    return Appearance("face_colors", np.ones((count, 3, 3), dtype=np.float32))
 
 
 def _triangles(idx: NDArray[np.int64], mode: Any) -> NDArray[np.int64] | None:

@@ -28,6 +28,7 @@ from ..appearance import (
     from_vertex_colours,
     is_uniform,
     texture_of_image,
+    white,
 )
 from ..errors import GeometryError
 from ._format import RawModel
@@ -96,7 +97,7 @@ def _colour(data: bytes, fmt: str, where: str, faces: NDArray[np.int64], parts: 
     images = ", ".join(textures) or "texture"  # what a message calls the texture
     materials = fmt == "obj" and all(assets.used.get(clean_name(n) or n) is not None for n in textures)
     try:
-        found = ([off_colours(data, faces)] if fmt == "off"
+        found = ([_off_colours(data, faces)] if fmt == "off"
                  else [_appearance(p, where, images, materials) for p in parts])
     except UnreadableTexture as exc:
         return None, exc.what
@@ -105,7 +106,7 @@ def _colour(data: bytes, fmt: str, where: str, faces: NDArray[np.int64], parts: 
         problem = problem or f"refers to {', '.join(repr(n) for n in textures)}, but its texture could not be read"
     if all(f is None for f in found) or (problem and any(f is None for f in found)):
         return None, problem
-    appearance = concatenate([f if f is not None else _white(len(p.faces)) for f, p in zip(found, parts, strict=True)])
+    appearance = concatenate([f if f is not None else white(len(p.faces)) for f, p in zip(found, parts, strict=True)])
     return (None if is_uniform(appearance) else appearance), problem
 
 
@@ -135,7 +136,7 @@ def _appearance(mesh: Any, where: str, images: str, materials: bool) -> Appearan
     return None
 
 
-def off_colours(data: bytes, faces: NDArray[np.int64]) -> Appearance | None:
+def _off_colours(data: bytes, faces: NDArray[np.int64]) -> Appearance | None:
     """The colours of an OFF file (trimesh reads none): per vertex (``COFF``, or numbers after a
     vertex's coordinates) or per face (numbers after a face's indices), 8-bit or in [0, 1], for the
     ``faces`` the file's polygons were triangulated into (each triangle takes its polygon's colour,
@@ -170,11 +171,6 @@ def _colour_columns(rows: list[list[str]]) -> NDArray[np.uint8] | None:
         return None
     scale = 255.0 if values.max(initial=0.0) <= 1.0 and any("." in x for r in rows for x in r[:3]) else 1.0
     return np.clip(np.round(values * scale), 0, 255).astype(np.uint8)
-
-
-def _white(count: int) -> Appearance:
-    """A part that carries no colour of its own, among parts that do: white, as glTF's default."""
-    return from_face_colours(np.full((count, 3), 255, dtype=np.uint8))
 
 
 def _textures(fmt: str, named: list[str], assets: Assets) -> list[str]:
