@@ -24,13 +24,12 @@ COMPILED_MIN_POSES = 1_000_000
 #: microseconds per batch, a compiled call a few.
 LOADED_MIN_POSES = 64
 
-#: JSON pose text that ``bop convert``'s scenes must total for its workers to load the kernels
-#: and the compiled scanner. Both save about 15 ms per MB of scenes, while loading them costs a
-#: process 1–1.5 s. The decision is on the whole run, so that every worker takes the same path
-#: whatever ``--jobs`` is, and a resumed run writes the bits an uninterrupted one does. 256 MB
-#: pays at up to two jobs per 256 MB. Measured on 93 MB: 8 % faster with 1 job, 30 % slower
-#: with 2, so such a run stays on numpy.
-COMPILED_MIN_JSON_BYTES = 256 << 20
+#: JSON pose text that ``bop convert``'s scenes must total for its workers to load the kernels.
+#: A BOP record is about 300 bytes, so the kernels save 2.7–4.3 ms per MB of scenes, while
+#: loading them costs a process 1–1.5 s: they pay from about 350–550 MB per worker. The
+#: decision is on the whole run, so that every worker takes the same path whatever ``--jobs``
+#: is, and a resumed run writes the bits an uninterrupted one does; 1 GiB pays at up to two jobs.
+COMPILED_MIN_JSON_BYTES = 1 << 30
 
 _loaded: list[ModuleType] = []
 #: Poses this process has asked about while the kernels were not loaded (the GIL keeps it
@@ -41,7 +40,6 @@ _seen = [0]
 def _load() -> ModuleType | None:
     if not _loaded:
         _loaded.append(importlib.import_module("pimech._kernels"))
-        _loaded.append(importlib.import_module("pimech._jsonscan"))
     return _loaded[0] if _loaded[0].AVAILABLE else None
 
 
@@ -73,9 +71,3 @@ def preload() -> None:
     """Load the kernels now, for a long-lived process: every batch of
     :data:`LOADED_MIN_POSES` poses or more then runs compiled."""
     _load()
-
-
-def scanner() -> ModuleType | None:
-    """The compiled JSON scanner (:mod:`pimech._jsonscan`) once the kernels are loaded: it pays
-    in the processes they pay in; ``None`` before, or without numba."""
-    return _loaded[1] if _loaded and _loaded[1].AVAILABLE else None

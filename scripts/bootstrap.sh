@@ -89,7 +89,7 @@ PY
     fi
     touch "$stamp"
 fi
-# numba compiles pimech's kernels and JSON scanner once per install (tens of seconds), into its
+# numba compiles pimech's kernels once per install (tens of seconds), into its
 # cache: here, not in the first service start or the first large conversion. A no-op when cached.
 "$venv/bin/python" -c "from pimech import poseio; poseio.load_kernels()" 2>/dev/null \
     || echo "bootstrap: numba's kernels not compiled now (they compile on first use)" >&2

@@ -252,7 +252,7 @@ def _converter_init(parent: int) -> None:
 
 class Converter:
     """Pose bodies converted off the event loop: binary and small ones in a
-    thread, large JSON ones in a spawned process — orjson and numpy's list
+    thread, large JSON ones in a spawned process — the JSON decoder and numpy's
     conversions hold the GIL for seconds on a million poses, which a thread
     would not hide from the event loop."""
 

@@ -43,7 +43,7 @@ from ..errors import OptionError, OutputError, PoseError, internal_error
 from ..files import read_regular
 from ..operations import FRAMES, OPERATIONS
 from ..poseio import UNLIMITED, Update, records
-from ..poseio.records import JsonTable
+from ..poseio.records import RecordsTable
 from ..process import collection_paused
 from .collection import analyze_collection, progress_bar
 from .engine import LocalEngine, open_engine
@@ -123,7 +123,7 @@ def _manifest(digest: str, models: dict[str, str], operation: str, frame: str) -
     return {"input_sha256": digest, "models": models, "to": operation, "frame": frame}
 
 
-def _read_scene(src: Path, name: str) -> tuple[JsonTable, str]:
+def _read_scene(src: Path, name: str) -> tuple[RecordsTable, str]:
     """The scene's records and the input's hash; a ``PoseError`` names what is wrong."""
     raw = read_regular(src, poseio.MAX_FILE_BYTES, f"{name}/{SCENE_GT}", error=PoseError)
     table = records.read(raw, f"{name}/{SCENE_GT}", UNLIMITED)
@@ -132,7 +132,7 @@ def _read_scene(src: Path, name: str) -> tuple[JsonTable, str]:
     return table, hashlib.sha256(raw).hexdigest()
 
 
-def _objects(table: JsonTable, reports: dict[int, Any], result: SceneResult) -> dict[int, NDArray[np.bool_]]:
+def _objects(table: RecordsTable, reports: dict[int, Any], result: SceneResult) -> dict[int, NDArray[np.bool_]]:
     """The rows of each known object; every other record passes through (and is counted)."""
     rows = table.object_ids()
     ids, named, odd = rows.ids, rows.named, rows.odd
@@ -147,7 +147,7 @@ def convert_scene(input_path: str, out_dir: str, reports: dict[int, Any], operat
     """Convert one ``scene_gt.json`` (a worker task; writes its outputs, then its manifest).
 
     ``expected_json``: the bytes of all the run's scenes, which decide whether the compiled
-    scanner and kernels load (in every worker alike: their answers differ from numpy's in
+    kernels load (in every worker alike: their answers differ from numpy's in
     the last bits, and the same run must not depend on ``--jobs``)."""
     expect_json(expected_json)
     with collection_paused():  # the scene's records are a tree of containers: nothing to collect

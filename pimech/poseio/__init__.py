@@ -28,7 +28,7 @@ from ..errors import OptionError, PoseError
 from ..files import read_regular
 from ..labels import HasPoseFrame, PoseFrame, check_operation, convert
 from ..operations import OPERATIONS
-from . import _scanned, arrow, npy, records
+from . import arrow, npy, records
 from ._table import (
     ROTATION_KEY,
     SYM_ANGLE,
@@ -103,15 +103,13 @@ POSE_FORMATS = {f.name: f for f in (
 
 
 def load_kernels() -> None:
-    """Load the compiled conversions and JSON scanner now (0.7–1.1 s; the first time after an
-    install, their compilation: tens of seconds), for a process that lives long enough to
-    convert many batches (a service, a notebook). From then on every batch of 64 poses or
-    more converts compiled, and every large JSON document is scanned. Without it they load
-    by themselves once this process has converted a million poses, where they have paid for
-    their load."""
+    """Load the compiled conversions now (0.7–1.1 s; the first time after an install, their
+    compilation: tens of seconds), for a process that lives long enough to convert many
+    batches (a service, a notebook). From then on every batch of 64 poses or more converts
+    compiled. Without it they load by themselves once this process has converted a million
+    poses, where they have paid for their load."""
     preload()
     _warm_conversions()
-    _scanned.warm_up()
 
 
 def _warm_conversions() -> None:

@@ -11,13 +11,14 @@ from __future__ import annotations
 
 import json
 from itertools import chain
+from operator import itemgetter
 from typing import Any
 
+import msgspec
 import numpy as np
 from numpy.typing import NDArray
 
 from ..errors import MalformedPoses, PoseError, TooLarge
-from ._scanned import ScannedTable, scan
 from ._table import (
     ROTATION_KEY,
     SYM_ANGLE,
@@ -31,7 +32,7 @@ from ._table import (
     symmetry_entries,
 )
 
-try:  # the service's extra: several times faster on large bodies; the stdlib does the same job
+try:  # the service's extra, the writer: 1.3x msgspec's speed compact, 1.6x indented (28 MB here)
     import orjson
 except ImportError:  # pragma: no cover - exercised without the service extra
     orjson = None  # type: ignore[assignment]
@@ -77,6 +78,22 @@ def pose_arrays(records: list[Any], where: str = "poses", check_booleans: bool =
     return rot.astype(np.float64).reshape(n, 3, 3), tra.astype(np.float64).reshape(n, 3)
 
 
+def typed_pose_arrays(records: list[Any]) -> tuple[NDArray[np.float64], NDArray[np.float64]] | None:
+    """:func:`pose_arrays` of records read by the typed decoder, whose lists hold numbers only:
+    three times as fast (no numpy type inference). ``None`` where a record lacks a pose key or
+    a flat pose of the right length (:func:`pose_arrays` then reads it, or names the record)."""
+    n = len(records)
+    try:
+        rotations = list(map(itemgetter(ROTATION_KEY), records))
+        translations = list(map(itemgetter(TRANSLATION_KEY), records))
+        if not n or set(map(len, rotations)) != {9} or set(map(len, translations)) != {3}:
+            return None  # (no other value of such a record has a length)
+    except (KeyError, TypeError):
+        return None
+    return (np.fromiter(chain.from_iterable(rotations), np.float64, 9 * n).reshape(n, 3, 3),
+            np.fromiter(chain.from_iterable(translations), np.float64, 3 * n).reshape(n, 3))
+
+
 def _numbers(values: list[Any], size: int) -> NDArray[Any] | None:
     """``values``, each a flat list of ``size`` entries, as one flat array (of whatever numpy makes
     of the entries: the caller checks the kind); ``None`` unless every value has ``size`` entries.
@@ -105,13 +122,41 @@ def _record_ok(rec: Any) -> bool:
     return True
 
 
+_Number = int | float
+#: A record of the usual document: numbers and lists of numbers (the poses), and beside them
+#: booleans and null. A dict, not a ``Struct``: it keeps the record's own key order and its other
+#: keys, which the writer keeps. No strings: then a value with a length is a list of numbers.
+_Record = dict[str, list[_Number] | _Number | bool | None]
+#: The usual documents: a list of records, a scene_gt.json mapping, a {"poses": [...]} body (its
+#: "reference" among the numbers). Anything else fails validation and is read untyped.
+_USUAL = msgspec.json.Decoder(list[_Record] | dict[str, list[_Record | _Number] | None])
+_ANY = msgspec.json.Decoder()
+
+
+def decode(data: bytes, where: str) -> tuple[Any, bool]:
+    """The JSON document ``data``, and whether it is a usual pose document (see :data:`_USUAL`):
+    then its records hold numbers only, read by msgspec's typed decoder in one pass."""
+    try:
+        return _USUAL.decode(data), True
+    except msgspec.ValidationError:
+        return parse_json(data, where), False  # valid JSON, or a number past the float range
+    except (msgspec.DecodeError, RecursionError):
+        return _standard(data, where), False
+
+
 def parse_json(data: bytes, where: str) -> Any:
     """JSON with one error phrasing; NaN and Infinity are read (validation names them)."""
-    if orjson is not None:
-        try:
-            return orjson.loads(data)
-        except orjson.JSONDecodeError:
-            pass  # orjson refuses NaN and nesting past 1024: the stdlib says which it was
+    try:
+        return _ANY.decode(data)
+    except (msgspec.DecodeError, msgspec.ValidationError, RecursionError):
+        # msgspec refuses NaN, Infinity and numbers past the float range, which are not JSON
+        # but which Python writes, and its errors give a byte offset: the stdlib reads those
+        # numbers and says where the text is wrong, by line and column.
+        return _standard(data, where)
+
+
+def _standard(data: bytes, where: str) -> Any:
+    """``data`` read by the standard library (see :func:`parse_json`)."""
     try:
         return json.loads(data)
     except RecursionError:
@@ -133,8 +178,10 @@ def dumps(document: Any, pretty: bool) -> bytes:
 class RecordsTable(PoseTable):
     """The records of a JSON pose document, in document order."""
 
-    def __init__(self, data: Any, where: str, booleans: bool) -> None:
-        self.data, self.where, self.booleans = data, where, booleans
+    def __init__(self, data: Any, where: str, booleans: bool, typed: bool = False) -> None:
+        """``booleans``: ``data`` may hold one; ``typed``: read by the typed decoder (lists of
+        numbers only, see :func:`decode`)."""
+        self.data, self.where, self.booleans, self.typed = data, where, booleans, typed
         if isinstance(data, list):
             groups: dict[str, list[Any]] = {"": data}
         elif isinstance(data, dict) and "poses" in data:
@@ -155,9 +202,9 @@ class RecordsTable(PoseTable):
         self.groups = groups
         #: A scene_gt.json mapping, whose rows are named by image and record.
         self.scene = not (isinstance(data, list) or "poses" in data)
-        self.records = [rec for group in groups.values() for rec in group]
+        self.records = list(chain.from_iterable(groups.values()))
         self.size = len(self.records)
-        if not all(type(rec) is dict for rec in self.records):  # a JSON parser makes plain dicts
+        if self.size and set(map(type, self.records)) != {dict}:  # a JSON parser makes plain dicts
             i = next(i for i, rec in enumerate(self.records) if not isinstance(rec, dict))
             raise PoseError(self.locate(i), "every pose record must be a JSON object", index=i)
 
@@ -173,6 +220,8 @@ class RecordsTable(PoseTable):
             except OverflowError:
                 pass
         named = np.fromiter(("obj_id" in rec for rec in self.records), dtype=bool, count=self.size)
+        if not named.any():  # no record names an object (a request body, usually)
+            return ObjectIds.none(self.size)
         found = [self._id(rec) for rec in self.records]  # None where none or no 64-bit integer
         known = np.fromiter((0 if x is None else x for x in found), dtype=np.int64, count=self.size)
         odd = named & np.fromiter((x is None for x in found), dtype=bool, count=self.size)
@@ -180,8 +229,12 @@ class RecordsTable(PoseTable):
 
     def poses(self, rows: NDArray[np.bool_]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         where = np.flatnonzero(rows)
+        picked = self.records if len(where) == self.size else [self.records[i] for i in where.tolist()]
+        arrays = typed_pose_arrays(picked) if self.typed else None
+        if arrays is not None:
+            return arrays
         try:
-            return pose_arrays([self.records[i] for i in where], "poses", self.booleans)
+            return pose_arrays(picked, "poses", self.booleans)
         except PoseError as exc:
             if exc.index is None:
                 raise
@@ -215,17 +268,24 @@ class RecordsTable(PoseTable):
 
     def converted(self, update: Update) -> Any:
         """The document with the converted records replaced (copies; the rest as read)."""
+        chosen = np.flatnonzero(update.rows)
         # Python lists: orjson writes them faster than numpy rows, and the same digits.
-        rot, tra = update.rotation.reshape(-1, 9).tolist(), update.translation.tolist()
-        records = list(self.records)
-        symmetric = update.sym_index is not None and update.sym_angle_deg is not None
-        index = update.sym_index.tolist() if update.sym_index is not None else []
-        angle = update.sym_angle_deg.tolist() if update.sym_angle_deg is not None else []
-        for i in np.flatnonzero(update.rows).tolist():
-            new = {**records[i], ROTATION_KEY: rot[i], TRANSLATION_KEY: tra[i]}
-            if symmetric:
-                new[SYM_INDEX], new[SYM_ANGLE] = index[i], angle[i]
-            records[i] = new
+        columns = [update.rotation.reshape(-1, 9)[chosen].tolist(), update.translation[chosen].tolist()]
+        if update.sym_index is not None and update.sym_angle_deg is not None:
+            columns += [update.sym_index[chosen].tolist(), update.sym_angle_deg[chosen].tolist()]
+        picked = self.records if len(chosen) == self.size else [self.records[i] for i in chosen.tolist()]
+        # One comprehension (a third of a loop's time): a record keeps its keys' places, new keys last.
+        if len(columns) == 2:
+            new = [{**rec, ROTATION_KEY: r, TRANSLATION_KEY: t} for rec, r, t in zip(picked, *columns, strict=True)]
+        else:
+            new = [{**rec, ROTATION_KEY: r, TRANSLATION_KEY: t, SYM_INDEX: i, SYM_ANGLE: a}
+                   for rec, r, t, i, a in zip(picked, *columns, strict=True)]
+        if len(chosen) == self.size:
+            records = new
+        else:
+            records = list(self.records)
+            for i, rec in zip(chosen.tolist(), new, strict=True):
+                records[i] = rec
         if isinstance(self.data, list):
             return records
         if not self.scene:
@@ -233,15 +293,11 @@ class RecordsTable(PoseTable):
         return self._regrouped(records)
 
 
-#: A table read from JSON, by either path.
-JsonTable = RecordsTable | ScannedTable
-
-
-def read(data: bytes, where: str, limits: Limits) -> JsonTable:
+def read(data: bytes, where: str, limits: Limits) -> RecordsTable:
     """A JSON pose document; more than ``limits.poses`` records is refused before the parse.
 
-    The usual large document is read by the compiled scanner where it is loaded
-    (:mod:`pimech.poseio._scanned`); any other by orjson and the records.
+    The usual document is read by msgspec's typed decoder (see :func:`decode`); any
+    other by its untyped one, then checked record by record.
     """
     count = None
     if limits.poses is not None:
@@ -249,9 +305,9 @@ def read(data: bytes, where: str, limits: Limits) -> JsonTable:
         if count > limits.poses:
             raise TooLarge(where or "poses", f"{count} poses exceed the limit of {limits.poses}",
                            limit=limits.poses)
-    table: JsonTable | None = scan(data, where, count)
-    if table is None:
-        table = RecordsTable(parse_json(data, where or "poses"), where, b"true" in data or b"false" in data)
+    document, usual = decode(data, where or "poses")
+    # The typed decoder takes no boolean in a list of numbers: only another document may hold one.
+    table = RecordsTable(document, where, not usual and (b"true" in data or b"false" in data), typed=usual)
     if limits.poses is not None and table.size > limits.poses:
         raise TooLarge(where or "poses", f"{table.size} poses exceed the limit of {limits.poses}",
                        limit=limits.poses)
@@ -259,8 +315,6 @@ def read(data: bytes, where: str, limits: Limits) -> JsonTable:
 
 
 def write(table: PoseTable, update: Update, pretty: bool = False) -> Encoded:
-    if isinstance(table, ScannedTable):
-        return table.encoded(update, pretty, b"\n" if pretty else b"")
     if not isinstance(table, RecordsTable):
         raise TypeError("JSON output needs a table read from JSON")
     return dumps(table.converted(update), pretty) + (b"\n" if pretty else b"")

@@ -6,6 +6,7 @@ import asyncio
 from dataclasses import dataclass
 from typing import Any
 
+import msgspec
 from fastapi import Request
 
 from pimech.io import FORMATS, LOADERS, MEDIA_TYPES
@@ -174,11 +175,9 @@ def parse_multipart(content_type: str, body: bytes) -> list[Part]:
 
 
 def _json_part(data: bytes, what: str) -> Any:
-    import orjson
-
     try:
-        return orjson.loads(data)
-    except orjson.JSONDecodeError:
+        return msgspec.json.decode(data)
+    except (msgspec.DecodeError, msgspec.ValidationError, RecursionError):
         raise Problem(400, f"the {what} part is not valid JSON") from None
 
 

@@ -13,6 +13,7 @@ from collections import OrderedDict
 from enum import Enum
 from typing import Annotated, Any
 
+import msgspec
 from fastapi import Depends, Path, Query, Request
 
 from pimech.hashing import OBJECT_ID_PATTERN
@@ -112,9 +113,7 @@ async def report_object(state: Any, object_id: str) -> Report:
     """The parsed :class:`~pimech.report.Report` (cached per process)."""
     report = state.objects.get(object_id)
     if report is None:
-        import orjson
-
-        report = Report.from_dict(orjson.loads(await cached_report(state, object_id)))
+        report = Report.from_dict(msgspec.json.decode(await cached_report(state, object_id)))
         state.objects.put(object_id, report)
     return report
 

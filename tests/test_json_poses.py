@@ -1,5 +1,6 @@
-"""The compiled JSON scanner: numbers read exactly, the same tables and bytes as the general
-path (orjson and the records), and every unusual document left to the general path."""
+"""JSON pose documents: numbers read exactly, the usual document (msgspec's typed decoder) read
+and written as the general path (its untyped one) reads and writes it, and every unusual document
+left to the general path."""
 
 from __future__ import annotations
 
@@ -8,36 +9,29 @@ import random
 import struct
 import tracemalloc
 
+import msgspec
 import numpy as np
-import orjson
 import pytest
 from scipy.spatial.transform import Rotation
 
-from pimech import _accel, _kernels, poseio
+from pimech import _accel, poseio
 from pimech.analysis import analyze
 from pimech.datasets import bop_convert
-from pimech.errors import PimechError
+from pimech.errors import MalformedPoses, PimechError
 from pimech.geometry import Geometry
-from pimech.poseio import UNLIMITED, Update, _scanned, records
+from pimech.poseio import UNLIMITED, Update, records
 from pimech.poseio.records import RecordsTable, parse_json
 from tests.support import shapes
-
-pytestmark = pytest.mark.skipif(not _kernels.AVAILABLE, reason="numba not installed")
-
-
-@pytest.fixture(scope="module", autouse=True)
-def scanner_loaded():
-    poseio.load_kernels()
 
 
 def general(data: bytes) -> RecordsTable:
     return RecordsTable(parse_json(data, "s"), "s", b"true" in data or b"false" in data)
 
 
-def scanned(data: bytes) -> _scanned.ScannedTable:
-    table = _scanned.scan(data, "s")
-    assert table is not None, data[:200]
-    return table
+def usual(data: bytes) -> RecordsTable:
+    """``data`` read by the typed decoder, as :func:`records.read` reads it."""
+    assert records.decode(data, "s")[1], data[:200]
+    return records.read(data, "s", UNLIMITED)
 
 
 def number_texts(rng: random.Random, n: int) -> list[str]:
@@ -74,7 +68,7 @@ def test_numbers_are_read_to_the_bit_as_python_reads_them():
     rows = [texts[i:i + 12] for i in range(0, len(texts), 12)]
     doc = "[" + ",".join(f'{{"cam_R_m2c": [{",".join(r[:9])}], "cam_t_m2c": [{",".join(r[9:])}]}}'
                          for r in rows) + "]"
-    table = scanned(doc.encode())
+    table = usual(doc.encode())
     rot, tra = table.poses(np.ones(table.size, dtype=bool))
     got = np.concatenate([rot.reshape(-1, 9), tra], axis=1).reshape(-1)
     expected = np.array([float(t) for t in texts])
@@ -93,15 +87,15 @@ def test_numbers_past_one_64_bit_significand_are_read_exactly():
     rows = [texts[i:i + 12] for i in range(0, len(texts), 12)]
     doc = "[" + ",".join(f'{{"cam_R_m2c": [{",".join(r[:9])}], "cam_t_m2c": [{",".join(r[9:])}]}}'
                          for r in rows) + "]"
-    table = scanned(doc.encode() + b" " * _scanned.SCAN_MIN_BYTES)
+    table = usual(doc.encode())
     rot, tra = table.poses(np.ones(table.size, dtype=bool))
     got = np.concatenate([rot.reshape(-1, 9), tra], axis=1).reshape(-1)
     assert got.view(np.uint64).tolist() == np.array([float(t) for t in texts]).view(np.uint64).tolist()
 
 
 def scene_document(seed: int) -> dict[str, list[dict]]:
-    """A scene_gt.json with what real ones hold and what the general path must keep: other keys
-    (strings, whole numbers, booleans, null), whole numbers in poses, records without obj_id."""
+    """A scene_gt.json with what real ones hold and what both paths must keep: other keys (numbers,
+    lists of numbers, booleans, null), whole numbers in poses, records without obj_id."""
     rng = np.random.default_rng(seed)
     doc: dict[str, list[dict]] = {}
     for image in range(40):
@@ -113,7 +107,7 @@ def scene_document(seed: int) -> dict[str, list[dict]]:
                 rec["cam_R_m2c"] = [1, 0, 0, 0, -1, 0, 0, 0, -1]
                 rec["cam_t_m2c"][2] = int(rec["cam_t_m2c"][2])
             if k % 4 == 1:
-                rec.update(visib=True, note=f"i{image}k{k}", gone=None, count=-k)
+                rec.update(visib=True, note=-k - 0.5, gone=None, count=-k, bbox=[image, k, 3, 4])
             if k % 5 == 2:
                 del rec["obj_id"]
             recs.append(rec)
@@ -137,13 +131,12 @@ def an_update(table: RecordsTable, symmetry: bool) -> Update:
 
 
 @pytest.mark.parametrize("layout", ["compact", "indent", "body", "list"])
-def test_the_scanned_table_reads_and_writes_what_the_general_path_does(layout):
+def test_the_usual_document_reads_and_writes_what_the_general_path_does(layout):
     doc = scene_document(7)
     flat = [rec for recs in doc.values() for rec in recs]
     data = {"compact": lambda: json.dumps(doc, separators=(",", ":")), "indent": lambda: json.dumps(doc, indent=3),
             "body": lambda: json.dumps({"poses": flat}), "list": lambda: json.dumps(flat)}[layout]().encode()
-    data += b" " * max(0, _scanned.SCAN_MIN_BYTES - len(data))  # large enough to be scanned
-    fast, slow = scanned(data), general(data)
+    fast, slow = usual(data), general(data)
     assert fast.size == slow.size and fast.scene == slow.scene
     a, b = fast.object_ids(), slow.object_ids()
     for x, y in ((a.ids, b.ids), (a.named, b.named), (a.odd, b.odd)):
@@ -157,74 +150,100 @@ def test_the_scanned_table_reads_and_writes_what_the_general_path_does(layout):
         for pretty in (False, True):
             assert records.write(fast, update, pretty) == records.write(slow, update, pretty)
         if slow.scene:
-            assert orjson.dumps(fast.symmetries(update)) == orjson.dumps(slow.symmetries(update))
+            assert msgspec.json.encode(fast.symmetries(update)) == msgspec.json.encode(slow.symmetries(update))
 
 
-@pytest.mark.parametrize("change", [
-    lambda t: t.replace('"note": "i0k1"', '"note": "caf\\u00e9"', 1),  # an escape
-    lambda t: t.replace('"note": "i0k1"', '"note": "café"', 1),  # not ASCII
-    lambda t: t.replace('"note": "i0k1"', '"note": 1.5', 1),  # a float beside the poses
-    lambda t: t.replace('"note": "i0k1"', '"note": [1]', 1),  # a list beside the poses
-    lambda t: t.replace('"obj_id": ', '"obj_id": 2, "obj_id": ', 1),  # a key twice
-    lambda t: t.replace('"obj_id": ', '"obj_id": 1.0, "x": ', 1),  # an obj_id that is no whole number
-    lambda t: t.replace('"cam_R_m2c": [', '"cam_R_m2c": [[1, 0, 0], [0, 1, 0], [0, 0, 1]], "x": [', 1),  # rows
-    lambda t: t.replace('"cam_t_m2c": [', '"cam_t_m2c": [0, ', 1),  # four numbers
-    lambda t: t.replace("[1, 0, 0, 0, -1", "[1, -0, 0, 0, -1", 1),  # an int 0 to the general path
-    lambda t: t.replace('"cam_t_m2c": [', '"cam_t_m2c": [1e400, ', 1),  # past the float range
-    lambda t: t.replace('"cam_t_m2c": [', '"cam_t_m2c": [12345678901234567890.5, ', 1),  # 21 digits
-    lambda t: t.replace('"cam_t_m2c": [', '"cam_t_m2c": [NaN, ', 1),  # not JSON
-    lambda t: t.replace('"cam_t_m2c": [', '"cam_t_m2c": [01, ', 1),  # not JSON
-    lambda t: t.replace('"obj_id": ', '"sym_index": 1, "obj_id": ', 1),  # canonical labels already
-    lambda t: t.replace('{"0": [', '{"0": [], "0": [', 1),  # an image twice
-    lambda t: t.replace('{"0": [', '{"poses": [], "0": [', 1),  # a body's key among images
-    lambda t: t[:-1],  # cut short
-    lambda t: t + "]",  # something after the document
-], ids=lambda _: "")
-def test_unusual_documents_are_left_to_the_general_path(change):
+def outcome(read, data: bytes) -> list[object]:
+    """What reading ``data`` gives: each step's answer (the rows' objects, the poses, the rows of
+    object 1, the converted document written back), or the first error."""
+    steps: list[object] = []
+    try:
+        table = read(data)
+        ids = table.object_ids()
+        steps.append([ids.ids.tolist(), ids.named.tolist(), ids.odd.tolist()])
+        steps.append([a.tobytes() for a in table.poses(np.ones(table.size, dtype=bool))])
+        steps.append(poseio.select(table, 1).tolist())
+        steps.append(records.write(table, an_update(table, symmetry=True), pretty=False))
+    except PimechError as exc:
+        steps.append(f"{type(exc).__name__}: {exc}")
+    return steps
+
+
+#: (change of a scene_gt.json's text, whether the document stays usual)
+CHANGES = [
+    (lambda t: t.replace('"note": -1.5', '"note": "caf\\u00e9"', 1), False),  # a string beside the poses
+    (lambda t: t.replace('"note": -1.5', '"note": {"a": 1}', 1), False),  # an object beside the poses
+    (lambda t: t.replace('"note": -1.5', '"note": [[1]]', 1), False),  # nested lists beside the poses
+    (lambda t: t.replace('"cam_R_m2c": [', '"cam_R_m2c": [[1, 0, 0], [0, 1, 0], [0, 0, 1]], "x": [', 1), False),
+    (lambda t: t.replace('"cam_t_m2c": [', '"cam_t_m2c": [1e400, ', 1), False),  # past the float range
+    (lambda t: t.replace('"cam_t_m2c": [', '"cam_t_m2c": [NaN, ', 1), False),  # not JSON
+    (lambda t: t.replace('"cam_t_m2c": [', '"cam_t_m2c": [01, ', 1), False),  # not JSON
+    (lambda t: t.replace('"cam_t_m2c": [', '"cam_t_m2c": [true, ', 1), False),  # a boolean in a pose
+    (lambda t: t.replace('"obj_id": ', '"obj_id": 99999999999999999999999, "x": ', 1), True),  # past 64 bits
+    (lambda t: t[:-1], False),  # cut short
+    (lambda t: t + "]", False),  # something after the document
+    (lambda t: t.replace('"obj_id": ', '"obj_id": 2, "obj_id": ', 1), True),  # a key twice
+    (lambda t: t.replace('"obj_id": ', '"obj_id": 1.0, "x": ', 1), True),  # an obj_id that is no whole number
+    (lambda t: t.replace('"obj_id": ', '"obj_id": null, "x": ', 1), True),
+    (lambda t: t.replace('"cam_t_m2c": [', '"cam_t_m2c": [0, ', 1), True),  # four numbers
+    (lambda t: t.replace('"cam_t_m2c": [', '"cam_t_m2c": 5, "x": [', 1), True),  # a number for a pose
+    (lambda t: t.replace('"cam_t_m2c": [', '"x": [', 1), True),  # no translation
+    (lambda t: t.replace("[1, 0, 0, 0, -1", "[1, -0, 0, 0, -1", 1), True),
+    (lambda t: t.replace('"cam_t_m2c": [', '"cam_t_m2c": [12345678901234567890.5, ', 1), True),  # 21 digits
+    (lambda t: t.replace('"obj_id": ', '"sym_index": 1, "obj_id": ', 1), True),  # canonical labels already
+    (lambda t: t.replace('{"0": [', '{"0": [], "0": [', 1), True),  # an image twice
+    (lambda t: t.replace('{"0": [', '{"poses": [], "0": [', 1), True),  # a body's key among images
+    (lambda t: t.replace('{"0": [', '{"0": [1, ', 1), True),  # a number for a record
+    (lambda t: t.replace('{"0": [', '{"0": null, "1": [', 1), True),  # null for an image
+]
+
+
+@pytest.mark.parametrize(("change", "stays_usual"), CHANGES, ids=lambda _: "")
+def test_every_document_reads_and_writes_as_the_general_path_reads_and_writes_it(change, stays_usual):
+    """The typed decoder takes the usual document, with its odd records (the table then names them
+    as the general path does), and leaves any other to the general path."""
     text = json.dumps(scene_document(5))
     changed = change(text)
     assert changed != text
-    data = changed.encode() + b" " * _scanned.SCAN_MIN_BYTES
-    assert _scanned.scan(data, "s") is None
-    try:  # the general path reads it, or names what is wrong: as before the scanner
-        table = records.read(data, "s", UNLIMITED)
-    except PimechError as exc:
-        assert str(exc)
-    else:
-        assert isinstance(table, RecordsTable)
+    data = changed.encode()
+    try:
+        usual_document = records.decode(data, "s")[1]
+    except PimechError:
+        usual_document = False
+    assert usual_document == stays_usual
+    assert outcome(lambda d: records.read(d, "s", UNLIMITED), data) == outcome(general, data)
 
 
-def test_a_scene_converts_to_the_same_files_scanned_or_not(tmp_path, monkeypatch):
+def test_a_scene_converts_to_the_same_files_by_either_path(tmp_path, monkeypatch):
     src = tmp_path / "train" / "000000" / "scene_gt.json"
     src.parent.mkdir(parents=True)
-    src.write_bytes(json.dumps(scene_document(11)).encode() + b" " * _scanned.SCAN_MIN_BYTES)
+    src.write_bytes(json.dumps(scene_document(11)).encode())
     vertices, faces = shapes.prism(6, 20.0, 30.0)
     prism = analyze(Geometry(vertices, faces))  # D6: canonical labels with a symmetry applied
     reports = {1: prism, 3: prism}  # objects 2, 4 and 5, and records without obj_id, pass through
     out = {}
-    for name, minimum in (("scanned", _scanned.SCAN_MIN_BYTES), ("general", 1 << 62)):
-        monkeypatch.setattr(_scanned, "SCAN_MIN_BYTES", minimum)
+    for name in ("usual", "general"):
+        if name == "general":
+            monkeypatch.setattr(records, "decode", lambda data, where: (parse_json(data, where), False))
         result = bop_convert.convert_scene(str(src), str(tmp_path / name), reports, "canonicalize", "model", False,
                                            _accel.COMPILED_MIN_JSON_BYTES)
         assert result.error is None and result.converted > 0
         out[name] = {p.name: p.read_bytes() for p in (tmp_path / name).iterdir()}
-    assert out["scanned"] == out["general"]
+    assert out["usual"] == out["general"]
 
 
 @pytest.mark.parametrize("body", [
     b"[" + b"{" * 400_000 + b'"cam_R_m2c"' * 40_000,  # braces and rotation keys by the hundred thousand
     b'[{"cam_R_m2c": [' + b":" * 600_000 + b"]}]",  # colons
-    b"{" + b'"":[' * 200_000,  # lists after colons: groups by the hundred thousand
+    b"{" + b'"":[' * 200_000,  # lists after colons, by the hundred thousand
+    b"[" * 200_000 + b"]" * 200_000,  # lists in lists
 ])
-def test_the_scanner_takes_no_more_memory_than_a_few_times_the_document(body):
-    """Its arrays are sized from counts of braces, colons and lists: where those would make them
-    larger than MEMORY_FACTOR times the body, the general path (and its limits) reads it."""
-    assert len(body) >= _scanned.SCAN_MIN_BYTES
-    _scanned.scan(body, "s")  # numba's one-time costs of a first call in this process, not the body's
+def test_a_hostile_document_is_named_in_no_more_memory_than_a_few_times_its_size(body):
     tracemalloc.start()
     try:
-        assert _scanned.scan(body, "s") is None
+        with pytest.raises(MalformedPoses):
+            records.read(body, "s", UNLIMITED)
         peak = tracemalloc.get_traced_memory()[1]
     finally:
         tracemalloc.stop()
-    assert peak <= (_scanned.MEMORY_FACTOR + 1) * len(body)
+    assert peak <= 5 * len(body)
