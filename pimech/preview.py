@@ -11,6 +11,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from ._open3d import load_open3d
 from .geometry import Geometry
 from .normalize import drop_degenerate, drop_duplicates
 
@@ -47,7 +48,8 @@ def _decimate(vertices: NDArray[np.float64], faces: NDArray[np.int64], size: int
     by version).
     """
     import fast_simplification  # these two load in ~1 s: on first use, not with pimech
-    import open3d as o3d
+
+    o3d = load_open3d()
 
     extent = float(np.ptp(vertices, axis=0).max())
     v, f = vertices, faces
@@ -65,7 +67,7 @@ def _cluster(vertices: NDArray[np.float64], faces: NDArray[np.int64], target: in
              contraction: Any, passes: int = 10) -> tuple[NDArray[np.float64], NDArray[np.int64]]:
     """Open3D's vertex clustering with cells just large enough for ``target`` faces
     (``passes=1``: about ``target``, from the first estimate of the cell size)."""
-    import open3d as o3d
+    o3d = load_open3d()
 
     mesh = o3d.geometry.TriangleMesh(o3d.utility.Vector3dVector(vertices), o3d.utility.Vector3iVector(faces))
 

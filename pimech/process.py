@@ -9,7 +9,7 @@ import logging
 import multiprocessing
 import os
 import threading
-from collections.abc import Iterator
+from collections.abc import Iterator, Sequence
 from contextlib import contextmanager
 from typing import Any
 
@@ -107,8 +107,15 @@ def limit_open3d(o3d: Any) -> None:
         o3d.utility.set_max_threads(threads)
 
 
-class _LimitedProcess(multiprocessing.get_context("spawn").Process):  # type: ignore[misc]
-    """A spawned process whose interpreter starts with ``threads`` threads per pool."""
+_SPAWN = multiprocessing.get_context("spawn")
+#: Where the platform has it (not on Windows): see :func:`worker_context`.
+_FORKSERVER = multiprocessing.get_context("forkserver") if "forkserver" in multiprocessing.get_all_start_methods() \
+    else None
+
+
+class _Limited:
+    """A process whose interpreter starts with ``threads`` threads per pool (the limits are in the
+    environment only while it starts)."""
 
     threads = 1
 
@@ -116,24 +123,65 @@ class _LimitedProcess(multiprocessing.get_context("spawn").Process):  # type: ig
         saved = {name: os.environ.get(name) for name in THREAD_VARIABLES}
         os.environ.update({name: str(self.threads) for name in THREAD_VARIABLES if saved[name] is None})
         try:
-            super().start()
+            super().start()  # type: ignore[misc]
         finally:
             for name, value in saved.items():
                 if value is None:
                     os.environ.pop(name, None)
 
 
-class _LimitedContext(type(multiprocessing.get_context("spawn"))):  # type: ignore[misc]
+class _LimitedProcess(_Limited, _SPAWN.Process):  # type: ignore[name-defined]
+    """A spawned process with thread limits."""
+
+
+class _LimitedContext(type(_SPAWN)):  # type: ignore[misc]
     """Spawn, with thread limits in each child's environment (see :func:`spawn_context`)."""
 
     def __init__(self, threads: int) -> None:
         super().__init__()
         self.threads = threads
 
-    def Process(self, *args: Any, **kwargs: Any) -> _LimitedProcess:
+    def Process(self, *args: Any, **kwargs: Any) -> Any:
         process = _LimitedProcess(*args, **kwargs)
         process.threads = self.threads
         return process
+
+
+if _FORKSERVER is not None:
+    class _WarmProcess(_Limited, _FORKSERVER.Process):  # type: ignore[name-defined]
+        """A process forked from the fork server (see :func:`worker_context`)."""
+
+    class _WarmContext(type(_FORKSERVER)):  # type: ignore[misc]
+        """The fork server, with thread limits in its environment as it starts."""
+
+        def __init__(self, threads: int) -> None:
+            super().__init__()
+            self.threads = threads
+
+        def Process(self, *args: Any, **kwargs: Any) -> Any:
+            process = _WarmProcess(*args, **kwargs)
+            process.threads = self.threads
+            return process
+
+
+def worker_context(threads: int, preload: Sequence[str]) -> Any:
+    """A context whose workers start warm: forked from one server process that imported
+    ``preload`` once, so that N workers pay those imports (1.5 CPU-s for the analysis) once,
+    not N times. Spawn (:func:`spawn_context`) where the platform has no fork server.
+
+    Forking is safe here because of what the server is: a fresh interpreter that only imports.
+    OpenMP, oneTBB and numba start their thread pools on first use, which never comes in it,
+    and BLAS's pool is sized by the limits below, so a fork copies no lock that another thread
+    holds. (Forking the caller instead would not be: it may run Open3D's pools, a progress bar's
+    thread or a service's.) The server is one per process, started by the first worker that
+    needs it: it keeps that worker's thread limits and imports for every later pool of this
+    process, whose workers import what else their tasks need themselves.
+    """
+    if _FORKSERVER is None:
+        return spawn_context(threads)
+    context = _WarmContext(threads)
+    context.set_forkserver_preload(list(preload))
+    return context
 
 
 def spawn_context(threads: int) -> Any:

@@ -23,6 +23,7 @@ from dataclasses import dataclass
 from multiprocessing.connection import Connection
 from typing import Any
 
+from pimech._open3d import load_open3d
 from pimech.poseio import POSE_FORMATS, load_kernels
 from pimech.process import configure_process, spawn_context
 
@@ -78,7 +79,7 @@ def _worker_main(conn: Connection, parent: int) -> None:
     _die_with_parent(parent)
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # the server decides when workers stop
     configure_process()
-    import open3d  # noqa: F401  (pay the import before the first request)
+    load_open3d()  # pay the import before the first request
 
     # Everything a first task would pay once (task modules, lazy imports,
     # Open3D's scenes) is paid before the worker counts as ready: a task's

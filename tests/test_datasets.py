@@ -19,8 +19,9 @@ import pimech
 import pimech.analysis
 from pimech import poseio
 from pimech.datasets.collection import models_info
-from pimech.datasets.engine import DaskEngine, LocalEngine
+from pimech.datasets.engine import ANALYSIS_PRELOAD, DaskEngine, LocalEngine
 from tests.support.bop_dataset import MODELS, write_dataset
+from tests.support.probe import WARM_MODULES
 from tests.support.servers import free_port
 
 pytestmark = pytest.mark.timeout(600)
@@ -351,7 +352,9 @@ def dask_cluster(tmp_path_factory):
     address = f"tcp://127.0.0.1:{port}"
     for _ in range(2):
         procs.append(subprocess.Popen([str(bin_dir / "dask"), "worker", address, "--nthreads", "1",
-                                       "--no-dashboard", "--local-directory", str(work)], cwd=work,
+                                       "--no-dashboard", "--local-directory", str(work),
+                                       *[arg for module in ANALYSIS_PRELOAD for arg in ("--preload", module)]],
+                                      cwd=work,
                                       stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL))
     try:
         from distributed import Client
@@ -392,6 +395,19 @@ def test_models_info_on_a_dask_cluster_matches_the_local_run(models_dir, dask_cl
         assert engine.workers == 2
     finally:
         engine.close()
+
+
+def test_dask_workers_started_with_the_preload_hold_the_analysis_before_any_task(dask_cluster):
+    from distributed import Client
+
+    def held() -> dict[str, bool]:  # pickled by value: the workers cannot import the tests
+        return {name: name in sys.modules for name in WARM_MODULES}
+
+    with Client(dask_cluster, timeout=20, set_as_default=False) as client:
+        found = client.run(held)  # on every worker, beside its tasks
+    assert len(found) == 2
+    for modules in found.values():
+        assert modules == {name: name != "dash" for name in WARM_MODULES}
 
 
 def test_unreachable_scheduler_fails_clearly(models_dir):

@@ -1,6 +1,7 @@
 """Process-wide settings: the collector's pause is shared by threads and restores what it found."""
 
 import gc
+import json
 import os
 import subprocess
 import sys
@@ -120,3 +121,50 @@ def test_a_pimech_process_keeps_the_pages_of_a_large_block_it_freed():
         pytest.skip("this C library has no mallopt (not glibc)")
     assert released < 4 << 20
     assert freed("default")[1] > 36 << 20  # what the setting changes: the pages go back by default
+
+
+WARM_PROBE = """
+import json, sys
+from pimech.datasets.engine import ANALYSIS_PRELOAD, LocalEngine
+from tests.support.probe import WARM_MODULES, imported
+engine = LocalEngine(2, ANALYSIS_PRELOAD if sys.argv[1] == "warm" else ())
+try:
+    found = [r for _, r, e in engine.map_unordered(imported, [(i, (WARM_MODULES,)) for i in range(4)])]
+finally:
+    engine.close()
+print(json.dumps(found))
+"""
+
+
+@pytest.mark.parametrize("start", ["warm", "cold"])
+def test_local_workers_start_with_the_analysis_imported_once_for_all(start):
+    """In a fresh process (one fork server per process): warm workers hold the analysis, and not
+    Open3D's Plotly drawing, before their first task; workers without a preload hold neither."""
+    done = subprocess.run([sys.executable, "-c", WARM_PROBE, start], capture_output=True, text=True, timeout=300,
+                          cwd=os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+    assert done.returncode == 0, done.stderr
+    found = json.loads(done.stdout)
+    assert len(found) == 4
+    for modules in found:
+        assert modules == {name: start == "warm" and name != "dash" for name in modules}
+
+
+LAZY_DRAWING = """
+import sys
+if sys.argv[1] == "open3d first":
+    import open3d
+from pimech._open3d import load_open3d
+o3d = load_open3d()
+print(int("dash" in sys.modules))
+figure = o3d.visualization.get_plotly_fig([o3d.geometry.TriangleMesh.create_box()])
+print(type(figure).__name__, int("dash" in sys.modules))
+"""
+
+
+@pytest.mark.parametrize("order", ["pimech first", "open3d first"])
+def test_open3d_loads_without_dash_and_still_draws_with_plotly(order):
+    done = subprocess.run([sys.executable, "-c", LAZY_DRAWING, order], capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stderr
+    loaded_first, drawn = done.stdout.split("\n")[:2]
+    assert loaded_first == ("1" if order == "open3d first" else "0")
+    assert drawn == "Figure 1"

@@ -267,7 +267,7 @@ def _convert_scenes(work: Any, jobs: int | None, summary: ConvertSummary, progre
     bar = None
     if progress:
         bar = progress_bar(summary.scenes, "scene")
-    local = LocalEngine(jobs)  # scenes are read and written here: local processes
+    local = LocalEngine(jobs, (__name__,))  # scenes are read and written here: local processes
     try:
         for _, res, error in local.map_unordered(convert_scene, work):
             if error is not None:

@@ -26,7 +26,7 @@ from ..io.assets import missing
 from ..options import AnalysisOptions
 from ..report import Report
 from ..symmetry.given import GivenSymmetries, override_for
-from .engine import Engine, LocalEngine, NamedTask
+from .engine import ANALYSIS_PRELOAD, Engine, LocalEngine, NamedTask
 
 #: The worker task: loaded where a model is analysed, never by a run served from the cache.
 ANALYZE_BYTES = NamedTask("pimech.datasets.analysis_task", "analyze_bytes")
@@ -156,7 +156,7 @@ def models_info(models_dir: str | Path, options: AnalysisOptions | None = None, 
     """
     files = model_files(models_dir)
     own = engine is None
-    engine = LocalEngine() if own else engine
+    engine = LocalEngine(preload=ANALYSIS_PRELOAD) if own else engine
     try:
         result = analyze_collection(files, options or AnalysisOptions(), engine, cache, keep_going, progress,
                                     overrides=overrides)

@@ -11,15 +11,18 @@ from __future__ import annotations
 import concurrent.futures
 import importlib
 import os
-from collections.abc import Callable, Iterable, Iterator
+from collections.abc import Callable, Iterable, Iterator, Sequence
 from dataclasses import dataclass
 from typing import Any, Protocol
 
 from ..errors import OptionError
-from ..process import configure_process, spawn_context
+from ..process import configure_process, worker_context
 
 #: How long a scheduler may take to answer before it counts as unreachable.
 CONNECT_TIMEOUT_S = 20.0
+#: What analysis workers import before their first task (local ones; Dask's take it as
+#: ``--preload``).
+ANALYSIS_PRELOAD = ("pimech.datasets.warm",)
 
 
 @dataclass(frozen=True)
@@ -52,14 +55,16 @@ def _worker_init() -> None:
 
 
 class LocalEngine:
-    """``jobs`` spawned worker processes on this machine (1: in this process)."""
+    """``jobs`` worker processes on this machine (1: in this process), started warm: forked from
+    one process that imported ``preload``, the modules their tasks need
+    (:func:`pimech.process.worker_context`)."""
 
-    def __init__(self, jobs: int | None = None) -> None:
+    def __init__(self, jobs: int | None = None, preload: Sequence[str] = ()) -> None:
         cores = os.cpu_count() or 1
         self.workers = max(1, jobs or cores)
         self.name = f"{self.workers} local process{'es' if self.workers > 1 else ''}"
         self._pool = None if self.workers == 1 else concurrent.futures.ProcessPoolExecutor(
-            max_workers=self.workers, mp_context=spawn_context(max(1, cores // self.workers)),
+            max_workers=self.workers, mp_context=worker_context(max(1, cores // self.workers), preload),
             initializer=_worker_init)
 
     def map_unordered(self, fn: Callable[..., Any], items: Iterable[tuple[Any, tuple[Any, ...]]]
@@ -139,7 +144,8 @@ def _bounded(submit: Callable[[tuple[Any, ...]], Any], items: Iterable[tuple[Any
 
 
 def open_engine(jobs: int | None = None, scheduler: str | None = None) -> Engine:
-    """Dask when ``scheduler`` is given, else ``jobs`` local processes (default: one per core)."""
+    """Where models are analysed: Dask when ``scheduler`` is given, else ``jobs`` local processes
+    (default: one per core)."""
     if scheduler:
         return DaskEngine(scheduler)
-    return LocalEngine(jobs)
+    return LocalEngine(jobs, ANALYSIS_PRELOAD)

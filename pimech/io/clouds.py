@@ -9,6 +9,7 @@ from typing import Any
 
 import numpy as np
 
+from .._open3d import load_open3d
 from ..errors import GeometryError
 from ._format import RawModel
 from .assets import Assets
@@ -79,13 +80,13 @@ def read_pcd(data: bytes, where: str, assets: Assets | None = None) -> RawModel:
     """PCD (ascii or binary), through Open3D."""
     if not data.lstrip().startswith((b"#", b"VERSION", b"FIELDS")):
         raise GeometryError(where, "not a PCD file (no PCD header)")
-    import open3d as o3d
+    o3d = load_open3d()
 
     with tempfile.TemporaryDirectory() as tmp:
         path = os.path.join(tmp, "cloud.pcd")
         with open(path, "wb") as fh:
             fh.write(data)
-        cloud = o3d.io.read_point_cloud(path, format="pcd")  # type: ignore[arg-type]
+        cloud = o3d.io.read_point_cloud(path, format="pcd")
     points = np.asarray(cloud.points)
     if points.shape[0] == 0:
         raise GeometryError(where, "no points could be read (empty or truncated PCD)")

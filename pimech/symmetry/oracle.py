@@ -39,6 +39,7 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.spatial import cKDTree
 
+from .._open3d import load_open3d
 from ..appearance import decision_spacing
 from ..geometry import Geometry
 from ..normalize import edge_defects, signed_volume
@@ -132,9 +133,7 @@ class SurfaceOracle:
 
     def __init__(self, geometry: Geometry, centre: NDArray[np.float64], colour_distance: float | None = None
                  ) -> None:
-        import open3d
-
-        o3d: Any = open3d
+        o3d = load_open3d()
         limit_open3d(o3d)
         self._o3d = o3d
         self.centre = np.asarray(centre, dtype=np.float64)

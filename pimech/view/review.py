@@ -24,6 +24,7 @@ import numpy as np
 import trimesh
 from numpy.typing import NDArray
 
+from .._open3d import load_open3d
 from ..appearance import colour_difference, decision_spacing, linear_to_lab, linear_to_srgb8
 from ..bop import object_number
 from ..files import write_atomic
@@ -50,10 +51,9 @@ def _b64(array: NDArray[Any], dtype: str) -> str:
 def _distances(vertices: NDArray[np.float64], faces: NDArray[np.int64] | None,
                queries: NDArray[np.float64]) -> NDArray[np.float64]:
     """Distances of ``queries`` to the preview surface (or to its points)."""
-    import open3d
     from scipy.spatial import cKDTree
 
-    o3d: Any = open3d
+    o3d = load_open3d()
 
     if faces is None:
         return np.asarray(cKDTree(vertices).query(queries)[0], dtype=np.float64)
@@ -67,9 +67,7 @@ class _Colours:
     model's surface, read at the decision scale (:func:`pimech.appearance.decision_spacing`)."""
 
     def __init__(self, report: Any, geometry: Geometry) -> None:
-        import open3d
-
-        o3d: Any = open3d
+        o3d = load_open3d()
         assert geometry.appearance is not None and geometry.faces is not None
         self.report, self.appearance = report, geometry.appearance
         self.level = geometry.appearance.levels(geometry.face_areas, decision_spacing(geometry.face_areas))
