@@ -69,7 +69,9 @@ def conversion_core(dataset: Path) -> tuple[int, float, float, float]:
     return count, parse, materialise, conv
 
 
-def dask_cluster(workers: int) -> tuple[str, list[subprocess.Popen[bytes]]]:
+def dask_cluster(workers: int, preload: tuple[str, ...] = ()) -> tuple[str, list[subprocess.Popen[bytes]]]:
+    """A scheduler and ``workers`` one-thread workers on this machine, each worker importing
+    ``preload`` as it starts (``dask worker --preload``)."""
     from distributed import Client
 
     port = free_port()
@@ -77,7 +79,8 @@ def dask_cluster(workers: int) -> tuple[str, list[subprocess.Popen[bytes]]]:
     dask = str(Path(sys.executable).parent / "dask")
     procs = [subprocess.Popen([dask, "scheduler", "--host", "127.0.0.1", "--port", str(port), "--no-dashboard"],
                               stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)]
-    procs += [subprocess.Popen([dask, "worker", address, "--nthreads", "1", "--no-dashboard"],
+    preloads = [arg for module in preload for arg in ("--preload", module)]
+    procs += [subprocess.Popen([dask, "worker", address, "--nthreads", "1", "--no-dashboard", *preloads],
                                stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL) for _ in range(workers)]
     deadline = time.time() + 120
     while time.time() < deadline:

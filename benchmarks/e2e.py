@@ -2,11 +2,14 @@
 
 * the pose pipeline in process (Arrow bytes in, canonicalise, Arrow bytes out) against one
   batched numpy matmul of the same rotations;
-* the same over HTTP (client side, loopback) against the pipeline in process, and JSON over
-  HTTP against Arrow over HTTP;
+* the same over HTTP (client side, loopback) against the pipeline in process;
+* a JSON body of as many poses read into pose arrays, against msgspec's own typed decode (a
+  ``Struct`` per record) into the same arrays, and JSON over HTTP against its floor: Arrow over
+  HTTP plus that decode and orjson's write of the answer (JSON cannot be faster than its own
+  decode);
 * the command line's start (``pimech --help``, a subcommand's ``--help``, ``pimech poses`` on a
   cached report with one pose) against an empty interpreter, by a whole-process timer;
-* ``bop convert`` (models already in the cache) against the orjson parse of the same files,
+* ``bop convert`` (models already in the cache) against msgspec's parse of the same files,
   one at a time;
 * ``models-info`` with 2 local workers, and on a 2-worker Dask cluster, against 1 worker.
 
@@ -23,15 +26,17 @@ import hashlib
 import http.client
 import json
 import os
-import resource
 import shutil
 import subprocess
 import sys
 import tempfile
 import time
+from itertools import chain
+from operator import attrgetter
 from pathlib import Path
 
 import httpx
+import msgspec
 import numpy as np
 import orjson
 import pyarrow as pa
@@ -43,6 +48,8 @@ from benchmarks.service import start_server
 from pimech import poseio
 from pimech.analysis import analyze
 from pimech.client import poses_stream
+from pimech.datasets.engine import ANALYSIS_PRELOAD
+from pimech.poseio import records as json_records
 from pimech.process import collection_paused, keep_heap
 from pimech.report import Report
 from tests.support import shapes
@@ -90,22 +97,66 @@ def pipeline(report: Report, n: int, repeats: int) -> float:
     return took
 
 
+class _Record(msgspec.Struct, gc=False):
+    """A pose record as msgspec's typed decoder reads it fastest: the JSON floor."""
+
+    cam_R_m2c: list[float]
+    cam_t_m2c: list[float]
+
+
+class _Body(msgspec.Struct, gc=False):
+    poses: list[_Record]
+
+
+_BODY = msgspec.json.Decoder(_Body)
+
+
+def typed_decode(body: bytes) -> tuple[np.ndarray, np.ndarray]:
+    """msgspec's typed decode of a ``{"poses": [...]}`` body into the pose arrays: the floor of
+    any JSON reader of it."""
+    recs = _BODY.decode(body).poses
+    n = len(recs)
+    return (np.fromiter(chain.from_iterable(map(attrgetter("cam_R_m2c"), recs)), np.float64, 9 * n),
+            np.fromiter(chain.from_iterable(map(attrgetter("cam_t_m2c"), recs)), np.float64, 3 * n))
+
+
+def json_read(body: bytes) -> None:
+    table = json_records.read(body, "", poseio.Limits(poses=10**7))
+    table.poses(np.ones(table.size, dtype=bool))
+
+
+def json_body(n: int) -> bytes:
+    r, t = poses(n)
+    return json.dumps({"poses": [{"cam_R_m2c": a.tolist(), "cam_t_m2c": b.tolist()}
+                                 for a, b in zip(r.reshape(-1, 9), t, strict=True)]}).encode()
+
+
+def json_reading(n: int, repeats: int) -> None:
+    body = json_body(n)
+    with collection_paused():  # as the service and bop convert read
+        floor = best_of(lambda: typed_decode(body), repeats)
+        took = best_of(lambda: json_read(body), repeats)
+    line(f"{n} poses, a {len(body) / 1e6:.0f} MB JSON body read into arrays", took,
+         "msgspec typed decode, same", floor, 1.2)
+
+
 def over_http(url: str, object_id: str, n: int, repeats: int, local: float) -> None:
     """Client side, loopback: with the standard library's client (the leanest framing Python has)
     and with httpx (what pimech.client uses), each against the pipeline in process."""
     r, t = poses(n)
     arrow = poses_stream(r, t)
-    records = json.dumps({"poses": [{"cam_R_m2c": a.tolist(), "cam_t_m2c": b.tolist()}
-                                    for a, b in zip(r.reshape(-1, 9), t, strict=True)]}).encode()
+    records = json_body(n)
     path = f"/v1/objects/{object_id}/poses/canonicalize"
     host, port = url.removeprefix("http://").split(":")
     lean = http.client.HTTPConnection(host, int(port), timeout=300)
+    answers: list[bytes] = []
 
     def stdlib(body: bytes, kind: str, decode: bool = True) -> None:
         lean.request("POST", path, body=body, headers={"Content-Type": kind})
         answer = lean.getresponse()
         data = answer.read()
         assert answer.status == 200, data[:300]
+        answers[:] = [data]
         if not decode:
             return
         if kind == ARROW.media_type:
@@ -122,18 +173,18 @@ def over_http(url: str, object_id: str, n: int, repeats: int, local: float) -> N
         stdlib(arrow, ARROW.media_type)  # the pose path's kernels warm
         as_arrow = best_of(lambda: stdlib(arrow, ARROW.media_type), repeats)
         as_httpx = best_of(lambda: with_httpx(arrow), repeats)
-        as_json = best_of(lambda: stdlib(records, "application/json"), max(1, repeats // 2))
-        json_floor = best_of(lambda: orjson.dumps(orjson.loads(records)), max(1, repeats // 2))
         json_served = best_of(lambda: stdlib(records, "application/json", decode=False), max(1, repeats // 2))
+        answer_doc = msgspec.json.decode(answers[0])
+        with collection_paused():
+            own = best_of(lambda: (typed_decode(records), orjson.dumps(answer_doc)), max(1, repeats // 2))
     lean.close()
     echo = bare_echo(arrow, repeats)
     line(f"{n} poses as Arrow over HTTP (http.client)", as_arrow, "the pipeline in process", local, 1.5)
     line("  the same bytes echoed by a bare uvicorn app", echo, "the pipeline in process", local, None)
     line("  Arrow over HTTP, beyond echo + pipeline", as_arrow - echo - local, "the pipeline in process", local, None)
     line(f"{n} poses as Arrow over HTTP (httpx)", as_httpx, "the pipeline in process", local, 1.5)
-    line(f"{n} poses as JSON over HTTP (http.client)", as_json, "Arrow over HTTP", as_arrow, 3.0)
-    line("  the same, the answer received but not decoded", json_served, "Arrow over HTTP", as_arrow, None)
-    line("  JSON's own floor: orjson parse + write, in process", json_floor, "Arrow over HTTP", as_arrow, None)
+    line(f"{n} poses as JSON over HTTP (answer not decoded)", json_served, "Arrow HTTP + decode + write",
+         as_arrow + own, 1.2)
 
 
 def bare_echo(body: bytes, repeats: int) -> float:
@@ -195,7 +246,7 @@ def parse_one_at_a_time(files: list[Path]) -> None:
     takes about twice as long (each collection walks the files parsed before), a floor too lenient."""
     with collection_paused():
         for f in files:
-            orjson.loads(f.read_bytes())
+            msgspec.json.decode(f.read_bytes())
 
 
 def parse_and_write(files: list[Path], folder: Path) -> None:
@@ -205,7 +256,7 @@ def parse_and_write(files: list[Path], folder: Path) -> None:
     with collection_paused():
         for f in files:
             raw = f.read_bytes()
-            out = orjson.dumps(orjson.loads(raw), option=orjson.OPT_INDENT_2)
+            out = orjson.dumps(msgspec.json.decode(raw), option=orjson.OPT_INDENT_2)
             hashlib.sha256(raw).hexdigest(), hashlib.sha256(out).hexdigest()
             tmp = folder / f".{f.parent.name}.tmp"
             with open(tmp, "wb") as fh:
@@ -216,7 +267,7 @@ def parse_and_write(files: list[Path], folder: Path) -> None:
 
 
 def bop_convert(records: int, scenes: int, folder: Path) -> None:
-    """``bop convert`` with the models already in the cache, against the orjson parse of the same files."""
+    """``bop convert`` with the models already in the cache, against msgspec's parse of the same files."""
     per_image = 10
     dataset = write_dataset(folder / "ds", splits={"train_pbr": scenes}, images=max(1, records // (scenes * per_image)),
                             per_image=per_image, unknown=None)
@@ -235,12 +286,21 @@ def bop_convert(records: int, scenes: int, folder: Path) -> None:
                              "--cache", cache, "--quiet")
         shutil.rmtree(out)
         line(f"bop convert, {records} records in {scenes} scenes, {jobs} job{'s' if jobs > 1 else ''}", seconds,
-             "orjson parse of the files", parse, 2.0 if jobs == 1 else None)
-    line("  parse, write back, hash, durable write (no conversion)", rewrite, "orjson parse of the files", parse, None)
+             "msgspec parse of the files", parse, 2.0 if jobs == 1 else None)
+    line("  parse, write back, hash, durable write (no conversion)", rewrite, "msgspec parse of the files", parse, None)
 
 
-def collection(models: int, folder: Path) -> None:
-    """``models-info`` on ``models`` models, start-up included: 2 workers against 1."""
+def busy_seconds() -> float:
+    """The seconds this machine's cores have been busy since it started (every process's)."""
+    with open("/proc/stat") as f:
+        ticks = [int(x) for x in f.readline().split()[1:]]
+    idle = ticks[3] + ticks[4]  # idle and waiting for I/O
+    return (sum(ticks[:8]) - idle) / os.sysconf("SC_CLK_TCK")
+
+
+def collection(models: int, folder: Path, repeats: int) -> None:
+    """``models-info`` on ``models`` models, start-up included: 2 workers against 1 (best of
+    ``repeats``, at most 3: each run takes seconds)."""
     makers = [lambda: shapes.prism(6), lambda: shapes.cylinder(), lambda: shapes.cone(),
               lambda: shapes.asymmetric(), lambda: shapes.box(1, 2, 3), lambda: shapes.pyramid(5)]
     target = folder / "models"
@@ -249,24 +309,31 @@ def collection(models: int, folder: Path) -> None:
         v, f = makers[i % len(makers)]()
         write_mesh(v * (20 + i), f, target / f"obj_{i + 1:06d}", "ply")
     def timed(*args: str) -> tuple[float, float]:
-        """Wall and CPU seconds (children's user and system time) of one models-info run."""
-        before = resource.getrusage(resource.RUSAGE_CHILDREN)
+        """Wall and CPU seconds of one models-info run. The CPU time is the machine's (all of its
+        cores' busy time, from /proc/stat), as the local workers are forked by a fork server
+        that this process never waits for, so their time reaches no rusage of ours."""
+        before = busy_seconds()
         wall, _ = run_cli("models-info", str(target), "--output", str(folder / "mi.json"), "--cache", "off", *args)
-        after = resource.getrusage(resource.RUSAGE_CHILDREN)
-        return wall, after.ru_utime + after.ru_stime - before.ru_utime - before.ru_stime
+        return wall, busy_seconds() - before
 
-    one, cpu_one = timed("--jobs", "1")
-    two, cpu_two = timed("--jobs", "2")
+    runs = max(1, min(3, repeats))
+    one, cpu_one = min(timed("--jobs", "1") for _ in range(runs))
+    two, cpu_two = min(timed("--jobs", "2") for _ in range(runs))
     # One worker is not one core: Open3D's queries run on a thread pool of their own. What bounds
-    # W workers on C cores is the CPU time they take in all (imports in each worker included):
-    # they cannot finish before it is spread over min(W, C) cores.
+    # W workers on C cores is the CPU time they take in all: they cannot finish before it is
+    # spread over min(W, C) cores, except the imports, paid once by the fork server before any
+    # worker starts, on one core.
     cores = min(2, os.cpu_count() or 1)
+    empty = whole_process([sys.executable, "-c", "pass"], runs)
+    imports = whole_process([sys.executable, "-c", f"import {ANALYSIS_PRELOAD[0]}"], runs) - empty
+    bound = one / (imports + (cpu_two - imports) / cores)
     print(f"models-info, 1 local worker: {cpu_one:.1f} CPU-s in {one:.1f} s ({cpu_one / one:.2f} cores busy); "
-          f"2 workers: {cpu_two:.1f} CPU-s, so on {cores} cores at most {one * cores / cpu_two:.2f}x faster")
-    address, procs = dask_cluster(2)
+          f"2 workers: {cpu_two:.1f} CPU-s, of which {imports:.1f} s of imports on one core, so on {cores} cores "
+          f"at most {bound:.2f}x faster")
+    address, procs = dask_cluster(2, preload=ANALYSIS_PRELOAD)
     try:
-        cluster, _ = run_cli("models-info", str(target), "--output", str(folder / "mi.json"), "--cache", "off",
-                             "--scheduler", address)
+        cluster = min(run_cli("models-info", str(target), "--output", str(folder / "mi.json"), "--cache", "off",
+                              "--scheduler", address)[0] for _ in range(runs))
     finally:
         for p in procs[::-1]:
             p.terminate()
@@ -297,6 +364,7 @@ def main() -> None:
         report = analyze(model, cache=cache)
         print(f"model: a hexagonal prism (D6); best of {args.repeats}; columns: measured, floor, ratio")
         local = pipeline(report, args.poses, args.repeats)
+        json_reading(args.poses, args.repeats)
         port = free_port()
         server = start_server(port, cache)
         try:
@@ -310,7 +378,7 @@ def main() -> None:
         command_line(args.repeats, model, cache)
         if not args.calls_only:
             bop_convert(args.records, args.scenes, Path(folder))
-            collection(args.models, Path(folder))
+            collection(args.models, Path(folder), args.repeats)
 
 
 if __name__ == "__main__":

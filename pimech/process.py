@@ -130,38 +130,34 @@ class _Limited:
                     os.environ.pop(name, None)
 
 
-class _LimitedProcess(_Limited, _SPAWN.Process):  # type: ignore[name-defined]
-    """A spawned process with thread limits."""
+def _limited_context(base: Any, process_type: type) -> Any:
+    """A context class of ``base``'s start method whose processes (``process_type``, a
+    :class:`_Limited` one) start with the thread limits that the context was made with."""
 
-
-class _LimitedContext(type(_SPAWN)):  # type: ignore[misc]
-    """Spawn, with thread limits in each child's environment (see :func:`spawn_context`)."""
-
-    def __init__(self, threads: int) -> None:
-        super().__init__()
+    def __init__(self: Any, threads: int) -> None:
+        type(base).__init__(self)
         self.threads = threads
 
-    def Process(self, *args: Any, **kwargs: Any) -> Any:
-        process = _LimitedProcess(*args, **kwargs)
+    def make_process(self: Any, *args: Any, **kwargs: Any) -> Any:
+        process = process_type(*args, **kwargs)
         process.threads = self.threads
         return process
 
+    return type(f"Limited{type(base).__name__}", (type(base),), {"__init__": __init__, "Process": make_process})
+
+
+class _LimitedProcess(_Limited, _SPAWN.Process):  # type: ignore[name-defined]
+    """A spawned process with thread limits (see :func:`spawn_context`)."""
+
+
+_LimitedContext = _limited_context(_SPAWN, _LimitedProcess)
 
 if _FORKSERVER is not None:
     class _WarmProcess(_Limited, _FORKSERVER.Process):  # type: ignore[name-defined]
-        """A process forked from the fork server (see :func:`worker_context`)."""
+        """A process forked from the fork server, whose limits are those in the environment it
+        started in (see :func:`worker_context`)."""
 
-    class _WarmContext(type(_FORKSERVER)):  # type: ignore[misc]
-        """The fork server, with thread limits in its environment as it starts."""
-
-        def __init__(self, threads: int) -> None:
-            super().__init__()
-            self.threads = threads
-
-        def Process(self, *args: Any, **kwargs: Any) -> Any:
-            process = _WarmProcess(*args, **kwargs)
-            process.threads = self.threads
-            return process
+    _WarmContext = _limited_context(_FORKSERVER, _WarmProcess)
 
 
 def worker_context(threads: int, preload: Sequence[str]) -> Any:

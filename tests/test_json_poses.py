@@ -58,32 +58,8 @@ def number_texts(rng: random.Random, n: int) -> list[str]:
     return out
 
 
-def test_numbers_are_read_to_the_bit_as_python_reads_them():
-    rng = random.Random(24)
-    texts = number_texts(rng, 60_000)
-    texts += ["0.0", "-0.0", "1e23", "9007199254740993.0", "9007199254740995.0", "0.30000000000000004",
-              "1.7976931348623157e290", "123456789012345678.0", "0.1", "1.0000000000000002", "5e-300"]
-    texts += [f"{m}e{e}" for m in ("1", "9999999999999999999", "4.9406564584124654") for e in range(-300, 281, 7)]
-    texts = texts[: len(texts) // 12 * 12]
-    rows = [texts[i:i + 12] for i in range(0, len(texts), 12)]
-    doc = "[" + ",".join(f'{{"cam_R_m2c": [{",".join(r[:9])}], "cam_t_m2c": [{",".join(r[9:])}]}}'
-                         for r in rows) + "]"
-    table = usual(doc.encode())
-    rot, tra = table.poses(np.ones(table.size, dtype=bool))
-    got = np.concatenate([rot.reshape(-1, 9), tra], axis=1).reshape(-1)
-    expected = np.array([float(t) for t in texts])
-    assert got.view(np.uint64).tolist() == expected.view(np.uint64).tolist()
-
-
-def test_numbers_past_one_64_bit_significand_are_read_exactly():
-    """Twenty digits and more do not fit the fast reading's significand: zeros (leading, or
-    trailing) that leave at most 19 significant digits are still read, and to the bit."""
-    texts = ["1234567890123456789.0", "0.1234567890123456789", "0.00000000000000000001234",
-             "1.0000000000000000000000", "12345678901234567890000e-30", "9999999999999999999e-10",
-             "0.99999999999999999990", "1e-20", "1E+5", "1.5e0", "0.0e0", "-0.0e10", "123.456e-2",
-             "900719925474099300000e-5", "0.000000000000000000000000000000000000000000000000001",
-             "4.9406564584124654e-300", "2.5", "-7"]
-    texts += texts[: -len(texts) % 12]
+def assert_read_to_the_bit(texts: list[str]) -> None:
+    """``texts`` (a multiple of 12), as the numbers of records, read as Python's ``float()`` reads them."""
     rows = [texts[i:i + 12] for i in range(0, len(texts), 12)]
     doc = "[" + ",".join(f'{{"cam_R_m2c": [{",".join(r[:9])}], "cam_t_m2c": [{",".join(r[9:])}]}}'
                          for r in rows) + "]"
@@ -91,6 +67,26 @@ def test_numbers_past_one_64_bit_significand_are_read_exactly():
     rot, tra = table.poses(np.ones(table.size, dtype=bool))
     got = np.concatenate([rot.reshape(-1, 9), tra], axis=1).reshape(-1)
     assert got.view(np.uint64).tolist() == np.array([float(t) for t in texts]).view(np.uint64).tolist()
+
+
+def test_numbers_are_read_to_the_bit_as_python_reads_them():
+    rng = random.Random(24)
+    texts = number_texts(rng, 60_000)
+    texts += ["0.0", "-0.0", "1e23", "9007199254740993.0", "9007199254740995.0", "0.30000000000000004",
+              "1.7976931348623157e290", "123456789012345678.0", "0.1", "1.0000000000000002", "5e-300"]
+    texts += [f"{m}e{e}" for m in ("1", "9999999999999999999", "4.9406564584124654") for e in range(-300, 281, 7)]
+    assert_read_to_the_bit(texts[: len(texts) // 12 * 12])
+
+
+def test_numbers_past_one_64_bit_significand_are_read_exactly():
+    """Twenty digits and more, zeros leading or trailing, subnormals, whole numbers: to the bit."""
+    texts = ["1234567890123456789.0", "0.1234567890123456789", "0.00000000000000000001234",
+             "1.0000000000000000000000", "12345678901234567890000e-30", "9999999999999999999e-10",
+             "0.99999999999999999990", "1e-20", "1E+5", "1.5e0", "0.0e0", "-0.0e10", "123.456e-2",
+             "900719925474099300000e-5", "0.000000000000000000000000000000000000000000000000001",
+             "4.9406564584124654e-300", "2.5", "-7", "5e-324", "2.4703282292062328e-324",
+             "1.7976931348623157e308", "123456789012345678901234567890.5"]
+    assert_read_to_the_bit(texts + texts[: -len(texts) % 12])
 
 
 def scene_document(seed: int) -> dict[str, list[dict]]:
@@ -171,7 +167,8 @@ def outcome(read, data: bytes) -> list[object]:
 
 #: (change of a scene_gt.json's text, whether the document stays usual)
 CHANGES = [
-    (lambda t: t.replace('"note": -1.5', '"note": "caf\\u00e9"', 1), False),  # a string beside the poses
+    (lambda t: t.replace('"note": -1.5', '"note": "caf\\u00e9"', 1), True),  # a string beside the poses
+    (lambda t: t.replace('"cam_t_m2c": [', '"cam_t_m2c": "abc", "x": [', 1), True),  # a string for a pose
     (lambda t: t.replace('"note": -1.5', '"note": {"a": 1}', 1), False),  # an object beside the poses
     (lambda t: t.replace('"note": -1.5', '"note": [[1]]', 1), False),  # nested lists beside the poses
     (lambda t: t.replace('"cam_R_m2c": [', '"cam_R_m2c": [[1, 0, 0], [0, 1, 0], [0, 0, 1]], "x": [', 1), False),

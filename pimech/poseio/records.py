@@ -86,8 +86,9 @@ def typed_pose_arrays(records: list[Any]) -> tuple[NDArray[np.float64], NDArray[
     try:
         rotations = list(map(itemgetter(ROTATION_KEY), records))
         translations = list(map(itemgetter(TRANSLATION_KEY), records))
-        if not n or set(map(len, rotations)) != {9} or set(map(len, translations)) != {3}:
-            return None  # (no other value of such a record has a length)
+        if not n or set(map(type, rotations)) != {list} or set(map(type, translations)) != {list} or \
+                set(map(len, rotations)) != {9} or set(map(len, translations)) != {3}:
+            return None
     except (KeyError, TypeError):
         return None
     return (np.fromiter(chain.from_iterable(rotations), np.float64, 9 * n).reshape(n, 3, 3),
@@ -124,9 +125,9 @@ def _record_ok(rec: Any) -> bool:
 
 _Number = int | float
 #: A record of the usual document: numbers and lists of numbers (the poses), and beside them
-#: booleans and null. A dict, not a ``Struct``: it keeps the record's own key order and its other
-#: keys, which the writer keeps. No strings: then a value with a length is a list of numbers.
-_Record = dict[str, list[_Number] | _Number | bool | None]
+#: strings, booleans and null. A dict, not a ``Struct``: it keeps the record's own key order and
+#: its other keys, which the writer keeps.
+_Record = dict[str, list[_Number] | _Number | str | bool | None]
 #: The usual documents: a list of records, a scene_gt.json mapping, a {"poses": [...]} body (its
 #: "reference" among the numbers). Anything else fails validation and is read untyped.
 _USUAL = msgspec.json.Decoder(list[_Record] | dict[str, list[_Record | _Number] | None])
