@@ -3,7 +3,7 @@
 A thin facade: the names below are the public API; the modules behind them
 hold one concern each (``io`` model loaders, ``poseio`` pose formats,
 ``mass`` models, ``frame``, ``symmetry``, ``labels``, ``canonical``,
-``metrics``, ``bop``, ``store`` and ``cache``, ``preview``, ``datasets``).
+``metrics``, ``bop``, ``store`` and ``cache``, ``preview``, ``datasets``, ``evaluation``).
 
 >>> import pimech
 >>> report = pimech.analyze("obj_000001.ply")          # doctest: +SKIP
@@ -22,6 +22,7 @@ from .thresholds import ALGORITHM_VERSION, Thresholds, thresholds
 
 if TYPE_CHECKING:
     from .analysis import analyze
+    from .evaluation import evaluate
     from .formats import FORMATS
     from .geometry import Geometry
     from .io import load
@@ -39,7 +40,7 @@ if TYPE_CHECKING:
 EXPORTS = {
     "Geometry": "geometry", "FORMATS": "formats", "load": "io", "OPERATIONS": "operations", "convert": "labels",
     "MASS_MODELS": "option_table", "AnalysisOptions": "options", "Report": "report", "analyze": "analysis",
-    "GROUP_TYPES": "symmetry", "SymmetryGroup": "symmetry", "load_kernels": "poseio",
+    "GROUP_TYPES": "symmetry", "SymmetryGroup": "symmetry", "load_kernels": "poseio", "evaluate": "evaluation",
 }
 
 
@@ -78,6 +79,7 @@ __all__ = [
     "__version__",
     "analyze",
     "convert",
+    "evaluate",
     "load",
     "load_kernels",
     "thresholds",

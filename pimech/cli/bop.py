@@ -9,7 +9,7 @@ import argparse
 from . import loaded
 
 #: ``pimech bop <subcommand>``: the command module that runs it.
-SUBCOMMANDS = {"convert": "bop_convert", "audit": "bop_audit"}
+SUBCOMMANDS = {"convert": "bop_convert", "audit": "bop_audit", "eval": "bop_eval"}
 
 
 def run(args: argparse.Namespace) -> None:

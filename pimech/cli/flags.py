@@ -13,6 +13,7 @@ from typing import Any
 from pimech_service.core.setting_table import SETTINGS
 
 from ..cache import default_cache_url
+from ..error_table import ERRORS, SYMMETRY_SOURCES, VISIB_GT_MIN
 from ..errors import PimechError
 from ..formats import FORMATS
 from ..operations import FRAMES, OPERATIONS
@@ -156,6 +157,7 @@ def add_bop(sub: Any, name: str, text: str) -> None:
     add_review_flags(c)
     add_collection_flags(c)
     add_audit(bsub)
+    add_eval(bsub)
 
 
 def add_audit(bsub: Any) -> None:
@@ -167,6 +169,26 @@ def add_audit(bsub: Any) -> None:
     a.add_argument("--html", metavar="AUDIT.html", help="write the review page of the disagreements")
     a.add_argument("--strict", action="store_true", help="exit 1 when any object disagrees")
     add_collection_flags(a)
+
+
+def add_eval(bsub: Any) -> None:
+    e = bsub.add_parser("eval", help="score BOP19 results files on a BOP dataset, as bop_toolkit does")
+    e.add_argument("paths", nargs="+", metavar="PATH",
+                   help="one or more results files (scene_id,im_id,obj_id,score,R,t,time), then the dataset")
+    e.add_argument("--split", default="test", help="the split folder of the ground truths (default: test)")
+    e.add_argument("--out", metavar="SCORES.json", help="write the scores per results file (default: stdout)")
+    e.add_argument("--errors", default=",".join(ERRORS), metavar="NAMES",
+                   help=f"comma-separated errors to score: {', '.join(ERRORS)} (default: all)")
+    e.add_argument("--symmetries", default=SYMMETRY_SOURCES[0], metavar="SOURCE",
+                   help=f"{' or '.join(SYMMETRY_SOURCES)} (the dataset's), or a models_info.json-like FILE")
+    e.add_argument("--discretize", type=float, default=None, metavar="STEP",
+                   help="sample continuous symmetries as bop_toolkit does (its max_sym_disc_step, e.g. 0.01) "
+                        "instead of minimising over the angle exactly")
+    e.add_argument("--visib-gt-min", type=float, default=VISIB_GT_MIN, metavar="FRACTION",
+                   help=f"least visible fraction of a valid ground truth (default: {VISIB_GT_MIN:g}; negative: "
+                        "each target's inst_count most visible)")
+    e.add_argument("--errors-table", metavar="ERRORS.parquet",
+                   help="write every (estimate, ground truth) pair's errors as Parquet")
 
 
 def add_review(sub: Any, name: str, text: str) -> None:

@@ -1,0 +1,47 @@
+"""``pimech bop eval``'s MSSD and MSPD on many estimates (issue #34's target: 50k in <= 60 s).
+
+    python -m benchmarks.bop_eval [--estimates 50000]
+
+A test split of the tests' three models (a box, a cylinder with its continuous symmetry, a
+generic polytope), one estimate per ground truth made from it with noise; prints the time of
+:func:`pimech.evaluate` (errors, matching and recalls) per error, and its rate.
+(Run as a module from the repository root.)
+"""
+
+from __future__ import annotations
+
+import argparse
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from pimech.evaluation import evaluate
+from tests.support.bop_eval import write_eval_dataset, write_results
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--estimates", type=int, default=50_000)
+    args = parser.parse_args()
+    images = max(1, round(args.estimates / 3.5))  # 3.5 ground truths per image on average, 10 per scene
+    with tempfile.TemporaryDirectory() as folder:
+        root = Path(folder) / "ds"
+        truths = write_eval_dataset(root, scenes=max(1, images // 10), images=min(10, images))
+        rng = np.random.default_rng(0)
+        rows = [(s, i, o, float(rng.uniform()), Rotation.from_rotvec(rng.normal(size=3) * 0.03).as_matrix() @ r,
+                 t + rng.normal(size=3) * 3, 0.1) for (s, i), gts in truths.items() for o, r, t, _ in gts]
+        results = write_results(Path(folder) / "bench_ds-test.csv", rows)
+        print(f"{len(rows)} estimates, {len(truths)} images")
+        for errors in (["mssd"], ["mspd"], ["mssd", "mspd"]):
+            start = time.perf_counter()
+            (scores,) = evaluate(results, root, errors=errors)
+            took = time.perf_counter() - start
+            averages = ", ".join(f"AR_{e} {scores.recalls[e].mean():.3f}" for e in errors)
+            print(f"{'+'.join(errors):<10} {took:7.2f} s   {len(rows) / took:8.0f} estimates/s   {averages}")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,49 @@
+"""``pimech bop eval``: BOP19 scores of results files on a dataset."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from ..datasets.outputs import refuse_inside
+from ..errors import OptionError
+from ..evaluation import Scores, evaluate, scores_document
+from .common import write_json
+
+
+def run(args: argparse.Namespace) -> None:
+    if len(args.paths) < 2:
+        raise OptionError("bop eval", "give one or more results files, then the dataset folder")
+    *results, dataset = args.paths
+    for output in (args.out, args.errors_table):
+        if output:
+            refuse_inside(Path(output), [Path(dataset)])
+    errors = [e.strip() for e in args.errors.split(",") if e.strip()]
+    scores = evaluate(results, dataset, split=args.split, errors=errors, symmetries=args.symmetries,
+                      discretize=args.discretize, visib_gt_min=args.visib_gt_min)
+    if args.errors_table:
+        _write_table(scores, args.errors_table)
+    write_json(scores_document(scores), args.out)
+    for s in scores:
+        averages = ", ".join(f"AR_{name} {r.mean():.4f}" for name, r in s.recalls.items())
+        sys.stderr.write(f"pimech: {s.name}: {averages} ({s.targets} targets, {s.estimates} estimates, "
+                         f"{s.scored} scored)\n")
+
+
+def _write_table(scores: list[Scores], path: str) -> None:
+    try:
+        import pyarrow as pa
+        import pyarrow.parquet as pq
+    except ImportError:
+        raise OptionError("errors-table", "Parquet needs pyarrow (pip install 'pimech[arrow]')") from None
+    tables = []
+    for s in scores:
+        p = s.pairs
+        columns = {"results": [s.name] * len(p.estimate), "estimate": p.estimate, "scene_id": p.scene_id,
+                   "im_id": p.im_id, "obj_id": p.obj_id, "gt_id": p.gt_id, "valid": p.valid,
+                   **{name: np.asarray(v) for name, v in p.errors.items()}}
+        tables.append(pa.table(columns))
+    pq.write_table(pa.concat_tables(tables), path)

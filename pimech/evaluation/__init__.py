@@ -1,0 +1,83 @@
+"""Scoring pose estimates as BOP does: ``pimech bop eval`` and :func:`evaluate`.
+
+A results file (BOP19's CSV, :mod:`.results`) is scored on a dataset's own
+files (:mod:`.dataset`) with bop_toolkit's targets, matching and recalls
+(:mod:`.scoring`). Symmetric errors are minimised over the continuous
+symmetry itself (:mod:`pimech.metrics`), not over a sampled set, unless
+``discretize`` asks for the toolkit's samples (to compare with its numbers).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import Any
+
+from ..error_table import ERRORS, SYMMETRY_SOURCES, VISIB_GT_MIN
+from ..errors import OptionError
+from ..metrics import Symmetries
+from ..symmetry.given import GivenSymmetries
+from .dataset import EvalDataset, read_id_map
+from .results import Estimates, read_results, time_per_image
+from .scoring import Scores, score
+
+__all__ = [
+    "ERRORS",
+    "SYMMETRY_SOURCES",
+    "VISIB_GT_MIN",
+    "Estimates",
+    "EvalDataset",
+    "Scores",
+    "evaluate",
+    "read_results",
+]
+
+
+def symmetry_source(dataset: EvalDataset, source: str, discretize: float | None) -> Callable[[int], Symmetries]:
+    """Per object id, its symmetries: from the dataset's ``models_info.json``
+    (``"models_info"``) or from a file of entries in that format."""
+    if source == "models_info":
+        entries = dataset.models_info
+        where = str(dataset.models_dir / "models_info.json")
+    else:
+        path = Path(source)
+        if not path.is_file():
+            raise OptionError("symmetries", f"{source} is neither {' nor '.join(SYMMETRY_SOURCES)} nor a file")
+        entries, where = read_id_map(path, "object"), str(path)
+    if discretize is not None and not 0 < discretize < 1:
+        raise OptionError("discretize", f"must be a fraction of the diameter in (0, 1), not {discretize:g}")
+    cache: dict[int, Symmetries] = {}
+
+    def of(obj: int) -> Symmetries:
+        if obj not in cache:
+            entry = entries.get(obj, {})
+            GivenSymmetries.from_entry(entry, f"{where}: object {obj}")  # validated, named
+            cache[obj] = Symmetries.discretized(entry, discretize) if discretize else Symmetries.from_bop(entry)
+        return cache[obj]
+
+    return of
+
+
+def evaluate(results: str | Path | Sequence[str | Path], dataset: str | Path | EvalDataset, *, split: str = "test",
+             errors: Sequence[str] = tuple(ERRORS), symmetries: str = "models_info", discretize: float | None = None,
+             visib_gt_min: float = VISIB_GT_MIN) -> list[Scores]:
+    """BOP19 scores of each results file on ``dataset`` (each file on its own, as bop_toolkit
+    scores them); ``scores.to_dict()`` has the toolkit's names, ``scores.pairs`` every
+    (estimate, ground truth) pair's errors."""
+    unknown = [e for e in errors if e not in ERRORS]
+    if unknown or not errors:
+        raise OptionError("errors", f"{unknown[0] if unknown else 'nothing'} is not an error pimech scores "
+                                    f"({', '.join(ERRORS)})")
+    data = dataset if isinstance(dataset, EvalDataset) else EvalDataset(dataset, split)
+    of = symmetry_source(data, symmetries, discretize)
+    files = [results] if isinstance(results, str | Path) else list(results)
+    out = []
+    for path in files:
+        estimates = read_results(path)
+        out.append(score(estimates, data, list(errors), of, visib_gt_min, time_per_image(estimates)))
+    return out
+
+
+def scores_document(scores: list[Scores]) -> dict[str, Any]:
+    """The JSON of ``pimech bop eval``: one entry per results file, by its name."""
+    return {s.name: s.to_dict() for s in scores}

@@ -1,0 +1,195 @@
+"""A BOP dataset as its evaluation reads it: targets, ground truths, cameras, models.
+
+The layout is BOP's (``docs/conventions.md`` §7): ``models_eval/`` (or
+``models/`` where there is none, as bop_toolkit reads the models of the
+errors) with ``models_info.json`` and ``obj_NNNNNN.ply``; ``camera.json``
+(the image width that scales MSPD); ``test_targets_bop19.json`` (else every
+ground truth is a target); per scene of the split ``scene_gt.json``,
+``scene_gt_info.json`` (``visib_fract``) and ``scene_camera.json``
+(``cam_K``). Nothing is written inside it.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import cached_property
+from pathlib import Path
+from typing import Any
+
+import msgspec
+import numpy as np
+from numpy.typing import NDArray
+
+from ..bop import model_files
+from ..errors import PimechError, PoseError
+from ..files import read_regular
+from ..io import LOADERS, Assets
+
+#: A dataset file is read whole.
+MAX_JSON_BYTES = 1 << 30
+#: BOP19's list of targets, at the dataset's root.
+TARGETS_FILE = "test_targets_bop19.json"
+
+
+def read_json(path: Path) -> Any:
+    """A dataset file's JSON; a missing or malformed file is named."""
+    if not path.is_file():
+        raise PimechError(str(path), "is missing (a BOP dataset holds it)")
+    try:
+        return msgspec.json.decode(read_regular(path, MAX_JSON_BYTES, str(path), error=PoseError))
+    except (msgspec.DecodeError, msgspec.ValidationError, RecursionError) as exc:
+        raise PoseError(str(path), f"is not valid JSON ({str(exc)[:80]})") from None
+
+
+def read_id_map(path: Path, what: str) -> dict[int, Any]:
+    """A dataset file that maps ids (``what``: "object", "image") to entries, by integer id."""
+    doc = read_json(path)
+    if not isinstance(doc, dict):
+        raise PoseError(str(path), f"must map {what} ids to entries")
+    try:
+        return {int(k): v for k, v in doc.items()}
+    except ValueError:
+        raise PoseError(str(path), f"must map {what} ids (whole numbers) to entries") from None
+
+
+def _entry(doc: Any, key: str | int, where: str) -> Any:
+    """``doc[key]`` of a dataset file whose top level maps ids to entries."""
+    if not isinstance(doc, dict) or key not in doc:
+        raise PoseError(where, f"has no entry {key}")
+    return doc[key]
+
+
+def _matrix(value: Any, shape: tuple[int, ...], where: str) -> NDArray[np.float64]:
+    try:
+        array = np.asarray(value, dtype=np.float64).reshape(shape)
+    except (TypeError, ValueError):
+        raise PoseError(where, f"must be {int(np.prod(shape))} numbers") from None
+    if not np.isfinite(array).all():
+        raise PoseError(where, "must be finite numbers")
+    return array
+
+
+@dataclass(frozen=True)
+class ImageTruth:
+    """The ground truths of one image: ``obj_id`` (G,), ``rotation`` (G, 3, 3), ``translation``
+    (G, 3), ``visib_fract`` (G,), and the camera ``K`` (3, 3)."""
+
+    obj_id: NDArray[np.int64]
+    rotation: NDArray[np.float64]
+    translation: NDArray[np.float64]
+    visib_fract: NDArray[np.float64]
+    camera: NDArray[np.float64]
+
+
+class EvalDataset:
+    """The files of a BOP dataset that an evaluation of split ``split`` reads."""
+
+    def __init__(self, root: str | Path, split: str = "test") -> None:
+        self.root, self.split = Path(root), split
+        if not self.root.is_dir():
+            raise PimechError(str(self.root), "is not a folder")
+        self.split_dir = self.root / split
+        if not self.split_dir.is_dir():
+            raise PimechError(str(self.split_dir), f"is missing: the dataset has no split {split!r}")
+        evaluation = self.root / "models_eval"
+        self.models_dir = evaluation if evaluation.is_dir() else self.root / "models"
+        self._points: dict[int, NDArray[np.float64]] = {}
+
+    @cached_property
+    def models_info(self) -> dict[int, dict[str, Any]]:
+        path = self.models_dir / "models_info.json"
+        if not path.is_file():
+            path = self.root / "models" / "models_info.json"
+        return read_id_map(path, "object")
+
+    def diameter(self, obj_id: int) -> float:
+        entry = self.models_info.get(obj_id)
+        if not isinstance(entry, dict) or not isinstance(entry.get("diameter"), int | float) \
+                or not entry["diameter"] > 0:
+            raise PoseError(f"{self.models_dir / 'models_info.json'}: object {obj_id}",
+                            "needs a positive diameter")
+        return float(entry["diameter"])
+
+    @cached_property
+    def image_width(self) -> float:
+        """The width that MSPD's thresholds scale with (BOP: ``camera.json``'s)."""
+        path = self.root / "camera.json"
+        camera = read_json(path)
+        width = camera.get("width") if isinstance(camera, dict) else None
+        if not isinstance(width, int | float) or not width > 0:
+            raise PoseError(str(path), "needs the image width (a positive number)")
+        return float(width)
+
+    @cached_property
+    def model_paths(self) -> dict[int, Path]:
+        return dict(model_files(self.models_dir))
+
+    def points(self, obj_id: int) -> NDArray[np.float64]:
+        """The model's vertices, as bop_toolkit's ``load_ply`` reads them (no clean-up)."""
+        if obj_id not in self._points:
+            path = self.model_paths.get(obj_id)
+            if path is None:
+                raise PoseError(str(self.models_dir), f"holds no model of object {obj_id}")
+            data = read_regular(path, 2 << 30, str(path))
+            reader = LOADERS[path.suffix.lower().lstrip(".")].read
+            self._points[obj_id] = np.asarray(reader(data, str(path), Assets()).vertices, dtype=np.float64)
+        return self._points[obj_id]
+
+    @cached_property
+    def targets(self) -> NDArray[np.int64]:
+        """``(T, 4)`` targets: scene, image, object, instance count; from BOP19's targets file,
+        else every ground truth of the split."""
+        path = self.root / TARGETS_FILE
+        if not path.exists():
+            return self._every_truth()
+        doc = read_json(path)
+        if not isinstance(doc, list):
+            raise PoseError(str(path), "must be a list of targets")
+        rows = []
+        for i, t in enumerate(doc):
+            try:
+                rows.append([int(t["scene_id"]), int(t["im_id"]), int(t["obj_id"]), int(t["inst_count"])])
+            except (TypeError, KeyError, ValueError):
+                raise PoseError(f"{path}: target {i}", "needs scene_id, im_id, obj_id and inst_count") from None
+        return np.array(rows, dtype=np.int64).reshape(-1, 4)
+
+    def _every_truth(self) -> NDArray[np.int64]:
+        rows = []
+        for folder in sorted(p for p in self.split_dir.iterdir() if p.is_dir() and p.name.isdigit()):
+            scene = int(folder.name)
+            for image, records in sorted(self._scene_gt(scene).items()):
+                ids, counts = np.unique([_entry(r, "obj_id", "scene_gt") for r in records], return_counts=True)
+                rows += [[scene, image, int(o), int(c)] for o, c in zip(ids, counts, strict=True)]
+        return np.array(rows, dtype=np.int64).reshape(-1, 4)
+
+    def _scene_file(self, scene: int, name: str) -> dict[int, Any]:
+        return read_id_map(self.split_dir / f"{scene:06d}" / name, "image")
+
+    def _scene_gt(self, scene: int) -> dict[int, Any]:
+        return self._scene_file(scene, "scene_gt.json")
+
+    def scene(self, scene: int) -> dict[int, ImageTruth]:
+        """Every image of a scene that its three files describe."""
+        gt, info, camera = (self._scene_file(scene, n) for n in
+                            ("scene_gt.json", "scene_gt_info.json", "scene_camera.json"))
+        folder = self.split_dir / f"{scene:06d}"
+        images = {}
+        for image, records in gt.items():
+            where = f"{folder / 'scene_gt.json'}: image {image}"
+            if not isinstance(records, list):
+                raise PoseError(where, "must be a list of records")
+            visib = _entry(info, image, str(folder / "scene_gt_info.json"))
+            if not isinstance(visib, list) or len(visib) != len(records):
+                raise PoseError(f"{folder / 'scene_gt_info.json'}: image {image}",
+                                f"needs one entry per ground truth ({len(records)})")
+            k = _matrix(_entry(_entry(camera, image, str(folder / "scene_camera.json")), "cam_K",
+                               f"{folder / 'scene_camera.json'}: image {image}"), (3, 3),
+                        f"{folder / 'scene_camera.json'}: image {image}: cam_K")
+            images[image] = ImageTruth(
+                np.array([int(_entry(r, "obj_id", where)) for r in records], dtype=np.int64),
+                _matrix([_entry(r, "cam_R_m2c", where) for r in records], (-1, 3, 3), f"{where}: cam_R_m2c"),
+                _matrix([_entry(r, "cam_t_m2c", where) for r in records], (-1, 3), f"{where}: cam_t_m2c"),
+                _matrix([_entry(v, "visib_fract", str(folder / "scene_gt_info.json")) for v in visib], (-1,),
+                        f"{folder / 'scene_gt_info.json'}: image {image}: visib_fract"),
+                k)
+        return images

@@ -1,0 +1,211 @@
+"""BOP19 scores of one results file: errors, matching and recalls as bop_toolkit's
+``eval_bop19_pose.py`` computes them (``eval_calc_errors.py``, ``eval_calc_scores.py``,
+``pose_matching.py``, ``score.py``), with symmetric errors exact by default.
+
+Per target (scene, image, object, ``inst_count``), the ``inst_count``
+estimates of highest score (ties in file order) meet every ground truth of
+that object in the image. A ground truth is valid when its object is a target
+of the image and ``visib_fract ≥ visib_gt_min`` (a negative ``visib_gt_min``:
+the ``inst_count`` most visible ones instead). Per error threshold, estimates
+are matched greedily by decreasing score, each to the valid, unmatched ground
+truth of smallest error below the threshold (the first one on ties); the
+recall is the matched ground truths over the valid ones, and an error's
+average recall is the mean over its thresholds. MSSD is normalised by the
+object's diameter, MSPD by 640 / image width.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from ..error_table import ERRORS, VISIB_GT_MIN
+from ..errors import PoseError
+from ..metrics import CHUNK, Symmetries, mspd, mssd
+from .dataset import EvalDataset, ImageTruth
+from .results import Estimates
+
+
+@dataclass
+class Pairs:
+    """Every (estimate, ground truth) pair that is scored, one row each: the estimate's row in
+    the results file, the ground truth's scene, image and index, its object and validity, and
+    each error (normalised)."""
+
+    estimate: NDArray[np.int64]
+    scene_id: NDArray[np.int64]
+    im_id: NDArray[np.int64]
+    gt_id: NDArray[np.int64]
+    obj_id: NDArray[np.int64]
+    valid: NDArray[np.bool_]
+    errors: dict[str, NDArray[np.float64]] = field(default_factory=dict)
+
+
+@dataclass
+class Scores:
+    """BOP19's scores of one results file (see :meth:`to_dict`)."""
+
+    name: str
+    recalls: dict[str, NDArray[np.float64]]  # per error: (T,) recall per threshold
+    object_recalls: dict[str, dict[int, NDArray[np.float64]]]
+    targets: int
+    estimates: int
+    scored: int
+    time_per_image: float
+    pairs: Pairs
+
+    def to_dict(self) -> dict[str, Any]:
+        """bop_toolkit's names: ``bop19_average_recall_<error>`` per error (and
+        ``bop19_average_recall`` where every error of BOP19 was scored), per object too."""
+        out: dict[str, Any] = {"results": self.name}
+        for name, recall in self.recalls.items():
+            out[f"bop19_average_recall_{name}"] = float(recall.mean())
+        if set(self.recalls) >= {"vsd", "mssd", "mspd"}:
+            out["bop19_average_recall"] = float(np.mean([self.recalls[e].mean() for e in ("vsd", "mssd", "mspd")]))
+        out["bop19_average_time_per_image"] = self.time_per_image
+        out["recalls"] = {name: [float(x) for x in r] for name, r in self.recalls.items()}
+        out["thresholds"] = {name: list(ERRORS[name].thresholds) for name in self.recalls}
+        objects = sorted({o for per in self.object_recalls.values() for o in per})
+        out["objects"] = {str(o): {f"bop19_average_recall_{name}": float(per[o].mean())
+                                   for name, per in self.object_recalls.items()} for o in objects}
+        out["counts"] = {"targets": self.targets, "estimates": self.estimates, "scored": self.scored}
+        return out
+
+
+def _top_estimates(estimates: Estimates, targets: NDArray[np.int64]) -> dict[tuple[int, int, int], list[int]]:
+    """Per target (scene, image, object): the rows of its ``inst_count`` best estimates, by
+    decreasing score, ties in file order (Python's stable sort, as the toolkit's)."""
+    order = np.lexsort((np.arange(len(estimates)), -estimates.score, estimates.obj_id, estimates.im_id,
+                        estimates.scene_id))
+    keys = np.stack([estimates.scene_id, estimates.im_id, estimates.obj_id], axis=1)[order]
+    starts = np.flatnonzero(np.r_[True, (keys[1:] != keys[:-1]).any(axis=1)]) if len(order) else np.zeros(0, int)
+    ends = np.r_[starts[1:], len(order)]
+    groups = {tuple(int(x) for x in keys[s]): order[s:e] for s, e in zip(starts, ends, strict=True)}
+    wanted = {(int(s), int(i), int(o)): int(n) for s, i, o, n in targets}
+    return {key: groups[key][:n].tolist() for key, n in wanted.items() if key in groups}
+
+
+def _valid(truth: ImageTruth, wanted: dict[int, int], visib_gt_min: float) -> NDArray[np.bool_]:
+    """Which ground truths of an image count (see the module's text)."""
+    targeted = np.isin(truth.obj_id, list(wanted))
+    if visib_gt_min >= 0:
+        return targeted & (truth.visib_fract >= visib_gt_min)
+    valid = np.zeros(len(truth.obj_id), dtype=bool)
+    left = dict(wanted)
+    for g in sorted(range(len(truth.obj_id)), key=lambda i: -truth.visib_fract[i]):
+        obj = int(truth.obj_id[g])
+        if left.get(obj, 0) > 0:
+            valid[g], left[obj] = True, left[obj] - 1
+    return valid
+
+
+def _pairs(estimates: Estimates, dataset: EvalDataset, top: dict[tuple[int, int, int], list[int]],
+           visib_gt_min: float) -> tuple[Pairs, NDArray[np.float64], dict[tuple[int, int], int]]:
+    """The pairs to score, each pair's camera, and the valid ground truths per (scene, object)."""
+    rows: list[tuple[int, int, int, int, int, bool]] = []
+    cameras: list[NDArray[np.float64]] = []
+    truths: dict[tuple[int, int, int], tuple[NDArray[np.float64], NDArray[np.float64]]] = {}
+    valid_count: dict[tuple[int, int], int] = {}
+    by_image: dict[tuple[int, int], dict[int, int]] = {}
+    for s, i, o, n in dataset.targets.tolist():
+        by_image.setdefault((s, i), {})[o] = n
+    for scene in sorted({s for s, _ in by_image}):
+        images = dataset.scene(scene)
+        for (s, image), wanted in sorted(by_image.items()):
+            if s != scene:
+                continue
+            if image not in images:
+                raise PoseError(f"{dataset.split_dir / f'{scene:06d}' / 'scene_gt.json'}",
+                                f"has no image {image}, which the targets name")
+            truth = images[image]
+            valid = _valid(truth, wanted, visib_gt_min)
+            for g, obj in enumerate(truth.obj_id.tolist()):
+                valid_count[(scene, obj)] = valid_count.get((scene, obj), 0) + int(valid[g])
+                truths[(scene, image, g)] = (truth.rotation[g], truth.translation[g])
+                for est in top.get((scene, image, obj), []):
+                    rows.append((est, scene, image, g, obj, bool(valid[g])))
+                    cameras.append(truth.camera)
+    table = np.array([r[:5] for r in rows], dtype=np.int64).reshape(-1, 5)
+    pairs = Pairs(table[:, 0], table[:, 1], table[:, 2], table[:, 3], table[:, 4],
+                  np.array([r[5] for r in rows], dtype=bool))
+    pairs.errors["_gt_r"] = np.array([truths[(r[1], r[2], r[3])][0] for r in rows]).reshape(-1, 3, 3)
+    pairs.errors["_gt_t"] = np.array([truths[(r[1], r[2], r[3])][1] for r in rows]).reshape(-1, 3)
+    return pairs, np.array(cameras).reshape(-1, 3, 3), valid_count
+
+
+def _errors(pairs: Pairs, cameras: NDArray[np.float64], estimates: Estimates, dataset: EvalDataset,
+            kinds: list[str], symmetries: Callable[[int], Symmetries]) -> None:
+    """Each error of every pair, per object in batches of at most :data:`CHUNK` point pairs."""
+    r_gt, t_gt = pairs.errors.pop("_gt_r"), pairs.errors.pop("_gt_t")
+    for name in kinds:
+        pairs.errors[name] = np.zeros(len(pairs.estimate))
+    for obj in np.unique(pairs.obj_id).tolist():
+        rows = np.flatnonzero(pairs.obj_id == obj)
+        pts, sym = dataset.points(obj), symmetries(obj)
+        step = max(1, CHUNK // max(1, len(pts)))
+        for start in range(0, len(rows), step):
+            r = rows[start:start + step]
+            e = pairs.estimate[r]
+            args = (estimates.rotation[e], estimates.translation[e], r_gt[r], t_gt[r])
+            if "mssd" in kinds:
+                pairs.errors["mssd"][r] = mssd(*args, pts, sym) / dataset.diameter(obj)
+            if "mspd" in kinds:
+                pairs.errors["mspd"][r] = mspd(*args, cameras[r], pts, sym) * 640.0 / dataset.image_width
+
+
+def _match(pairs: Pairs, name: str, thresholds: tuple[float, ...], estimates: Estimates
+           ) -> NDArray[np.bool_]:
+    """``(T, P)``: which pairs are matches at each threshold (greedy, see the module's text)."""
+    matched = np.zeros((len(thresholds), len(pairs.estimate)), dtype=bool)
+    error = pairs.errors[name]
+    # One group per (scene, image, object): its pairs ordered by the estimate's rank, then gt.
+    score = estimates.score[pairs.estimate]
+    order = np.lexsort((pairs.gt_id, pairs.estimate, -score, pairs.obj_id, pairs.im_id, pairs.scene_id))
+    keys = np.stack([pairs.scene_id, pairs.im_id, pairs.obj_id], axis=1)[order]
+    starts = np.flatnonzero(np.r_[True, (keys[1:] != keys[:-1]).any(axis=1)]) if len(order) else \
+        np.zeros(0, dtype=np.int64)
+    ends = np.r_[starts[1:], len(order)]
+    for s, e in zip(starts.tolist(), ends.tolist(), strict=True):
+        group = order[s:e]
+        est, gt, ok, err = pairs.estimate[group], pairs.gt_id[group], pairs.valid[group], error[group]
+        for t, th in enumerate(thresholds):
+            taken: set[int] = set()
+            best: dict[int, tuple[float, int]] = {}
+            current = -1
+            for k in range(len(group) + 1):
+                if k == len(group) or est[k] != current:  # the previous estimate is decided
+                    if current >= 0 and current in best:
+                        taken.add(int(gt[best[current][1]]))
+                        matched[t, group[best[current][1]]] = True
+                    if k == len(group):
+                        break
+                    current = int(est[k])
+                if ok[k] and int(gt[k]) not in taken and err[k] < th and \
+                        (current not in best or err[k] < best[current][0]):
+                    best[current] = (float(err[k]), k)
+    return matched
+
+
+def score(estimates: Estimates, dataset: EvalDataset, kinds: list[str], symmetries: Callable[[int], Symmetries],
+          visib_gt_min: float = VISIB_GT_MIN, time_per_image: float = -1.0) -> Scores:
+    """BOP19's recalls of ``estimates`` on ``dataset`` for the errors ``kinds``."""
+    top = _top_estimates(estimates, dataset.targets)
+    pairs, cameras, valid_count = _pairs(estimates, dataset, top, visib_gt_min)
+    _errors(pairs, cameras, estimates, dataset, kinds, symmetries)
+    targets = sum(valid_count.values())
+    objects = sorted({o for _, o in valid_count})
+    per_object_targets = {o: sum(n for (_, obj), n in valid_count.items() if obj == o) for o in objects}
+    recalls, object_recalls = {}, {}
+    for name in kinds:
+        thresholds = ERRORS[name].thresholds
+        matched = _match(pairs, name, thresholds, estimates) & pairs.valid[None, :]
+        recalls[name] = matched.sum(axis=1) / targets if targets else np.zeros(len(thresholds))
+        object_recalls[name] = {
+            o: (matched[:, pairs.obj_id == o].sum(axis=1) / per_object_targets[o] if per_object_targets[o]
+                else np.zeros(len(thresholds))) for o in objects}
+    return Scores(estimates.name, recalls, object_recalls, targets, len(estimates),
+                  sum(len(v) for v in top.values()), time_per_image, pairs)

@@ -1,0 +1,148 @@
+"""A BOP test split with known symmetries, results files made from its ground truths, and
+bop_toolkit's scoring written as its scripts are (one loop per estimate), to compare with."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from pimech.metrics import Symmetries, mspd, mssd
+from tests.support import shapes
+from tests.support.formats import write_mesh
+
+WIDTH = 640
+K = [[572.4, 0.0, 325.3], [0.0, 573.6, 242.0], [0.0, 0.0, 1.0]]
+
+
+def _half_turn(axis: int, centre: np.ndarray) -> list[float]:
+    m = np.eye(4)
+    m[:3, :3] = Rotation.from_rotvec(np.pi * np.eye(3)[axis]).as_matrix()
+    m[:3, 3] = centre - m[:3, :3] @ centre
+    return m.reshape(-1).tolist()
+
+
+def models() -> dict[int, tuple[np.ndarray, np.ndarray, dict]]:
+    """obj_id -> (vertices, faces, models_info entry): a box (D2, three half-turns), a
+    cylinder (D_inf: an axis and a half-turn), a generic polytope (no symmetry); all in mm,
+    away from the file origin."""
+    out = {}
+    for obj, (make, scale) in {1: (lambda: shapes.box(1.0, 2.0, 3.0), 20.0),
+                               2: (lambda: shapes.cylinder(0.5, 2.0), 25.0),
+                               3: (lambda: shapes.asymmetric(), 15.0)}.items():
+        v, f = make()
+        centre = np.array([3.0, -2.0, 5.0]) * obj
+        v = v * scale + centre
+        diameter = float(np.max(np.linalg.norm(v[:, None] - v[None], axis=2)))
+        entry: dict = {"diameter": diameter}
+        if obj == 1:
+            entry["symmetries_discrete"] = [_half_turn(a, centre) for a in range(3)]
+        if obj == 2:
+            entry["symmetries_continuous"] = [{"axis": [0, 0, 1], "offset": centre.tolist()}]
+            entry["symmetries_discrete"] = [_half_turn(0, centre)]
+        out[obj] = (v, f, entry)
+    return out
+
+
+def write_eval_dataset(root: Path, scenes: int = 2, images: int = 5, seed: int = 0,
+                       targets: bool = True) -> dict:
+    """The dataset; returns its ground truths {(scene, image): [(obj, R, t, visib)]}."""
+    rng = np.random.default_rng(seed)
+    found = models()
+    (root / "models").mkdir(parents=True)
+    for obj, (v, f, _) in found.items():
+        write_mesh(v, f, root / "models" / f"obj_{obj:06d}", "ply")
+    (root / "models" / "models_info.json").write_text(json.dumps({str(o): e for o, (_, _, e) in found.items()}))
+    (root / "camera.json").write_text(json.dumps({"width": WIDTH, "height": 480}))
+    truths, target_rows = {}, []
+    for s in range(scenes):
+        folder = root / "test" / f"{s:06d}"
+        folder.mkdir(parents=True)
+        gt, info, cam = {}, {}, {}
+        for i in range(images):
+            objs = [1, 2, 3, 1] if i % 2 == 0 else [2, 3, 2]  # two instances of an object in each image
+            recs, vis = [], []
+            for k, obj in enumerate(objs):
+                r = Rotation.random(random_state=rng).as_matrix()
+                t = np.array([(k - 1.5) * 90.0, rng.normal() * 30, 700 + 40 * k])
+                visib = 0.05 if (i == 1 and k == 0) else float(rng.uniform(0.2, 1.0))  # one barely seen
+                recs.append({"cam_R_m2c": r.reshape(-1).tolist(), "cam_t_m2c": t.tolist(), "obj_id": obj})
+                vis.append({"visib_fract": visib, "px_count_visib": 100})
+            gt[str(i)], info[str(i)] = recs, vis
+            cam[str(i)] = {"cam_K": np.array(K).reshape(-1).tolist(), "depth_scale": 1.0}
+            truths[(s, i)] = [(o, np.array(r["cam_R_m2c"]).reshape(3, 3), np.array(r["cam_t_m2c"]), v["visib_fract"])
+                              for o, r, v in zip(objs, recs, vis, strict=True)]
+            for obj in sorted(set(objs)):
+                target_rows.append({"im_id": i, "inst_count": objs.count(obj), "obj_id": obj, "scene_id": s})
+        for name, doc in (("scene_gt.json", gt), ("scene_gt_info.json", info), ("scene_camera.json", cam)):
+            (folder / name).write_text(json.dumps(doc))
+    if targets:
+        (root / "test_targets_bop19.json").write_text(json.dumps(target_rows))
+    return truths
+
+
+def write_results(path: Path, rows: list[tuple[int, int, int, float, np.ndarray, np.ndarray, float]]) -> Path:
+    lines = ["scene_id,im_id,obj_id,score,R,t,time"]
+    for s, i, o, score, r, t, time in rows:
+        lines.append(f"{s},{i},{o},{score!r},{' '.join(repr(float(x)) for x in np.ravel(r))},"
+                     f"{' '.join(repr(float(x)) for x in np.ravel(t))},{time!r}")
+    path.write_text("\n".join(lines) + "\n")
+    return path
+
+
+def reference_recalls(rows: list, truths: dict, points: dict[int, np.ndarray], infos: dict[int, dict],
+                      thresholds: dict[str, list[float]], visib_gt_min: float = 0.1) -> dict[str, list[float]]:
+    """bop_toolkit's eval_calc_errors, eval_calc_scores (localization, n_top = -1),
+    pose_matching.match_poses and score.calc_localization_scores, as those scripts loop."""
+    targets = {}
+    for (s, i), gts in truths.items():
+        for obj in {g[0] for g in gts}:
+            targets.setdefault((s, i), {})[obj] = sum(g[0] == obj for g in gts)
+    ests: dict = {}
+    for est_id, (s, i, o, score, r, t, _) in enumerate(rows):
+        ests.setdefault((s, i, o), []).append((est_id, score, r, t))
+    out = {}
+    for name, ths in thresholds.items():
+        # eval_calc_errors: per target, its inst_count best estimates against every ground
+        # truth of the object in the image
+        scene_errs = {}
+        for (s, i), wanted in targets.items():
+            gts = truths[(s, i)]
+            for obj, count in wanted.items():
+                chosen = sorted(ests.get((s, i, obj), []), key=lambda e: e[1], reverse=True)[:count]
+                errs = []
+                for _est_id, score, r, t in chosen:
+                    e = {}
+                    for gt_id, (g_obj, g_r, g_t, _) in enumerate(gts):
+                        if g_obj != obj:
+                            continue
+                        sym = Symmetries.from_bop(infos[obj])
+                        if name == "mssd":
+                            e[gt_id] = mssd(r, t, g_r, g_t, points[obj], sym)[0] / infos[obj]["diameter"]
+                        else:
+                            e[gt_id] = mspd(r, t, g_r, g_t, np.array(K), points[obj], sym)[0] * 640.0 / WIDTH
+                    errs.append({"score": score, "errors": e})
+                scene_errs[(s, i, obj)] = errs
+        # eval_calc_scores: per threshold, greedy matching and the recall
+        recalls = []
+        for th in ths:
+            tps = tars = 0
+            for (s, i), wanted in targets.items():
+                gts = truths[(s, i)]
+                valid = [g[0] in wanted and g[3] >= visib_gt_min for g in gts]
+                tars += sum(valid)
+                for obj in wanted:
+                    matched = []
+                    for err in sorted(scene_errs[(s, i, obj)], key=lambda x: x["score"], reverse=True):
+                        best, best_err = -1, th
+                        for gt_id, value in err["errors"].items():
+                            if valid[gt_id] and gt_id not in matched and value < best_err:
+                                best, best_err = gt_id, value
+                        if best >= 0:
+                            matched.append(best)
+                            tps += 1
+            recalls.append(tps / tars)
+        out[name] = recalls
+    return out

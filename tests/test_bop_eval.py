@@ -1,0 +1,234 @@
+"""``pimech bop eval``: BOP19's recalls on a dataset with known symmetries, against
+bop_toolkit's rules written out as its scripts loop, and the errors against brute force."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pyarrow.parquet as pq
+import pytest
+from scipy.spatial.transform import Rotation
+
+from pimech.error_table import ERRORS
+from pimech.errors import OptionError, PoseError
+from pimech.evaluation import evaluate, read_results
+from pimech.metrics import Symmetries, mssd
+from tests.support.bop_eval import models, reference_recalls, write_eval_dataset, write_results
+
+THRESHOLDS = {name: list(kind.thresholds) for name, kind in ERRORS.items()}
+
+
+def run(*args):
+    done = subprocess.run([sys.executable, "-m", "pimech.cli", *args], capture_output=True, text=True, timeout=300)
+    return done.returncode, done.stdout, done.stderr
+
+
+@pytest.fixture(scope="module")
+def dataset(tmp_path_factory):
+    root = tmp_path_factory.mktemp("ds")
+    return root, write_eval_dataset(root)
+
+
+def perfect(truths, score=1.0):
+    return [(s, i, o, score, r, t, 0.5) for (s, i), gts in truths.items() for o, r, t, _ in gts]
+
+
+def moved(rows, change):
+    return [(s, i, o, sc, *change(o, r, t, n), tm) for n, (s, i, o, sc, r, t, tm) in enumerate(rows)]
+
+
+def symmetry_motion(obj: int, r, t, n: int):
+    """The pose of the same appearance: the ground truth composed with one of the object's
+    symmetries (for the cylinder, a random angle about its axis)."""
+    entry = models()[obj][2]
+    if obj == 3:
+        return r, t
+    if obj == 1:
+        s = np.array(entry["symmetries_discrete"][n % 3]).reshape(4, 4)
+    else:
+        centre = np.array(entry["symmetries_continuous"][0]["offset"])
+        s = np.eye(4)
+        s[:3, :3] = Rotation.from_rotvec([0, 0, 0.37 + n]).as_matrix()
+        s[:3, 3] = centre - s[:3, :3] @ centre
+        if n % 2:
+            s = s @ np.array(entry["symmetries_discrete"][0]).reshape(4, 4)
+    return r @ s[:3, :3], r @ s[:3, 3] + t
+
+
+def scored(tmp_path, root, rows, **kwargs):
+    path = write_results(tmp_path / "method_ds-test.csv", rows)
+    (result,) = evaluate(path, root, **kwargs)
+    return result
+
+
+def test_perfect_estimates_and_symmetric_ones_score_one(dataset, tmp_path):
+    root, truths = dataset
+    for rows in (perfect(truths), moved(perfect(truths), symmetry_motion)):
+        result = scored(tmp_path, root, rows)
+        for name in ERRORS:
+            assert result.recalls[name].tolist() == [1.0] * 10, name
+        assert result.targets == sum(v >= 0.1 for gts in truths.values() for *_, v in gts)
+        assert result.to_dict()["bop19_average_recall_mssd"] == 1.0
+
+
+def test_a_motion_that_is_no_symmetry_fails(dataset, tmp_path):
+    root, truths = dataset
+
+    def wrong(obj, r, t, n):  # a quarter turn about the box's long axis, a shift of 2 diameters
+        if obj == 1:
+            return r @ Rotation.from_rotvec([0, 0, np.pi / 2]).as_matrix(), t + r @ [0, 0, 0]
+        return r, t + [2 * models()[obj][2]["diameter"], 0, 0]
+
+    result = scored(tmp_path, root, moved(perfect(truths), wrong))
+    for name in ERRORS:
+        assert result.recalls[name][0] == 0.0
+        assert result.recalls[name][-1] < 1.0
+    # the box's quarter turn: MSSD is the largest distance a corner moves, well below 0.5 D for
+    # 1 x 2 x 3 (so the widest thresholds count it), above 0.05 D
+    box = result.object_recalls["mssd"][1]
+    assert box[0] == 0.0 and box[-1] == 1.0
+
+
+def test_known_noise_gives_the_recall_its_distribution_implies(dataset, tmp_path):
+    """A shift by d (no rotation error) is MSSD = d exactly: the recall at each threshold is the
+    fraction of valid ground truths with d < th · D, and for d uniform on [0, 0.6 D) close to
+    th / 0.6 within four standard deviations of that many draws."""
+    root, truths = dataset
+    rng = np.random.default_rng(5)
+    rows, fraction = [], {}
+    for (s, i), gts in truths.items():
+        for g, (o, r, t, v) in enumerate(gts):
+            f = rng.uniform(0, 0.6)
+            direction = rng.normal(size=3)
+            rows.append((s, i, o, 1.0, r, t + f * models()[o][2]["diameter"] * direction / np.linalg.norm(direction),
+                         0.5))
+            fraction[(s, i, g)] = (f, v >= 0.1)
+    result = scored(tmp_path, root, rows, errors=["mssd"])
+    valid = np.array([f for f, ok in fraction.values() if ok])
+    for th, got in zip(ERRORS["mssd"].thresholds, result.recalls["mssd"], strict=True):
+        # Two instances of one object in an image: an estimate may take the other one when that
+        # is nearer, so the recall is at least the fraction of shifts below the threshold.
+        assert got >= (valid < th).mean() - 1e-12
+        p = th / 0.6
+        assert abs(got - p) <= 4 * np.sqrt(p * (1 - p) / len(valid)) + 1e-12
+
+
+def test_counts_match_bop_toolkits_with_two_files_missing_and_duplicate_estimates(dataset, tmp_path):
+    root, truths = dataset
+    rng = np.random.default_rng(2)
+    rows = []
+    for n, ((s, i), gts) in enumerate(sorted(truths.items())):
+        for g, (o, r, t, _) in enumerate(gts):
+            if (n + g) % 5 == 0:
+                continue  # a missing estimate
+            noisy = Rotation.from_rotvec(rng.normal(size=3) * 0.05).as_matrix() @ r
+            rows.append((s, i, o, float(rng.uniform()), noisy, t + rng.normal(size=3) * 4, 0.5))
+            if g % 3 == 0:  # a duplicate, lower score: only the targets' count of best ones are scored
+                rows.append((s, i, o, 0.01, r, t, 0.5))
+    rows.append((0, 0, 7, 0.9, np.eye(3), np.zeros(3), 0.5))  # an object no target names: ignored
+    other = [(s, i, o, sc, r, t + [3.0, 0, 0], tm) for s, i, o, sc, r, t, tm in rows]
+    first, second = write_results(tmp_path / "a_ds-test.csv", rows), write_results(tmp_path / "b_ds-test.csv", other)
+    out = evaluate([first, second], root)
+    assert [s.name for s in out] == ["a_ds-test.csv", "b_ds-test.csv"]
+    points = {o: v for o, (v, _, _) in models().items()}
+    infos = {o: e for o, (_, _, e) in models().items()}
+    for result, written in zip(out, (rows, other), strict=True):
+        expected = reference_recalls(written, truths, points, infos, THRESHOLDS)
+        for name in ERRORS:
+            np.testing.assert_allclose(result.recalls[name], expected[name], rtol=0, atol=1e-12)
+
+
+def test_exact_continuous_errors_against_brute_force_and_the_toolkits_samples():
+    v, _, entry = models()[2]
+    rng = np.random.default_rng(4)
+    r_gt = Rotation.random(6, random_state=rng).as_matrix()
+    t_gt = rng.normal(size=(6, 3)) * 50 + [0, 0, 700]
+    r_est = Rotation.from_rotvec(rng.normal(size=(6, 3)) * 0.2).as_matrix() @ r_gt
+    t_est = t_gt + rng.normal(size=(6, 3)) * 3
+    exact = mssd(r_est, t_est, r_gt, t_gt, v, Symmetries.from_bop(entry))
+    fine = mssd(r_est, t_est, r_gt, t_gt, v, Symmetries.discretized(entry, 0.001))
+    coarse = mssd(r_est, t_est, r_gt, t_gt, v, Symmetries.discretized(entry, 0.01))
+    # brute force over 3142 angles brackets the exact minimum from above, by at most the
+    # distance a point 0.5 D from the axis travels in one step of 2 pi / 3142 (two near the
+    # angle 0, which the toolkit's samples leave out): 0.001 D
+    assert (exact <= fine + 1e-9).all() and (fine - exact <= entry["diameter"] * 0.001 + 1e-9).all()
+    assert (coarse >= exact - 1e-9).all()
+    # the toolkit's set: ceil(pi / step) - 1 angles per discrete element (no angle 0)
+    assert len(Symmetries.discretized(entry, 0.01).discrete) == 2 * (int(np.ceil(np.pi / 0.01)) - 1)
+
+
+def test_discretize_reproduces_the_toolkit_and_stays_near_the_exact_recall(dataset, tmp_path):
+    root, truths = dataset
+    rows = moved(perfect(truths), symmetry_motion)
+    exact = scored(tmp_path, root, rows)
+    sampled = scored(tmp_path, root, rows, discretize=0.01)
+    for name in ERRORS:
+        assert abs(float(exact.recalls[name].mean()) - float(sampled.recalls[name].mean())) <= 0.05
+    # the toolkit's samples start one step off the angle 0: a pose on the ground truth itself
+    # is off by up to the step (0.01 of the diameter) on the cylinder, 0 with the exact minimum
+    def nearest(result):  # per cylinder estimate, its error to its own ground truth (the nearest)
+        p = result.pairs
+        return np.array([p.errors["mssd"][(p.estimate == e)].min() for e in np.unique(p.estimate[p.obj_id == 2])])
+
+    assert nearest(exact).max() < 1e-6
+    assert 0 < nearest(sampled).min() and nearest(sampled).max() <= 0.01 + 1e-9
+
+
+def test_visibility_and_the_most_visible_rule(dataset, tmp_path):
+    root, truths = dataset
+    rows = perfect(truths)
+    strict = scored(tmp_path, root, rows, visib_gt_min=0.5)
+    assert strict.targets == sum(v >= 0.5 for gts in truths.values() for *_, v in gts)
+    assert strict.recalls["mssd"].tolist() == [1.0] * 10
+    most = scored(tmp_path, root, rows, visib_gt_min=-1)
+    assert most.targets == sum(len(gts) for gts in truths.values())  # inst_count = every instance
+
+
+def test_bad_input_is_named(dataset, tmp_path):
+    root, truths = dataset
+    good = write_results(tmp_path / "ok.csv", perfect(truths))
+    lines = good.read_text().splitlines()
+    cases = {
+        "fields": lines[:3] + ["0,0,1,1.0,1 0 0 0 1 0 0 0 1,0 0 0"],
+        "numbers": lines[:3] + ["0,0,1,1.0,1 0 0 0 1 0 0 0,0 0 0,0.5"],
+        "text": lines[:3] + ["0,0,1,high,1 0 0 0 1 0 0 0 1,0 0 0,0.5"],
+        "rotation": lines[:3] + ["0,0,1,1.0,2 0 0 0 1 0 0 0 1,0 0 0,0.5"],
+        "id": lines[:3] + ["0,0.5,1,1.0,1 0 0 0 1 0 0 0 1,0 0 0,0.5"],
+        "time": lines[:3] + [lines[2].rsplit(",", 1)[0] + ",0.9"],
+    }
+    for name, body in cases.items():
+        path = tmp_path / f"{name}.csv"
+        path.write_text("\n".join(body) + "\n")
+        with pytest.raises(PoseError) as exc:
+            evaluate(path, root)
+        assert str(path) in str(exc.value) or path.name in str(exc.value), name
+    with pytest.raises(OptionError):
+        evaluate(good, root, errors=["vsd"])
+    with pytest.raises(OptionError):
+        evaluate(good, root, discretize=2.0)
+
+
+def test_the_command_line_scores_writes_outside_the_dataset_and_errs_in_one_line(dataset, tmp_path):
+    root, truths = dataset
+    results = write_results(tmp_path / "m_ds-test.csv", perfect(truths))
+    out = tmp_path / "scores.json"
+    table = tmp_path / "errors.parquet"
+    code, _, err = run("bop", "eval", str(results), str(root), "--out", str(out), "--errors-table", str(table))
+    assert code == 0, err
+    doc = json.loads(out.read_text())["m_ds-test.csv"]
+    assert doc["bop19_average_recall_mssd"] == 1.0 and doc["bop19_average_recall_mspd"] == 1.0
+    assert set(doc["objects"]) == {"1", "2", "3"} and doc["bop19_average_time_per_image"] == 0.5
+    # one row per (estimate, ground truth of its object in its image)
+    assert len(read_results(results)) == sum(len(gts) for gts in truths.values())
+    assert pq.read_table(table).num_rows == sum(sum(o2 == o for o2, *_ in gts) for gts in truths.values()
+                                                for o, *_ in gts)
+    code, _, err = run("bop", "eval", str(results), str(root), "--out", str(root / "scores.json"))
+    assert code == 2 and "inside the input" in err and err.count("\n") == 1
+    assert not (root / "scores.json").exists()
+    bad = tmp_path / "bad.csv"
+    bad.write_text("scene_id,im_id,obj_id,score,R,t,time\n0,0,1\n")
+    code, _, err = run("bop", "eval", str(bad), str(root))
+    assert code == 2 and "line 2" in err and err.count("\n") == 1
