@@ -4,8 +4,12 @@ Definitions follow the BOP toolkit (``bop_toolkit_lib/pose_error.py``): ``re``,
 ``te``, ``add``, ``adi`` (ADD-S), ``mssd``, ``mspd``. The toolkit samples a
 continuous symmetry at a fixed number of angles; here the minimum over the
 angle is solved: MSSD's ``max_x |e(x) − g(R(θ)x)|²`` is an upper envelope of
-sinusoids in θ, continuous and piecewise smooth, so its minimum is bracketed
-on a 5° grid and located by a vectorised golden-section search to 1e-10 rad;
+sinusoids in θ (three numbers per point: ``a + b cos θ + c sin θ``, over the
+vertices of the points' convex hull, where a distance between two affine
+images is largest), continuous and piecewise smooth, so its minimum is bracketed
+on a 5° grid and located by a vectorised golden-section search to 1e-10 rad
+(MSPD's the same way, its points turned by Rodrigues' formula once and
+projected once);
 the symmetry-aware rotation error has a closed form (``θ* = atan2(B, A)``,
 as in :mod:`pimech.canonical`).
 
@@ -183,46 +187,83 @@ def _min_over_angle(cost: Callable[[NDArray[np.float64]], NDArray[np.float64]],
     return best
 
 
-def _symmetric_min(per_transform: Callable[[NDArray[np.float64], slice], NDArray[np.float64]],
-                   n: int, symmetries: Symmetries) -> NDArray[np.float64]:
-    """``min over S`` of ``per_transform(S_stack (n, 4, 4), rows)``."""
-    best = np.full(n, np.inf)
-    rows = slice(0, n)
+#: A cost of the angle: per pose, its error at the angles ``theta`` (N,).
+AngleCost = Callable[[NDArray[np.float64]], NDArray[np.float64]]
+
+
+def _lift(g: NDArray[np.float64], tg: NDArray[np.float64], d: NDArray[np.float64], axis: NDArray[np.float64],
+          offset: NDArray[np.float64], pts: NDArray[np.float64]) -> tuple[NDArray[np.float64], ...]:
+    """The ground truth's points under ``d`` after a turn by θ about the axis, in the camera frame, as
+    ``P + cos θ Q + sin θ W`` (three (N, n, 3) arrays): Rodrigues' formula, once for every angle."""
+    axis = axis / np.linalg.norm(axis)
+    v = pts - offset
+    along = np.outer(v @ axis, axis)
+    r = g @ d[:3, :3]
+    turned = np.swapaxes(r, 1, 2)
+    return _transform(r, g @ d[:3, 3] + tg, offset + along), (v - along) @ turned, np.cross(axis, v) @ turned
+
+
+def _symmetric_min(points_error: Callable[[NDArray[np.float64]], NDArray[np.float64]],
+                   angle_cost: Callable[[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]], AngleCost],
+                   g: NDArray[np.float64], tg: NDArray[np.float64], pts: NDArray[np.float64],
+                   symmetries: Symmetries) -> NDArray[np.float64]:
+    """``min over S`` of the error of the ground truth's points under ``S``: ``points_error`` of
+    them (N, n, 3) for each discrete element, ``angle_cost`` of their lift (:func:`_lift`) minimised
+    over the angle where a continuous axis composes with it."""
+    best = np.full(len(g), np.inf)
     for d in symmetries.discrete:
         if not symmetries.continuous:
-            best = np.minimum(best, per_transform(np.broadcast_to(d, (n, 4, 4)), rows))
+            best = np.minimum(best, points_error(_transform(g @ d[:3, :3], g @ d[:3, 3] + tg, pts)))
             continue
         axis, offset = symmetries.continuous[0]
-
-        def cost(theta: NDArray[np.float64], d: NDArray[np.float64] = d,
-                 axis: NDArray[np.float64] = axis, offset: NDArray[np.float64] = offset
-                 ) -> NDArray[np.float64]:
-            return per_transform(d @ _about(axis, offset, theta), rows)
-
-        best = np.minimum(best, _min_over_angle(cost, n))
+        best = np.minimum(best, _min_over_angle(angle_cost(*_lift(g, tg, d, axis, offset, pts)), len(g)))
     return best
+
+
+def _hull_vertices(pts: NDArray[np.float64]) -> NDArray[np.float64]:
+    """The vertices of the points' convex hull. The distance between two affine images of a
+    point is a convex function of it, so its largest value over the points is at one of them:
+    MSSD over them is MSSD over all (a flat or tiny set keeps every point)."""
+    from scipy.spatial import ConvexHull, QhullError  # 0.3 s: on the first MSSD, not with pimech.metrics
+
+    if len(pts) < 8:
+        return pts
+    try:
+        return pts[ConvexHull(pts).vertices]
+    except (QhullError, ValueError):
+        return pts
 
 
 def mssd(r_est: ArrayLike, t_est: ArrayLike, r_gt: ArrayLike, t_gt: ArrayLike, pts: ArrayLike,
          symmetries: Symmetries | None = None) -> NDArray[np.float64]:
-    """MSSD: ``min_S max_x |e(x) − g(S x)|``, ``(N,)``."""
+    """MSSD: ``min_S max_x |e(x) − g(S x)|``, ``(N,)``.
+
+    About a continuous axis, each point's squared distance is ``a + b cos θ + c sin θ``
+    (the ground truth's point runs on a circle), so the cost of an angle is the upper envelope
+    of those sinusoids, three numbers per point.
+    """
     e, g = _pairs(r_est, r_gt)
     te_, tg = np.asarray(t_est, float).reshape(-1, 3), np.asarray(t_gt, float).reshape(-1, 3)
-    p = np.asarray(pts, float)
-    est = _transform(e, te_, p)
     sym = symmetries or Symmetries()
-
-    def per_transform(m: NDArray[np.float64], rows: slice) -> NDArray[np.float64]:
-        r = g @ m[:, :3, :3]
-        t = np.einsum("nij,nj->ni", g, m[:, :3, 3]) + tg
-        return np.linalg.norm(est - _transform(r, t, p), axis=2).max(axis=1)
-
     if sym.full:
         # Any rotation about the centre is a symmetry: the best one makes the
         # two rotations agree, leaving the distance between the centre's images.
         centre = sym.continuous[0][1]
         return np.linalg.norm(e @ centre + te_ - (g @ centre + tg), axis=1)
-    return _symmetric_min(per_transform, len(e), sym)
+    p = _hull_vertices(np.asarray(pts, float))
+    est = _transform(e, te_, p)
+
+    def points_error(gt: NDArray[np.float64]) -> NDArray[np.float64]:
+        return np.linalg.norm(est - gt, axis=2).max(axis=1)
+
+    def angle_cost(base: NDArray[np.float64], q: NDArray[np.float64], w: NDArray[np.float64]) -> AngleCost:
+        delta = base - est
+        a = (delta * delta).sum(axis=2) + (q * q).sum(axis=2)
+        b, c = 2 * (delta * q).sum(axis=2), 2 * (delta * w).sum(axis=2)
+        return lambda theta: np.sqrt(np.maximum(
+            (a + b * np.cos(theta)[:, None] + c * np.sin(theta)[:, None]).max(axis=1), 0.0))
+
+    return _symmetric_min(points_error, angle_cost, g, tg, p, sym)
 
 
 def mspd(r_est: ArrayLike, t_est: ArrayLike, r_gt: ArrayLike, t_gt: ArrayLike, camera: ArrayLike,
@@ -234,19 +275,33 @@ def mspd(r_est: ArrayLike, t_est: ArrayLike, r_gt: ArrayLike, t_gt: ArrayLike, c
     k = np.asarray(camera, float)
     p = np.asarray(pts, float)
 
-    def project(x: NDArray[np.float64]) -> NDArray[np.float64]:
-        uvw = x @ k.T if k.ndim == 2 else np.einsum("nij,npj->npi", k, x)
+    kt = k.T if k.ndim == 2 else np.swapaxes(k, 1, 2)
+
+    def pixels(uvw: NDArray[np.float64]) -> NDArray[np.float64]:
         return uvw[..., :2] / uvw[..., 2:3]
 
-    est = project(_transform(e, te_, p))
+    est = pixels(_transform(e, te_, p) @ kt)
     sym = symmetries or Symmetries()
 
-    def per_transform(m: NDArray[np.float64], rows: slice) -> NDArray[np.float64]:
-        r = g @ m[:, :3, :3]
-        t = np.einsum("nij,nj->ni", g, m[:, :3, 3]) + tg
-        return np.linalg.norm(est - project(_transform(r, t, p)), axis=2).max(axis=1)
+    def points_error(gt: NDArray[np.float64]) -> NDArray[np.float64]:
+        return np.linalg.norm(est - pixels(gt @ kt), axis=2).max(axis=1)
 
-    return _symmetric_min(per_transform, len(e), sym)
+    u, v = np.ascontiguousarray(est[..., 0]), np.ascontiguousarray(est[..., 1])
+
+    def angle_cost(base: NDArray[np.float64], q: NDArray[np.float64], w: NDArray[np.float64]) -> AngleCost:
+        # K is linear: the lift is projected once, each angle only mixes and divides, on one
+        # contiguous (N, n) array per coordinate.
+        kb, kq, kw = ([np.ascontiguousarray(c) for c in np.moveaxis(x @ kt, 2, 0)] for x in (base, q, w))
+
+        def cost(theta: NDArray[np.float64]) -> NDArray[np.float64]:
+            c, s = np.cos(theta)[:, None], np.sin(theta)[:, None]
+            x, y, z = (kb[i] + c * kq[i] + s * kw[i] for i in range(3))
+            du, dv = u - x / z, v - y / z
+            return np.sqrt((du * du + dv * dv).max(axis=1))
+
+        return cost
+
+    return _symmetric_min(points_error, angle_cost, g, tg, p, sym)
 
 
 def re_sym(r_est: ArrayLike, r_gt: ArrayLike, symmetries: Symmetries | None = None) -> NDArray[np.float64]:
