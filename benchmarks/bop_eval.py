@@ -1,10 +1,12 @@
-"""``pimech bop eval``'s MSSD and MSPD on many estimates (issue #34's target: 50k in <= 60 s).
+"""``pimech bop eval``'s errors on many estimates (issue #34's targets: MSSD and MSPD of 50k
+estimates in <= 60 s, VSD in <= 20 ms an estimate at 640 x 480).
 
     python -m benchmarks.bop_eval [--estimates 50000]
 
 A test split of the tests' three models (a box, a cylinder with its continuous symmetry, a
-generic polytope), one estimate per ground truth made from it with noise; prints the time of
-:func:`pimech.evaluate` (errors, matching and recalls) per error, and its rate.
+generic polytope) with depth images, one estimate per ground truth made from it with noise;
+prints the time of :func:`pimech.evaluate` (errors, matching and recalls) per error, and its
+rate.
 (Run as a module from the repository root.)
 """
 
@@ -35,12 +37,13 @@ def main() -> None:
                  t + rng.normal(size=3) * 3, 0.1) for (s, i), gts in truths.items() for o, r, t, _ in gts]
         results = write_results(Path(folder) / "bench_ds-test.csv", rows)
         print(f"{len(rows)} estimates, {len(truths)} images")
-        for errors in (["mssd"], ["mspd"], ["mssd", "mspd"]):
+        for errors in (["vsd"], ["mssd"], ["mspd"], ["vsd", "mssd", "mspd"]):
             start = time.perf_counter()
             (scores,) = evaluate(results, root, errors=errors)
             took = time.perf_counter() - start
             averages = ", ".join(f"AR_{e} {scores.recalls[e].mean():.3f}" for e in errors)
-            print(f"{'+'.join(errors):<10} {took:7.2f} s   {len(rows) / took:8.0f} estimates/s   {averages}")
+            print(f"{'+'.join(errors):<14} {took:7.2f} s   {len(rows) / took:8.0f} estimates/s   "
+                  f"{took / len(rows) * 1e3:6.2f} ms an estimate   {averages}")
 
 
 if __name__ == "__main__":

@@ -20,11 +20,17 @@ class ErrorKind:
 
 #: The errors pimech scores, by name.
 ERRORS = {e.name: e for e in (
+    ErrorKind("vsd", tuple(round(0.05 * k, 2) for k in range(1, 11)),
+              "Visible Surface Discrepancy, at each misalignment tolerance tau"),
     ErrorKind("mssd", tuple(round(0.05 * k, 2) for k in range(1, 11)),
               "Maximum Symmetry-aware Surface Distance, over the object's diameter"),
     ErrorKind("mspd", tuple(5.0 * k for k in range(1, 11)),
               "Maximum Symmetry-aware Projection Distance, in px x 640 / image width"),
 )}
+#: VSD's misalignment tolerances tau, as fractions of the diameter (BOP19's vsd_taus).
+VSD_TAUS = tuple(round(0.05 * k, 2) for k in range(1, 11))
+#: VSD's tolerance delta of the visibility test, mm (BOP19's vsd_deltas: 15, 5 for ITODD).
+VSD_DELTA = 15.0
 #: A valid ground truth is at least this visible (BOP19's visib_gt_min).
 VISIB_GT_MIN = 0.1
 #: Where the symmetries of the errors come from by name (else: a models_info.json-like file).

@@ -1,5 +1,6 @@
-"""``pimech bop eval``: BOP19's recalls on a dataset with known symmetries, against
-bop_toolkit's rules written out as its scripts loop, and the errors against brute force."""
+"""``pimech bop eval``: BOP19's recalls on a dataset with known symmetries (depth rendered by
+raycasting), against bop_toolkit's rules written out as its scripts loop, and the errors
+against brute force and hand-counted pixels."""
 
 from __future__ import annotations
 
@@ -15,10 +16,13 @@ from scipy.spatial.transform import Rotation
 from pimech.error_table import ERRORS
 from pimech.errors import OptionError, PoseError
 from pimech.evaluation import evaluate, read_results
+from pimech.evaluation.vsd import vsd
 from pimech.metrics import Symmetries, mssd
 from tests.support.bop_eval import models, reference_recalls, write_eval_dataset, write_results
 
-THRESHOLDS = {name: list(kind.thresholds) for name, kind in ERRORS.items()}
+THRESHOLDS = {name: list(kind.thresholds) for name, kind in ERRORS.items() if name != "vsd"}
+#: The errors whose reference (below) needs no rendering.
+GEOMETRIC = ["mssd", "mspd"]
 
 
 def run(*args):
@@ -68,10 +72,10 @@ def test_perfect_estimates_and_symmetric_ones_score_one(dataset, tmp_path):
     root, truths = dataset
     for rows in (perfect(truths), moved(perfect(truths), symmetry_motion)):
         result = scored(tmp_path, root, rows)
-        for name in ERRORS:
-            assert result.recalls[name].tolist() == [1.0] * 10, name
+        for name in ERRORS:  # VSD too: a rotation of a 128-gon moves its silhouette by a fraction of a pixel
+            assert (result.recalls[name] == 1.0).all(), (name, result.recalls[name])
         assert result.targets == sum(v >= 0.1 for gts in truths.values() for *_, v in gts)
-        assert result.to_dict()["bop19_average_recall_mssd"] == 1.0
+        assert result.to_dict()["bop19_average_recall"] == 1.0
 
 
 def test_a_motion_that_is_no_symmetry_fails(dataset, tmp_path):
@@ -86,6 +90,7 @@ def test_a_motion_that_is_no_symmetry_fails(dataset, tmp_path):
     for name in ERRORS:
         assert result.recalls[name][0] == 0.0
         assert result.recalls[name][-1] < 1.0
+    assert result.to_dict()["bop19_average_recall"] < 0.5
     # the box's quarter turn: MSSD is the largest distance a corner moves, well below 0.5 D for
     # 1 x 2 x 3 (so the widest thresholds count it), above 0.05 D
     box = result.object_recalls["mssd"][1]
@@ -131,13 +136,13 @@ def test_counts_match_bop_toolkits_with_two_files_missing_and_duplicate_estimate
     rows.append((0, 0, 7, 0.9, np.eye(3), np.zeros(3), 0.5))  # an object no target names: ignored
     other = [(s, i, o, sc, r, t + [3.0, 0, 0], tm) for s, i, o, sc, r, t, tm in rows]
     first, second = write_results(tmp_path / "a_ds-test.csv", rows), write_results(tmp_path / "b_ds-test.csv", other)
-    out = evaluate([first, second], root)
+    out = evaluate([first, second], root, errors=GEOMETRIC)
     assert [s.name for s in out] == ["a_ds-test.csv", "b_ds-test.csv"]
     points = {o: v for o, (v, _, _) in models().items()}
     infos = {o: e for o, (_, _, e) in models().items()}
     for result, written in zip(out, (rows, other), strict=True):
         expected = reference_recalls(written, truths, points, infos, THRESHOLDS)
-        for name in ERRORS:
+        for name in GEOMETRIC:
             np.testing.assert_allclose(result.recalls[name], expected[name], rtol=0, atol=1e-12)
 
 
@@ -163,9 +168,9 @@ def test_exact_continuous_errors_against_brute_force_and_the_toolkits_samples():
 def test_discretize_reproduces_the_toolkit_and_stays_near_the_exact_recall(dataset, tmp_path):
     root, truths = dataset
     rows = moved(perfect(truths), symmetry_motion)
-    exact = scored(tmp_path, root, rows)
-    sampled = scored(tmp_path, root, rows, discretize=0.01)
-    for name in ERRORS:
+    exact = scored(tmp_path, root, rows, errors=GEOMETRIC)
+    sampled = scored(tmp_path, root, rows, discretize=0.01, errors=GEOMETRIC)
+    for name in GEOMETRIC:
         assert abs(float(exact.recalls[name].mean()) - float(sampled.recalls[name].mean())) <= 0.05
     # the toolkit's samples start one step off the angle 0: a pose on the ground truth itself
     # is off by up to the step (0.01 of the diameter) on the cylinder, 0 with the exact minimum
@@ -180,10 +185,10 @@ def test_discretize_reproduces_the_toolkit_and_stays_near_the_exact_recall(datas
 def test_visibility_and_the_most_visible_rule(dataset, tmp_path):
     root, truths = dataset
     rows = perfect(truths)
-    strict = scored(tmp_path, root, rows, visib_gt_min=0.5)
+    strict = scored(tmp_path, root, rows, visib_gt_min=0.5, errors=["mssd"])
     assert strict.targets == sum(v >= 0.5 for gts in truths.values() for *_, v in gts)
     assert strict.recalls["mssd"].tolist() == [1.0] * 10
-    most = scored(tmp_path, root, rows, visib_gt_min=-1)
+    most = scored(tmp_path, root, rows, visib_gt_min=-1, errors=["mssd"])
     assert most.targets == sum(len(gts) for gts in truths.values())  # inst_count = every instance
 
 
@@ -206,9 +211,13 @@ def test_bad_input_is_named(dataset, tmp_path):
             evaluate(path, root)
         assert str(path) in str(exc.value) or path.name in str(exc.value), name
     with pytest.raises(OptionError):
-        evaluate(good, root, errors=["vsd"])
+        evaluate(good, root, errors=["adi"])
     with pytest.raises(OptionError):
         evaluate(good, root, discretize=2.0)
+    bare = tmp_path / "no_depth"
+    write_eval_dataset(bare, scenes=1, images=1, depth=False)
+    with pytest.raises(PoseError, match="depth"):
+        evaluate(write_results(tmp_path / "one.csv", perfect({k: v for k, v in truths.items() if k == (0, 0)})), bare)
 
 
 def test_the_command_line_scores_writes_outside_the_dataset_and_errs_in_one_line(dataset, tmp_path):
@@ -219,12 +228,13 @@ def test_the_command_line_scores_writes_outside_the_dataset_and_errs_in_one_line
     code, _, err = run("bop", "eval", str(results), str(root), "--out", str(out), "--errors-table", str(table))
     assert code == 0, err
     doc = json.loads(out.read_text())["m_ds-test.csv"]
-    assert doc["bop19_average_recall_mssd"] == 1.0 and doc["bop19_average_recall_mspd"] == 1.0
+    assert doc["bop19_average_recall"] == 1.0 and len(doc["recalls"]["vsd"]) == 100
     assert set(doc["objects"]) == {"1", "2", "3"} and doc["bop19_average_time_per_image"] == 0.5
     # one row per (estimate, ground truth of its object in its image)
     assert len(read_results(results)) == sum(len(gts) for gts in truths.values())
-    assert pq.read_table(table).num_rows == sum(sum(o2 == o for o2, *_ in gts) for gts in truths.values()
-                                                for o, *_ in gts)
+    written = pq.read_table(table)
+    assert written.num_rows == sum(sum(o2 == o for o2, *_ in gts) for gts in truths.values() for o, *_ in gts)
+    assert {"mssd", "mspd", "vsd_tau0.05", "vsd_tau0.5"} <= set(written.column_names)
     code, _, err = run("bop", "eval", str(results), str(root), "--out", str(root / "scores.json"))
     assert code == 2 and "inside the input" in err and err.count("\n") == 1
     assert not (root / "scores.json").exists()
@@ -232,3 +242,17 @@ def test_the_command_line_scores_writes_outside_the_dataset_and_errs_in_one_line
     bad.write_text("scene_id,im_id,obj_id,score,R,t,time\n0,0,1\n")
     code, _, err = run("bop", "eval", str(bad), str(root))
     assert code == 2 and "line 2" in err and err.count("\n") == 1
+
+
+def test_vsd_counts_the_pixels_as_bop_toolkit_defines_them():
+    """Two of three visible pixels in both masks, one of them 1 mm off; the third only in the
+    estimate's: (pixels off by tau or more + pixels in one mask only) / pixels in either."""
+    test = np.array([[5.0, 5.0], [5.0, 5.0]])
+    gt = np.array([[5.0, 5.0], [0.0, 0.0]])
+    est = np.array([[5.0, 6.0], [5.0, 0.0]])
+    got = vsd(test, est, gt, delta=1.0, taus=np.array([0.5, 2.0]), diameter=1.0)
+    np.testing.assert_allclose(got, [2 / 3, 1 / 3], rtol=0, atol=1e-15)
+    occluded = vsd(np.array([[1.0]]), np.array([[5.0]]), np.array([[5.0]]), 1.0, np.array([0.5]), 1.0)
+    assert occluded.tolist() == [1.0]  # hidden behind something nearer in both poses: nothing visible
+    missing = vsd(np.array([[0.0]]), np.array([[5.0]]), np.array([[5.0]]), 1.0, np.array([0.5]), 1.0)
+    assert missing.tolist() == [0.0]  # no measurement there: visible, and the same

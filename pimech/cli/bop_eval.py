@@ -9,6 +9,7 @@ from pathlib import Path
 import numpy as np
 
 from ..datasets.outputs import refuse_inside
+from ..error_table import VSD_TAUS
 from ..errors import OptionError
 from ..evaluation import Scores, evaluate, scores_document
 from .common import write_json
@@ -23,7 +24,7 @@ def run(args: argparse.Namespace) -> None:
             refuse_inside(Path(output), [Path(dataset)])
     errors = [e.strip() for e in args.errors.split(",") if e.strip()]
     scores = evaluate(results, dataset, split=args.split, errors=errors, symmetries=args.symmetries,
-                      discretize=args.discretize, visib_gt_min=args.visib_gt_min)
+                      discretize=args.discretize, visib_gt_min=args.visib_gt_min, vsd_delta=args.vsd_delta)
     if args.errors_table:
         _write_table(scores, args.errors_table)
     write_json(scores_document(scores), args.out)
@@ -44,6 +45,13 @@ def _write_table(scores: list[Scores], path: str) -> None:
         p = s.pairs
         columns = {"results": [s.name] * len(p.estimate), "estimate": p.estimate, "scene_id": p.scene_id,
                    "im_id": p.im_id, "obj_id": p.obj_id, "gt_id": p.gt_id, "valid": p.valid,
-                   **{name: np.asarray(v) for name, v in p.errors.items()}}
+                   **{column: values for name, v in p.errors.items() for column, values in _columns(name, v)}}
         tables.append(pa.table(columns))
     pq.write_table(pa.concat_tables(tables), path)
+
+
+def _columns(name: str, values: np.ndarray) -> list[tuple[str, np.ndarray]]:
+    """An error's columns: one, or VSD's one per tolerance (``vsd_tau0.05`` ...)."""
+    if values.ndim == 1:
+        return [(name, values)]
+    return [(f"{name}_tau{tau:g}", values[:, i]) for i, tau in enumerate(VSD_TAUS)]

@@ -13,7 +13,7 @@ from typing import Any
 from pimech_service.core.setting_table import SETTINGS
 
 from ..cache import default_cache_url
-from ..error_table import ERRORS, SYMMETRY_SOURCES, VISIB_GT_MIN
+from ..error_table import ERRORS, SYMMETRY_SOURCES, VISIB_GT_MIN, VSD_DELTA
 from ..errors import PimechError
 from ..formats import FORMATS
 from ..operations import FRAMES, OPERATIONS
@@ -172,7 +172,7 @@ def add_audit(bsub: Any) -> None:
 
 
 def add_eval(bsub: Any) -> None:
-    e = bsub.add_parser("eval", help="score BOP19 results files on a BOP dataset, as bop_toolkit does")
+    e = bsub.add_parser("eval", help="score BOP19 results files on a BOP dataset (VSD, MSSD, MSPD) as bop_toolkit does")
     e.add_argument("paths", nargs="+", metavar="PATH",
                    help="one or more results files (scene_id,im_id,obj_id,score,R,t,time), then the dataset")
     e.add_argument("--split", default="test", help="the split folder of the ground truths (default: test)")
@@ -187,6 +187,8 @@ def add_eval(bsub: Any) -> None:
     e.add_argument("--visib-gt-min", type=float, default=VISIB_GT_MIN, metavar="FRACTION",
                    help=f"least visible fraction of a valid ground truth (default: {VISIB_GT_MIN:g}; negative: "
                         "each target's inst_count most visible)")
+    e.add_argument("--vsd-delta", type=float, default=VSD_DELTA, metavar="MM",
+                   help=f"VSD's tolerance of the visibility test (default: {VSD_DELTA:g} mm; BOP uses 5 for ITODD)")
     e.add_argument("--errors-table", metavar="ERRORS.parquet",
                    help="write every (estimate, ground truth) pair's errors as Parquet")
 

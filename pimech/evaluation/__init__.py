@@ -4,7 +4,8 @@ A results file (BOP19's CSV, :mod:`.results`) is scored on a dataset's own
 files (:mod:`.dataset`) with bop_toolkit's targets, matching and recalls
 (:mod:`.scoring`). Symmetric errors are minimised over the continuous
 symmetry itself (:mod:`pimech.metrics`), not over a sampled set, unless
-``discretize`` asks for the toolkit's samples (to compare with its numbers).
+``discretize`` asks for the toolkit's samples (to compare with its numbers);
+VSD renders the models by raycasting against the test images' depth (:mod:`.vsd`).
 """
 
 from __future__ import annotations
@@ -13,7 +14,7 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
-from ..error_table import ERRORS, SYMMETRY_SOURCES, VISIB_GT_MIN
+from ..error_table import ERRORS, SYMMETRY_SOURCES, VISIB_GT_MIN, VSD_DELTA
 from ..errors import OptionError
 from ..metrics import Symmetries
 from ..symmetry.given import GivenSymmetries
@@ -60,10 +61,12 @@ def symmetry_source(dataset: EvalDataset, source: str, discretize: float | None)
 
 def evaluate(results: str | Path | Sequence[str | Path], dataset: str | Path | EvalDataset, *, split: str = "test",
              errors: Sequence[str] = tuple(ERRORS), symmetries: str = "models_info", discretize: float | None = None,
-             visib_gt_min: float = VISIB_GT_MIN) -> list[Scores]:
+             visib_gt_min: float = VISIB_GT_MIN, vsd_delta: float = VSD_DELTA) -> list[Scores]:
     """BOP19 scores of each results file on ``dataset`` (each file on its own, as bop_toolkit
     scores them); ``scores.to_dict()`` has the toolkit's names, ``scores.pairs`` every
     (estimate, ground truth) pair's errors."""
+    if not vsd_delta > 0:
+        raise OptionError("vsd-delta", f"must be a positive distance in mm, not {vsd_delta:g}")
     unknown = [e for e in errors if e not in ERRORS]
     if unknown or not errors:
         raise OptionError("errors", f"{unknown[0] if unknown else 'nothing'} is not an error pimech scores "
@@ -74,7 +77,7 @@ def evaluate(results: str | Path | Sequence[str | Path], dataset: str | Path | E
     out = []
     for path in files:
         estimates = read_results(path)
-        out.append(score(estimates, data, list(errors), of, visib_gt_min, time_per_image(estimates)))
+        out.append(score(estimates, data, list(errors), of, visib_gt_min, time_per_image(estimates), vsd_delta))
     return out
 
 

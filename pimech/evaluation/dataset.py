@@ -72,13 +72,15 @@ def _matrix(value: Any, shape: tuple[int, ...], where: str) -> NDArray[np.float6
 @dataclass(frozen=True)
 class ImageTruth:
     """The ground truths of one image: ``obj_id`` (G,), ``rotation`` (G, 3, 3), ``translation``
-    (G, 3), ``visib_fract`` (G,), and the camera ``K`` (3, 3)."""
+    (G, 3), ``visib_fract`` (G,), the camera ``K`` (3, 3) and the depth image's scale (mm per
+    unit)."""
 
     obj_id: NDArray[np.int64]
     rotation: NDArray[np.float64]
     translation: NDArray[np.float64]
     visib_fract: NDArray[np.float64]
     camera: NDArray[np.float64]
+    depth_scale: float = 1.0
 
 
 class EvalDataset:
@@ -182,14 +184,21 @@ class EvalDataset:
             if not isinstance(visib, list) or len(visib) != len(records):
                 raise PoseError(f"{folder / 'scene_gt_info.json'}: image {image}",
                                 f"needs one entry per ground truth ({len(records)})")
-            k = _matrix(_entry(_entry(camera, image, str(folder / "scene_camera.json")), "cam_K",
-                               f"{folder / 'scene_camera.json'}: image {image}"), (3, 3),
+            cam = _entry(camera, image, str(folder / "scene_camera.json"))
+            k = _matrix(_entry(cam, "cam_K", f"{folder / 'scene_camera.json'}: image {image}"), (3, 3),
                         f"{folder / 'scene_camera.json'}: image {image}: cam_K")
+            scale = cam.get("depth_scale", 1.0) if isinstance(cam, dict) else 1.0
             images[image] = ImageTruth(
                 np.array([int(_entry(r, "obj_id", where)) for r in records], dtype=np.int64),
                 _matrix([_entry(r, "cam_R_m2c", where) for r in records], (-1, 3, 3), f"{where}: cam_R_m2c"),
                 _matrix([_entry(r, "cam_t_m2c", where) for r in records], (-1, 3), f"{where}: cam_t_m2c"),
                 _matrix([_entry(v, "visib_fract", str(folder / "scene_gt_info.json")) for v in visib], (-1,),
                         f"{folder / 'scene_gt_info.json'}: image {image}: visib_fract"),
-                k)
+                k, float(_matrix(scale, (1,), f"{folder / 'scene_camera.json'}: image {image}: depth_scale")[0]))
         return images
+
+    def depth_path(self, scene: int, image: int) -> Path:
+        """The test image's depth (BOP: ``depth/NNNNNN.png``, or ``.tif``)."""
+        folder = self.split_dir / f"{scene:06d}" / "depth"
+        png = folder / f"{image:06d}.png"
+        return png if png.exists() or not (folder / f"{image:06d}.tif").exists() else folder / f"{image:06d}.tif"

@@ -10,8 +10,9 @@ the ``inst_count`` most visible ones instead). Per error threshold, estimates
 are matched greedily by decreasing score, each to the valid, unmatched ground
 truth of smallest error below the threshold (the first one on ties); the
 recall is the matched ground truths over the valid ones, and an error's
-average recall is the mean over its thresholds. MSSD is normalised by the
-object's diameter, MSPD by 640 / image width.
+average recall is the mean over its thresholds (for VSD, over its thresholds
+at each tolerance τ). MSSD is normalised by the object's diameter, MSPD by
+640 / image width (:mod:`.vsd` for VSD).
 """
 
 from __future__ import annotations
@@ -23,11 +24,12 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from ..error_table import ERRORS, VISIB_GT_MIN
+from ..error_table import ERRORS, VISIB_GT_MIN, VSD_DELTA, VSD_TAUS
 from ..errors import PoseError
 from ..metrics import CHUNK, Symmetries, mspd, mssd
 from .dataset import EvalDataset, ImageTruth
 from .results import Estimates
+from .vsd import Renderer, distances_of_depth, read_depth, vsd
 
 
 @dataclass
@@ -68,7 +70,8 @@ class Scores:
             out["bop19_average_recall"] = float(np.mean([self.recalls[e].mean() for e in ("vsd", "mssd", "mspd")]))
         out["bop19_average_time_per_image"] = self.time_per_image
         out["recalls"] = {name: [float(x) for x in r] for name, r in self.recalls.items()}
-        out["thresholds"] = {name: list(ERRORS[name].thresholds) for name in self.recalls}
+        out["thresholds"] = {name: [[tau, th] for tau in VSD_TAUS for th in ERRORS[name].thresholds] if name == "vsd"
+                             else list(ERRORS[name].thresholds) for name in self.recalls}
         objects = sorted({o for per in self.object_recalls.values() for o in per})
         out["objects"] = {str(o): {f"bop19_average_recall_{name}": float(per[o].mean())
                                    for name, per in self.object_recalls.items()} for o in objects}
@@ -105,9 +108,11 @@ def _valid(truth: ImageTruth, wanted: dict[int, int], visib_gt_min: float) -> ND
 
 def _pairs(estimates: Estimates, dataset: EvalDataset, top: dict[tuple[int, int, int], list[int]],
            visib_gt_min: float) -> tuple[Pairs, NDArray[np.float64], dict[tuple[int, int], int]]:
-    """The pairs to score, each pair's camera, and the valid ground truths per (scene, object)."""
+    """The pairs to score, each pair's camera (and, in ``pairs.errors["_scale"]``, its depth
+    scale), and the valid ground truths per (scene, object)."""
     rows: list[tuple[int, int, int, int, int, bool]] = []
     cameras: list[NDArray[np.float64]] = []
+    scales: list[float] = []
     truths: dict[tuple[int, int, int], tuple[NDArray[np.float64], NDArray[np.float64]]] = {}
     valid_count: dict[tuple[int, int], int] = {}
     by_image: dict[tuple[int, int], dict[int, int]] = {}
@@ -129,20 +134,23 @@ def _pairs(estimates: Estimates, dataset: EvalDataset, top: dict[tuple[int, int,
                 for est in top.get((scene, image, obj), []):
                     rows.append((est, scene, image, g, obj, bool(valid[g])))
                     cameras.append(truth.camera)
+                    scales.append(truth.depth_scale)
     table = np.array([r[:5] for r in rows], dtype=np.int64).reshape(-1, 5)
     pairs = Pairs(table[:, 0], table[:, 1], table[:, 2], table[:, 3], table[:, 4],
                   np.array([r[5] for r in rows], dtype=bool))
     pairs.errors["_gt_r"] = np.array([truths[(r[1], r[2], r[3])][0] for r in rows]).reshape(-1, 3, 3)
     pairs.errors["_gt_t"] = np.array([truths[(r[1], r[2], r[3])][1] for r in rows]).reshape(-1, 3)
+    pairs.errors["_scale"] = np.array(scales, dtype=np.float64)
     return pairs, np.array(cameras).reshape(-1, 3, 3), valid_count
 
 
 def _errors(pairs: Pairs, cameras: NDArray[np.float64], estimates: Estimates, dataset: EvalDataset,
-            kinds: list[str], symmetries: Callable[[int], Symmetries]) -> None:
-    """Each error of every pair, per object in batches of at most :data:`CHUNK` point pairs."""
-    r_gt, t_gt = pairs.errors.pop("_gt_r"), pairs.errors.pop("_gt_t")
+            kinds: list[str], symmetries: Callable[[int], Symmetries], vsd_delta: float) -> None:
+    """Each error of every pair, per object in batches of at most :data:`CHUNK` point pairs
+    (VSD: per pair, each test image read once)."""
+    r_gt, t_gt, scale = pairs.errors.pop("_gt_r"), pairs.errors.pop("_gt_t"), pairs.errors.pop("_scale")
     for name in kinds:
-        pairs.errors[name] = np.zeros(len(pairs.estimate))
+        pairs.errors[name] = np.zeros((len(pairs.estimate), len(VSD_TAUS)) if name == "vsd" else len(pairs.estimate))
     for obj in np.unique(pairs.obj_id).tolist():
         rows = np.flatnonzero(pairs.obj_id == obj)
         pts, sym = dataset.points(obj), symmetries(obj)
@@ -155,13 +163,37 @@ def _errors(pairs: Pairs, cameras: NDArray[np.float64], estimates: Estimates, da
                 pairs.errors["mssd"][r] = mssd(*args, pts, sym) / dataset.diameter(obj)
             if "mspd" in kinds:
                 pairs.errors["mspd"][r] = mspd(*args, cameras[r], pts, sym) * 640.0 / dataset.image_width
+    if "vsd" in kinds:
+        _vsd_errors(pairs, cameras, estimates, dataset, r_gt, t_gt, scale, vsd_delta)
 
 
-def _match(pairs: Pairs, name: str, thresholds: tuple[float, ...], estimates: Estimates
+def _vsd_errors(pairs: Pairs, cameras: NDArray[np.float64], estimates: Estimates, dataset: EvalDataset,
+                r_gt: NDArray[np.float64], t_gt: NDArray[np.float64], scale: NDArray[np.float64],
+                delta: float) -> None:
+    renderer = Renderer(dataset.model_paths)  # models_eval's, as bop_toolkit renders
+    taus = np.asarray(VSD_TAUS)
+    image: tuple[int, int] | None = None
+    test = np.zeros((0, 0))
+    for k in np.lexsort((pairs.im_id, pairs.scene_id)).tolist():
+        key = (int(pairs.scene_id[k]), int(pairs.im_id[k]))
+        if key != image:
+            image = key
+            test = distances_of_depth(read_depth(dataset.depth_path(*key), float(scale[k])), cameras[k])
+        obj, e = int(pairs.obj_id[k]), int(pairs.estimate[k])
+        est_pose = (estimates.rotation[e], estimates.translation[e])
+        boxes = [renderer.box(obj, *pose, cameras[k], test.shape) for pose in (est_pose, (r_gt[k], t_gt[k]))]
+        box = (min(b[0] for b in boxes), min(b[1] for b in boxes), max(b[2] for b in boxes), max(b[3] for b in boxes))
+        est = renderer.distances(obj, *est_pose, cameras[k], box)
+        gt = renderer.distances(obj, r_gt[k], t_gt[k], cameras[k], box)
+        pairs.errors["vsd"][k] = vsd(test[box[1]:box[3], box[0]:box[2]], est, gt, delta, taus,
+                                     dataset.diameter(obj))
+
+
+def _match(pairs: Pairs, error: NDArray[np.float64], thresholds: tuple[float, ...], estimates: Estimates
            ) -> NDArray[np.bool_]:
-    """``(T, P)``: which pairs are matches at each threshold (greedy, see the module's text)."""
+    """``(T, P)``: which pairs are matches at each threshold by ``error`` (P,) (greedy, see the
+    module's text)."""
     matched = np.zeros((len(thresholds), len(pairs.estimate)), dtype=bool)
-    error = pairs.errors[name]
     # One group per (scene, image, object): its pairs ordered by the estimate's rank, then gt.
     score = estimates.score[pairs.estimate]
     order = np.lexsort((pairs.gt_id, pairs.estimate, -score, pairs.obj_id, pairs.im_id, pairs.scene_id))
@@ -191,21 +223,24 @@ def _match(pairs: Pairs, name: str, thresholds: tuple[float, ...], estimates: Es
 
 
 def score(estimates: Estimates, dataset: EvalDataset, kinds: list[str], symmetries: Callable[[int], Symmetries],
-          visib_gt_min: float = VISIB_GT_MIN, time_per_image: float = -1.0) -> Scores:
+          visib_gt_min: float = VISIB_GT_MIN, time_per_image: float = -1.0, vsd_delta: float = VSD_DELTA) -> Scores:
     """BOP19's recalls of ``estimates`` on ``dataset`` for the errors ``kinds``."""
     top = _top_estimates(estimates, dataset.targets)
     pairs, cameras, valid_count = _pairs(estimates, dataset, top, visib_gt_min)
-    _errors(pairs, cameras, estimates, dataset, kinds, symmetries)
+    _errors(pairs, cameras, estimates, dataset, kinds, symmetries, vsd_delta)
     targets = sum(valid_count.values())
     objects = sorted({o for _, o in valid_count})
     per_object_targets = {o: sum(n for (_, obj), n in valid_count.items() if obj == o) for o in objects}
     recalls, object_recalls = {}, {}
     for name in kinds:
         thresholds = ERRORS[name].thresholds
-        matched = _match(pairs, name, thresholds, estimates) & pairs.valid[None, :]
-        recalls[name] = matched.sum(axis=1) / targets if targets else np.zeros(len(thresholds))
+        errors = pairs.errors[name]
+        columns = errors.T if name == "vsd" else errors[None, :]  # VSD: one error per tolerance
+        matched = np.concatenate([_match(pairs, column, thresholds, estimates) for column in columns])
+        matched &= pairs.valid[None, :]
+        recalls[name] = matched.sum(axis=1) / targets if targets else np.zeros(len(matched))
         object_recalls[name] = {
             o: (matched[:, pairs.obj_id == o].sum(axis=1) / per_object_targets[o] if per_object_targets[o]
-                else np.zeros(len(thresholds))) for o in objects}
+                else np.zeros(len(matched))) for o in objects}
     return Scores(estimates.name, recalls, object_recalls, targets, len(estimates),
                   sum(len(v) for v in top.values()), time_per_image, pairs)

@@ -7,13 +7,17 @@ import json
 from pathlib import Path
 
 import numpy as np
+import open3d as o3d
+from PIL import Image
 from scipy.spatial.transform import Rotation
 
 from pimech.metrics import Symmetries, mspd, mssd
 from tests.support import shapes
 from tests.support.formats import write_mesh
 
-WIDTH = 640
+WIDTH, HEIGHT = 640, 480
+#: Depth PNGs hold tenths of a millimetre, as BOP's do for some datasets.
+DEPTH_SCALE = 0.1
 K = [[572.4, 0.0, 325.3], [0.0, 573.6, 242.0], [0.0, 0.0, 1.0]]
 
 
@@ -46,8 +50,25 @@ def models() -> dict[int, tuple[np.ndarray, np.ndarray, dict]]:
     return out
 
 
+def write_depth(path: Path, placed: list) -> None:
+    """The depth image (z, in DEPTH_SCALE units) of every model placed in the image, occluding
+    each other: one ray per pixel centre of the one scene they make in the camera frame."""
+    scene = o3d.t.geometry.RaycastingScene()
+    for v, f, r, t in placed:
+        scene.add_triangles(o3d.core.Tensor((v @ r.T + t).astype(np.float32)), o3d.core.Tensor(f.astype(np.uint32)))
+    k = np.array(K)
+    u, v = np.meshgrid(np.arange(WIDTH, dtype=np.float64), np.arange(HEIGHT, dtype=np.float64))
+    rays = np.stack([(u - k[0, 2]) / k[0, 0], (v - k[1, 2]) / k[1, 1], np.ones_like(u)], -1)
+    rays /= np.linalg.norm(rays, axis=2, keepdims=True)
+    cast = np.concatenate([np.zeros_like(rays), rays], axis=2).reshape(-1, 6).astype(np.float32)
+    hit = scene.cast_rays(o3d.core.Tensor(cast))["t_hit"].numpy().reshape(HEIGHT, WIDTH)
+    z = np.where(np.isfinite(hit), hit * rays[..., 2], 0.0)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    Image.fromarray(np.round(z / DEPTH_SCALE).astype(np.uint16)).save(path)
+
+
 def write_eval_dataset(root: Path, scenes: int = 2, images: int = 5, seed: int = 0,
-                       targets: bool = True) -> dict:
+                       targets: bool = True, depth: bool = True) -> dict:
     """The dataset; returns its ground truths {(scene, image): [(obj, R, t, visib)]}."""
     rng = np.random.default_rng(seed)
     found = models()
@@ -71,9 +92,12 @@ def write_eval_dataset(root: Path, scenes: int = 2, images: int = 5, seed: int =
                 recs.append({"cam_R_m2c": r.reshape(-1).tolist(), "cam_t_m2c": t.tolist(), "obj_id": obj})
                 vis.append({"visib_fract": visib, "px_count_visib": 100})
             gt[str(i)], info[str(i)] = recs, vis
-            cam[str(i)] = {"cam_K": np.array(K).reshape(-1).tolist(), "depth_scale": 1.0}
+            cam[str(i)] = {"cam_K": np.array(K).reshape(-1).tolist(), "depth_scale": DEPTH_SCALE}
             truths[(s, i)] = [(o, np.array(r["cam_R_m2c"]).reshape(3, 3), np.array(r["cam_t_m2c"]), v["visib_fract"])
                               for o, r, v in zip(objs, recs, vis, strict=True)]
+            if depth:
+                write_depth(folder / "depth" / f"{i:06d}.png", [(found[o][0], found[o][1], r, t)
+                                                                for o, r, t, _ in truths[(s, i)]])
             for obj in sorted(set(objs)):
                 target_rows.append({"im_id": i, "inst_count": objs.count(obj), "obj_id": obj, "scene_id": s})
         for name, doc in (("scene_gt.json", gt), ("scene_gt_info.json", info), ("scene_camera.json", cam)):
