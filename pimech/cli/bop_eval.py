@@ -24,7 +24,8 @@ def run(args: argparse.Namespace) -> None:
             refuse_inside(Path(output), [Path(dataset)])
     errors = [e.strip() for e in args.errors.split(",") if e.strip()]
     scores = evaluate(results, dataset, split=args.split, errors=errors, symmetries=args.symmetries,
-                      discretize=args.discretize, visib_gt_min=args.visib_gt_min, vsd_delta=args.vsd_delta)
+                      discretize=args.discretize, visib_gt_min=args.visib_gt_min, vsd_delta=args.vsd_delta,
+                      progress=True)
     if args.errors_table:
         _write_table(scores, args.errors_table)
     write_json(scores_document(scores), args.out)

@@ -61,7 +61,8 @@ def symmetry_source(dataset: EvalDataset, source: str, discretize: float | None)
 
 def evaluate(results: str | Path | Sequence[str | Path], dataset: str | Path | EvalDataset, *, split: str = "test",
              errors: Sequence[str] = tuple(ERRORS), symmetries: str = "models_info", discretize: float | None = None,
-             visib_gt_min: float = VISIB_GT_MIN, vsd_delta: float = VSD_DELTA) -> list[Scores]:
+             visib_gt_min: float = VISIB_GT_MIN, vsd_delta: float = VSD_DELTA, progress: bool = False
+             ) -> list[Scores]:
     """BOP19 scores of each results file on ``dataset`` (each file on its own, as bop_toolkit
     scores them); ``scores.to_dict()`` has the toolkit's names, ``scores.pairs`` every
     (estimate, ground truth) pair's errors."""
@@ -77,7 +78,8 @@ def evaluate(results: str | Path | Sequence[str | Path], dataset: str | Path | E
     out = []
     for path in files:
         estimates = read_results(path)
-        out.append(score(estimates, data, list(errors), of, visib_gt_min, time_per_image(estimates), vsd_delta))
+        out.append(score(estimates, data, list(errors), of, visib_gt_min, time_per_image(estimates), vsd_delta,
+                         progress))
     return out
 
 

@@ -24,6 +24,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from ..datasets.collection import progress_bar
 from ..error_table import ERRORS, VISIB_GT_MIN, VSD_DELTA, VSD_TAUS
 from ..errors import PoseError
 from ..metrics import CHUNK, Symmetries, mspd, mssd
@@ -145,9 +146,9 @@ def _pairs(estimates: Estimates, dataset: EvalDataset, top: dict[tuple[int, int,
 
 
 def _errors(pairs: Pairs, cameras: NDArray[np.float64], estimates: Estimates, dataset: EvalDataset,
-            kinds: list[str], symmetries: Callable[[int], Symmetries], vsd_delta: float) -> None:
+            kinds: list[str], symmetries: Callable[[int], Symmetries], vsd_delta: float, bar: Any) -> None:
     """Each error of every pair, per object in batches of at most :data:`CHUNK` point pairs
-    (VSD: per pair, each test image read once)."""
+    (VSD: per pair, each test image read once); ``bar`` counts pairs done, per error."""
     r_gt, t_gt, scale = pairs.errors.pop("_gt_r"), pairs.errors.pop("_gt_t"), pairs.errors.pop("_scale")
     for name in kinds:
         pairs.errors[name] = np.zeros((len(pairs.estimate), len(VSD_TAUS)) if name == "vsd" else len(pairs.estimate))
@@ -163,13 +164,15 @@ def _errors(pairs: Pairs, cameras: NDArray[np.float64], estimates: Estimates, da
                 pairs.errors["mssd"][r] = mssd(*args, pts, sym) / dataset.diameter(obj)
             if "mspd" in kinds:
                 pairs.errors["mspd"][r] = mspd(*args, cameras[r], pts, sym) * 640.0 / dataset.image_width
+            if bar is not None:
+                bar.update(len(r) * len({"mssd", "mspd"} & set(kinds)))
     if "vsd" in kinds:
-        _vsd_errors(pairs, cameras, estimates, dataset, r_gt, t_gt, scale, vsd_delta)
+        _vsd_errors(pairs, cameras, estimates, dataset, r_gt, t_gt, scale, vsd_delta, bar)
 
 
 def _vsd_errors(pairs: Pairs, cameras: NDArray[np.float64], estimates: Estimates, dataset: EvalDataset,
                 r_gt: NDArray[np.float64], t_gt: NDArray[np.float64], scale: NDArray[np.float64],
-                delta: float) -> None:
+                delta: float, bar: Any) -> None:
     renderer = Renderer(dataset.model_paths)  # models_eval's, as bop_toolkit renders
     taus = np.asarray(VSD_TAUS)
     image: tuple[int, int] | None = None
@@ -187,6 +190,8 @@ def _vsd_errors(pairs: Pairs, cameras: NDArray[np.float64], estimates: Estimates
         gt = renderer.distances(obj, r_gt[k], t_gt[k], cameras[k], box)
         pairs.errors["vsd"][k] = vsd(test[box[1]:box[3], box[0]:box[2]], est, gt, delta, taus,
                                      dataset.diameter(obj))
+        if bar is not None:
+            bar.update(1)
 
 
 def _match(pairs: Pairs, error: NDArray[np.float64], thresholds: tuple[float, ...], estimates: Estimates
@@ -223,11 +228,18 @@ def _match(pairs: Pairs, error: NDArray[np.float64], thresholds: tuple[float, ..
 
 
 def score(estimates: Estimates, dataset: EvalDataset, kinds: list[str], symmetries: Callable[[int], Symmetries],
-          visib_gt_min: float = VISIB_GT_MIN, time_per_image: float = -1.0, vsd_delta: float = VSD_DELTA) -> Scores:
-    """BOP19's recalls of ``estimates`` on ``dataset`` for the errors ``kinds``."""
+          visib_gt_min: float = VISIB_GT_MIN, time_per_image: float = -1.0, vsd_delta: float = VSD_DELTA,
+          progress: bool = False) -> Scores:
+    """BOP19's recalls of ``estimates`` on ``dataset`` for the errors ``kinds`` (``progress``: a bar
+    of the pairs' errors on a terminal)."""
     top = _top_estimates(estimates, dataset.targets)
     pairs, cameras, valid_count = _pairs(estimates, dataset, top, visib_gt_min)
-    _errors(pairs, cameras, estimates, dataset, kinds, symmetries, vsd_delta)
+    bar = progress_bar(len(pairs.estimate) * len(kinds), "error") if progress else None
+    try:
+        _errors(pairs, cameras, estimates, dataset, kinds, symmetries, vsd_delta, bar)
+    finally:
+        if bar is not None:
+            bar.close()
     targets = sum(valid_count.values())
     objects = sorted({o for _, o in valid_count})
     per_object_targets = {o: sum(n for (_, obj), n in valid_count.items() if obj == o) for o in objects}
