@@ -33,5 +33,6 @@ VSD_TAUS = tuple(round(0.05 * k, 2) for k in range(1, 11))
 VSD_DELTA = 15.0
 #: A valid ground truth is at least this visible (BOP19's visib_gt_min).
 VISIB_GT_MIN = 0.1
-#: Where the symmetries of the errors come from by name (else: a models_info.json-like file).
-SYMMETRY_SOURCES = ("models_info",)
+#: Where the symmetries of the errors come from by name: the dataset's models_info.json, or
+#: pimech's analysis of each model (cached); else a models_info.json-like file.
+SYMMETRY_SOURCES = ("models_info", "detected")

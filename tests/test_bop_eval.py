@@ -256,3 +256,15 @@ def test_vsd_counts_the_pixels_as_bop_toolkit_defines_them():
     assert occluded.tolist() == [1.0]  # hidden behind something nearer in both poses: nothing visible
     missing = vsd(np.array([[0.0]]), np.array([[5.0]]), np.array([[5.0]]), 1.0, np.array([0.5]), 1.0)
     assert missing.tolist() == [0.0]  # no measurement there: visible, and the same
+
+
+def test_detected_symmetries_score_symmetric_estimates_as_the_published_ones(dataset, tmp_path):
+    """pimech's own analysis of the models (a box D2, a cylinder D_inf, a polytope C1) gives the
+    groups the dataset's file lists: estimates moved by those symmetries still score 1."""
+    root, truths = dataset
+    rows = moved(perfect(truths), symmetry_motion)
+    result = scored(tmp_path, root, rows, symmetries="detected", errors=GEOMETRIC)
+    for name in GEOMETRIC:
+        assert (result.recalls[name] == 1.0).all(), (name, result.recalls[name])
+    with pytest.raises(OptionError):
+        scored(tmp_path, root, rows, symmetries="neither-a-source-nor-a-file", errors=["mssd"])

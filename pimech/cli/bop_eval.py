@@ -12,7 +12,7 @@ from ..datasets.outputs import refuse_inside
 from ..error_table import VSD_TAUS
 from ..errors import OptionError
 from ..evaluation import Scores, evaluate, scores_document
-from .common import write_json
+from .common import cache_of, write_json
 
 
 def run(args: argparse.Namespace) -> None:
@@ -25,7 +25,7 @@ def run(args: argparse.Namespace) -> None:
     errors = [e.strip() for e in args.errors.split(",") if e.strip()]
     scores = evaluate(results, dataset, split=args.split, errors=errors, symmetries=args.symmetries,
                       discretize=args.discretize, visib_gt_min=args.visib_gt_min, vsd_delta=args.vsd_delta,
-                      progress=True)
+                      progress=True, cache=cache_of(args) if args.symmetries == "detected" else None)
     if args.errors_table:
         _write_table(scores, args.errors_table)
     write_json(scores_document(scores), args.out)

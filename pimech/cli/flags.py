@@ -180,7 +180,8 @@ def add_eval(bsub: Any) -> None:
     e.add_argument("--errors", default=",".join(ERRORS), metavar="NAMES",
                    help=f"comma-separated errors to score: {', '.join(ERRORS)} (default: all)")
     e.add_argument("--symmetries", default=SYMMETRY_SOURCES[0], metavar="SOURCE",
-                   help=f"{' or '.join(SYMMETRY_SOURCES)} (the dataset's), or a models_info.json-like FILE")
+                   help="models_info (the dataset's), detected (pimech's analysis of each model, cached), "
+                        "or a models_info.json-like FILE")
     e.add_argument("--discretize", type=float, default=None, metavar="STEP",
                    help="sample continuous symmetries as bop_toolkit does (its max_sym_disc_step, e.g. 0.01) "
                         "instead of minimising over the angle exactly")
@@ -191,6 +192,7 @@ def add_eval(bsub: Any) -> None:
                    help=f"VSD's tolerance of the visibility test (default: {VSD_DELTA:g} mm; BOP uses 5 for ITODD)")
     e.add_argument("--errors-table", metavar="ERRORS.parquet",
                    help="write every (estimate, ground truth) pair's errors as Parquet")
+    add_cache_flag(e)
 
 
 def add_review(sub: Any, name: str, text: str) -> None:

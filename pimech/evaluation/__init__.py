@@ -14,6 +14,7 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
+from ..analysis import analyze
 from ..error_table import ERRORS, SYMMETRY_SOURCES, VISIB_GT_MIN, VSD_DELTA
 from ..errors import OptionError
 from ..metrics import Symmetries
@@ -34,35 +35,43 @@ __all__ = [
 ]
 
 
-def symmetry_source(dataset: EvalDataset, source: str, discretize: float | None) -> Callable[[int], Symmetries]:
+def symmetry_source(dataset: EvalDataset, source: str, discretize: float | None, cache: Any = None
+                    ) -> Callable[[int], Symmetries]:
     """Per object id, its symmetries: from the dataset's ``models_info.json``
-    (``"models_info"``) or from a file of entries in that format."""
-    if source == "models_info":
-        entries = dataset.models_info
-        where = str(dataset.models_dir / "models_info.json")
-    else:
-        path = Path(source)
-        if not path.is_file():
-            raise OptionError("symmetries", f"{source} is neither {' nor '.join(SYMMETRY_SOURCES)} nor a file")
-        entries, where = read_id_map(path, "object"), str(path)
+    (``"models_info"``), from pimech's analysis of its model (``"detected"``, through
+    ``cache``), or from a file of entries in that format."""
     if discretize is not None and not 0 < discretize < 1:
         raise OptionError("discretize", f"must be a fraction of the diameter in (0, 1), not {discretize:g}")
-    cache: dict[int, Symmetries] = {}
+    if source == "detected":
+        def entry_of(obj: int) -> Any:
+            return analyze(dataset.analysis_path(obj), cache=cache).bop_symmetries()
+        where = "pimech's analysis"
+    else:
+        if source == "models_info":
+            entries, where = dataset.models_info, str(dataset.models_dir / "models_info.json")
+        elif Path(source).is_file():
+            entries, where = read_id_map(Path(source), "object"), source
+        else:
+            raise OptionError("symmetries", f"{source} is neither {' nor '.join(SYMMETRY_SOURCES)} nor a file")
+
+        def entry_of(obj: int) -> Any:
+            return entries.get(obj, {})
+    found: dict[int, Symmetries] = {}
 
     def of(obj: int) -> Symmetries:
-        if obj not in cache:
-            entry = entries.get(obj, {})
+        if obj not in found:
+            entry = entry_of(obj)
             GivenSymmetries.from_entry(entry, f"{where}: object {obj}")  # validated, named
-            cache[obj] = Symmetries.discretized(entry, discretize) if discretize else Symmetries.from_bop(entry)
-        return cache[obj]
+            found[obj] = Symmetries.discretized(entry, discretize) if discretize else Symmetries.from_bop(entry)
+        return found[obj]
 
     return of
 
 
 def evaluate(results: str | Path | Sequence[str | Path], dataset: str | Path | EvalDataset, *, split: str = "test",
              errors: Sequence[str] = tuple(ERRORS), symmetries: str = "models_info", discretize: float | None = None,
-             visib_gt_min: float = VISIB_GT_MIN, vsd_delta: float = VSD_DELTA, progress: bool = False
-             ) -> list[Scores]:
+             visib_gt_min: float = VISIB_GT_MIN, vsd_delta: float = VSD_DELTA, progress: bool = False,
+             cache: Any = None) -> list[Scores]:
     """BOP19 scores of each results file on ``dataset`` (each file on its own, as bop_toolkit
     scores them); ``scores.to_dict()`` has the toolkit's names, ``scores.pairs`` every
     (estimate, ground truth) pair's errors."""
@@ -73,7 +82,7 @@ def evaluate(results: str | Path | Sequence[str | Path], dataset: str | Path | E
         raise OptionError("errors", f"{unknown[0] if unknown else 'nothing'} is not an error pimech scores "
                                     f"({', '.join(ERRORS)})")
     data = dataset if isinstance(dataset, EvalDataset) else EvalDataset(dataset, split)
-    of = symmetry_source(data, symmetries, discretize)
+    of = symmetry_source(data, symmetries, discretize, cache)
     files = [results] if isinstance(results, str | Path) else list(results)
     out = []
     for path in files:

@@ -126,6 +126,15 @@ class EvalDataset:
     def model_paths(self) -> dict[int, Path]:
         return dict(model_files(self.models_dir))
 
+    def analysis_path(self, obj_id: int) -> Path:
+        """The model that ``--symmetries detected`` analyses: the full one of ``models/`` (the
+        evaluation models share its frame)."""
+        full = self.root / "models"
+        paths = dict(model_files(full)) if full.is_dir() else self.model_paths
+        if obj_id not in paths:
+            raise PoseError(str(full), f"holds no model of object {obj_id}")
+        return paths[obj_id]
+
     def points(self, obj_id: int) -> NDArray[np.float64]:
         """The model's vertices, as bop_toolkit's ``load_ply`` reads them (no clean-up)."""
         if obj_id not in self._points:
