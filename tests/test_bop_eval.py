@@ -268,3 +268,13 @@ def test_detected_symmetries_score_symmetric_estimates_as_the_published_ones(dat
         assert (result.recalls[name] == 1.0).all(), (name, result.recalls[name])
     with pytest.raises(OptionError):
         scored(tmp_path, root, rows, symmetries="neither-a-source-nor-a-file", errors=["mssd"])
+
+
+def test_a_results_file_without_estimates_scores_zero_without_a_warning(dataset, tmp_path, recwarn):
+    root, _ = dataset
+    path = tmp_path / "none_ds-test.csv"
+    path.write_text("scene_id,im_id,obj_id,score,R,t,time\n")
+    (result,) = evaluate(path, root, errors=["mssd"])
+    assert result.estimates == 0 and result.targets > 0 and (result.recalls["mssd"] == 0).all()
+    assert result.time_per_image == -1.0
+    assert not [w for w in recwarn if not issubclass(w.category, DeprecationWarning)]

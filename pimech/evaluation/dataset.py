@@ -23,7 +23,7 @@ from numpy.typing import NDArray
 from ..bop import model_files
 from ..errors import PimechError, PoseError
 from ..files import read_regular
-from ..io import LOADERS, Assets
+from ..io import LOADERS, MAX_FILE_BYTES, Assets
 
 #: A dataset file is read whole.
 MAX_JSON_BYTES = 1 << 30
@@ -141,7 +141,7 @@ class EvalDataset:
             path = self.model_paths.get(obj_id)
             if path is None:
                 raise PoseError(str(self.models_dir), f"holds no model of object {obj_id}")
-            data = read_regular(path, 2 << 30, str(path))
+            data = read_regular(path, MAX_FILE_BYTES, str(path), error=PoseError)
             reader = LOADERS[path.suffix.lower().lstrip(".")].read
             self._points[obj_id] = np.asarray(reader(data, str(path), Assets()).vertices, dtype=np.float64)
         return self._points[obj_id]

@@ -64,6 +64,8 @@ def read_results(path: str | Path) -> Estimates:
 def _parse(lines: list[str], where: str, offset: int) -> NDArray[np.float64]:
     """``(N, 17)`` numbers of the lines (blank ones skipped)."""
     body = "\n".join(lines).replace(",", " ")
+    if not body.strip():  # no estimate (numpy would warn of an empty input)
+        return np.zeros((0, _COLUMNS))
     try:
         table = np.loadtxt(io.StringIO(body), dtype=np.float64, ndmin=2)
     except ValueError:

@@ -87,7 +87,7 @@ def _top_estimates(estimates: Estimates, targets: NDArray[np.int64]) -> dict[tup
                         estimates.scene_id))
     keys = np.stack([estimates.scene_id, estimates.im_id, estimates.obj_id], axis=1)[order]
     starts = np.flatnonzero(np.r_[True, (keys[1:] != keys[:-1]).any(axis=1)]) if len(order) else np.zeros(0, int)
-    ends = np.r_[starts[1:], len(order)]
+    ends = np.r_[starts[1:], len(order)][:len(starts)]
     groups = {tuple(int(x) for x in keys[s]): order[s:e] for s, e in zip(starts, ends, strict=True)}
     wanted = {(int(s), int(i), int(o)): int(n) for s, i, o, n in targets}
     return {key: groups[key][:n].tolist() for key, n in wanted.items() if key in groups}
@@ -205,7 +205,7 @@ def _match(pairs: Pairs, error: NDArray[np.float64], thresholds: tuple[float, ..
     keys = np.stack([pairs.scene_id, pairs.im_id, pairs.obj_id], axis=1)[order]
     starts = np.flatnonzero(np.r_[True, (keys[1:] != keys[:-1]).any(axis=1)]) if len(order) else \
         np.zeros(0, dtype=np.int64)
-    ends = np.r_[starts[1:], len(order)]
+    ends = np.r_[starts[1:], len(order)][:len(starts)]
     for s, e in zip(starts.tolist(), ends.tolist(), strict=True):
         group = order[s:e]
         est, gt, ok, err = pairs.estimate[group], pairs.gt_id[group], pairs.valid[group], error[group]

@@ -25,7 +25,8 @@ from PIL import Image
 
 from .._open3d import load_open3d
 from ..errors import PoseError
-from ..io import LOADERS, Assets
+from ..files import read_regular
+from ..io import LOADERS, MAX_FILE_BYTES, Assets
 
 #: A depth image is refused past this many pixels (a 16k x 16k image is 512 MB as uint16).
 MAX_DEPTH_PIXELS = 1 << 28
@@ -70,7 +71,8 @@ class Renderer:
             path = self._paths.get(obj)
             if path is None:
                 raise PoseError(str(obj), "has no model to render for VSD")
-            raw = LOADERS[path.suffix.lower().lstrip(".")].read(path.read_bytes(), str(path), Assets())
+            data = read_regular(path, MAX_FILE_BYTES, str(path), error=PoseError)
+            raw = LOADERS[path.suffix.lower().lstrip(".")].read(data, str(path), Assets())
             if raw.faces is None:
                 raise PoseError(str(path), "is a point cloud: VSD renders meshes")
             scene = self._o3d.t.geometry.RaycastingScene()
