@@ -36,8 +36,9 @@ from .vsd import Renderer, distances_of_depth, read_depth, vsd
 @dataclass
 class Pairs:
     """Every (estimate, ground truth) pair that is scored, one row each: the estimate's row in
-    the results file, the ground truth's scene, image and index, its object and validity, and
-    each error (normalised)."""
+    the results file, the ground truth's scene, image and index, its object and validity, its
+    pose (``gt_rotation`` (P, 3, 3), ``gt_translation`` (P, 3)), the image's camera (P, 3, 3) and
+    depth scale, and each error (normalised)."""
 
     estimate: NDArray[np.int64]
     scene_id: NDArray[np.int64]
@@ -45,6 +46,10 @@ class Pairs:
     gt_id: NDArray[np.int64]
     obj_id: NDArray[np.int64]
     valid: NDArray[np.bool_]
+    gt_rotation: NDArray[np.float64]
+    gt_translation: NDArray[np.float64]
+    camera: NDArray[np.float64]
+    depth_scale: NDArray[np.float64]
     errors: dict[str, NDArray[np.float64]] = field(default_factory=dict)
 
 
@@ -80,15 +85,21 @@ class Scores:
         return out
 
 
+def _runs(keys: NDArray[np.int64]) -> list[tuple[int, int]]:
+    """``(start, end)`` of each run of equal rows of sorted ``keys`` (N, k)."""
+    if not len(keys):
+        return []
+    starts = np.flatnonzero(np.r_[True, (keys[1:] != keys[:-1]).any(axis=1)])
+    return list(zip(starts.tolist(), np.r_[starts[1:], len(keys)].tolist(), strict=True))
+
+
 def _top_estimates(estimates: Estimates, targets: NDArray[np.int64]) -> dict[tuple[int, int, int], list[int]]:
     """Per target (scene, image, object): the rows of its ``inst_count`` best estimates, by
     decreasing score, ties in file order (Python's stable sort, as the toolkit's)."""
     order = np.lexsort((np.arange(len(estimates)), -estimates.score, estimates.obj_id, estimates.im_id,
                         estimates.scene_id))
     keys = np.stack([estimates.scene_id, estimates.im_id, estimates.obj_id], axis=1)[order]
-    starts = np.flatnonzero(np.r_[True, (keys[1:] != keys[:-1]).any(axis=1)]) if len(order) else np.zeros(0, int)
-    ends = np.r_[starts[1:], len(order)][:len(starts)]
-    groups = {tuple(int(x) for x in keys[s]): order[s:e] for s, e in zip(starts, ends, strict=True)}
+    groups = {tuple(int(x) for x in keys[s]): order[s:e] for s, e in _runs(keys)}
     wanted = {(int(s), int(i), int(o)): int(n) for s, i, o, n in targets}
     return {key: groups[key][:n].tolist() for key, n in wanted.items() if key in groups}
 
@@ -108,13 +119,10 @@ def _valid(truth: ImageTruth, wanted: dict[int, int], visib_gt_min: float) -> ND
 
 
 def _pairs(estimates: Estimates, dataset: EvalDataset, top: dict[tuple[int, int, int], list[int]],
-           visib_gt_min: float) -> tuple[Pairs, NDArray[np.float64], dict[tuple[int, int], int]]:
-    """The pairs to score, each pair's camera (and, in ``pairs.errors["_scale"]``, its depth
-    scale), and the valid ground truths per (scene, object)."""
+           visib_gt_min: float) -> tuple[Pairs, dict[tuple[int, int], int]]:
+    """The pairs to score, and the valid ground truths per (scene, object)."""
     rows: list[tuple[int, int, int, int, int, bool]] = []
-    cameras: list[NDArray[np.float64]] = []
-    scales: list[float] = []
-    truths: dict[tuple[int, int, int], tuple[NDArray[np.float64], NDArray[np.float64]]] = {}
+    poses: list[tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64], float]] = []
     valid_count: dict[tuple[int, int], int] = {}
     by_image: dict[tuple[int, int], dict[int, int]] = {}
     for s, i, o, n in dataset.targets.tolist():
@@ -131,25 +139,21 @@ def _pairs(estimates: Estimates, dataset: EvalDataset, top: dict[tuple[int, int,
             valid = _valid(truth, wanted, visib_gt_min)
             for g, obj in enumerate(truth.obj_id.tolist()):
                 valid_count[(scene, obj)] = valid_count.get((scene, obj), 0) + int(valid[g])
-                truths[(scene, image, g)] = (truth.rotation[g], truth.translation[g])
                 for est in top.get((scene, image, obj), []):
                     rows.append((est, scene, image, g, obj, bool(valid[g])))
-                    cameras.append(truth.camera)
-                    scales.append(truth.depth_scale)
+                    poses.append((truth.rotation[g], truth.translation[g], truth.camera, truth.depth_scale))
     table = np.array([r[:5] for r in rows], dtype=np.int64).reshape(-1, 5)
     pairs = Pairs(table[:, 0], table[:, 1], table[:, 2], table[:, 3], table[:, 4],
-                  np.array([r[5] for r in rows], dtype=bool))
-    pairs.errors["_gt_r"] = np.array([truths[(r[1], r[2], r[3])][0] for r in rows]).reshape(-1, 3, 3)
-    pairs.errors["_gt_t"] = np.array([truths[(r[1], r[2], r[3])][1] for r in rows]).reshape(-1, 3)
-    pairs.errors["_scale"] = np.array(scales, dtype=np.float64)
-    return pairs, np.array(cameras).reshape(-1, 3, 3), valid_count
+                  np.array([r[5] for r in rows], dtype=bool),
+                  np.array([p[0] for p in poses]).reshape(-1, 3, 3), np.array([p[1] for p in poses]).reshape(-1, 3),
+                  np.array([p[2] for p in poses]).reshape(-1, 3, 3), np.array([p[3] for p in poses], dtype=np.float64))
+    return pairs, valid_count
 
 
-def _errors(pairs: Pairs, cameras: NDArray[np.float64], estimates: Estimates, dataset: EvalDataset,
-            kinds: list[str], symmetries: Callable[[int], Symmetries], vsd_delta: float, bar: Any) -> None:
+def _errors(pairs: Pairs, estimates: Estimates, dataset: EvalDataset, kinds: list[str],
+            symmetries: Callable[[int], Symmetries], vsd_delta: float, bar: Any) -> None:
     """Each error of every pair, per object in batches of at most :data:`CHUNK` point pairs
     (VSD: per pair, each test image read once); ``bar`` counts pairs done, per error."""
-    r_gt, t_gt, scale = pairs.errors.pop("_gt_r"), pairs.errors.pop("_gt_t"), pairs.errors.pop("_scale")
     for name in kinds:
         pairs.errors[name] = np.zeros((len(pairs.estimate), len(VSD_TAUS)) if name == "vsd" else len(pairs.estimate))
     for obj in np.unique(pairs.obj_id).tolist():
@@ -159,20 +163,18 @@ def _errors(pairs: Pairs, cameras: NDArray[np.float64], estimates: Estimates, da
         for start in range(0, len(rows), step):
             r = rows[start:start + step]
             e = pairs.estimate[r]
-            args = (estimates.rotation[e], estimates.translation[e], r_gt[r], t_gt[r])
+            args = (estimates.rotation[e], estimates.translation[e], pairs.gt_rotation[r], pairs.gt_translation[r])
             if "mssd" in kinds:
                 pairs.errors["mssd"][r] = mssd(*args, pts, sym) / dataset.diameter(obj)
             if "mspd" in kinds:
-                pairs.errors["mspd"][r] = mspd(*args, cameras[r], pts, sym) * 640.0 / dataset.image_width
+                pairs.errors["mspd"][r] = mspd(*args, pairs.camera[r], pts, sym) * 640.0 / dataset.image_width
             if bar is not None:
                 bar.update(len(r) * len({"mssd", "mspd"} & set(kinds)))
     if "vsd" in kinds:
-        _vsd_errors(pairs, cameras, estimates, dataset, r_gt, t_gt, scale, vsd_delta, bar)
+        _vsd_errors(pairs, estimates, dataset, vsd_delta, bar)
 
 
-def _vsd_errors(pairs: Pairs, cameras: NDArray[np.float64], estimates: Estimates, dataset: EvalDataset,
-                r_gt: NDArray[np.float64], t_gt: NDArray[np.float64], scale: NDArray[np.float64],
-                delta: float, bar: Any) -> None:
+def _vsd_errors(pairs: Pairs, estimates: Estimates, dataset: EvalDataset, delta: float, bar: Any) -> None:
     renderer = Renderer(dataset.model_paths)  # models_eval's, as bop_toolkit renders
     taus = np.asarray(VSD_TAUS)
     image: tuple[int, int] | None = None
@@ -181,13 +183,15 @@ def _vsd_errors(pairs: Pairs, cameras: NDArray[np.float64], estimates: Estimates
         key = (int(pairs.scene_id[k]), int(pairs.im_id[k]))
         if key != image:
             image = key
-            test = distances_of_depth(read_depth(dataset.depth_path(*key), float(scale[k])), cameras[k])
+            test = distances_of_depth(read_depth(dataset.depth_path(*key), float(pairs.depth_scale[k])),
+                                      pairs.camera[k])
         obj, e = int(pairs.obj_id[k]), int(pairs.estimate[k])
-        est_pose = (estimates.rotation[e], estimates.translation[e])
-        boxes = [renderer.box(obj, *pose, cameras[k], test.shape) for pose in (est_pose, (r_gt[k], t_gt[k]))]
+        est_pose, gt_pose = (estimates.rotation[e], estimates.translation[e]), (pairs.gt_rotation[k],
+                                                                                pairs.gt_translation[k])
+        camera = pairs.camera[k]
+        boxes = [renderer.box(obj, *pose, camera, test.shape) for pose in (est_pose, gt_pose)]
         box = (min(b[0] for b in boxes), min(b[1] for b in boxes), max(b[2] for b in boxes), max(b[3] for b in boxes))
-        est = renderer.distances(obj, *est_pose, cameras[k], box)
-        gt = renderer.distances(obj, r_gt[k], t_gt[k], cameras[k], box)
+        est, gt = (renderer.distances(obj, *pose, camera, box) for pose in (est_pose, gt_pose))
         pairs.errors["vsd"][k] = vsd(test[box[1]:box[3], box[0]:box[2]], est, gt, delta, taus,
                                      dataset.diameter(obj))
         if bar is not None:
@@ -203,10 +207,7 @@ def _match(pairs: Pairs, error: NDArray[np.float64], thresholds: tuple[float, ..
     score = estimates.score[pairs.estimate]
     order = np.lexsort((pairs.gt_id, pairs.estimate, -score, pairs.obj_id, pairs.im_id, pairs.scene_id))
     keys = np.stack([pairs.scene_id, pairs.im_id, pairs.obj_id], axis=1)[order]
-    starts = np.flatnonzero(np.r_[True, (keys[1:] != keys[:-1]).any(axis=1)]) if len(order) else \
-        np.zeros(0, dtype=np.int64)
-    ends = np.r_[starts[1:], len(order)][:len(starts)]
-    for s, e in zip(starts.tolist(), ends.tolist(), strict=True):
+    for s, e in _runs(keys):
         group = order[s:e]
         est, gt, ok, err = pairs.estimate[group], pairs.gt_id[group], pairs.valid[group], error[group]
         for t, th in enumerate(thresholds):
@@ -233,10 +234,10 @@ def score(estimates: Estimates, dataset: EvalDataset, kinds: list[str], symmetri
     """BOP19's recalls of ``estimates`` on ``dataset`` for the errors ``kinds`` (``progress``: a bar
     of the pairs' errors on a terminal)."""
     top = _top_estimates(estimates, dataset.targets)
-    pairs, cameras, valid_count = _pairs(estimates, dataset, top, visib_gt_min)
+    pairs, valid_count = _pairs(estimates, dataset, top, visib_gt_min)
     bar = progress_bar(len(pairs.estimate) * len(kinds), "error") if progress else None
     try:
-        _errors(pairs, cameras, estimates, dataset, kinds, symmetries, vsd_delta, bar)
+        _errors(pairs, estimates, dataset, kinds, symmetries, vsd_delta, bar)
     finally:
         if bar is not None:
             bar.close()
