@@ -154,6 +154,12 @@ def test_sighup_reloads_the_tokens_without_dropping_a_request_in_flight(tmp_path
             headers={"content-type": "model/ply", **bearer(old)})))
         upload.start()
         assert half.wait(60)
+        # Half the body handed to the client is not half the body received: wait until the server
+        # holds some of it, so the request was authorised (its headers read) before the reload.
+        deadline = time.monotonic() + 60  # a bound on a condition, not a timing
+        while srv.metric("pimech_request_body_bytes") <= 0:
+            assert time.monotonic() < deadline, "the upload never reached the server"
+            time.sleep(0.05)
         new = add_token(path, "read", "new")
         revoke_token(path, "old")
         srv.proc.send_signal(signal.SIGHUP)
