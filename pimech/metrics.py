@@ -157,38 +157,109 @@ def _about(axis: NDArray[np.float64], offset: NDArray[np.float64], theta: NDArra
     return m
 
 
-def _min_over_angle(cost: Callable[[NDArray[np.float64]], NDArray[np.float64]],
-                    n: int) -> NDArray[np.float64]:
-    """Per pose, ``min_θ cost(θ)`` where ``cost`` maps (n,) angles to (n,) values:
-    bracket on the grid, then golden-section around the best three grid minima."""
-    grid = np.radians(np.arange(0.0, 360.0, thresholds.bracket_deg))
-    values = np.stack([cost(np.full(n, a)) for a in grid], axis=1)  # (n, G)
-    best = values.min(axis=1)
-    half = np.radians(thresholds.bracket_deg)
+@dataclass(frozen=True)
+class _AngleErrors:
+    """Per pose and point, a squared error after a turn by θ about the axis:
+    ``formula(cos θ, sin θ, *terms)`` of terms (N, n) each; a subset of the poses or points
+    is the same formula over the terms gathered."""
+
+    terms: tuple[NDArray[np.float64], ...]
+    formula: Callable[..., NDArray[np.float64]]
+
+    def __call__(self, theta: NDArray[np.float64]) -> NDArray[np.float64]:
+        """(N, n) squared errors at the angles ``theta`` (N,)."""
+        return self.formula(np.cos(theta)[:, None], np.sin(theta)[:, None], *self.terms)
+
+    def rows(self, rows: NDArray[np.intp] | NDArray[np.bool_]) -> _AngleErrors:
+        return _AngleErrors(tuple(t[rows] for t in self.terms), self.formula)
+
+    def points(self, points: NDArray[np.intp]) -> _AngleErrors:
+        """The errors of ``points`` (N, k): for each pose, its own k points."""
+        return _AngleErrors(tuple(np.take_along_axis(t, points, axis=1) for t in self.terms), self.formula)
+
+
+#: The angles that bracket a minimum (radians).
+_GRID = np.radians(np.arange(0.0, 360.0, thresholds.bracket_deg))
+
+
+def _golden(errors: _AngleErrors, lo: NDArray[np.float64],
+            hi: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Per pose, the angle in [lo, hi] of least largest error and that error, by golden section."""
     golden = (np.sqrt(5) - 1) / 2
+    a, b = hi - golden * (hi - lo), lo + golden * (hi - lo)
+    fa, fb = errors(a).max(axis=1), errors(b).max(axis=1)
+    for _ in range(thresholds.golden_iterations):
+        # Keep the side of the smaller value; its inner point is the other's new outer one,
+        # so each iteration evaluates one new angle per pose.
+        left = fa <= fb
+        hi, lo = np.where(left, b, hi), np.where(left, lo, a)
+        fresh = np.where(left, hi - golden * (hi - lo), lo + golden * (hi - lo))
+        f = errors(fresh).max(axis=1)
+        a, b, fa, fb = np.where(left, fresh, b), np.where(left, a, fresh), np.where(left, f, fb), np.where(left, fa, f)
+    left = fa <= fb
+    return np.where(left, a, b), np.where(left, fa, fb)
+
+
+def _grid(errors: _AngleErrors) -> NDArray[np.float64]:
+    """(N, G): per pose, the largest error at each angle of the bracketing grid."""
+    n = len(errors.terms[0])
+    return np.stack([errors(np.full(n, a)).max(axis=1) for a in _GRID], axis=1)
+
+
+def _least_largest(errors: _AngleErrors, values: NDArray[np.float64]) -> tuple[NDArray[np.float64], ...]:
+    """Per pose, the angle of least largest error over the points, and that error: from the
+    grid's ``values`` (:func:`_grid`), golden section around the best three grid minima."""
+    n = len(values)
+    order = np.argsort(values, axis=1, kind="stable")
+    theta, best = _GRID[order[:, 0]], values[np.arange(n), order[:, 0]]
+    half = np.radians(thresholds.bracket_deg)
     for rank in range(3):
-        centre = grid[np.argsort(values, axis=1, kind="stable")[:, rank]]
-        lo, hi = centre - half, centre + half
-        a, b = hi - golden * (hi - lo), lo + golden * (hi - lo)
-        fa, fb = cost(a), cost(b)
-        for _ in range(thresholds.golden_iterations):
-            left = fa <= fb
-            hi = np.where(left, b, hi)
-            lo = np.where(left, lo, a)
-            b_new = np.where(left, a, lo + golden * (hi - lo))
-            a_new = np.where(left, hi - golden * (hi - lo), b)
-            fa_new = np.where(left, np.nan, fb)
-            fb_new = np.where(left, fa, np.nan)
-            need_a, need_b = np.isnan(fa_new), np.isnan(fb_new)
-            a, b = a_new, b_new
-            fa = np.where(need_a, cost(a), fa_new)
-            fb = np.where(need_b, cost(b), fb_new)
-        best = np.minimum(best, np.minimum(fa, fb))
+        centre = _GRID[order[:, rank]]
+        at, value = _golden(errors, centre - half, centre + half)
+        better = value < best
+        theta, best = np.where(better, at, theta), np.where(better, value, best)
+    return theta, best
+
+
+def _extremes(pts: NDArray[np.float64]) -> NDArray[np.intp]:
+    """The points farthest along the 26 directions of a cube's faces, edges and corners: where
+    the largest error of a pose usually lies, the cutting planes' first subset."""
+    directions = np.array([d for d in np.ndindex(3, 3, 3) if d != (1, 1, 1)], float) - 1
+    return np.unique(((pts - pts.mean(axis=0)) @ directions.T).argmax(axis=0))
+
+
+#: Points added per pose and round of cutting planes: the most erring at the angle found.
+_ADDED = 4
+
+
+def _min_over_angle(errors: _AngleErrors, first: NDArray[np.intp]) -> NDArray[np.float64]:
+    """Per pose, ``min_θ max_x`` of the squared errors, by cutting planes: minimised over a
+    subset of the points (``first``), then checked over all of them at the angle found. Where a
+    point outside the subset errs more there, the most erring join that pose's subset and the
+    pose is solved again; where none does, the subset's minimum (a lower bound) is attained, so
+    it is the minimum over all points. The largest error sits at a few points, so the search
+    runs on tens of points instead of all of them; the grid's values only grow by the points
+    added."""
+    n, count = errors.terms[0].shape
+    if count <= 2 * len(first):
+        return _least_largest(errors, _grid(errors))[1]
+    best = np.empty(n)
+    rows = np.arange(n)
+    points = np.broadcast_to(first, (n, len(first)))
+    part, added, values = errors, points, np.full((n, len(_GRID)), -np.inf)
+    for _ in range(thresholds.cutting_rounds):
+        values = np.maximum(values, _grid(part.points(added)))
+        theta, value = _least_largest(part.points(points), values)
+        full = part(theta)
+        worst = np.argpartition(full, -_ADDED, axis=1)[:, -_ADDED:]
+        open_ = full.max(axis=1) > value
+        best[rows[~open_]] = value[~open_]
+        if not open_.any():
+            return best
+        rows, added, values, part = rows[open_], worst[open_], values[open_], part.rows(open_)
+        points = np.concatenate([points[open_], added], axis=1)
+    best[rows] = _least_largest(part, _grid(part))[1]  # past the rounds: over every point
     return best
-
-
-#: A cost of the angle: per pose, its error at the angles ``theta`` (N,).
-AngleCost = Callable[[NDArray[np.float64]], NDArray[np.float64]]
 
 
 def _lift(g: NDArray[np.float64], tg: NDArray[np.float64], d: NDArray[np.float64], axis: NDArray[np.float64],
@@ -203,20 +274,38 @@ def _lift(g: NDArray[np.float64], tg: NDArray[np.float64], d: NDArray[np.float64
     return _transform(r, g @ d[:3, 3] + tg, offset + along), (v - along) @ turned, np.cross(axis, v) @ turned
 
 
+def _sinusoids(cos: NDArray[np.float64], sin: NDArray[np.float64], a: NDArray[np.float64], b: NDArray[np.float64],
+               c: NDArray[np.float64]) -> NDArray[np.float64]:
+    """MSSD's squared distances at a turn: ``a + b cos θ + c sin θ`` per point."""
+    return a + b * cos + c * sin
+
+
+def _pixel_offsets(cos: NDArray[np.float64], sin: NDArray[np.float64], u: NDArray[np.float64], v: NDArray[np.float64],
+                   *lift: NDArray[np.float64]) -> NDArray[np.float64]:
+    """MSPD's squared pixel offsets at a turn, from the estimate's pixels (u, v) and the
+    projected lift (its base, cosine and sine parts, three coordinates each)."""
+    x, y, z = (lift[i] + cos * lift[3 + i] + sin * lift[6 + i] for i in range(3))
+    du, dv = u - x / z, v - y / z
+    return du * du + dv * dv
+
+
 def _symmetric_min(points_error: Callable[[NDArray[np.float64]], NDArray[np.float64]],
-                   angle_cost: Callable[[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]], AngleCost],
+                   angle_errors: Callable[[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]],
+                                          _AngleErrors],
                    g: NDArray[np.float64], tg: NDArray[np.float64], pts: NDArray[np.float64],
                    symmetries: Symmetries) -> NDArray[np.float64]:
     """``min over S`` of the error of the ground truth's points under ``S``: ``points_error`` of
-    them (N, n, 3) for each discrete element, ``angle_cost`` of their lift (:func:`_lift`) minimised
-    over the angle where a continuous axis composes with it."""
+    them (N, n, 3) for each discrete element; where a continuous axis composes with it, the
+    square root of ``angle_errors`` of their lift (:func:`_lift`) minimised over the angle."""
     best = np.full(len(g), np.inf)
+    first = _extremes(pts) if symmetries.continuous else None
     for d in symmetries.discrete:
-        if not symmetries.continuous:
+        if first is None:
             best = np.minimum(best, points_error(_transform(g @ d[:3, :3], g @ d[:3, 3] + tg, pts)))
             continue
         axis, offset = symmetries.continuous[0]
-        best = np.minimum(best, _min_over_angle(angle_cost(*_lift(g, tg, d, axis, offset, pts)), len(g)))
+        squared = _min_over_angle(angle_errors(*_lift(g, tg, d, axis, offset, pts)), first)
+        best = np.minimum(best, np.sqrt(np.maximum(squared, 0.0)))
     return best
 
 
@@ -256,14 +345,12 @@ def mssd(r_est: ArrayLike, t_est: ArrayLike, r_gt: ArrayLike, t_gt: ArrayLike, p
     def points_error(gt: NDArray[np.float64]) -> NDArray[np.float64]:
         return np.linalg.norm(est - gt, axis=2).max(axis=1)
 
-    def angle_cost(base: NDArray[np.float64], q: NDArray[np.float64], w: NDArray[np.float64]) -> AngleCost:
+    def angle_errors(base: NDArray[np.float64], q: NDArray[np.float64], w: NDArray[np.float64]) -> _AngleErrors:
         delta = base - est
         a = (delta * delta).sum(axis=2) + (q * q).sum(axis=2)
-        b, c = 2 * (delta * q).sum(axis=2), 2 * (delta * w).sum(axis=2)
-        return lambda theta: np.sqrt(np.maximum(
-            (a + b * np.cos(theta)[:, None] + c * np.sin(theta)[:, None]).max(axis=1), 0.0))
+        return _AngleErrors((a, 2 * (delta * q).sum(axis=2), 2 * (delta * w).sum(axis=2)), _sinusoids)
 
-    return _symmetric_min(points_error, angle_cost, g, tg, p, sym)
+    return _symmetric_min(points_error, angle_errors, g, tg, p, sym)
 
 
 def mspd(r_est: ArrayLike, t_est: ArrayLike, r_gt: ArrayLike, t_gt: ArrayLike, camera: ArrayLike,
@@ -288,20 +375,13 @@ def mspd(r_est: ArrayLike, t_est: ArrayLike, r_gt: ArrayLike, t_gt: ArrayLike, c
 
     u, v = np.ascontiguousarray(est[..., 0]), np.ascontiguousarray(est[..., 1])
 
-    def angle_cost(base: NDArray[np.float64], q: NDArray[np.float64], w: NDArray[np.float64]) -> AngleCost:
+    def angle_errors(base: NDArray[np.float64], q: NDArray[np.float64], w: NDArray[np.float64]) -> _AngleErrors:
         # K is linear: the lift is projected once, each angle only mixes and divides, on one
         # contiguous (N, n) array per coordinate.
-        kb, kq, kw = ([np.ascontiguousarray(c) for c in np.moveaxis(x @ kt, 2, 0)] for x in (base, q, w))
+        projected = [np.ascontiguousarray(c) for x in (base, q, w) for c in np.moveaxis(x @ kt, 2, 0)]
+        return _AngleErrors((u, v, *projected), _pixel_offsets)
 
-        def cost(theta: NDArray[np.float64]) -> NDArray[np.float64]:
-            c, s = np.cos(theta)[:, None], np.sin(theta)[:, None]
-            x, y, z = (kb[i] + c * kq[i] + s * kw[i] for i in range(3))
-            du, dv = u - x / z, v - y / z
-            return np.sqrt((du * du + dv * dv).max(axis=1))
-
-        return cost
-
-    return _symmetric_min(points_error, angle_cost, g, tg, p, sym)
+    return _symmetric_min(points_error, angle_errors, g, tg, p, sym)
 
 
 def re_sym(r_est: ArrayLike, r_gt: ArrayLike, symmetries: Symmetries | None = None) -> NDArray[np.float64]:

@@ -271,9 +271,12 @@ class Thresholds:
     exact_pairs: int = 3000
     hull_max_points: int = 20_000
     #: Continuous-symmetry metrics: the grid that brackets the minimum over the
-    #: angle (degrees), then golden-section iterations (to ~1e-10 rad).
+    #: angle (degrees), then golden-section iterations: 0.618^46 of the 10° bracket is 6e-11 rad.
     bracket_deg: float = 5.0
-    golden_iterations: int = 60
+    golden_iterations: int = 46
+    #: Rounds of cutting planes (a point added per pose and round) before a pose's search
+    #: runs over all its points: the largest error of a turn sits at a few points.
+    cutting_rounds: int = 16
 
     # ---------------------------------------------------------------- labels
     #: Scores within this of the maximum count as tied (lowest index wins).

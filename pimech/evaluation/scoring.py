@@ -122,31 +122,37 @@ def _pairs(estimates: Estimates, dataset: EvalDataset, top: dict[tuple[int, int,
            visib_gt_min: float) -> tuple[Pairs, dict[tuple[int, int], int]]:
     """The pairs to score, and the valid ground truths per (scene, object)."""
     rows: list[tuple[int, int, int, int, int, bool]] = []
-    poses: list[tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64], float]] = []
+    truths: list[tuple[ImageTruth, int]] = []  # each image's truths and its pairs' count
     valid_count: dict[tuple[int, int], int] = {}
-    by_image: dict[tuple[int, int], dict[int, int]] = {}
+    by_scene: dict[int, dict[int, dict[int, int]]] = {}
     for s, i, o, n in dataset.targets.tolist():
-        by_image.setdefault((s, i), {})[o] = n
-    for scene in sorted({s for s, _ in by_image}):
+        by_scene.setdefault(s, {}).setdefault(i, {})[o] = n
+    for scene, by_image in sorted(by_scene.items()):
         images = dataset.scene(scene)
-        for (s, image), wanted in sorted(by_image.items()):
-            if s != scene:
-                continue
+        for image, wanted in sorted(by_image.items()):
             if image not in images:
                 raise PoseError(f"{dataset.split_dir / f'{scene:06d}' / 'scene_gt.json'}",
                                 f"has no image {image}, which the targets name")
-            truth = images[image]
+            truth, before = images[image], len(rows)
             valid = _valid(truth, wanted, visib_gt_min)
             for g, obj in enumerate(truth.obj_id.tolist()):
                 valid_count[(scene, obj)] = valid_count.get((scene, obj), 0) + int(valid[g])
-                for est in top.get((scene, image, obj), []):
-                    rows.append((est, scene, image, g, obj, bool(valid[g])))
-                    poses.append((truth.rotation[g], truth.translation[g], truth.camera, truth.depth_scale))
+                rows.extend((est, scene, image, g, obj, bool(valid[g])) for est in top.get((scene, image, obj), []))
+            truths.append((truth, len(rows) - before))
     table = np.array([r[:5] for r in rows], dtype=np.int64).reshape(-1, 5)
-    pairs = Pairs(table[:, 0], table[:, 1], table[:, 2], table[:, 3], table[:, 4],
-                  np.array([r[5] for r in rows], dtype=bool),
-                  np.array([p[0] for p in poses]).reshape(-1, 3, 3), np.array([p[1] for p in poses]).reshape(-1, 3),
-                  np.array([p[2] for p in poses]).reshape(-1, 3, 3), np.array([p[3] for p in poses], dtype=np.float64))
+    gt = table[:, 3]
+
+    def per_pair(name: str, shape: tuple[int, ...]) -> NDArray[np.float64]:
+        """A field of the pairs' images, one row per pair."""
+        parts = [np.broadcast_to(np.asarray(getattr(t, name), float), (n, *shape)) for t, n in truths]
+        return np.concatenate(parts) if parts else np.zeros((0, *shape))
+
+    starts = np.repeat(np.cumsum([0] + [len(t.obj_id) for t, _ in truths])[:-1], [n for _, n in truths])
+    rotations = np.concatenate([t.rotation for t, _ in truths]) if truths else np.zeros((0, 3, 3))
+    translations = np.concatenate([t.translation for t, _ in truths]) if truths else np.zeros((0, 3))
+    pairs = Pairs(table[:, 0], table[:, 1], table[:, 2], gt, table[:, 4], np.array([r[5] for r in rows], dtype=bool),
+                  rotations[starts + gt].reshape(-1, 3, 3), translations[starts + gt].reshape(-1, 3),
+                  per_pair("camera", (3, 3)), per_pair("depth_scale", ()))
     return pairs, valid_count
 
 
@@ -198,33 +204,35 @@ def _vsd_errors(pairs: Pairs, estimates: Estimates, dataset: EvalDataset, delta:
             bar.update(1)
 
 
-def _match(pairs: Pairs, error: NDArray[np.float64], thresholds: tuple[float, ...], estimates: Estimates
+def _match(pairs: Pairs, errors: NDArray[np.float64], thresholds: tuple[float, ...], estimates: Estimates
            ) -> NDArray[np.bool_]:
-    """``(T, P)``: which pairs are matches at each threshold by ``error`` (P,) (greedy, see the
-    module's text)."""
-    matched = np.zeros((len(thresholds), len(pairs.estimate)), dtype=bool)
+    """``(C T, P)``: which pairs are matches by each of the ``errors`` (C, P) at each threshold
+    (greedy, see the module's text), every row at once: a group of one pair matches where its
+    error is under the threshold, a larger group's estimates take, in rank order, their least
+    erring ground truth not taken yet (the first of equal ones)."""
+    rows = len(errors) * len(thresholds)
+    err = np.repeat(errors, len(thresholds), axis=0)
+    below = (err < np.tile(thresholds, len(errors))[:, None]) & pairs.valid[None, :]
+    matched = np.zeros_like(below)
     # One group per (scene, image, object): its pairs ordered by the estimate's rank, then gt.
     score = estimates.score[pairs.estimate]
     order = np.lexsort((pairs.gt_id, pairs.estimate, -score, pairs.obj_id, pairs.im_id, pairs.scene_id))
-    keys = np.stack([pairs.scene_id, pairs.im_id, pairs.obj_id], axis=1)[order]
-    for s, e in _runs(keys):
+    runs = np.array(_runs(np.stack([pairs.scene_id, pairs.im_id, pairs.obj_id], axis=1)[order]),
+                    dtype=np.int64).reshape(-1, 2)
+    alone = order[runs[runs[:, 1] - runs[:, 0] == 1, 0]]
+    matched[:, alone] = below[:, alone]
+    every = np.arange(rows)
+    for s, e in runs[runs[:, 1] - runs[:, 0] > 1].tolist():
         group = order[s:e]
-        est, gt, ok, err = pairs.estimate[group], pairs.gt_id[group], pairs.valid[group], error[group]
-        for t, th in enumerate(thresholds):
-            taken: set[int] = set()
-            best: dict[int, tuple[float, int]] = {}
-            current = -1
-            for k in range(len(group) + 1):
-                if k == len(group) or est[k] != current:  # the previous estimate is decided
-                    if current >= 0 and current in best:
-                        taken.add(int(gt[best[current][1]]))
-                        matched[t, group[best[current][1]]] = True
-                    if k == len(group):
-                        break
-                    current = int(est[k])
-                if ok[k] and int(gt[k]) not in taken and err[k] < th and \
-                        (current not in best or err[k] < best[current][0]):
-                    best[current] = (float(err[k]), k)
+        gt = pairs.gt_id[group]
+        taken = np.zeros((rows, int(gt.max()) + 1), dtype=bool)
+        for a, b in _runs(pairs.estimate[group][:, None]):
+            ks, g = group[a:b], gt[a:b]
+            open_ = below[:, ks] & ~taken[:, g]
+            pick = np.where(open_, err[:, ks], np.inf).argmin(axis=1)
+            found = open_[every, pick]
+            matched[every[found], ks[pick[found]]] = True
+            taken[every[found], g[pick[found]]] = True
     return matched
 
 
@@ -249,7 +257,7 @@ def score(estimates: Estimates, dataset: EvalDataset, kinds: list[str], symmetri
         thresholds = ERRORS[name].thresholds
         errors = pairs.errors[name]
         columns = errors.T if name == "vsd" else errors[None, :]  # VSD: one error per tolerance
-        matched = np.concatenate([_match(pairs, column, thresholds, estimates) for column in columns])
+        matched = _match(pairs, columns, thresholds, estimates)
         matched &= pairs.valid[None, :]
         recalls[name] = matched.sum(axis=1) / targets if targets else np.zeros(len(matched))
         object_recalls[name] = {
