@@ -1,7 +1,10 @@
 """Metrics against brute-force references written independently here."""
 
+import dataclasses
+
 import numpy as np
 import pytest
+import trimesh
 from scipy.spatial.transform import Rotation
 
 import pimech
@@ -152,3 +155,27 @@ def test_bop_entries_are_validated_as_given_symmetries():
     sym = metrics.Symmetries.from_bop({"diameter": 3.0, "symmetries_continuous": [{"axis": [0, 0, 2],
                                                                                   "offset": [1, 0, 0]}]})
     np.testing.assert_allclose(sym.continuous[0][0], [0, 0, 1])
+
+
+@pytest.mark.parametrize("error", ["mssd", "mspd"])
+def test_cutting_planes_give_the_search_over_every_point(error, monkeypatch):
+    # A dense cylinder (3000 points, far more than the 26 extreme ones the search starts
+    # from): the minimum over a subset is checked against every point, so it must equal the
+    # search that evaluates every point at every angle.
+    solid = trimesh.creation.cylinder(radius=40, height=120, sections=64)
+    pts = np.vstack([solid.vertices, trimesh.sample.sample_surface(solid, 3000, seed=4)[0]]) + [3.0, -2.0, 1.0]
+    sym = Symmetries(continuous=((np.array([0.0, 0.0, 1.0]), np.array([3.0, -2.0, 1.0])),))
+    rg, tg = poses(40, 7)
+    tg[:, 2] += 300
+    re_ = rg @ Rotation.from_rotvec(RNG.normal(size=(40, 3)) * 0.15).as_matrix()
+    te_ = tg + RNG.normal(size=(40, 3)) * 4
+    k = np.array([[600.0, 0, 320], [0, 600.0, 240], [0, 0, 1]])
+
+    def run():
+        return (metrics.mssd(re_, te_, rg, tg, pts, sym) if error == "mssd"
+                else metrics.mspd(re_, te_, rg, tg, k, pts, sym))
+
+    cut = run()
+    monkeypatch.setattr(metrics, "thresholds", dataclasses.replace(metrics.thresholds, cutting_rounds=0))
+    every = run()
+    np.testing.assert_allclose(cut, every, rtol=1e-9, atol=1e-9)
