@@ -6,7 +6,7 @@ estimates in <= 60 s, VSD in <= 20 ms an estimate at 640 x 480).
 A test split of the tests' three models (a box, a cylinder with its continuous symmetry, a
 generic polytope) with depth images, one estimate per ground truth made from it with noise;
 prints the time of :func:`pimech.evaluate` (errors, matching and recalls) per error, and its
-rate.
+rate, in this process and on 2 local workers.
 (Run as a module from the repository root.)
 """
 
@@ -20,7 +20,8 @@ from pathlib import Path
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from pimech.evaluation import evaluate
+from pimech.datasets.engine import LocalEngine
+from pimech.evaluation import EVALUATION_PRELOAD, evaluate
 from tests.support.bop_eval import write_eval_dataset, write_results
 
 
@@ -29,6 +30,7 @@ def main() -> None:
     parser.add_argument("--estimates", type=int, default=50_000)
     parser.add_argument("--lines", default="vsd,mssd,mspd,mssd+mspd,vsd+mssd+mspd",
                         help="the errors timed, a line each (errors of one line joined by +)")
+    parser.add_argument("--jobs", default="1,2", help="local worker counts, each timed (1: in this process)")
     args = parser.parse_args()
     images = max(1, round(args.estimates / 3.5))  # 3.5 ground truths per image on average, 10 per scene
     with tempfile.TemporaryDirectory() as folder:
@@ -41,14 +43,18 @@ def main() -> None:
                  t + rng.normal(size=3) * 3, 0.1) for (s, i), gts in truths.items() for o, r, t, _ in gts]
         results = write_results(Path(folder) / "bench_ds-test.csv", rows)
         print(f"{len(rows)} estimates, {len(truths)} images")
-        for errors in lines:
-            start = time.perf_counter()
-            (scores,) = evaluate(results, root, errors=errors)
-            took = time.perf_counter() - start
-            averages = ", ".join(f"AR_{e} {scores.recalls[e].mean():.3f}" for e in errors)
-            print(f"{'+'.join(errors):<14} {took:7.2f} s   {len(rows) / took:8.0f} estimates/s   "
-                  f"{took / len(rows) * 1e3:6.2f} ms an estimate   {averages}")
-
+        for jobs in (int(j) for j in args.jobs.split(",")):
+            engine = LocalEngine(jobs, EVALUATION_PRELOAD)  # started before the clock, as the CLI's
+            try:
+                for errors in lines:
+                    start = time.perf_counter()
+                    (scores,) = evaluate(results, root, errors=errors, engine=engine)
+                    took = time.perf_counter() - start
+                    averages = ", ".join(f"AR_{e} {scores.recalls[e].mean():.3f}" for e in errors)
+                    print(f"{engine.name:<18} {'+'.join(errors):<14} {took:7.2f} s   {len(rows) / took:8.0f} "
+                          f"estimates/s   {took / len(rows) * 1e3:6.2f} ms an estimate   {averages}", flush=True)
+            finally:
+                engine.close()
 
 if __name__ == "__main__":
     main()

@@ -18,6 +18,9 @@ class ErrorKind:
     description: str
 
 
+#: MSPD's thresholds are in pixels of an image this wide (BOP19: 5-50 px x width / 640).
+MSPD_REFERENCE_WIDTH = 640.0
+
 #: The errors pimech scores, by name.
 ERRORS = {e.name: e for e in (
     ErrorKind("vsd", tuple(round(0.05 * k, 2) for k in range(1, 11)),
@@ -25,7 +28,7 @@ ERRORS = {e.name: e for e in (
     ErrorKind("mssd", tuple(round(0.05 * k, 2) for k in range(1, 11)),
               "Maximum Symmetry-aware Surface Distance, over the object's diameter"),
     ErrorKind("mspd", tuple(5.0 * k for k in range(1, 11)),
-              "Maximum Symmetry-aware Projection Distance, in px x 640 / image width"),
+              f"Maximum Symmetry-aware Projection Distance, in px x {MSPD_REFERENCE_WIDTH:g} / image width"),
 )}
 #: VSD's misalignment tolerances tau, as fractions of the diameter (BOP19's vsd_taus).
 VSD_TAUS = tuple(round(0.05 * k, 2) for k in range(1, 11))

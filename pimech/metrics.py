@@ -28,6 +28,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from .canonical import best_element
+from .error_table import MSPD_REFERENCE_WIDTH
 from .poses import as_rotations
 from .rotations import axis_angle
 from .symmetry.given import GivenSymmetries
@@ -409,9 +410,9 @@ def mssd_recall(errors: ArrayLike, diameter: float) -> float:
     return float(recall(errors, np.arange(0.05, 0.51, 0.05) * diameter).mean())
 
 
-def mspd_recall(errors: ArrayLike, image_width: float = 640.0) -> float:
+def mspd_recall(errors: ArrayLike, image_width: float = MSPD_REFERENCE_WIDTH) -> float:
     """BOP average recall of MSPD over thresholds 5…50 px × width/640."""
-    return float(recall(errors, np.arange(5, 51, 5) * image_width / 640.0).mean())
+    return float(recall(errors, np.arange(5, 51, 5) * image_width / MSPD_REFERENCE_WIDTH).mean())
 
 
 def add_s_accuracy(errors: ArrayLike, diameter: float, fraction: float = 0.1) -> float:

@@ -13,9 +13,10 @@ import pyarrow.parquet as pq
 import pytest
 from scipy.spatial.transform import Rotation
 
+from pimech.datasets.engine import LocalEngine
 from pimech.error_table import ERRORS
 from pimech.errors import OptionError, PoseError
-from pimech.evaluation import evaluate, read_results
+from pimech.evaluation import EVALUATION_PRELOAD, evaluate, read_results
 from pimech.evaluation.vsd import vsd
 from pimech.metrics import Symmetries, mssd
 from tests.support.bop_eval import models, reference_recalls, write_eval_dataset, write_results
@@ -278,3 +279,24 @@ def test_a_results_file_without_estimates_scores_zero_without_a_warning(dataset,
     assert result.estimates == 0 and result.targets > 0 and (result.recalls["mssd"] == 0).all()
     assert result.time_per_image == -1.0
     assert not [w for w in recwarn if not issubclass(w.category, DeprecationWarning)]
+
+
+def test_worker_processes_give_the_errors_of_one_process_to_the_bit(dataset, tmp_path):
+    # Tasks carry the arrays and files they need (a Dask cluster's workers have no dataset
+    # folder): two forked workers must compute exactly what this process does.
+    root, truths = dataset
+    rng = np.random.default_rng(8)
+    rows = [(s, i, o, float(rng.uniform()), Rotation.from_rotvec(rng.normal(size=3) * 0.04).as_matrix() @ r,
+             t + rng.normal(size=3) * 5, 0.2) for (s, i), gts in sorted(truths.items()) for o, r, t, _ in gts]
+    results = write_results(tmp_path / "w_ds-test.csv", rows)
+    (here,) = evaluate(results, root)
+    engine = LocalEngine(2, EVALUATION_PRELOAD)
+    try:
+        (there,) = evaluate(results, root, engine=engine)
+    finally:
+        engine.close()
+    assert set(here.pairs.errors) == set(ERRORS)
+    for name, values in here.pairs.errors.items():
+        np.testing.assert_array_equal(there.pairs.errors[name], values)
+        assert 0 < float(np.mean(values)) and np.ptp(values) > 0  # errors that could differ
+    assert here.to_dict() == there.to_dict()

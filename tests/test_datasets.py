@@ -21,6 +21,7 @@ from pimech import poseio
 from pimech.datasets.collection import models_info
 from pimech.datasets.engine import ANALYSIS_PRELOAD, DaskEngine, LocalEngine
 from tests.support.bop_dataset import MODELS, write_dataset
+from tests.support.bop_eval import write_eval_dataset, write_results
 from tests.support.probe import WARM_MODULES
 from tests.support.servers import free_port
 
@@ -395,6 +396,23 @@ def test_models_info_on_a_dask_cluster_matches_the_local_run(models_dir, dask_cl
         assert engine.workers == 2
     finally:
         engine.close()
+
+
+def test_bop_eval_on_a_dask_cluster_matches_the_local_run(dask_cluster, tmp_path):
+    # The workers run in their own folder: each task carries its depth images and models.
+    root = tmp_path / "ds"
+    truths = write_eval_dataset(root, scenes=1, images=4)
+    rng = np.random.default_rng(3)
+    rows = [(s, i, o, float(rng.uniform()), r, t + rng.normal(size=3) * 6, 0.3)
+            for (s, i), gts in sorted(truths.items()) for o, r, t, _ in gts]
+    results = write_results(tmp_path / "d_ds-test.csv", rows)
+    local, dask = tmp_path / "local.json", tmp_path / "dask.json"
+    code, _, err = run("bop", "eval", str(results), str(root), "--out", str(local), "--jobs", "1")
+    assert code == 0, err
+    code, _, err = run("bop", "eval", str(results), str(root), "--out", str(dask), "--scheduler", dask_cluster)
+    assert code == 0, err
+    assert local.read_bytes() == dask.read_bytes()
+    assert 0 < json.loads(local.read_text())["d_ds-test.csv"]["bop19_average_recall"] < 1
 
 
 def test_dask_workers_started_with_the_preload_hold_the_analysis_before_any_task(dask_cluster):

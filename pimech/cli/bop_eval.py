@@ -8,10 +8,11 @@ from pathlib import Path
 
 import numpy as np
 
+from ..datasets.engine import open_engine
 from ..datasets.outputs import refuse_inside
 from ..error_table import VSD_TAUS
 from ..errors import OptionError
-from ..evaluation import Scores, evaluate, scores_document
+from ..evaluation import EVALUATION_PRELOAD, Scores, evaluate, scores_document
 from .common import cache_of, write_json
 
 
@@ -23,9 +24,14 @@ def run(args: argparse.Namespace) -> None:
         if output:
             refuse_inside(Path(output), [Path(dataset)])
     errors = [e.strip() for e in args.errors.split(",") if e.strip()]
-    scores = evaluate(results, dataset, split=args.split, errors=errors, symmetries=args.symmetries,
-                      discretize=args.discretize, visib_gt_min=args.visib_gt_min, vsd_delta=args.vsd_delta,
-                      progress=True, cache=cache_of(args) if args.symmetries == "detected" else None)
+    engine = open_engine(args.jobs, args.scheduler, EVALUATION_PRELOAD)
+    try:
+        scores = evaluate(results, dataset, split=args.split, errors=errors, symmetries=args.symmetries,
+                          discretize=args.discretize, visib_gt_min=args.visib_gt_min, vsd_delta=args.vsd_delta,
+                          progress=True, cache=cache_of(args) if args.symmetries == "detected" else None,
+                          engine=engine)
+    finally:
+        engine.close()
     if args.errors_table:
         _write_table(scores, args.errors_table)
     write_json(scores_document(scores), args.out)

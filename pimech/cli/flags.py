@@ -57,7 +57,7 @@ def add_engine_flags(p: argparse.ArgumentParser) -> None:
     p.add_argument("--jobs", type=int, default=None, metavar="N",
                    help="local worker processes (default: one per core)")
     p.add_argument("--scheduler", default=None, metavar="ADDRESS",
-                   help="run the models on a Dask cluster, e.g. tcp://host:8786")
+                   help="run the work on a Dask cluster, e.g. tcp://host:8786")
 
 
 def add_cache_flag(p: argparse.ArgumentParser) -> None:
@@ -192,6 +192,7 @@ def add_eval(bsub: Any) -> None:
                    help=f"VSD's tolerance of the visibility test (default: {VSD_DELTA:g} mm; BOP uses 5 for ITODD)")
     e.add_argument("--errors-table", metavar="ERRORS.parquet",
                    help="write every (estimate, ground truth) pair's errors as Parquet")
+    add_engine_flags(e)
     add_cache_flag(e)
 
 

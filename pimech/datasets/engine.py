@@ -143,9 +143,10 @@ def _bounded(submit: Callable[[tuple[Any, ...]], Any], items: Iterable[tuple[Any
                 yield key, None, exc
 
 
-def open_engine(jobs: int | None = None, scheduler: str | None = None) -> Engine:
-    """Where models are analysed: Dask when ``scheduler`` is given, else ``jobs`` local processes
-    (default: one per core)."""
+def open_engine(jobs: int | None = None, scheduler: str | None = None,
+                preload: Sequence[str] = ANALYSIS_PRELOAD) -> Engine:
+    """Where tasks run: Dask when ``scheduler`` is given, else ``jobs`` local processes
+    (default: one per core) that imported ``preload`` (default: what analyses need)."""
     if scheduler:
         return DaskEngine(scheduler)
-    return LocalEngine(jobs, ANALYSIS_PRELOAD)
+    return LocalEngine(jobs, preload)

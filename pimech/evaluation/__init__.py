@@ -15,16 +15,18 @@ from pathlib import Path
 from typing import Any
 
 from ..analysis import analyze
+from ..datasets.engine import Engine
 from ..error_table import ERRORS, SYMMETRY_SOURCES, VISIB_GT_MIN, VSD_DELTA
 from ..errors import OptionError
 from ..metrics import Symmetries
 from ..symmetry.given import GivenSymmetries
 from .dataset import EvalDataset, read_id_map
 from .results import Estimates, read_results, time_per_image
-from .scoring import Scores, score
+from .scoring import EVALUATION_PRELOAD, Scores, score
 
 __all__ = [
     "ERRORS",
+    "EVALUATION_PRELOAD",
     "SYMMETRY_SOURCES",
     "VISIB_GT_MIN",
     "Estimates",
@@ -71,10 +73,12 @@ def symmetry_source(dataset: EvalDataset, source: str, discretize: float | None,
 def evaluate(results: str | Path | Sequence[str | Path], dataset: str | Path | EvalDataset, *, split: str = "test",
              errors: Sequence[str] = tuple(ERRORS), symmetries: str = "models_info", discretize: float | None = None,
              visib_gt_min: float = VISIB_GT_MIN, vsd_delta: float = VSD_DELTA, progress: bool = False,
-             cache: Any = None) -> list[Scores]:
+             cache: Any = None, engine: Engine | None = None) -> list[Scores]:
     """BOP19 scores of each results file on ``dataset`` (each file on its own, as bop_toolkit
     scores them); ``scores.to_dict()`` has the toolkit's names, ``scores.pairs`` every
-    (estimate, ground truth) pair's errors."""
+    (estimate, ground truth) pair's errors. The errors are computed on ``engine``
+    (:func:`pimech.datasets.engine.open_engine` with ``preload=EVALUATION_PRELOAD``; default: in
+    this process)."""
     if not vsd_delta > 0:
         raise OptionError("vsd-delta", f"must be a positive distance in mm, not {vsd_delta:g}")
     unknown = [e for e in errors if e not in ERRORS]
@@ -88,7 +92,7 @@ def evaluate(results: str | Path | Sequence[str | Path], dataset: str | Path | E
     for path in files:
         estimates = read_results(path)
         out.append(score(estimates, data, list(errors), of, visib_gt_min, time_per_image(estimates), vsd_delta,
-                         progress))
+                         progress, engine))
     return out
 
 

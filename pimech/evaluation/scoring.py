@@ -17,7 +17,7 @@ at each tolerance τ). MSSD is normalised by the object's diameter, MSPD by
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -25,12 +25,23 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..datasets.collection import progress_bar
+from ..datasets.engine import Engine, LocalEngine, NamedTask
 from ..error_table import ERRORS, VISIB_GT_MIN, VSD_DELTA, VSD_TAUS
 from ..errors import PoseError
-from ..metrics import CHUNK, Symmetries, mspd, mssd
+from ..metrics import CHUNK, Symmetries
 from .dataset import EvalDataset, ImageTruth
 from .results import Estimates
-from .vsd import Renderer, distances_of_depth, read_depth, vsd
+from .vsd import File, read_file
+
+#: What computes each error: :mod:`.tasks`, loaded where the engine runs them.
+GEOMETRIC_TASK = NamedTask("pimech.evaluation.tasks", "geometric_errors")
+VSD_TASK = NamedTask("pimech.evaluation.tasks", "vsd_errors")
+#: What a worker imports before its first task.
+EVALUATION_PRELOAD = ("pimech.evaluation.tasks",)
+#: Pairs a task: enough to pay its hand-off to a worker (a few ms), few enough that a
+#: dataset's pairs spread over the workers. MSSD and MSPD take about 1 ms a pair, VSD 10.
+GEOMETRIC_TASK_PAIRS = 2048
+VSD_TASK_PAIRS = 64
 
 
 @dataclass
@@ -156,52 +167,74 @@ def _pairs(estimates: Estimates, dataset: EvalDataset, top: dict[tuple[int, int,
     return pairs, valid_count
 
 
-def _errors(pairs: Pairs, estimates: Estimates, dataset: EvalDataset, kinds: list[str],
-            symmetries: Callable[[int], Symmetries], vsd_delta: float, bar: Any) -> None:
-    """Each error of every pair, per object in batches of at most :data:`CHUNK` point pairs
-    (VSD: per pair, each test image read once); ``bar`` counts pairs done, per error."""
-    for name in kinds:
-        pairs.errors[name] = np.zeros((len(pairs.estimate), len(VSD_TAUS)) if name == "vsd" else len(pairs.estimate))
+def _geometric_tasks(pairs: Pairs, estimates: Estimates, dataset: EvalDataset, kinds: list[str],
+                     symmetries: Callable[[int], Symmetries]) -> Iterator[tuple[NDArray[np.int64], tuple[Any, ...]]]:
+    """``(rows, args)`` of :func:`.tasks.geometric_errors`: per object, batches of its pairs."""
     for obj in np.unique(pairs.obj_id).tolist():
         rows = np.flatnonzero(pairs.obj_id == obj)
-        pts, sym = dataset.points(obj), symmetries(obj)
-        step = max(1, CHUNK // max(1, len(pts)))
+        pts, sym, diameter = dataset.points(obj), symmetries(obj), dataset.diameter(obj)
+        step = max(1, min(GEOMETRIC_TASK_PAIRS, CHUNK // max(1, len(pts))))
         for start in range(0, len(rows), step):
             r = rows[start:start + step]
             e = pairs.estimate[r]
-            args = (estimates.rotation[e], estimates.translation[e], pairs.gt_rotation[r], pairs.gt_translation[r])
-            if "mssd" in kinds:
-                pairs.errors["mssd"][r] = mssd(*args, pts, sym) / dataset.diameter(obj)
-            if "mspd" in kinds:
-                pairs.errors["mspd"][r] = mspd(*args, pairs.camera[r], pts, sym) * 640.0 / dataset.image_width
-            if bar is not None:
-                bar.update(len(r) * len({"mssd", "mspd"} & set(kinds)))
+            yield r, (kinds, estimates.rotation[e], estimates.translation[e], pairs.gt_rotation[r],
+                      pairs.gt_translation[r], pairs.camera[r], pts, sym, diameter, dataset.image_width)
+
+
+def _vsd_tasks(pairs: Pairs, estimates: Estimates, dataset: EvalDataset, delta: float
+               ) -> Iterator[tuple[NDArray[np.int64], tuple[Any, ...]]]:
+    """``(rows, args)`` of :func:`.tasks.vsd_errors`: whole images' pairs, about
+    :data:`VSD_TASK_PAIRS` a task, with their depth images and models (each file read once
+    here; models_eval's, as bop_toolkit renders)."""
+    order = np.lexsort((pairs.im_id, pairs.scene_id))
+    keys = np.stack([pairs.scene_id, pairs.im_id], axis=1)[order]
+    models: dict[int, File] = {}
+    images: list[NDArray[np.int64]] = []
+    depths: list[File] = []
+
+    def task() -> tuple[NDArray[np.int64], tuple[Any, ...]]:
+        r = np.concatenate(images)
+        objs = pairs.obj_id[r]
+        for o in np.unique(objs).tolist():
+            if o not in models and o in dataset.model_paths:
+                models[o] = read_file(dataset.model_paths[o], f"the model of object {o}")
+        used = {o: models[o] for o in np.unique(objs).tolist() if o in models}
+        e = pairs.estimate[r]
+        image = np.repeat(np.arange(len(images)), [len(i) for i in images])
+        return r, (used, list(depths), image, objs, estimates.rotation[e], estimates.translation[e],
+                   pairs.gt_rotation[r], pairs.gt_translation[r], pairs.camera[r], pairs.depth_scale[r],
+                   {o: dataset.diameter(o) for o in used}, delta)
+
+    for s, e in _runs(keys):
+        scene, image = keys[s].tolist()
+        images.append(order[s:e])
+        depths.append(read_file(dataset.depth_path(scene, image), "the test image's depth"))
+        if sum(len(i) for i in images) >= VSD_TASK_PAIRS:
+            yield task()
+            images, depths = [], []
+    if images:
+        yield task()
+
+
+def _errors(pairs: Pairs, estimates: Estimates, dataset: EvalDataset, kinds: list[str],
+            symmetries: Callable[[int], Symmetries], vsd_delta: float, bar: Any, engine: Engine) -> None:
+    """Each error of every pair, as tasks on ``engine``; ``bar`` counts pairs done, per error."""
+    for name in kinds:
+        pairs.errors[name] = np.zeros((len(pairs.estimate), len(VSD_TAUS)) if name == "vsd" else len(pairs.estimate))
+    geometric = [k for k in kinds if k != "vsd"]
+    runs = []
+    if geometric:
+        runs.append((GEOMETRIC_TASK, _geometric_tasks(pairs, estimates, dataset, geometric, symmetries)))
     if "vsd" in kinds:
-        _vsd_errors(pairs, estimates, dataset, vsd_delta, bar)
-
-
-def _vsd_errors(pairs: Pairs, estimates: Estimates, dataset: EvalDataset, delta: float, bar: Any) -> None:
-    renderer = Renderer(dataset.model_paths)  # models_eval's, as bop_toolkit renders
-    taus = np.asarray(VSD_TAUS)
-    image: tuple[int, int] | None = None
-    test = np.zeros((0, 0))
-    for k in np.lexsort((pairs.im_id, pairs.scene_id)).tolist():
-        key = (int(pairs.scene_id[k]), int(pairs.im_id[k]))
-        if key != image:
-            image = key
-            test = distances_of_depth(read_depth(dataset.depth_path(*key), float(pairs.depth_scale[k])),
-                                      pairs.camera[k])
-        obj, e = int(pairs.obj_id[k]), int(pairs.estimate[k])
-        est_pose, gt_pose = (estimates.rotation[e], estimates.translation[e]), (pairs.gt_rotation[k],
-                                                                                pairs.gt_translation[k])
-        camera = pairs.camera[k]
-        boxes = [renderer.box(obj, *pose, camera, test.shape) for pose in (est_pose, gt_pose)]
-        box = (min(b[0] for b in boxes), min(b[1] for b in boxes), max(b[2] for b in boxes), max(b[3] for b in boxes))
-        est, gt = (renderer.distances(obj, *pose, camera, box) for pose in (est_pose, gt_pose))
-        pairs.errors["vsd"][k] = vsd(test[box[1]:box[3], box[0]:box[2]], est, gt, delta, taus,
-                                     dataset.diameter(obj))
-        if bar is not None:
-            bar.update(1)
+        runs.append((VSD_TASK, _vsd_tasks(pairs, estimates, dataset, vsd_delta)))
+    for task, items in runs:
+        for rows, result, error in engine.map_unordered(task, items):
+            if error is not None:
+                raise error
+            for name, values in result.items():
+                pairs.errors[name][rows] = values
+            if bar is not None:
+                bar.update(len(rows) * len(result))
 
 
 def _match(pairs: Pairs, errors: NDArray[np.float64], thresholds: tuple[float, ...], estimates: Estimates
@@ -238,14 +271,14 @@ def _match(pairs: Pairs, errors: NDArray[np.float64], thresholds: tuple[float, .
 
 def score(estimates: Estimates, dataset: EvalDataset, kinds: list[str], symmetries: Callable[[int], Symmetries],
           visib_gt_min: float = VISIB_GT_MIN, time_per_image: float = -1.0, vsd_delta: float = VSD_DELTA,
-          progress: bool = False) -> Scores:
-    """BOP19's recalls of ``estimates`` on ``dataset`` for the errors ``kinds`` (``progress``: a bar
-    of the pairs' errors on a terminal)."""
+          progress: bool = False, engine: Engine | None = None) -> Scores:
+    """BOP19's recalls of ``estimates`` on ``dataset`` for the errors ``kinds``, computed on
+    ``engine`` (default: in this process; ``progress``: a bar of the pairs' errors on a terminal)."""
     top = _top_estimates(estimates, dataset.targets)
     pairs, valid_count = _pairs(estimates, dataset, top, visib_gt_min)
     bar = progress_bar(len(pairs.estimate) * len(kinds), "error") if progress else None
     try:
-        _errors(pairs, estimates, dataset, kinds, symmetries, vsd_delta, bar)
+        _errors(pairs, estimates, dataset, kinds, symmetries, vsd_delta, bar, engine or LocalEngine(1))
     finally:
         if bar is not None:
             bar.close()

@@ -16,8 +16,9 @@ image's distances ``D`` (its depth image turned into distances):
 
 from __future__ import annotations
 
+import io
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
@@ -32,6 +33,14 @@ from ..io import LOADERS, MAX_FILE_BYTES, Assets
 MAX_DEPTH_PIXELS = 1 << 28
 
 
+class File(NamedTuple):
+    """A file's name (for messages and its format) and bytes: what a VSD task carries, so that
+    workers (a Dask cluster's too) need no access to the dataset's folder."""
+
+    name: str
+    data: bytes
+
+
 def distances_of_depth(depth: NDArray[np.float64], camera: NDArray[np.float64]) -> NDArray[np.float64]:
     """A depth image (z, mm) as distances to the camera centre (bop_toolkit's
     ``depth_im_to_dist_im_fast``)."""
@@ -41,40 +50,44 @@ def distances_of_depth(depth: NDArray[np.float64], camera: NDArray[np.float64]) 
     return depth * np.sqrt(u[None, :] ** 2 + v[:, None] ** 2 + 1.0)
 
 
-def read_depth(path: Path, scale: float) -> NDArray[np.float64]:
-    """A BOP depth image (16-bit PNG or TIFF) in mm: its values times ``depth_scale``."""
+def read_file(path: Path, what: str) -> File:
+    """A file that VSD needs (a test image's depth, a model), named where it is missing."""
     if not path.is_file():
-        raise PoseError(str(path), "is missing (VSD needs the test image's depth)")
+        raise PoseError(str(path), f"is missing (VSD needs {what})")
+    return File(str(path), read_regular(path, MAX_FILE_BYTES, str(path), error=PoseError))
+
+
+def read_depth(file: File, scale: float) -> NDArray[np.float64]:
+    """A BOP depth image (16-bit PNG or TIFF) in mm: its values times ``depth_scale``."""
     try:
-        with Image.open(path) as image:
+        with Image.open(io.BytesIO(file.data)) as image:
             if image.width * image.height > MAX_DEPTH_PIXELS:
-                raise PoseError(str(path), f"has {image.width} x {image.height} pixels, more than VSD reads")
+                raise PoseError(file.name, f"has {image.width} x {image.height} pixels, more than VSD reads")
             depth = np.asarray(image, dtype=np.float64)
     except (OSError, ValueError) as exc:
-        raise PoseError(str(path), f"is not a readable depth image ({str(exc)[:60]})") from None
+        raise PoseError(file.name, f"is not a readable depth image ({str(exc)[:60]})") from None
     if depth.ndim != 2:
-        raise PoseError(str(path), "is not a one-channel depth image")
+        raise PoseError(file.name, "is not a one-channel depth image")
     return depth * scale
 
 
 class Renderer:
-    """Distance images of the models of a dataset (one raycasting scene per model)."""
+    """Distance images of models (one raycasting scene per model, made on first use)."""
 
-    def __init__(self, models: dict[int, Path]) -> None:
+    def __init__(self, models: dict[int, File]) -> None:
         self._o3d = load_open3d()
-        self._paths = models
+        self._files = models
         self._scenes: dict[int, Any] = {}
         self._corners: dict[int, NDArray[np.float64]] = {}
 
     def _scene(self, obj: int) -> Any:
         if obj not in self._scenes:
-            path = self._paths.get(obj)
-            if path is None:
+            file = self._files.get(obj)
+            if file is None:
                 raise PoseError(str(obj), "has no model to render for VSD")
-            data = read_regular(path, MAX_FILE_BYTES, str(path), error=PoseError)
-            raw = LOADERS[path.suffix.lower().lstrip(".")].read(data, str(path), Assets())
+            raw = LOADERS[Path(file.name).suffix.lower().lstrip(".")].read(file.data, file.name, Assets())
             if raw.faces is None:
-                raise PoseError(str(path), "is a point cloud: VSD renders meshes")
+                raise PoseError(file.name, "is a point cloud: VSD renders meshes")
             scene = self._o3d.t.geometry.RaycastingScene()
             scene.add_triangles(self._o3d.core.Tensor(np.asarray(raw.vertices, np.float32)),
                                 self._o3d.core.Tensor(np.asarray(raw.faces, np.uint32)))
