@@ -33,7 +33,16 @@ from numpy.typing import ArrayLike, NDArray
 
 from .io import LOADERS, gather
 from .operations import OPERATIONS
-from .poseio import ROTATION_KEY, SYM_ANGLE, SYM_INDEX, TRANSLATION_KEY
+from .poseio import (
+    CAMERA_KEY,
+    ESTIMATE_KEYS,
+    MSPD_COLUMN,
+    MSSD_COLUMN,
+    ROTATION_KEY,
+    SYM_ANGLE,
+    SYM_INDEX,
+    TRANSLATION_KEY,
+)
 
 log = logging.getLogger("pimech.client")
 ARROW_STREAM = "application/vnd.apache.arrow.stream"
@@ -153,6 +162,32 @@ def poses_stream(rotations: ArrayLike, translations: ArrayLike) -> bytes:
     return sink.getvalue().to_pybytes()
 
 
+def _fixed(values: ArrayLike, width: int, rows: int | None = None) -> pa.FixedSizeListArray:
+    """A column of ``width`` float64 per row (``rows``: one value broadcast to that many)."""
+    flat = np.asarray(values, dtype=np.float64).reshape(-1, width)
+    if rows is not None and len(flat) == 1:
+        flat = np.broadcast_to(flat, (rows, width))
+    return pa.FixedSizeListArray.from_arrays(pa.array(np.ascontiguousarray(flat).reshape(-1)), width)
+
+
+def errors_stream(est_rotations: ArrayLike, est_translations: ArrayLike, gt_rotations: ArrayLike,
+                  gt_translations: ArrayLike, camera: ArrayLike | None = None) -> bytes:
+    """An Arrow IPC stream of ``R``, ``t`` (the estimates), ``cam_R_m2c``, ``cam_t_m2c`` (the
+    ground truths) and, given a camera ((3, 3), or (N, 3, 3)), ``cam_K``."""
+    columns = {ESTIMATE_KEYS[0]: _fixed(est_rotations, 9), ESTIMATE_KEYS[1]: _fixed(est_translations, 3),
+               ROTATION_KEY: _fixed(gt_rotations, 9), TRANSLATION_KEY: _fixed(gt_translations, 3)}
+    rows = {len(c) for c in columns.values()}
+    if len(rows) != 1:
+        raise ValueError(f"estimates and ground truths differ in number: {sorted(rows)}")
+    if camera is not None:
+        columns[CAMERA_KEY] = _fixed(camera, 9, rows.pop())
+    table = pa.table(columns)
+    sink = pa.BufferOutputStream()
+    with pa.ipc.new_stream(sink, table.schema) as writer:
+        writer.write_table(table)
+    return sink.getvalue().to_pybytes()
+
+
 def _column(table: pa.Table, name: str, width: int) -> NDArray[np.float64]:
     values = table.column(name).combine_chunks()
     flat = values.flatten() if width > 1 else values
@@ -265,6 +300,23 @@ class Client:
         """The object's ``models_info.json`` entry (model frame)."""
         result: dict[str, Any] = self.request("GET", f"/v1/objects/{object_id}/bop").json()
         return result
+
+    def errors(self, object_id: str, est_rotations: ArrayLike, est_translations: ArrayLike,
+               gt_rotations: ArrayLike, gt_translations: ArrayLike,
+               camera: ArrayLike | None = None) -> dict[str, NDArray[np.float64]]:
+        """MSSD (mm) of each estimate ``(N, 3, 3)``, ``(N, 3)`` against its ground truth, and
+        with a ``camera`` K ((3, 3) for all, or (N, 3, 3)) MSPD (px), minimised over the object's
+        symmetries, on its vertices.
+
+        Returns ``mssd`` ``(N,)`` and, with a camera, ``mspd`` ``(N,)``.
+        """
+        response = self.request("POST", f"/v1/objects/{object_id}/poses/errors",
+                                content=errors_stream(est_rotations, est_translations, gt_rotations,
+                                                      gt_translations, camera),
+                                headers={"Content-Type": ARROW_STREAM, "Accept": ARROW_STREAM})
+        table = pa.ipc.open_stream(response.content).read_all()
+        return {name: table.column(name).to_numpy() for name in (MSSD_COLUMN, MSPD_COLUMN)
+                if name in table.column_names}
 
     def poses(self, object_id: str, operation: str, rotations: ArrayLike, translations: ArrayLike,
               reference: ArrayLike | None = None, frame: str | None = None) -> dict[str, NDArray[Any]]:

@@ -8,23 +8,31 @@ Keys (the same in SQLite and in Redis, where the backend adds
     the report, compact JSON, its ``source`` :data:`SHARED_SOURCE`;
 ``preview-<object id>``
     its preview (:mod:`pimech.preview`), binary PLY;
+``points-<object id>``
+    its vertices in the model frame, float64 NPY (N, 3): what the service's pose errors
+    (MSSD, MSPD) are measured on, stored up to :data:`MAX_ERROR_POINTS` of them;
 ``alias-<40 hex>``
     the object id of a model file's content analysed with given options
     (:func:`alias_key`), so a batch job skips a file without parsing it.
 
-The preview is written first and the report last: a report found in the
-cache always has its preview. The CLI, the batch jobs and the service all
-write through :func:`put`, and by default share one cache file
+The preview and the points are written first and the report last: a report
+found in the cache always has its preview (and its points, where not too
+many). The CLI, the batch jobs and the service all write through
+:func:`put`, and by default share one cache file
 (:func:`pimech.cache.default_cache_url`).
 """
 
 from __future__ import annotations
 
 import hashlib
+import io
 import json
 from collections.abc import Iterator, Mapping
 from dataclasses import dataclass
 from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
 
 from .geometry import Geometry
 from .options import AnalysisOptions
@@ -34,11 +42,28 @@ from .thresholds import ALGORITHM_VERSION
 #: The ``source`` of a report written to a shared cache: client names are never shared.
 SHARED_SOURCE = "<upload>"
 PREVIEW_PREFIX = "preview-"
+POINTS_PREFIX = "points-"
+#: Vertices stored for the pose errors at most (24 MB): the errors take the max over every
+#: vertex, so a larger model's are not stored (a BOP ``models_eval`` model has tens of thousands).
+MAX_ERROR_POINTS = 1 << 20
 ALIAS_PREFIX = "alias-"
 
 
 def preview_key(object_id: str) -> str:
     return PREVIEW_PREFIX + object_id
+
+
+def points_key(object_id: str) -> str:
+    return POINTS_PREFIX + object_id
+
+
+def points_npy(vertices: NDArray[np.float64]) -> bytes | None:
+    """The stored points of an object's ``vertices`` (N, 3), or ``None`` past :data:`MAX_ERROR_POINTS`."""
+    if len(vertices) > MAX_ERROR_POINTS:
+        return None
+    out = io.BytesIO()
+    np.save(out, np.ascontiguousarray(vertices, dtype=np.float64), allow_pickle=False)
+    return out.getvalue()
 
 
 def alias_key(data: bytes, fmt: str, options: AnalysisOptions, assets: Mapping[str, bytes] | None = None) -> str:
@@ -69,10 +94,13 @@ class Stored:
     report: bytes
     preview: bytes
     alias: str | None = None
+    points: bytes | None = None
 
     def writes(self) -> Iterator[tuple[str, bytes]]:
         """``(key, value)`` in the order they must be written: the report last."""
         yield preview_key(self.object_id), self.preview
+        if self.points is not None:
+            yield points_key(self.object_id), self.points
         yield self.object_id, self.report
         if self.alias is not None:
             yield self.alias, self.object_id.encode()
@@ -80,7 +108,8 @@ class Stored:
 
 def stored(geometry: Geometry, report: Any, alias: str | None = None) -> Stored:
     """The cache entries of ``report``, analysed from ``geometry``."""
-    return Stored(report.object_id, report_json(report), preview(geometry, report), alias)
+    return Stored(report.object_id, report_json(report), preview(geometry, report), alias,
+                  points_npy(geometry.vertices))
 
 
 def put(cache: Any, entry: Stored) -> None:

@@ -13,7 +13,9 @@ import uuid
 from collections.abc import Awaitable, Callable
 from typing import Any, TypeVar
 
+from pimech import store
 from pimech.cache import CacheError, ReportCache
+from pimech.poseio import Limits
 
 from .core.config import Settings
 from .tasks import Identified, Upload
@@ -100,6 +102,13 @@ class Analyzer:
         return await self.pool.run("pimech_service.tasks:identify", upload, option_values,
                                    timeout=self.settings.analysis_timeout_s)
 
+    async def pose_errors(self, body: bytes, points: bytes, symmetries: dict[str, Any],
+                          limits: Limits) -> tuple[bytes | bytearray, int]:
+        """The errors of a table of estimates (:func:`pimech_service.tasks.pose_errors`) in a
+        worker, within the analysis budget."""
+        return await self.pool.run("pimech_service.tasks:pose_errors", body, points, symmetries, limits,
+                                   timeout=self.settings.analysis_timeout_s)
+
     async def report(self, ident: Identified) -> tuple[bytes, bool]:
         """The report of ``ident``: ``(json, computed here)``.
 
@@ -108,6 +117,7 @@ class Analyzer:
         """
         cached = await self.cache.get(ident.object_id)
         if cached is not None:
+            await self._keep_points(ident)
             return cached, False
         flight = self._flights.get(ident.object_id)
         if flight is None:
@@ -128,6 +138,13 @@ class Analyzer:
             raise
         flight.waiters -= 1
         return body, computed and first
+
+    async def _keep_points(self, ident: Identified) -> None:
+        """Store the points of a cached report that lacks them (analysed before the points were
+        kept, or evicted before it): an upload again is how a client gets them back."""
+        points = store.points_npy(ident.geometry.vertices)
+        if points is not None and await self.cache.get(store.points_key(ident.object_id)) is None:
+            await self.cache.put(store.points_key(ident.object_id), points)
 
     async def _claim_and_compute(self, ident: Identified) -> tuple[bytes, bool]:
         key, ttl = ident.object_id, self.settings.claim_ttl_s

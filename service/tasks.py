@@ -8,6 +8,7 @@ the analysis itself runs. No HTTP here.
 
 from __future__ import annotations
 
+import io
 import warnings
 from dataclasses import dataclass
 from typing import Any
@@ -20,9 +21,11 @@ from pimech.errors import FormatError, GeometryError, PimechWarning
 from pimech.geometry import Geometry, make_geometry
 from pimech.hashing import object_id
 from pimech.io import load_bytes
+from pimech.metrics import Symmetries
 from pimech.options import AnalysisOptions
 from pimech.poseio import Limits
 from pimech.poseio.records import parse_json
+from pimech.poseio.scored import score_stream
 from pimech.process import collection_paused
 
 
@@ -115,3 +118,12 @@ def convert_poses(media_type: str, body: bytes, report: Any, operation: str, fra
         table = poseio.read_bytes(body, fmt, limits)
         update = poseio.convert_table(table, report, operation, frame=frame, reference=reference)
         return poseio.write_as(table, update, fmt), fmt.media_type, table.size
+
+
+def pose_errors(body: bytes, points: bytes, symmetries: dict[str, Any],
+                limits: Limits) -> tuple[bytes | bytearray, int]:
+    """The errors of an Arrow stream of estimates and ground truths (:mod:`pimech.poseio.scored`),
+    on an object's stored ``points`` (NPY) and its BOP ``symmetries``; and the row count."""
+    vertices = np.load(io.BytesIO(points), allow_pickle=False)
+    with collection_paused():
+        return score_stream(body, vertices, Symmetries.from_bop(symmetries), limits)

@@ -30,7 +30,7 @@ from pimech.process import configure_process, spawn_context
 from .tasks import Upload, analyze, convert_poses, identify
 
 #: What a worker can run, by name (resolved in the worker: tasks are module-level functions).
-TASKS = ("pimech_service.tasks:identify", "pimech_service.tasks:analyze")
+TASKS = ("pimech_service.tasks:identify", "pimech_service.tasks:analyze", "pimech_service.tasks:pose_errors")
 #: A tetrahedron as an ASCII PLY file: what a fresh worker analyses before it counts as ready.
 WARM_UP_PLY = (b"ply\nformat ascii 1.0\nelement vertex 4\nproperty float x\nproperty float y\nproperty float z\n"
                b"element face 4\nproperty list uchar int vertex_indices\nend_header\n"

@@ -30,6 +30,10 @@ from ..labels import HasPoseFrame, PoseFrame, check_operation, convert
 from ..operations import OPERATIONS
 from . import arrow, npy, records
 from ._table import (
+    CAMERA_KEY,
+    ESTIMATE_KEYS,
+    MSPD_COLUMN,
+    MSSD_COLUMN,
     ROTATION_KEY,
     SYM_ANGLE,
     SYM_INDEX,
@@ -41,7 +45,11 @@ from ._table import (
 )
 
 __all__ = [
+    "CAMERA_KEY",
+    "ESTIMATE_KEYS",
     "MAX_FILE_BYTES",
+    "MSPD_COLUMN",
+    "MSSD_COLUMN",
     "POSE_FORMATS",
     "ROTATION_KEY",
     "SYM_ANGLE",

@@ -39,7 +39,8 @@ def _pa() -> Any:
     return pyarrow
 
 
-def _column(table: Any, name: str, width: int, where: str) -> NDArray[np.float64]:
+def numbers(table: Any, name: str, width: int, where: str) -> NDArray[np.float64]:
+    """(N, width): a column of ``width`` numbers per row, checked (no nulls, every row its width)."""
     pa = _pa()
     if name not in table.column_names:
         raise PoseError(where, f"pose table has no {name} column (columns: {', '.join(table.column_names)})")
@@ -69,8 +70,8 @@ def _column(table: Any, name: str, width: int, where: str) -> NDArray[np.float64
 
 def poses_of(table: Any, where: str = "poses") -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """``(N, 3, 3)`` rotations and ``(N, 3)`` translations of a pose table."""
-    rot = _column(table, ROTATION_KEY, 9, where)
-    return rot.reshape(-1, 3, 3), _column(table, TRANSLATION_KEY, 3, where)
+    rot = numbers(table, ROTATION_KEY, 9, where)
+    return rot.reshape(-1, 3, 3), numbers(table, TRANSLATION_KEY, 3, where)
 
 
 def with_poses(table: Any, rotation: NDArray[np.float64], translation: NDArray[np.float64],
@@ -82,13 +83,24 @@ def with_poses(table: Any, rotation: NDArray[np.float64], translation: NDArray[n
     tra = pa.FixedSizeListArray.from_arrays(pa.array(np.ascontiguousarray(translation, np.float64).reshape(-1)), 3)
     out = table.set_column(table.column_names.index(ROTATION_KEY), ROTATION_KEY, rot)
     out = out.set_column(out.column_names.index(TRANSLATION_KEY), TRANSLATION_KEY, tra)
-    for name, values in ((SYM_INDEX, sym_index), (SYM_ANGLE, sym_angle_deg)):
-        if values is None:
-            continue
-        arr = pa.array(np.asarray(values).reshape(n))
+    return with_columns(out, {name: np.asarray(values).reshape(n) for name, values
+                              in ((SYM_INDEX, sym_index), (SYM_ANGLE, sym_angle_deg)) if values is not None})
+
+
+def with_columns(table: Any, columns: dict[str, NDArray[Any]]) -> Any:
+    """The table with one column per entry of ``columns`` (N,), replaced where it has one."""
+    pa = _pa()
+    out = table
+    for name, values in columns.items():
+        arr = pa.array(values)
         out = (out.set_column(out.column_names.index(name), name, arr) if name in out.column_names
                else out.append_column(name, arr))
     return out
+
+
+def stream_of(table: Any) -> Encoded:
+    """A ``pyarrow.Table`` as an Arrow IPC stream, written once into its own buffer."""
+    return _written(table, _pa().ipc.new_stream)
 
 
 def _check_decoded(pa: Any, data: bytes, limit: int | None, max_bytes: int | None, where: str) -> None:
@@ -234,8 +246,11 @@ def read_parquet(data: bytes, where: str, limits: Limits) -> ArrowTable:
 
 def _ipc(table: PoseTable, update: Update, writer: Any) -> Encoded:
     """The converted table through an IPC ``writer`` (``new_stream`` or ``new_file``)."""
+    return _written(_table_of(table).converted(update), writer)
+
+
+def _written(out: Any, writer: Any) -> Encoded:
     pa = _pa()
-    out = _table_of(table).converted(update)
     # Sized first (a mock stream copies nothing), then written once into its own buffer: a growing
     # stream would copy the whole answer each time it doubles.
     size = pa.MockOutputStream()

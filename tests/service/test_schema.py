@@ -69,7 +69,8 @@ def test_schemathesis_finds_no_failure_with_every_check(live):
     examples, coverage, fuzzing and the stateful phase that follows the links."""
     srv, token, object_id, folder = live
     config = folder / "schemathesis.toml"
-    config.write_text((ROOT / "schemathesis.toml").read_text() + f'\n[parameters]\n"path.object_id" = "{object_id}"\n')
+    project = (ROOT / "schemathesis.toml").read_text().replace('hooks = "', f'hooks = "{ROOT}/')
+    config.write_text(project + f'\n[parameters]\n"path.object_id" = "{object_id}"\n')
     proc = subprocess.run([str(Path(sys.executable).with_name("schemathesis")), "--config-file", str(config),
                            "--no-color", "run", str(ROOT / "openapi" / "openapi.json"), "--url", srv.url,
                            "--checks", "all", "-H", f"Authorization: Bearer {token}", "--max-examples", "25",
@@ -77,4 +78,6 @@ def test_schemathesis_finds_no_failure_with_every_check(live):
                           capture_output=True, text=True, timeout=1200, cwd=folder)
     summary = proc.stdout[-6000:]
     assert proc.returncode == 0, summary
-    assert "Tested: 11" in summary and " failure" not in summary.replace("0 failures", ""), summary
+    spec = json.loads((ROOT / "openapi" / "openapi.json").read_text())
+    operations = sum(len(item) for item in spec["paths"].values())
+    assert f"Tested: {operations}" in summary and " failure" not in summary.replace("0 failures", ""), summary

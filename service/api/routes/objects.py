@@ -91,7 +91,7 @@ WARNED = {WARNING_HEADER: {"description": "keys of the given symmetries that wer
 
 #: What takes the ``object_id`` that an upload answers with (OpenAPI links, for clients and stateful tests).
 OBJECT_OPERATIONS = ("get_object", "get_bop_entry", "get_preview", "view_object", "poses_to_principal",
-                     "poses_to_original", "poses_canonicalize")
+                     "poses_to_original", "poses_canonicalize", "poses_errors")
 LINKS = {op: {"operationId": op, "parameters": {"object_id": "$response.body#/object_id"},
               "description": f"{op} of the uploaded object"} for op in OBJECT_OPERATIONS}
 

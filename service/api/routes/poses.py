@@ -1,4 +1,5 @@
-"""``/v1/objects/{id}/poses/...``: batch pose conversion, JSON, NPY or Arrow.
+"""``/v1/objects/{id}/poses/...``: batch pose conversion, JSON, NPY or Arrow, and the errors
+of estimated poses against ground truths (Arrow).
 
 Every body is parsed, converted and serialised off the event loop by
 :func:`pimech_service.tasks.convert_poses` (see :class:`Converter`).
@@ -16,12 +17,13 @@ from fastapi.responses import StreamingResponse
 from pimech.labels import REFERENCE_PATTERN, parse_reference
 from pimech.operations import FRAMES
 from pimech.poseio import Limits
+from pimech.store import MAX_ERROR_POINTS, points_key
 
 from ...tasks import SERVED_TYPES
 from ..access import ReadAccess
 from ..bodies import media_type, read_limited
-from ..deps import ObjectId, SettingsDep, TelemetryDep, report_object
-from ..docs import POSE_RESPONSES, poses_body
+from ..deps import AnalyzerDep, ObjectId, SettingsDep, TelemetryDep, report_object
+from ..docs import ARROW, ERRORS_BODY, ERRORS_RESPONSES, POSE_RESPONSES, poses_body
 from ..problems import Problem
 
 router = APIRouter(prefix="/v1/objects/{object_id}/poses", tags=["poses"], dependencies=[ReadAccess])
@@ -87,3 +89,27 @@ async def poses_canonicalize(object_id: ObjectId, request: Request, settings: Se
     """Model-frame labels to canonical labels (PA frame, or ``frame=model``), with the
     applied symmetry (``sym_index`` into ``symmetry.discrete``, ``sym_angle_deg``)."""
     return await _handle("canonicalize", object_id, request, settings, telemetry, frame.value, reference)
+
+
+@router.post("/errors", operation_id="poses_errors", responses=ERRORS_RESPONSES, openapi_extra=ERRORS_BODY)
+async def poses_errors(object_id: ObjectId, request: Request, settings: SettingsDep, analyzer: AnalyzerDep,
+                       telemetry: TelemetryDep) -> Response:
+    """MSSD (mm) and MSPD (px) of each estimate (``R``, ``t``) against its ground truth
+    (``cam_R_m2c``, ``cam_t_m2c``; the camera ``cam_K`` for MSPD), minimised over the object's
+    symmetries (a continuous one exactly), on the object's vertices: the table with ``mssd``
+    and ``mspd`` added."""
+    state = request.app.state
+    report = await report_object(state, object_id)
+    if media_type(request) != ARROW:
+        raise Problem(415, f"pose errors are read from {ARROW}", supported_media_types=[ARROW])
+    if report.symmetry is None:
+        raise Problem(422, f"object {object_id} was analysed without symmetry detection")
+    points = await state.cache.get(points_key(object_id))
+    if points is None:
+        raise Problem(409, f"object {object_id} has no stored vertices: it has more than {MAX_ERROR_POINTS}, or was "
+                           "analysed before they were kept (upload the model again to store them)")
+    body = await read_limited(request, settings)
+    limits = Limits(poses=settings.max_poses, decoded_bytes=settings.max_upload_bytes)
+    out, count = await analyzer.pose_errors(body, points, report.bop_symmetries(), limits)
+    telemetry.poses.labels("errors").inc(count)
+    return Response(bytes(out), media_type=ARROW)
