@@ -33,16 +33,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from .io import LOADERS, gather
 from .operations import OPERATIONS
-from .poseio import (
-    CAMERA_KEY,
-    ESTIMATE_KEYS,
-    MSPD_COLUMN,
-    MSSD_COLUMN,
-    ROTATION_KEY,
-    SYM_ANGLE,
-    SYM_INDEX,
-    TRANSLATION_KEY,
-)
+from .poseio import ERROR_COLUMNS, ROTATION_KEY, SYM_ANGLE, SYM_INDEX, TRANSLATION_KEY
 
 log = logging.getLogger("pimech.client")
 ARROW_STREAM = "application/vnd.apache.arrow.stream"
@@ -174,13 +165,13 @@ def errors_stream(est_rotations: ArrayLike, est_translations: ArrayLike, gt_rota
                   gt_translations: ArrayLike, camera: ArrayLike | None = None) -> bytes:
     """An Arrow IPC stream of ``R``, ``t`` (the estimates), ``cam_R_m2c``, ``cam_t_m2c`` (the
     ground truths) and, given a camera ((3, 3), or (N, 3, 3)), ``cam_K``."""
-    columns = {ESTIMATE_KEYS[0]: _fixed(est_rotations, 9), ESTIMATE_KEYS[1]: _fixed(est_translations, 3),
+    columns = {ERROR_COLUMNS.rotation: _fixed(est_rotations, 9), ERROR_COLUMNS.translation: _fixed(est_translations, 3),
                ROTATION_KEY: _fixed(gt_rotations, 9), TRANSLATION_KEY: _fixed(gt_translations, 3)}
     rows = {len(c) for c in columns.values()}
     if len(rows) != 1:
         raise ValueError(f"estimates and ground truths differ in number: {sorted(rows)}")
     if camera is not None:
-        columns[CAMERA_KEY] = _fixed(camera, 9, rows.pop())
+        columns[ERROR_COLUMNS.camera] = _fixed(camera, 9, rows.pop())
     table = pa.table(columns)
     sink = pa.BufferOutputStream()
     with pa.ipc.new_stream(sink, table.schema) as writer:
@@ -315,7 +306,7 @@ class Client:
                                                       gt_translations, camera),
                                 headers={"Content-Type": ARROW_STREAM, "Accept": ARROW_STREAM})
         table = pa.ipc.open_stream(response.content).read_all()
-        return {name: table.column(name).to_numpy() for name in (MSSD_COLUMN, MSPD_COLUMN)
+        return {name: table.column(name).to_numpy() for name in (ERROR_COLUMNS.mssd, ERROR_COLUMNS.mspd)
                 if name in table.column_names}
 
     def poses(self, object_id: str, operation: str, rotations: ArrayLike, translations: ArrayLike,

@@ -30,10 +30,7 @@ from ..labels import HasPoseFrame, PoseFrame, check_operation, convert
 from ..operations import OPERATIONS
 from . import arrow, npy, records
 from ._table import (
-    CAMERA_KEY,
-    ESTIMATE_KEYS,
-    MSPD_COLUMN,
-    MSSD_COLUMN,
+    ERROR_COLUMNS,
     ROTATION_KEY,
     SYM_ANGLE,
     SYM_INDEX,
@@ -45,11 +42,8 @@ from ._table import (
 )
 
 __all__ = [
-    "CAMERA_KEY",
-    "ESTIMATE_KEYS",
+    "ERROR_COLUMNS",
     "MAX_FILE_BYTES",
-    "MSPD_COLUMN",
-    "MSSD_COLUMN",
     "POSE_FORMATS",
     "ROTATION_KEY",
     "SYM_ANGLE",

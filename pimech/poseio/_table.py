@@ -22,11 +22,22 @@ ROTATION_KEY = "cam_R_m2c"
 TRANSLATION_KEY = "cam_t_m2c"
 SYM_INDEX = "sym_index"
 SYM_ANGLE = "sym_angle_deg"
-#: A pose-errors table (:mod:`.scored`): the estimate's columns (BOP results' names), the
-#: camera's (``scene_camera.json``'s), and the errors added, in mm and px.
-ESTIMATE_KEYS = ("R", "t")
-CAMERA_KEY = "cam_K"
-MSSD_COLUMN, MSPD_COLUMN = "mssd", "mspd"
+
+
+@dataclass(frozen=True)
+class ErrorColumns:
+    """A pose-errors table's own columns (:mod:`.scored`), beside the ground truth's pose
+    columns: the estimate's (BOP results' names), the camera's (``scene_camera.json``'s), and
+    the errors added, in mm and px."""
+
+    rotation: str = "R"
+    translation: str = "t"
+    camera: str = "cam_K"
+    mssd: str = "mssd"
+    mspd: str = "mspd"
+
+
+ERROR_COLUMNS = ErrorColumns()
 
 
 #: A written pose table: ``bytes``, or a ``bytearray`` where the writer filled one buffer in place

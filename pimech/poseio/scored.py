@@ -19,16 +19,7 @@ from numpy.typing import NDArray
 from ..metrics import Symmetries, mspd, mssd
 from ..poses import as_rotations, as_translations
 from . import arrow
-from ._table import (
-    CAMERA_KEY,
-    ESTIMATE_KEYS,
-    MSPD_COLUMN,
-    MSSD_COLUMN,
-    ROTATION_KEY,
-    TRANSLATION_KEY,
-    Encoded,
-    Limits,
-)
+from ._table import ERROR_COLUMNS, ROTATION_KEY, TRANSLATION_KEY, Encoded, Limits
 
 
 def _poses(table: Any, keys: tuple[str, str], where: str) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
@@ -41,9 +32,10 @@ def score_stream(data: bytes, points: NDArray[np.float64], symmetries: Symmetrie
     """The Arrow stream ``data`` with its rows' errors added, and its row count."""
     table = arrow.read_stream(data, where, limits).table
     gt_r, gt_t = _poses(table, (ROTATION_KEY, TRANSLATION_KEY), where)
-    est_r, est_t = _poses(table, ESTIMATE_KEYS, where)
-    columns = {MSSD_COLUMN: mssd(est_r, est_t, gt_r, gt_t, points, symmetries)}
-    if CAMERA_KEY in table.column_names:
-        camera = arrow.numbers(table, CAMERA_KEY, 9, where).reshape(-1, 3, 3)
-        columns[MSPD_COLUMN] = mspd(est_r, est_t, gt_r, gt_t, camera, points, symmetries)
+    names = ERROR_COLUMNS
+    est_r, est_t = _poses(table, (names.rotation, names.translation), where)
+    columns = {names.mssd: mssd(est_r, est_t, gt_r, gt_t, points, symmetries)}
+    if names.camera in table.column_names:
+        camera = arrow.numbers(table, names.camera, 9, where).reshape(-1, 3, 3)
+        columns[names.mspd] = mspd(est_r, est_t, gt_r, gt_t, camera, points, symmetries)
     return arrow.stream_of(arrow.with_columns(table, columns)), table.num_rows

@@ -8,15 +8,7 @@ from pimech import thresholds
 from pimech.geometry import MAX_VERTICES, MIN_POINTS
 from pimech.io import FORMATS, MEDIA_TYPES
 from pimech.io.assets import MAX_ASSETS
-from pimech.poseio import (
-    CAMERA_KEY,
-    ESTIMATE_KEYS,
-    MSPD_COLUMN,
-    MSSD_COLUMN,
-    POSE_FORMATS,
-    ROTATION_KEY,
-    TRANSLATION_KEY,
-)
+from pimech.poseio import ERROR_COLUMNS, POSE_FORMATS, ROTATION_KEY, TRANSLATION_KEY
 from pimech.symmetry.given import MAX_CONTINUOUS, MAX_COORDINATE
 
 BINARY = {"schema": {"type": "string", "format": "binary"}}
@@ -146,10 +138,10 @@ ERRORS_BODY = {"requestBody": {"required": True, "content": {
     ARROW: {"schema": {"type": "string", "format": "binary",
                        "description": f"Arrow IPC stream, one row per (estimate, ground truth): the ground truth in "
                                       f"{ROTATION_KEY} (fixed-size list of 9 float64, row-major) and "
-                                      f"{TRANSLATION_KEY} (3), the estimate in {ESTIMATE_KEYS[0]} (9) and "
-                                      f"{ESTIMATE_KEYS[1]} (3), for MSPD the camera in {CAMERA_KEY} (9), and any "
-                                      f"other columns, kept; the answer adds {MSSD_COLUMN} (mm) and, with a "
-                                      f"camera, {MSPD_COLUMN} (px)"}},
+                                      f"{TRANSLATION_KEY} (3), the estimate in {ERROR_COLUMNS.rotation} (9) and "
+                                      f"{ERROR_COLUMNS.translation} (3), for MSPD the camera in "
+                                      f"{ERROR_COLUMNS.camera} (9), and any other columns, kept; the answer adds "
+                                      f"{ERROR_COLUMNS.mssd} (mm) and, with a camera, {ERROR_COLUMNS.mspd} (px)"}},
 }}}
 ERRORS_RESPONSES: dict[int | str, dict[str, Any]] = {
     200: {"content": {ARROW: {}}}, **PROBLEM_RESPONSES, **AUTH_RESPONSES,
