@@ -15,6 +15,7 @@ from __future__ import annotations
 import argparse
 import tempfile
 import time
+from importlib.util import find_spec
 from pathlib import Path
 
 import numpy as np
@@ -22,7 +23,64 @@ from scipy.spatial.transform import Rotation
 
 from pimech.datasets.engine import LocalEngine
 from pimech.evaluation import EVALUATION_PRELOAD, evaluate
-from tests.support.bop_eval import write_eval_dataset, write_results
+from pimech.metrics import Symmetries, mspd, mssd
+from tests.support.bop_eval import K, models, write_eval_dataset, write_results
+
+#: Pairs the toolkit's loops time (they take about 1 s per hundred pairs of a continuous symmetry).
+TOOLKIT_PAIRS = 300
+#: The toolkit's discretisation of a continuous symmetry (eval_calc_errors' max_sym_disc_step).
+TOOLKIT_STEP = 0.01
+
+
+def toolkit_errors(name: str, pairs: list, infos: dict, points: dict) -> list[float]:
+    """bop_toolkit's ``pose_error.mssd`` / ``mspd`` as it computes them: per pair, the
+    symmetries sampled (``misc.get_symmetry_transformations``, here :meth:`Symmetries.discretized`,
+    the same set) and one transform of every point per symmetry, then the minimum."""
+    k = np.asarray(K)
+    out = []
+    for obj, r, t, r_gt, t_gt in pairs:
+        pts = points[obj]
+        syms = Symmetries.discretized(infos[obj], TOOLKIT_STEP).discrete
+        est = pts @ r.T + t
+        if name == "mspd":
+            est = est @ k.T
+            est = est[:, :2] / est[:, 2:]
+        errors = []
+        for sym in syms:
+            gt = pts @ (r_gt @ sym[:3, :3]).T + (r_gt @ sym[:3, 3] + t_gt)
+            if name == "mspd":
+                gt = gt @ k.T
+                gt = gt[:, :2] / gt[:, 2:]
+            errors.append(np.linalg.norm(est - gt, axis=1).max())
+        out.append(min(errors))
+    return out
+
+
+def compare_with_toolkit(rows: list, truths: dict) -> None:
+    """The same pairs' MSSD and MSPD by pimech (exact, batched per object) and by the toolkit's
+    loop (sampled); bop_toolkit itself is not on PyPI, so its loops are written out here."""
+    infos = {o: e for o, (_, _, e) in models().items()}
+    points = {o: v for o, (v, _, _) in models().items()}
+    every = [(o, r, t, g_r, g_t) for s, i, o, _, r, t, _ in rows for g_obj, g_r, g_t, _ in truths[(s, i)] if g_obj == o]
+    pairs = [p for obj in sorted(points) for p in [q for q in every if q[0] == obj][:TOOLKIT_PAIRS // len(points)]]
+    print(f"bop_toolkit's loops ({'importable' if find_spec('bop_toolkit_lib') else 'not importable here'}; "
+          f"written out as it computes): {len(pairs)} pairs, its step {TOOLKIT_STEP}")
+    for name in ("mssd", "mspd"):
+        start = time.perf_counter()
+        theirs = np.array(toolkit_errors(name, pairs, infos, points))
+        their_time = time.perf_counter() - start
+        start = time.perf_counter()
+        ours = []
+        for obj in sorted({p[0] for p in pairs}):
+            r, t, r_gt, t_gt = (np.array([p[k] for p in pairs if p[0] == obj]) for k in range(1, 5))
+            sym = Symmetries.from_bop(infos[obj])
+            ours.append(mssd(r, t, r_gt, t_gt, points[obj], sym) if name == "mssd"
+                        else mspd(r, t, r_gt, t_gt, np.asarray(K), points[obj], sym))
+        our_time = time.perf_counter() - start
+        above = theirs - np.concatenate(ours)
+        print(f"{name:<5} pimech {our_time / len(pairs) * 1e3:6.3f} ms a pair (exact); the toolkit's loop "
+              f"{their_time / len(pairs) * 1e3:7.3f} ms a pair, sampled: {above.min():.2g} to {above.max():.2g} "
+              f"{'mm' if name == 'mssd' else 'px'} above the exact", flush=True)
 
 
 def main() -> None:
@@ -43,6 +101,7 @@ def main() -> None:
                  t + rng.normal(size=3) * 3, 0.1) for (s, i), gts in truths.items() for o, r, t, _ in gts]
         results = write_results(Path(folder) / "bench_ds-test.csv", rows)
         print(f"{len(rows)} estimates, {len(truths)} images")
+        compare_with_toolkit(rows, truths)
         for jobs in (int(j) for j in args.jobs.split(",")):
             engine = LocalEngine(jobs, EVALUATION_PRELOAD)  # started before the clock, as the CLI's
             try:
