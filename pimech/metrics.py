@@ -36,6 +36,9 @@ from .thresholds import thresholds
 
 #: Points per chunk of the (N, n) distance arrays (bounds memory).
 CHUNK = 4_000_000
+#: (pose, point) pairs per batch of MSSD and MSPD (about 160 MB of arrays about an axis; larger
+#: batches were no faster here).
+SYMMETRIC_CHUNK = 1_000_000
 
 
 @dataclass(frozen=True)
@@ -325,6 +328,17 @@ def _hull_vertices(pts: NDArray[np.float64]) -> NDArray[np.float64]:
         return pts
 
 
+def _by_rows(error: Callable[..., NDArray[np.float64]], points: int, per_pose: tuple[NDArray[np.float64], ...],
+             *shared: Any) -> NDArray[np.float64]:
+    """``error(*per_pose, *shared)`` in batches of the poses of at most :data:`SYMMETRIC_CHUNK`
+    (pose, point) pairs: a continuous axis's lift holds about twenty (N, n) arrays."""
+    n = len(per_pose[0])
+    step = max(1, SYMMETRIC_CHUNK // max(1, points))
+    if n <= step:
+        return error(*per_pose, *shared)
+    return np.concatenate([error(*(a[s:s + step] for a in per_pose), *shared) for s in range(0, n, step)])
+
+
 def mssd(r_est: ArrayLike, t_est: ArrayLike, r_gt: ArrayLike, t_gt: ArrayLike, pts: ArrayLike,
          symmetries: Symmetries | None = None) -> NDArray[np.float64]:
     """MSSD: ``min_S max_x |e(x) − g(S x)|``, ``(N,)``.
@@ -342,6 +356,11 @@ def mssd(r_est: ArrayLike, t_est: ArrayLike, r_gt: ArrayLike, t_gt: ArrayLike, p
         centre = sym.continuous[0][1]
         return np.linalg.norm(e @ centre + te_ - (g @ centre + tg), axis=1)
     p = _hull_vertices(np.asarray(pts, float))
+    return _by_rows(_mssd_rows, len(p), (e, te_, g, tg), p, sym)
+
+
+def _mssd_rows(e: NDArray[np.float64], te_: NDArray[np.float64], g: NDArray[np.float64], tg: NDArray[np.float64],
+               p: NDArray[np.float64], sym: Symmetries) -> NDArray[np.float64]:
     est = _transform(e, te_, p)
 
     def points_error(gt: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -363,14 +382,20 @@ def mspd(r_est: ArrayLike, t_est: ArrayLike, r_gt: ArrayLike, t_gt: ArrayLike, c
     te_, tg = np.asarray(t_est, float).reshape(-1, 3), np.asarray(t_gt, float).reshape(-1, 3)
     k = np.asarray(camera, float)
     p = np.asarray(pts, float)
+    sym = symmetries or Symmetries()
+    if k.ndim == 3:
+        return _by_rows(_mspd_rows, len(p), (e, te_, g, tg, k), p, sym)
+    return _by_rows(_mspd_rows, len(p), (e, te_, g, tg), k, p, sym)
 
+
+def _mspd_rows(e: NDArray[np.float64], te_: NDArray[np.float64], g: NDArray[np.float64], tg: NDArray[np.float64],
+               k: NDArray[np.float64], p: NDArray[np.float64], sym: Symmetries) -> NDArray[np.float64]:
     kt = k.T if k.ndim == 2 else np.swapaxes(k, 1, 2)
 
     def pixels(uvw: NDArray[np.float64]) -> NDArray[np.float64]:
         return uvw[..., :2] / uvw[..., 2:3]
 
     est = pixels(_transform(e, te_, p) @ kt)
-    sym = symmetries or Symmetries()
 
     def points_error(gt: NDArray[np.float64]) -> NDArray[np.float64]:
         return np.linalg.norm(est - pixels(gt @ kt), axis=2).max(axis=1)

@@ -179,3 +179,25 @@ def test_cutting_planes_give_the_search_over_every_point(error, monkeypatch):
     monkeypatch.setattr(metrics, "thresholds", dataclasses.replace(metrics.thresholds, cutting_rounds=0))
     every = run()
     np.testing.assert_allclose(cut, every, rtol=1e-9, atol=1e-9)
+
+
+def test_batches_of_poses_give_the_errors_of_one_batch(monkeypatch):
+    # Memory is bounded by splitting the poses: each batch must give the same bits, with one
+    # camera for all or one per pose.
+    v, _ = shapes.cylinder()
+    pts = v * 30
+    sym = Symmetries(continuous=((np.array([0.0, 0.0, 1.0]), np.zeros(3)),))
+    rg, tg = poses(30, 9)
+    re_ = rg @ Rotation.from_rotvec(RNG.normal(size=(30, 3)) * 0.1).as_matrix()
+    te_ = tg + 3.0
+    k = np.array([[600.0, 0, 320], [0, 600.0, 240], [0, 0, 1]])
+    cameras = np.broadcast_to(k, (30, 3, 3)) * np.linspace(0.9, 1.1, 30)[:, None, None]
+    cameras[:, 2] = [0, 0, 1]
+    whole = (metrics.mssd(re_, te_, rg, tg, pts, sym), metrics.mspd(re_, te_, rg, tg, k, pts, sym),
+             metrics.mspd(re_, te_, rg, tg, cameras, pts, sym))
+    monkeypatch.setattr(metrics, "SYMMETRIC_CHUNK", 7 * len(pts))  # batches of 7 poses
+    batched = (metrics.mssd(re_, te_, rg, tg, pts, sym), metrics.mspd(re_, te_, rg, tg, k, pts, sym),
+               metrics.mspd(re_, te_, rg, tg, cameras, pts, sym))
+    for one, many in zip(whole, batched, strict=True):
+        np.testing.assert_array_equal(many, one)
+    assert not np.allclose(whole[1], whole[2])  # the cameras differ per pose, and count
