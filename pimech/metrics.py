@@ -10,7 +10,8 @@ images is largest), continuous and piecewise smooth, so its minimum is bracketed
 on a 5° grid and located by a vectorised golden-section search to 1e-10 rad
 (MSPD's the same way, its points turned by Rodrigues' formula once and
 projected once). Both search over tens of points, the most erring ones, and check
-every point at the angle found (cutting planes, exact: see :func:`_min_over_angle`);
+every point at the angle found (cutting planes, exact: see :func:`_min_over_angle`; a basin
+narrower than the grid can be missed, docs/conventions.md §7);
 the symmetry-aware rotation error has a closed form (``θ* = atan2(B, A)``,
 as in :mod:`pimech.canonical`).
 
