@@ -243,6 +243,13 @@ def test_the_command_line_scores_writes_outside_the_dataset_and_errs_in_one_line
     bad.write_text("scene_id,im_id,obj_id,score,R,t,time\n0,0,1\n")
     code, _, err = run("bop", "eval", str(bad), str(root))
     assert code == 2 and "line 2" in err and err.count("\n") == 1
+    # A depth image that is none, found by a worker process: the same one line.
+    broken = tmp_path / "broken"
+    written = write_eval_dataset(broken, scenes=1, images=2)
+    (broken / "test" / "000000" / "depth" / "000001.png").write_bytes(b"\x89PNG\r\n\x1a\nno image")
+    results = write_results(tmp_path / "b_ds-test.csv", perfect(written))
+    code, _, err = run("bop", "eval", str(results), str(broken), "--errors", "vsd", "--jobs", "2")
+    assert code == 2 and "000001.png: is not a readable depth image" in err and err.count("\n") == 1
 
 
 def test_vsd_counts_the_pixels_as_bop_toolkit_defines_them():

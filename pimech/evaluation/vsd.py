@@ -22,7 +22,7 @@ from typing import Any, NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
-from PIL import Image
+from PIL import Image, UnidentifiedImageError
 
 from .._open3d import load_open3d
 from ..errors import PoseError
@@ -64,6 +64,8 @@ def read_depth(file: File, scale: float) -> NDArray[np.float64]:
             if image.width * image.height > MAX_DEPTH_PIXELS:
                 raise PoseError(file.name, f"has {image.width} x {image.height} pixels, more than VSD reads")
             depth = np.asarray(image, dtype=np.float64)
+    except UnidentifiedImageError:
+        raise PoseError(file.name, "is not a readable depth image (no image format PIL knows)") from None
     except (OSError, ValueError) as exc:
         raise PoseError(file.name, f"is not a readable depth image ({str(exc)[:60]})") from None
     if depth.ndim != 2:
