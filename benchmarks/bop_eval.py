@@ -24,36 +24,12 @@ from scipy.spatial.transform import Rotation
 from pimech.datasets.engine import LocalEngine
 from pimech.evaluation import EVALUATION_PRELOAD, evaluate
 from pimech.metrics import Symmetries, mspd, mssd
-from tests.support.bop_eval import K, models, write_eval_dataset, write_results
+from tests.support.bop_eval import K, models, toolkit_error, toolkit_symmetries, write_eval_dataset, write_results
 
 #: Pairs the toolkit's loops time (they take about 1 s per hundred pairs of a continuous symmetry).
 TOOLKIT_PAIRS = 300
 #: The toolkit's discretisation of a continuous symmetry (eval_calc_errors' max_sym_disc_step).
 TOOLKIT_STEP = 0.01
-
-
-def toolkit_errors(name: str, pairs: list, infos: dict, points: dict) -> list[float]:
-    """bop_toolkit's ``pose_error.mssd`` / ``mspd`` as it computes them: per pair, the
-    symmetries sampled (``misc.get_symmetry_transformations``, here :meth:`Symmetries.discretized`,
-    the same set) and one transform of every point per symmetry, then the minimum."""
-    k = np.asarray(K)
-    out = []
-    for obj, r, t, r_gt, t_gt in pairs:
-        pts = points[obj]
-        syms = Symmetries.discretized(infos[obj], TOOLKIT_STEP).discrete
-        est = pts @ r.T + t
-        if name == "mspd":
-            est = est @ k.T
-            est = est[:, :2] / est[:, 2:]
-        errors = []
-        for sym in syms:
-            gt = pts @ (r_gt @ sym[:3, :3]).T + (r_gt @ sym[:3, 3] + t_gt)
-            if name == "mspd":
-                gt = gt @ k.T
-                gt = gt[:, :2] / gt[:, 2:]
-            errors.append(np.linalg.norm(est - gt, axis=1).max())
-        out.append(min(errors))
-    return out
 
 
 def compare_with_toolkit(rows: list, truths: dict) -> None:
@@ -63,11 +39,13 @@ def compare_with_toolkit(rows: list, truths: dict) -> None:
     points = {o: v for o, (v, _, _) in models().items()}
     every = [(o, r, t, g_r, g_t) for s, i, o, _, r, t, _ in rows for g_obj, g_r, g_t, _ in truths[(s, i)] if g_obj == o]
     pairs = [p for obj in sorted(points) for p in [q for q in every if q[0] == obj][:TOOLKIT_PAIRS // len(points)]]
+    sampled = {o: toolkit_symmetries(infos[o], TOOLKIT_STEP) for o in points}
     print(f"bop_toolkit's loops ({'importable' if find_spec('bop_toolkit_lib') else 'not importable here'}; "
           f"written out as it computes): {len(pairs)} pairs, its step {TOOLKIT_STEP}")
     for name in ("mssd", "mspd"):
         start = time.perf_counter()
-        theirs = np.array(toolkit_errors(name, pairs, infos, points))
+        theirs = np.array([toolkit_error(name, r, t, r_gt, t_gt, points[o], sampled[o], np.asarray(K))
+                           for o, r, t, r_gt, t_gt in pairs])
         their_time = time.perf_counter() - start
         start = time.perf_counter()
         ours = []

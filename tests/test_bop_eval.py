@@ -16,10 +16,17 @@ from scipy.spatial.transform import Rotation
 from pimech.datasets.engine import LocalEngine
 from pimech.error_table import ERRORS
 from pimech.errors import OptionError, PoseError
-from pimech.evaluation import EVALUATION_PRELOAD, evaluate, read_results
+from pimech.evaluation import EVALUATION_PRELOAD, EvalDataset, evaluate, read_results
 from pimech.evaluation.vsd import vsd
 from pimech.metrics import Symmetries, mssd
-from tests.support.bop_eval import models, reference_recalls, write_eval_dataset, write_results
+from tests.support.bop_eval import (
+    models,
+    reference_recalls,
+    toolkit_error,
+    toolkit_symmetries,
+    write_eval_dataset,
+    write_results,
+)
 
 THRESHOLDS = {name: list(kind.thresholds) for name, kind in ERRORS.items() if name != "vsd"}
 #: The errors whose reference (below) needs no rendering.
@@ -181,6 +188,40 @@ def test_discretize_reproduces_the_toolkit_and_stays_near_the_exact_recall(datas
 
     assert nearest(exact).max() < 1e-6
     assert 0 < nearest(sampled).min() and nearest(sampled).max() <= 0.01 + 1e-9
+
+
+def test_discretize_gives_bop_toolkits_average_recall(dataset, tmp_path):
+    # The issue's bar: within 0.002 of the toolkit's AR with its 0.01 step, exactly where the
+    # symmetries are discrete (the box, the polytope); the toolkit's errors are its loops over
+    # its own sampled set (tests/support/bop_eval.py), not pimech's metrics.
+    root, truths = dataset
+    rng = np.random.default_rng(11)
+    rows = [(s, i, o, float(rng.uniform()), Rotation.from_rotvec(rng.normal(size=3) * 0.06).as_matrix() @ r,
+             t + rng.normal(size=3) * 6, 0.5) for (s, i), gts in sorted(truths.items()) for o, r, t, _ in gts]
+    (ours,) = evaluate(write_results(tmp_path / "t_ds-test.csv", rows), root, errors=GEOMETRIC, discretize=0.01)
+    points = {o: v for o, (v, _, _) in models().items()}
+    infos = {o: e for o, (_, _, e) in models().items()}
+    theirs = reference_recalls(rows, truths, points, infos, THRESHOLDS, step=0.01)
+    for name in GEOMETRIC:
+        assert 0.1 < float(np.mean(theirs[name])) < 0.95  # a recall that errors could move
+        assert abs(float(ours.recalls[name].mean()) - float(np.mean(theirs[name]))) <= 0.002
+    # and every pair's sampled error is the toolkit's own number (the recalls' grain is coarse)
+    p = ours.pairs
+    estimates = read_results(tmp_path / "t_ds-test.csv")
+    files = EvalDataset(root)  # the model files' vertices (float32 in the PLY)
+    for k in range(len(p.estimate)):
+        obj, e = int(p.obj_id[k]), int(p.estimate[k])
+        args = (estimates.rotation[e], estimates.translation[e], p.gt_rotation[k], p.gt_translation[k],
+                files.points(obj), toolkit_symmetries(infos[obj], 0.01), p.camera[k])
+        assert p.errors["mssd"][k] == pytest.approx(toolkit_error("mssd", *args) / infos[obj]["diameter"], abs=1e-9)
+        assert p.errors["mspd"][k] == pytest.approx(toolkit_error("mspd", *args), abs=1e-9)  # 640 px wide
+    # Without the cylinder's estimates (its targets stay, missed on both sides): the same counts.
+    discrete = [row for row in rows if row[2] != 2]
+    (ours,) = evaluate(write_results(tmp_path / "d_ds-test.csv", discrete), root, errors=GEOMETRIC, discretize=0.01)
+    theirs = reference_recalls(discrete, truths, points, infos, THRESHOLDS, step=0.01)
+    for name in GEOMETRIC:
+        assert ours.recalls[name].tolist() == pytest.approx(theirs[name], abs=1e-12)
+        assert 0 < float(np.mean(theirs[name]))
 
 
 def test_visibility_and_the_most_visible_rule(dataset, tmp_path):

@@ -116,10 +116,45 @@ def write_results(path: Path, rows: list[tuple[int, int, int, float, np.ndarray,
     return path
 
 
+def toolkit_symmetries(info: dict, step: float) -> list[tuple[np.ndarray, np.ndarray]]:
+    """bop_toolkit's ``misc.get_symmetry_transformations(info, max_sym_disc_step=step)``, as it
+    loops: the identity and the discrete symmetries, each composed with the continuous one's
+    rotations by ``i 2 pi / ceil(pi / step)``, i = 1 ... (the angle 0 not among them)."""
+    discrete = [(np.eye(3), np.zeros(3))] + [(np.reshape(m, (4, 4))[:3, :3], np.reshape(m, (4, 4))[:3, 3])
+                                             for m in info.get("symmetries_discrete", [])]
+    turns = []
+    for sym in info.get("symmetries_continuous", []):
+        axis, offset = np.asarray(sym["axis"], float), np.asarray(sym["offset"], float)
+        count = int(np.ceil(np.pi / step))
+        for i in range(1, count):
+            r = Rotation.from_rotvec(i * 2.0 * np.pi / count * axis / np.linalg.norm(axis)).as_matrix()
+            turns.append((r, offset - r @ offset))
+    if not turns:
+        return discrete
+    return [(rc @ rd, rc @ td + tc) for rd, td in discrete for rc, tc in turns]
+
+
+def toolkit_error(name: str, r: np.ndarray, t: np.ndarray, r_gt: np.ndarray, t_gt: np.ndarray, pts: np.ndarray,
+                  syms: list[tuple[np.ndarray, np.ndarray]], camera: np.ndarray | None = None) -> float:
+    """bop_toolkit's ``pose_error.mssd`` or ``mspd`` of one pair, as it loops over ``syms``."""
+    def seen(x: np.ndarray) -> np.ndarray:
+        if name == "mssd":
+            return x
+        uvw = x @ np.asarray(camera).T
+        return uvw[:, :2] / uvw[:, 2:]
+
+    est = seen(pts @ r.T + t)
+    return min(float(np.linalg.norm(est - seen(pts @ (r_gt @ rs).T + (r_gt @ ts + t_gt)), axis=1).max())
+               for rs, ts in syms)
+
+
 def reference_recalls(rows: list, truths: dict, points: dict[int, np.ndarray], infos: dict[int, dict],
-                      thresholds: dict[str, list[float]], visib_gt_min: float = 0.1) -> dict[str, list[float]]:
+                      thresholds: dict[str, list[float]], visib_gt_min: float = 0.1,
+                      step: float | None = None) -> dict[str, list[float]]:
     """bop_toolkit's eval_calc_errors, eval_calc_scores (localization, n_top = -1),
-    pose_matching.match_poses and score.calc_localization_scores, as those scripts loop."""
+    pose_matching.match_poses and score.calc_localization_scores, as those scripts loop; with
+    ``step``, its errors too (:func:`toolkit_error` over its sampled symmetries), else
+    pimech's exact ones."""
     targets = {}
     for (s, i), gts in truths.items():
         for obj in {g[0] for g in gts}:
@@ -142,11 +177,14 @@ def reference_recalls(rows: list, truths: dict, points: dict[int, np.ndarray], i
                     for gt_id, (g_obj, g_r, g_t, _) in enumerate(gts):
                         if g_obj != obj:
                             continue
-                        sym = Symmetries.from_bop(infos[obj])
-                        if name == "mssd":
-                            e[gt_id] = mssd(r, t, g_r, g_t, points[obj], sym)[0] / infos[obj]["diameter"]
+                        if step is not None:
+                            value = toolkit_error(name, r, t, g_r, g_t, points[obj],
+                                                  toolkit_symmetries(infos[obj], step), np.array(K))
+                        elif name == "mssd":
+                            value = mssd(r, t, g_r, g_t, points[obj], Symmetries.from_bop(infos[obj]))[0]
                         else:
-                            e[gt_id] = mspd(r, t, g_r, g_t, np.array(K), points[obj], sym)[0] * 640.0 / WIDTH
+                            value = mspd(r, t, g_r, g_t, np.array(K), points[obj], Symmetries.from_bop(infos[obj]))[0]
+                        e[gt_id] = value / infos[obj]["diameter"] if name == "mssd" else value * 640.0 / WIDTH
                     errs.append({"score": score, "errors": e})
                 scene_errs[(s, i, obj)] = errs
         # eval_calc_scores: per threshold, greedy matching and the recall
