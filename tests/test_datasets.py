@@ -516,8 +516,9 @@ def test_a_batch_job_and_the_service_share_the_cache(models_dir, tmp_path, monke
 
 
 def test_the_report_store_writes_the_preview_first_and_the_report_last(models_dir, tmp_path):
-    """A report found in the cache always has its preview: read back from the SQLite file, the
-    preview's row was inserted before the report's, and an alias (a collection's) after it."""
+    """A report found in the cache always has its preview and its points: read back from the
+    SQLite file, their rows were inserted before the report's, and an alias (a collection's)
+    after it."""
     import sqlite3
 
     cache = tmp_path / "c.sqlite3"
@@ -526,10 +527,11 @@ def test_the_report_store_writes_the_preview_first_and_the_report_last(models_di
     assert code == 0, err
     with sqlite3.connect(cache) as db:
         order = {key: rowid for rowid, key in db.execute("SELECT rowid, id FROM reports")}
-    reports = [k for k in order if not k.startswith(("preview-", "alias-"))]
+    reports = [k for k in order if not k.startswith(("preview-", "points-", "alias-"))]
     assert len(reports) == len(MODELS)
     for object_id in reports:
         assert order[f"preview-{object_id}"] < order[object_id]
+        assert order[f"points-{object_id}"] < order[object_id]
     aliases = [k for k in order if k.startswith("alias-")]
     assert len(aliases) == len(MODELS)
     with sqlite3.connect(cache) as db:
