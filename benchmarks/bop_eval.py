@@ -59,6 +59,8 @@ def compare_with_toolkit(rows: list, truths: dict) -> None:
         print(f"{name:<5} pimech {our_time / len(pairs) * 1e3:6.3f} ms a pair (exact); the toolkit's loop "
               f"{their_time / len(pairs) * 1e3:7.3f} ms a pair, sampled: {above.min():.2g} to {above.max():.2g} "
               f"{'mm' if name == 'mssd' else 'px'} above the exact", flush=True)
+    print("vsd   the toolkit's needs its own renderer (bop_renderer or its OpenGL one), which cannot be "
+          "installed here: not timed")
 
 
 def main() -> None:
