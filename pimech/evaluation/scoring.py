@@ -38,10 +38,11 @@ GEOMETRIC_TASK = NamedTask("pimech.evaluation.tasks", "geometric_errors")
 VSD_TASK = NamedTask("pimech.evaluation.tasks", "vsd_errors")
 #: What a worker imports before its first task.
 EVALUATION_PRELOAD = ("pimech.evaluation.tasks",)
-#: Pairs a task: enough to pay its hand-off to a worker (a few ms), few enough that a
-#: dataset's pairs spread over the workers. MSSD and MSPD take about 1 ms a pair, VSD 10.
+#: Pairs a task: enough to pay its hand-off to a worker (its arrays; for VSD its depth images
+#: and models, a few MB), few enough that a dataset's pairs spread over the workers. MSSD and
+#: MSPD take about 1 ms a pair, VSD about 10.
 GEOMETRIC_TASK_PAIRS = 2048
-VSD_TASK_PAIRS = 64
+VSD_TASK_PAIRS = 256
 
 
 @dataclass

@@ -16,6 +16,7 @@ image's distances ``D`` (its depth image turned into distances):
 
 from __future__ import annotations
 
+import functools
 import io
 from pathlib import Path
 from typing import Any, NamedTuple
@@ -73,37 +74,42 @@ def read_depth(file: File, scale: float) -> NDArray[np.float64]:
     return depth * scale
 
 
+#: Models whose raycasting scenes a process keeps: each VSD task carries its models' bytes, and
+#: parsing a model and building its scene costs more than receiving it again.
+SCENES_KEPT = 16
+
+
+@functools.lru_cache(maxsize=SCENES_KEPT)
+def _model_scene(file: File) -> tuple[Any, NDArray[np.float64]]:
+    """The raycasting scene of a model file (by its name and content), and its box's corners."""
+    o3d = load_open3d()
+    raw = LOADERS[Path(file.name).suffix.lower().lstrip(".")].read(file.data, file.name, Assets())
+    if raw.faces is None:
+        raise PoseError(file.name, "is a point cloud: VSD renders meshes")
+    scene = o3d.t.geometry.RaycastingScene()
+    scene.add_triangles(o3d.core.Tensor(np.asarray(raw.vertices, np.float32)),
+                        o3d.core.Tensor(np.asarray(raw.faces, np.uint32)))
+    lo, hi = raw.vertices.min(axis=0), raw.vertices.max(axis=0)
+    return scene, np.array([[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (lo[2], hi[2])])
+
+
 class Renderer:
     """Distance images of models (one raycasting scene per model, made on first use)."""
 
     def __init__(self, models: dict[int, File]) -> None:
         self._o3d = load_open3d()
         self._files = models
-        self._scenes: dict[int, Any] = {}
-        self._corners: dict[int, NDArray[np.float64]] = {}
 
-    def _scene(self, obj: int) -> Any:
-        if obj not in self._scenes:
-            file = self._files.get(obj)
-            if file is None:
-                raise PoseError(str(obj), "has no model to render for VSD")
-            raw = LOADERS[Path(file.name).suffix.lower().lstrip(".")].read(file.data, file.name, Assets())
-            if raw.faces is None:
-                raise PoseError(file.name, "is a point cloud: VSD renders meshes")
-            scene = self._o3d.t.geometry.RaycastingScene()
-            scene.add_triangles(self._o3d.core.Tensor(np.asarray(raw.vertices, np.float32)),
-                                self._o3d.core.Tensor(np.asarray(raw.faces, np.uint32)))
-            lo, hi = raw.vertices.min(axis=0), raw.vertices.max(axis=0)
-            self._corners[obj] = np.array([[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1])
-                                           for z in (lo[2], hi[2])])
-            self._scenes[obj] = scene
-        return self._scenes[obj]
+    def _model(self, obj: int) -> tuple[Any, NDArray[np.float64]]:
+        file = self._files.get(obj)
+        if file is None:
+            raise PoseError(str(obj), "has no model to render for VSD")
+        return _model_scene(file)
 
     def box(self, obj: int, r: NDArray[np.float64], t: NDArray[np.float64], camera: NDArray[np.float64],
             shape: tuple[int, int]) -> tuple[int, int, int, int]:
         """``(u0, v0, u1, v1)``: the pixels the model's bounding box covers (clipped to the image)."""
-        self._scene(obj)
-        x = self._corners[obj] @ r.T + t
+        x = self._model(obj)[1] @ r.T + t
         if (x[:, 2] <= 1e-6).any():  # behind or through the camera: the whole image
             return 0, 0, shape[1], shape[0]
         uv = (x @ camera.T)[:, :2] / (x @ camera.T)[:, 2:3]
@@ -124,7 +130,7 @@ class Renderer:
         origin = -r.T @ t
         directions = rays.reshape(-1, 3) @ r
         cast = np.concatenate([np.broadcast_to(origin, directions.shape), directions], axis=1).astype(np.float32)
-        hit = self._scene(obj).cast_rays(self._o3d.core.Tensor(cast))["t_hit"].numpy().astype(np.float64)
+        hit = self._model(obj)[0].cast_rays(self._o3d.core.Tensor(cast))["t_hit"].numpy().astype(np.float64)
         hit[~np.isfinite(hit)] = 0.0
         return hit.reshape(u.shape)
 
