@@ -16,6 +16,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from ..errors import PoseError
 from ..metrics import Symmetries, mspd, mssd
 from ..poses import as_rotations, as_translations
 from . import arrow
@@ -37,5 +38,8 @@ def score_stream(data: bytes, points: NDArray[np.float64], symmetries: Symmetrie
     columns = {names.mssd: mssd(est_r, est_t, gt_r, gt_t, points, symmetries)}
     if names.camera in table.column_names:
         camera = arrow.numbers(table, names.camera, 9, where).reshape(-1, 3, 3)
+        bad = np.flatnonzero(~np.isfinite(camera).all(axis=(1, 2)))
+        if bad.size:
+            raise PoseError(f"{where}[{int(bad[0])}]", f"{names.camera} has a non-finite entry", index=int(bad[0]))
         columns[names.mspd] = mspd(est_r, est_t, gt_r, gt_t, camera, points, symmetries)
     return arrow.stream_of(arrow.with_columns(table, columns)), table.num_rows

@@ -96,6 +96,9 @@ def test_bad_tables_are_problems(server: Server, cylinder):
     skewed[3] *= 2.0
     body = problem(post(server, oid, errors_stream(skewed, te_, rg, tg)), 422)
     assert body["index"] == 3
+    camera = np.broadcast_to(K, (5, 3, 3)).copy()
+    camera[2, 0, 0] = np.nan
+    assert problem(post(server, oid, errors_stream(re_, te_, rg, tg, camera)), 422)["index"] == 2
     problem(post(server, oid, b"not arrow at all"), 400)  # malformed, as for every pose body
     problem(post(server, "f" * 32, errors_stream(re_, te_, rg, tg)), 404)
     many = estimates(1001, 4)  # the fixture's --max-poses is 1000
