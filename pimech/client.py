@@ -141,12 +141,13 @@ def model_body(model: Any, media_type: str | None = None) -> tuple[str, bytes, s
 
 def poses_stream(rotations: ArrayLike, translations: ArrayLike) -> bytes:
     """An Arrow IPC stream of ``cam_R_m2c`` (9 float64) and ``cam_t_m2c`` (3 float64) per pose."""
-    r = np.ascontiguousarray(rotations, dtype=np.float64).reshape(-1, 9)
-    t = np.ascontiguousarray(translations, dtype=np.float64).reshape(-1, 3)
+    r, t = _fixed(rotations, 9), _fixed(translations, 3)
     if len(r) != len(t):
         raise ValueError(f"{len(r)} rotations but {len(t)} translations")
-    table = pa.table({ROTATION_KEY: pa.FixedSizeListArray.from_arrays(pa.array(r.reshape(-1)), 9),
-                      TRANSLATION_KEY: pa.FixedSizeListArray.from_arrays(pa.array(t.reshape(-1)), 3)})
+    return _stream_bytes(pa.table({ROTATION_KEY: r, TRANSLATION_KEY: t}))
+
+
+def _stream_bytes(table: pa.Table) -> bytes:
     sink = pa.BufferOutputStream()
     with pa.ipc.new_stream(sink, table.schema) as writer:
         writer.write_table(table)
@@ -172,11 +173,7 @@ def errors_stream(est_rotations: ArrayLike, est_translations: ArrayLike, gt_rota
         raise ValueError(f"estimates and ground truths differ in number: {sorted(rows)}")
     if camera is not None:
         columns[ERROR_COLUMNS.camera] = _fixed(camera, 9, rows.pop())
-    table = pa.table(columns)
-    sink = pa.BufferOutputStream()
-    with pa.ipc.new_stream(sink, table.schema) as writer:
-        writer.write_table(table)
-    return sink.getvalue().to_pybytes()
+    return _stream_bytes(pa.table(columns))
 
 
 def _column(table: pa.Table, name: str, width: int) -> NDArray[np.float64]:

@@ -196,10 +196,11 @@ def _vsd_tasks(pairs: Pairs, estimates: Estimates, dataset: EvalDataset, delta: 
     def task() -> tuple[NDArray[np.int64], tuple[Any, ...]]:
         r = np.concatenate(images)
         objs = pairs.obj_id[r]
-        for o in np.unique(objs).tolist():
+        present = np.unique(objs).tolist()
+        for o in present:
             if o not in models and o in dataset.model_paths:
                 models[o] = read_file(dataset.model_paths[o], f"the model of object {o}")
-        used = {o: models[o] for o in np.unique(objs).tolist() if o in models}
+        used = {o: models[o] for o in present if o in models}
         e = pairs.estimate[r]
         image = np.repeat(np.arange(len(images)), [len(i) for i in images])
         return r, (used, list(depths), image, objs, estimates.rotation[e], estimates.translation[e],

@@ -43,9 +43,9 @@ def vsd_errors(models: dict[int, File], depths: Sequence[File], image: NDArray[n
         if image[k] != current:
             current = int(image[k])
             test = distances_of_depth(read_depth(depths[current], float(depth_scale[k])), camera[k])
-        o = int(obj[k])
-        boxes = [renderer.box(o, r, t, camera[k], test.shape) for r, t in ((est_r[k], est_t[k]), (gt_r[k], gt_t[k]))]
+        o, poses = int(obj[k]), ((est_r[k], est_t[k]), (gt_r[k], gt_t[k]))
+        boxes = [renderer.box(o, r, t, camera[k], test.shape) for r, t in poses]
         box = (min(b[0] for b in boxes), min(b[1] for b in boxes), max(b[2] for b in boxes), max(b[3] for b in boxes))
-        est, gt = (renderer.distances(o, r, t, camera[k], box) for r, t in ((est_r[k], est_t[k]), (gt_r[k], gt_t[k])))
+        est, gt = (renderer.distances(o, r, t, camera[k], box) for r, t in poses)
         out[k] = vsd(test[box[1]:box[3], box[0]:box[2]], est, gt, delta, taus, diameters[o])
     return {"vsd": out}
