@@ -20,7 +20,7 @@ from pimech.datasets import bop_convert
 from pimech.errors import MalformedPoses, PimechError
 from pimech.geometry import Geometry
 from pimech.poseio import UNLIMITED, Update, records
-from pimech.poseio.records import RecordsTable, parse_json
+from pimech.poseio.records import BopRecordsTable, RecordsTable, parse_json
 from tests.support import shapes
 
 
@@ -89,6 +89,16 @@ def test_numbers_past_one_64_bit_significand_are_read_exactly():
     assert_read_to_the_bit(texts + texts[: -len(texts) % 12])
 
 
+def a_pose(rng: np.random.Generator, k: int) -> dict:
+    """A record's two poses; every third (``k``) with whole numbers in them."""
+    rec: dict = {"cam_R_m2c": Rotation.random(random_state=rng).as_matrix().reshape(-1).tolist(),
+                 "cam_t_m2c": (rng.normal(size=3) * 500).tolist()}
+    if k % 3 == 0:
+        rec["cam_R_m2c"] = [1, 0, 0, 0, -1, 0, 0, 0, -1]
+        rec["cam_t_m2c"][2] = int(rec["cam_t_m2c"][2])
+    return rec
+
+
 def scene_document(seed: int) -> dict[str, list[dict]]:
     """A scene_gt.json with what real ones hold and what both paths must keep: other keys (numbers,
     lists of numbers, booleans, null), whole numbers in poses, records without obj_id."""
@@ -97,11 +107,7 @@ def scene_document(seed: int) -> dict[str, list[dict]]:
     for image in range(40):
         recs = []
         for k in range(int(rng.integers(0, 8))):
-            rec: dict = {"cam_R_m2c": Rotation.random(random_state=rng).as_matrix().reshape(-1).tolist(),
-                         "cam_t_m2c": (rng.normal(size=3) * 500).tolist(), "obj_id": int(rng.integers(1, 6))}
-            if k % 3 == 0:
-                rec["cam_R_m2c"] = [1, 0, 0, 0, -1, 0, 0, 0, -1]
-                rec["cam_t_m2c"][2] = int(rec["cam_t_m2c"][2])
+            rec = {**a_pose(rng, k), "obj_id": int(rng.integers(1, 6))}
             if k % 4 == 1:
                 rec.update(visib=True, note=-k - 0.5, gone=None, count=-k, bbox=[image, k, 3, 4])
             if k % 5 == 2:
@@ -109,6 +115,26 @@ def scene_document(seed: int) -> dict[str, list[dict]]:
             recs.append(rec)
         doc[str(image * 3)] = recs
     return doc
+
+
+def bop_document(seed: int, obj_ids: str) -> dict[str, list[dict]]:
+    """A scene_gt.json of BOP's keys only, in BOP's order, with whole numbers in some poses;
+    ``obj_ids``: every record names its object ("all"), none does, or some do."""
+    rng = np.random.default_rng(seed)
+    doc: dict[str, list[dict]] = {}
+    for image in range(30):
+        recs = []
+        for k in range(int(rng.integers(0, 6))):
+            rec = a_pose(rng, k)
+            if obj_ids == "all" or (obj_ids == "some" and k % 2):
+                rec["obj_id"] = int(rng.integers(1, 6))
+            recs.append(rec)
+        doc[str(image)] = recs
+    return doc
+
+
+def flat(doc: dict[str, list[dict]]) -> list[dict]:
+    return [rec for recs in doc.values() for rec in recs]
 
 
 def an_update(table: RecordsTable, symmetry: bool) -> Update:
@@ -211,10 +237,11 @@ def test_every_document_reads_and_writes_as_the_general_path_reads_and_writes_it
     assert outcome(lambda d: records.read(d, "s", UNLIMITED), data) == outcome(general, data)
 
 
-def test_a_scene_converts_to_the_same_files_by_either_path(tmp_path, monkeypatch):
+@pytest.mark.parametrize("document", [scene_document, lambda seed: bop_document(seed, "some")])
+def test_a_scene_converts_to_the_same_files_by_either_path(tmp_path, monkeypatch, document):
     src = tmp_path / "train" / "000000" / "scene_gt.json"
     src.parent.mkdir(parents=True)
-    src.write_bytes(json.dumps(scene_document(11)).encode())
+    src.write_bytes(json.dumps(document(11)).encode())
     vertices, faces = shapes.prism(6, 20.0, 30.0)
     prism = analyze(Geometry(vertices, faces))  # D6: canonical labels with a symmetry applied
     reports = {1: prism, 3: prism}  # objects 2, 4 and 5, and records without obj_id, pass through
@@ -222,6 +249,7 @@ def test_a_scene_converts_to_the_same_files_by_either_path(tmp_path, monkeypatch
     for name in ("usual", "general"):
         if name == "general":
             monkeypatch.setattr(records, "decode", lambda data, where: (parse_json(data, where), False))
+            monkeypatch.setattr(records, "bop_table", lambda data, where: None)
         result = bop_convert.convert_scene(str(src), str(tmp_path / name), reports, "canonicalize", "model", False,
                                            _accel.COMPILED_MIN_JSON_BYTES)
         assert result.error is None and result.converted > 0
@@ -244,3 +272,86 @@ def test_a_hostile_document_is_named_in_no_more_memory_than_a_few_times_its_size
     finally:
         tracemalloc.stop()
     assert peak <= 5 * len(body)
+
+
+BOP_LAYOUTS = {
+    "scene": lambda doc: json.dumps(doc),
+    "compact scene": lambda doc: json.dumps(doc, separators=(",", ":")),
+    "indented scene": lambda doc: json.dumps(doc, indent=2),
+    "body": lambda doc: json.dumps({"poses": flat(doc)}),
+    "body and reference": lambda doc: json.dumps({"reference": [0, 1, 0, -1, 0, 0, 0, 0, 1], "poses": flat(doc)}),
+    "list": lambda doc: json.dumps(flat(doc), separators=(", ", " : ")),
+}
+
+
+def every_row(table: RecordsTable, symmetry: bool) -> Update:
+    """New poses for every row, as the service converts."""
+    update = Update.nothing(table.size, symmetry)
+    update.rows[:] = True
+    update.rotation[:] = Rotation.random(table.size, random_state=np.random.default_rng(5)).as_matrix()
+    update.translation[:] = np.random.default_rng(6).normal(size=(table.size, 3)) * 300
+    if update.sym_index is not None and update.sym_angle_deg is not None:
+        update.sym_index[:] = np.arange(table.size) % 4
+        update.sym_angle_deg[:] = np.linspace(-90.0, 270.0, table.size)
+    return update
+
+
+def everything(read, data: bytes) -> list[object]:
+    """:func:`outcome`, and the document written back after every row is converted, with and
+    without symmetry, compact and indented, and how rows are named."""
+    steps = outcome(read, data)
+    table = read(data)
+    for symmetry in (False, True):
+        for pretty in (False, True):
+            steps.append(records.write(table, every_row(table, symmetry), pretty))
+    steps.append([table.locate(i) for i in range(0, table.size, 7)] + [table.reference])
+    return steps
+
+
+def read_any(data: bytes) -> RecordsTable:
+    return records.read(data, "s", UNLIMITED)
+
+
+@pytest.mark.parametrize("obj_ids", ["all", "none", "some"])
+@pytest.mark.parametrize("layout", list(BOP_LAYOUTS))
+def test_a_document_of_bop_records_reads_and_writes_what_the_general_path_does(layout, obj_ids):
+    data = BOP_LAYOUTS[layout](bop_document(3, obj_ids)).encode()
+    assert isinstance(read_any(data), BopRecordsTable)
+    assert everything(read_any, data) == everything(general, data)
+
+
+def reorder(doc: dict[str, list[dict]], keys: tuple[str, ...]) -> dict[str, list[dict]]:
+    """``doc`` with its fourth record's keys in the order ``keys`` (given an obj_id if it has none)."""
+    out = json.loads(json.dumps(doc))
+    rec = flat(out)[3]
+    rec.setdefault("obj_id", 2)
+    values = dict(rec)
+    rec.clear()
+    rec.update({key: values[key] for key in keys})
+    return out
+
+
+#: Documents of BOP's keys where one record, or an image, breaks BOP's order (or the text's
+#: whitespace), each with whether the Struct path still reads it (None: either may)
+_TWICE = '"cam_t_m2c": [9, 9, 9], "cam_R_m2c": [1, 2, 3, 4, 5, 6, 7, 8, 9], "cam_t_m2c": ['
+OUT_OF_ORDER = [
+    (lambda doc: json.dumps(reorder(doc, ("cam_t_m2c", "cam_R_m2c", "obj_id"))), False),
+    (lambda doc: json.dumps(reorder(doc, ("cam_R_m2c", "obj_id", "cam_t_m2c"))), False),
+    (lambda doc: json.dumps(reorder(doc, ("obj_id", "cam_R_m2c", "cam_t_m2c"))), False),
+    (lambda doc: json.dumps(reorder(doc, ("cam_R_m2c", "cam_t_m2c", "obj_id"))), True),
+    (lambda doc: json.dumps(doc).replace('{"cam_R_m2c"', '{ "cam_R_m2c"', 2)  # the second record's whitespace
+     .replace('{ "cam_R_m2c"', '{"cam_R_m2c"', 1), False),  # before its first key
+    (lambda doc: json.dumps(doc).replace('], "cam_t_m2c"', '],"cam_t_m2c"', 1), None),  # and before its second
+    (lambda doc: json.dumps({"cam_R_m2c": [], **reorder(doc, ("cam_t_m2c", "cam_R_m2c", "obj_id"))}), False),
+    (lambda doc: json.dumps({**reorder(doc, ("cam_R_m2c", "obj_id", "cam_t_m2c")), "cam_t_m2c": []}), False),
+    (lambda doc: json.dumps(doc).replace('"cam_t_m2c": [', _TWICE, 1), None),  # keys twice: first places, last values
+]
+
+
+@pytest.mark.parametrize("obj_ids", ["all", "none"])
+@pytest.mark.parametrize(("text", "struct_path"), OUT_OF_ORDER, ids=lambda _: "")
+def test_a_record_out_of_bop_order_is_written_in_its_own(text, struct_path, obj_ids):
+    data = text(bop_document(8, obj_ids)).encode()
+    if struct_path is not None:
+        assert isinstance(read_any(data), BopRecordsTable) == struct_path
+    assert everything(read_any, data) == everything(general, data)

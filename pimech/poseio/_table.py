@@ -20,6 +20,7 @@ from ..labels import Converted
 
 ROTATION_KEY = "cam_R_m2c"
 TRANSLATION_KEY = "cam_t_m2c"
+OBJECT_KEY = "obj_id"
 SYM_INDEX = "sym_index"
 SYM_ANGLE = "sym_angle_deg"
 

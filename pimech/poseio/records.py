@@ -5,14 +5,20 @@ a ``scene_gt.json`` mapping ``{"<image id>": [records...]}``, or a request body
 Only the two pose keys of the converted records change (canonical labels add
 ``sym_index`` and ``sym_angle_deg``); every other key, and every record of
 another object, is written back as it was read, in the shape it was read.
+
+Three readers, tried in turn: a document of BOP's keys only (``cam_R_m2c``,
+``cam_t_m2c``, ``obj_id``, in that order: what scene_gt.json files and most
+bodies hold) is decoded into Structs (:class:`BopRecordsTable`); the usual
+document into dicts by msgspec's typed decoder; any other by its untyped one.
 """
 
 from __future__ import annotations
 
 import json
-from itertools import chain
-from operator import itemgetter
-from typing import Any
+from collections.abc import Callable
+from itertools import chain, compress
+from operator import attrgetter, itemgetter
+from typing import Annotated, Any
 
 import msgspec
 import numpy as np
@@ -20,6 +26,7 @@ from numpy.typing import NDArray
 
 from ..errors import MalformedPoses, PoseError, TooLarge
 from ._table import (
+    OBJECT_KEY,
     ROTATION_KEY,
     SYM_ANGLE,
     SYM_INDEX,
@@ -78,18 +85,20 @@ def pose_arrays(records: list[Any], where: str = "poses", check_booleans: bool =
     return rot.astype(np.float64).reshape(n, 3, 3), tra.astype(np.float64).reshape(n, 3)
 
 
-def typed_pose_arrays(records: list[Any]) -> tuple[NDArray[np.float64], NDArray[np.float64]] | None:
-    """:func:`pose_arrays` of records read by the typed decoder, whose lists hold numbers only:
+def typed_pose_arrays(records: list[Any], field: Callable[[str], Callable[[Any], Any]] = itemgetter
+                      ) -> tuple[NDArray[np.float64], NDArray[np.float64]] | None:
+    """:func:`pose_arrays` of records read by a typed decoder, whose lists hold numbers only:
     three times as fast (no numpy type inference). ``None`` where a record lacks a pose key or
-    a flat pose of the right length (:func:`pose_arrays` then reads it, or names the record)."""
+    a flat pose of the right length (:func:`pose_arrays` then reads it, or names the record).
+    ``field``: how a record's value is read (``itemgetter`` for dicts, ``attrgetter`` for Structs)."""
     n = len(records)
     try:
-        rotations = list(map(itemgetter(ROTATION_KEY), records))
-        translations = list(map(itemgetter(TRANSLATION_KEY), records))
+        rotations = list(map(field(ROTATION_KEY), records))
+        translations = list(map(field(TRANSLATION_KEY), records))
         if not n or set(map(type, rotations)) != {list} or set(map(type, translations)) != {list} or \
                 set(map(len, rotations)) != {9} or set(map(len, translations)) != {3}:
             return None
-    except (KeyError, TypeError):
+    except (KeyError, TypeError, AttributeError):
         return None
     return (np.fromiter(chain.from_iterable(rotations), np.float64, 9 * n).reshape(n, 3, 3),
             np.fromiter(chain.from_iterable(translations), np.float64, 3 * n).reshape(n, 3))
@@ -179,6 +188,10 @@ def dumps(document: Any, pretty: bool) -> bytes:
 class RecordsTable(PoseTable):
     """The records of a JSON pose document, in document order."""
 
+    #: What a record is (a JSON parser makes plain dicts), and how its values are read.
+    record_type: type = dict
+    field: Callable[[str], Callable[[Any], Any]] = staticmethod(itemgetter)
+
     def __init__(self, data: Any, where: str, booleans: bool, typed: bool = False) -> None:
         """``booleans``: ``data`` may hold one; ``typed``: read by the typed decoder (lists of
         numbers only, see :func:`decode`)."""
@@ -205,25 +218,26 @@ class RecordsTable(PoseTable):
         self.scene = not (isinstance(data, list) or "poses" in data)
         self.records = list(chain.from_iterable(groups.values()))
         self.size = len(self.records)
-        if self.size and set(map(type, self.records)) != {dict}:  # a JSON parser makes plain dicts
-            i = next(i for i, rec in enumerate(self.records) if not isinstance(rec, dict))
+        if self.size and set(map(type, self.records)) != {self.record_type}:
+            i = next(i for i, rec in enumerate(self.records) if not isinstance(rec, self.record_type))
             raise PoseError(self.locate(i), "every pose record must be a JSON object", index=i)
 
-    def _id(self, rec: dict[str, Any]) -> int | None:
-        value = rec.get("obj_id")
-        return value if type(value) is int and _INT64[0] <= value <= _INT64[1] else None
+    def _object_values(self) -> list[Any]:
+        """Each record's ``obj_id``, ``UNSET`` where it has none."""
+        return [rec.get(OBJECT_KEY, msgspec.UNSET) for rec in self.records]
 
     def object_ids(self) -> ObjectIds:
-        ids = [rec.get("obj_id") for rec in self.records]
+        ids = self._object_values()
         if set(map(type, ids)) <= {int}:  # every record names an integer, the usual case: one conversion
             try:
                 return ObjectIds(np.array(ids, dtype=np.int64), np.ones(self.size, bool), np.zeros(self.size, bool))
             except OverflowError:
                 pass
-        named = np.fromiter(("obj_id" in rec for rec in self.records), dtype=bool, count=self.size)
+        named = np.fromiter((x is not msgspec.UNSET for x in ids), dtype=bool, count=self.size)
         if not named.any():  # no record names an object (a request body, usually)
             return ObjectIds.none(self.size)
-        found = [self._id(rec) for rec in self.records]  # None where none or no 64-bit integer
+        # None where none, or no 64-bit integer
+        found = [x if type(x) is int and _INT64[0] <= x <= _INT64[1] else None for x in ids]
         known = np.fromiter((0 if x is None else x for x in found), dtype=np.int64, count=self.size)
         odd = named & np.fromiter((x is None for x in found), dtype=bool, count=self.size)
         return ObjectIds(known, named, odd)
@@ -231,7 +245,7 @@ class RecordsTable(PoseTable):
     def poses(self, rows: NDArray[np.bool_]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         where = np.flatnonzero(rows)
         picked = self.records if len(where) == self.size else [self.records[i] for i in where.tolist()]
-        arrays = typed_pose_arrays(picked) if self.typed else None
+        arrays = typed_pose_arrays(picked, self.field) if self.typed else None
         if arrays is not None:
             return arrays
         try:
@@ -267,6 +281,15 @@ class RecordsTable(PoseTable):
             out[image], start = rows[start:start + len(group)], start + len(group)
         return out
 
+    def _dicts(self, records: list[Any]) -> list[dict[str, Any]]:
+        """``records`` as the dicts the writer writes (a new list)."""
+        return list(records)
+
+    def _kept(self, records: list[Any]) -> list[dict[str, Any]]:
+        """What a converted record keeps of each of ``records``: its keys' places and the values of
+        all but its poses."""
+        return records
+
     def converted(self, update: Update) -> Any:
         """The document with the converted records replaced (copies; the rest as read)."""
         chosen = np.flatnonzero(update.rows)
@@ -274,7 +297,7 @@ class RecordsTable(PoseTable):
         columns = [update.rotation.reshape(-1, 9)[chosen].tolist(), update.translation[chosen].tolist()]
         if update.sym_index is not None and update.sym_angle_deg is not None:
             columns += [update.sym_index[chosen].tolist(), update.sym_angle_deg[chosen].tolist()]
-        picked = self.records if len(chosen) == self.size else [self.records[i] for i in chosen.tolist()]
+        picked = self._kept(self.records if len(chosen) == self.size else [self.records[i] for i in chosen.tolist()])
         # One comprehension (a third of a loop's time): a record keeps its keys' places, new keys last.
         if len(columns) == 2:
             new = [{**rec, ROTATION_KEY: r, TRANSLATION_KEY: t} for rec, r, t in zip(picked, *columns, strict=True)]
@@ -284,7 +307,7 @@ class RecordsTable(PoseTable):
         if len(chosen) == self.size:
             records = new
         else:
-            records = list(self.records)
+            records = self._dicts(self.records)
             for i, rec in zip(chosen.tolist(), new, strict=True):
                 records[i] = rec
         if isinstance(self.data, list):
@@ -294,21 +317,119 @@ class RecordsTable(PoseTable):
         return self._regrouped(records)
 
 
+
+def _numbers_of(size: int) -> Any:
+    """A list of ``size`` numbers, its length checked by the decoder itself."""
+    return Annotated[list[_Number], msgspec.Meta(min_length=size, max_length=size)]
+
+
+_BopRecord = msgspec.defstruct(
+    "_BopRecord", [(ROTATION_KEY, _numbers_of(9)), (TRANSLATION_KEY, _numbers_of(3)),
+                   (OBJECT_KEY, int | msgspec.UnsetType, msgspec.UNSET)],
+    forbid_unknown_fields=True, gc=False)  # gc=False: lists of numbers and an int hold no cycle
+#: A document of BOP records; a body's "reference" among the numbers, as in :data:`_USUAL`.
+_BOP = msgspec.json.Decoder(list[_BopRecord] | dict[str, list[_BopRecord | _Number] | None])  # type: ignore[valid-type]
+_ROTATION_TEXT, _TRANSLATION_TEXT = f'"{ROTATION_KEY}"'.encode(), f'"{TRANSLATION_KEY}"'.encode()
+
+
+class BopRecordsTable(RecordsTable):
+    """A document whose records hold BOP's keys only, each in BOP's order, decoded into
+    Structs: no dict per record (the decode takes 0.6 times a dict decode's time here).
+
+    A Struct forgets its keys' order, and is written in BOP's, so :func:`bop_table` takes a
+    document only where that is the order it was read in.
+    """
+
+    record_type = _BopRecord
+    field = staticmethod(attrgetter)
+
+    def _object_values(self) -> list[Any]:
+        return list(map(attrgetter(OBJECT_KEY), self.records))
+
+    def poses(self, rows: NDArray[np.bool_]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        # The decoder checked every record: 9 and 3 numbers, no boolean.
+        picked = self.records if rows.all() else list(compress(self.records, rows.tolist()))
+        n = len(picked)
+        return (np.fromiter(chain.from_iterable(map(attrgetter(ROTATION_KEY), picked)), np.float64, 9 * n
+                            ).reshape(n, 3, 3),
+                np.fromiter(chain.from_iterable(map(attrgetter(TRANSLATION_KEY), picked)), np.float64, 3 * n
+                            ).reshape(n, 3))
+
+    def _dicts(self, records: list[Any]) -> list[dict[str, Any]]:
+        return msgspec.to_builtins(records)  # obj_id left out where UNSET
+
+    def _kept(self, records: list[Any]) -> list[dict[str, Any]]:
+        # The poses' places only: their values are replaced (a third of to_builtins' time).
+        ids = list(map(attrgetter(OBJECT_KEY), records))
+        if set(ids) == {msgspec.UNSET}:
+            return [{}] * len(ids)  # one empty dict, read and never written: the poses come first
+        return [{ROTATION_KEY: None, TRANSLATION_KEY: None} if i is msgspec.UNSET else
+                {ROTATION_KEY: None, TRANSLATION_KEY: None, OBJECT_KEY: i} for i in ids]
+
+    def fits(self, data: bytes) -> bool:
+        """Whether each record in ``data`` has its keys in BOP's order: ``cam_R_m2c``,
+        ``cam_t_m2c``, then any ``obj_id``.
+
+        From the text: each record opens with its rotation key (a ``{``, the first record's
+        whitespace, the key: once a record), and, where records name objects, each record's one
+        translation key follows a list's ``]`` and a comma (the rotation's: the one list before
+        it). An image named like a pose key is left to the dict path. A key given twice (JSON
+        leaves duplicates to the reader) keeps its first place and its last value, as in a dict;
+        a translation key twice fails the count. In valid JSON these patterns occur nowhere else:
+        inside a string their quote would end it. Each count is a pass over the text (15 ms on
+        28 MB).
+        """
+        if not self.size:
+            return True
+        if self.scene and (ROTATION_KEY in self.data or TRANSLATION_KEY in self.data):
+            return False
+        first = data.find(_ROTATION_TEXT)
+        opening = data.rfind(b"{", 0, first)
+        if opening < 0 or data[opening + 1:first].strip() or \
+                data.count(data[opening:first + len(_ROTATION_TEXT)]) != self.size:
+            return False
+        if set(self._object_values()) == {msgspec.UNSET}:
+            return True  # two keys: a record that opens with the rotation's has them in order
+        return self._translations_second(data, first)
+
+    def _translations_second(self, data: bytes, first: int) -> bool:
+        """Whether each record's one translation key follows its rotation's list (the first
+        record's rotation key is at ``first``)."""
+        second = data.find(_TRANSLATION_TEXT, first)
+        closing = data.rfind(b"]", first, max(second, first))
+        if closing < 0 or data[closing + 1:second].strip() != b",":
+            return False
+        return data.count(_TRANSLATION_TEXT) == self.size and \
+            data.count(data[closing:second + len(_TRANSLATION_TEXT)]) == self.size
+
+
+def bop_table(data: bytes, where: str) -> BopRecordsTable | None:
+    """``data`` as a :class:`BopRecordsTable`, or ``None`` where it is another document (or no
+    JSON: the other readers then name what is wrong)."""
+    try:
+        table = BopRecordsTable(_BOP.decode(data), where, booleans=False, typed=True)
+    except (msgspec.DecodeError, msgspec.ValidationError, RecursionError, PoseError):
+        return None
+    return table if table.fits(data) else None
+
+
 def read(data: bytes, where: str, limits: Limits) -> RecordsTable:
     """A JSON pose document; more than ``limits.poses`` records is refused before the parse.
 
-    The usual document is read by msgspec's typed decoder (see :func:`decode`); any
-    other by its untyped one, then checked record by record.
+    A document of BOP records is read into Structs (:func:`bop_table`); the usual document by
+    msgspec's typed decoder (see :func:`decode`); any other by its untyped one, then checked
+    record by record.
     """
-    count = None
     if limits.poses is not None:
-        count = data.count(f'"{ROTATION_KEY}"'.encode())
+        count = data.count(_ROTATION_TEXT)
         if count > limits.poses:
             raise TooLarge(where or "poses", f"{count} poses exceed the limit of {limits.poses}",
                            limit=limits.poses)
-    document, usual = decode(data, where or "poses")
-    # The typed decoder takes no boolean in a list of numbers: only another document may hold one.
-    table = RecordsTable(document, where, not usual and (b"true" in data or b"false" in data), typed=usual)
+    table: RecordsTable | None = bop_table(data, where)
+    if table is None:
+        document, usual = decode(data, where or "poses")
+        # The typed decoder takes no boolean in a list of numbers: only another document may hold one.
+        table = RecordsTable(document, where, not usual and (b"true" in data or b"false" in data), typed=usual)
     if limits.poses is not None and table.size > limits.poses:
         raise TooLarge(where or "poses", f"{table.size} poses exceed the limit of {limits.poses}",
                        limit=limits.poses)
