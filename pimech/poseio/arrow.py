@@ -202,7 +202,7 @@ def read_stream(data: bytes, where: str, limits: Limits) -> ArrowTable:
     """
     def read(pa: Any) -> Any:
         _check_decoded(pa, data, limits.poses, limits.decoded_bytes, where or "poses")
-        reader = pa.ipc.open_stream(pa.py_buffer(data))
+        reader = pa.ipc.open_stream(pa.py_buffer(data), options=_inline(pa))
         _checked_names(reader.schema, where or "poses")
         batches = []
         for batch in reader:
@@ -217,11 +217,27 @@ def read_file(data: bytes, where: str, limits: Limits) -> ArrowTable:
     """An Arrow IPC file (or stream) from a file: its rows are counted once read."""
     def read(pa: Any) -> Any:
         try:
-            return pa.ipc.open_file(pa.py_buffer(data)).read_all()
+            return pa.ipc.open_file(pa.py_buffer(data), options=_inline(pa)).read_all()
         except pa.ArrowInvalid:
             return read_stream(data, where, limits).table
 
     return _validated(_guarded(where, read), where, limits)
+
+
+def _inline(pa: Any) -> Any:
+    """IPC reading that decompresses in the calling thread: Arrow's threads would hold the body's
+    buffers (Python bytes, read without a copy), see :func:`_owned`."""
+    return pa.ipc.IpcReadOptions(use_threads=False)
+
+
+def _owned(pa: Any, data: bytes) -> Any:
+    """``data`` copied into a buffer Arrow owns. Parquet decodes columns on Arrow's threads, and a
+    thread that drops the last reference to a buffer over Python bytes takes the GIL to do it:
+    one that does so while the interpreter exits aborts the process ("terminate called without
+    an active exception", seen after a CLI error on a Parquet file). One copy of the file."""
+    buf = pa.allocate_buffer(len(data))
+    np.frombuffer(buf, dtype=np.uint8)[:] = np.frombuffer(data, dtype=np.uint8)
+    return buf
 
 
 def read_parquet(data: bytes, where: str, limits: Limits) -> ArrowTable:
@@ -229,7 +245,7 @@ def read_parquet(data: bytes, where: str, limits: Limits) -> ArrowTable:
     def read(pa: Any) -> Any:
         import pyarrow.parquet as pq
 
-        source = pq.ParquetFile(pa.BufferReader(data))
+        source = pq.ParquetFile(pa.BufferReader(_owned(pa, data)))
         _checked_names(source.schema_arrow, where or "poses")  # before a read that would trip on them
         meta = source.metadata
         decoded = sum(meta.row_group(i).total_byte_size for i in range(meta.num_row_groups))
