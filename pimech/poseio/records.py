@@ -15,7 +15,6 @@ document into dicts by msgspec's typed decoder; any other by its untyped one.
 from __future__ import annotations
 
 import json
-from collections.abc import Callable
 from itertools import chain, compress
 from operator import attrgetter, itemgetter
 from typing import Annotated, Any
@@ -85,20 +84,18 @@ def pose_arrays(records: list[Any], where: str = "poses", check_booleans: bool =
     return rot.astype(np.float64).reshape(n, 3, 3), tra.astype(np.float64).reshape(n, 3)
 
 
-def typed_pose_arrays(records: list[Any], field: Callable[[str], Callable[[Any], Any]] = itemgetter
-                      ) -> tuple[NDArray[np.float64], NDArray[np.float64]] | None:
-    """:func:`pose_arrays` of records read by a typed decoder, whose lists hold numbers only:
+def typed_pose_arrays(records: list[Any]) -> tuple[NDArray[np.float64], NDArray[np.float64]] | None:
+    """:func:`pose_arrays` of records read by the typed decoder, whose lists hold numbers only:
     three times as fast (no numpy type inference). ``None`` where a record lacks a pose key or
-    a flat pose of the right length (:func:`pose_arrays` then reads it, or names the record).
-    ``field``: how a record's value is read (``itemgetter`` for dicts, ``attrgetter`` for Structs)."""
+    a flat pose of the right length (:func:`pose_arrays` then reads it, or names the record)."""
     n = len(records)
     try:
-        rotations = list(map(field(ROTATION_KEY), records))
-        translations = list(map(field(TRANSLATION_KEY), records))
+        rotations = list(map(itemgetter(ROTATION_KEY), records))
+        translations = list(map(itemgetter(TRANSLATION_KEY), records))
         if not n or set(map(type, rotations)) != {list} or set(map(type, translations)) != {list} or \
                 set(map(len, rotations)) != {9} or set(map(len, translations)) != {3}:
             return None
-    except (KeyError, TypeError, AttributeError):
+    except (KeyError, TypeError):
         return None
     return (np.fromiter(chain.from_iterable(rotations), np.float64, 9 * n).reshape(n, 3, 3),
             np.fromiter(chain.from_iterable(translations), np.float64, 3 * n).reshape(n, 3))
@@ -188,9 +185,8 @@ def dumps(document: Any, pretty: bool) -> bytes:
 class RecordsTable(PoseTable):
     """The records of a JSON pose document, in document order."""
 
-    #: What a record is (a JSON parser makes plain dicts), and how its values are read.
+    #: What a record is: a JSON parser makes plain dicts.
     record_type: type = dict
-    field: Callable[[str], Callable[[Any], Any]] = staticmethod(itemgetter)
 
     def __init__(self, data: Any, where: str, booleans: bool, typed: bool = False) -> None:
         """``booleans``: ``data`` may hold one; ``typed``: read by the typed decoder (lists of
@@ -245,7 +241,7 @@ class RecordsTable(PoseTable):
     def poses(self, rows: NDArray[np.bool_]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         where = np.flatnonzero(rows)
         picked = self.records if len(where) == self.size else [self.records[i] for i in where.tolist()]
-        arrays = typed_pose_arrays(picked, self.field) if self.typed else None
+        arrays = typed_pose_arrays(picked) if self.typed else None
         if arrays is not None:
             return arrays
         try:
@@ -317,7 +313,6 @@ class RecordsTable(PoseTable):
         return self._regrouped(records)
 
 
-
 def _numbers_of(size: int) -> Any:
     """A list of ``size`` numbers, its length checked by the decoder itself."""
     return Annotated[list[_Number], msgspec.Meta(min_length=size, max_length=size)]
@@ -341,7 +336,6 @@ class BopRecordsTable(RecordsTable):
     """
 
     record_type = _BopRecord
-    field = staticmethod(attrgetter)
 
     def _object_values(self) -> list[Any]:
         return list(map(attrgetter(OBJECT_KEY), self.records))
