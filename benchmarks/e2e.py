@@ -31,6 +31,7 @@ import subprocess
 import sys
 import tempfile
 import time
+from collections.abc import Callable
 from itertools import chain
 from operator import attrgetter
 from pathlib import Path
@@ -131,11 +132,22 @@ def json_body(n: int) -> bytes:
                                  for a, b in zip(r.reshape(-1, 9), t, strict=True)]}).encode()
 
 
+def best_of_both(measured: Callable[[], object], floor: Callable[[], object], repeats: int) -> tuple[float, float]:
+    """The best times of ``measured`` and ``floor``, run in turn: this machine's speed drifts by a
+    third within seconds, and a floor timed in a block of its own lands in another phase."""
+    times: tuple[list[float], list[float]] = ([], [])
+    for _ in range(repeats):
+        for fn, out in ((floor, times[1]), (measured, times[0])):
+            start = time.perf_counter()
+            fn()
+            out.append(time.perf_counter() - start)
+    return min(times[0]), min(times[1])
+
+
 def json_reading(n: int, repeats: int) -> None:
     body = json_body(n)
     with collection_paused():  # as the service and bop convert read
-        floor = best_of(lambda: typed_decode(body), repeats)
-        took = best_of(lambda: json_read(body), repeats)
+        took, floor = best_of_both(lambda: json_read(body), lambda: typed_decode(body), 2 * repeats)
     line(f"{n} poses, a {len(body) / 1e6:.0f} MB JSON body read into arrays", took,
          "msgspec typed decode, same", floor, 1.2)
 
@@ -173,10 +185,12 @@ def over_http(url: str, object_id: str, n: int, repeats: int, local: float) -> N
         stdlib(arrow, ARROW.media_type)  # the pose path's kernels warm
         as_arrow = best_of(lambda: stdlib(arrow, ARROW.media_type), repeats)
         as_httpx = best_of(lambda: with_httpx(arrow), repeats)
-        json_served = best_of(lambda: stdlib(records, "application/json", decode=False), max(1, repeats // 2))
+        stdlib(records, "application/json", decode=False)
         answer_doc = msgspec.json.decode(answers[0])
-        with collection_paused():
-            own = best_of(lambda: (typed_decode(records), orjson.dumps(answer_doc)), max(1, repeats // 2))
+        with collection_paused():  # this process's: the floor's decode and write run here
+            json_served, own = best_of_both(lambda: stdlib(records, "application/json", decode=False),
+                                            lambda: (typed_decode(records), orjson.dumps(answer_doc)),
+                                            max(1, repeats // 2))
     lean.close()
     echo = bare_echo(arrow, repeats)
     line(f"{n} poses as Arrow over HTTP (http.client)", as_arrow, "the pipeline in process", local, 1.5)
