@@ -39,6 +39,7 @@ class ReportCache(Protocol):
     """What every backend provides (all methods may raise :class:`CacheError`)."""
 
     def get(self, key: str) -> bytes | None: ...
+    def has(self, key: str) -> bool: ...
     def put(self, key: str, value: bytes) -> None: ...
     def claim(self, key: str, owner: str, ttl_s: float) -> bool: ...
     def renew(self, key: str, owner: str, ttl_s: float) -> bool: ...
@@ -85,6 +86,10 @@ class SQLiteCache:
     def get(self, key: str) -> bytes | None:
         row = self._run("SELECT body FROM reports WHERE id = ?", (key,)).fetchone()
         return None if row is None else bytes(row[0])
+
+    def has(self, key: str) -> bool:
+        """Whether ``key`` is held, without reading its value."""
+        return self._run("SELECT 1 FROM reports WHERE id = ?", (key,)).fetchone() is not None
 
     def put(self, key: str, value: bytes) -> None:
         now = time.time()
@@ -181,6 +186,9 @@ class RedisCache:
     def get(self, key: str) -> bytes | None:
         value = self._call(self._redis.get, f"pimech:report:{key}")
         return None if value is None else bytes(value)
+
+    def has(self, key: str) -> bool:
+        return bool(self._call(self._redis.exists, f"pimech:report:{key}"))
 
     def put(self, key: str, value: bytes) -> None:
         ex = None if self.max_age_s is None else max(1, int(self.max_age_s))

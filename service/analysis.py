@@ -43,6 +43,9 @@ class AsyncCache:
     async def get(self, key: str) -> bytes | None:
         return await self._call(self.sync.get, key)
 
+    async def has(self, key: str) -> bool:
+        return await self._call(self.sync.has, key)
+
     async def put(self, key: str, value: bytes) -> None:
         await self._call(self.sync.put, key, value)
 
@@ -142,9 +145,12 @@ class Analyzer:
     async def _keep_points(self, ident: Identified) -> None:
         """Store the points of a cached report that lacks them (analysed before the points were
         kept, or evicted before it): an upload again is how a client gets them back."""
+        key = store.points_key(ident.object_id)
+        if await self.cache.has(key):  # the usual case: neither the points written out nor read back
+            return
         points = store.points_npy(ident.geometry.vertices)
-        if points is not None and await self.cache.get(store.points_key(ident.object_id)) is None:
-            await self.cache.put(store.points_key(ident.object_id), points)
+        if points is not None:
+            await self.cache.put(key, points)
 
     async def _claim_and_compute(self, ident: Identified) -> tuple[bytes, bool]:
         key, ttl = ident.object_id, self.settings.claim_ttl_s

@@ -44,6 +44,7 @@ def test_reports_are_written_once(cache):
     cache.put("r", b"report")
     cache.put("r", b"other")
     assert cache.get("r") == b"report" and cache.get("missing") is None
+    assert cache.has("r") and not cache.has("missing")
     assert cache.ping() and cache.writable()
 
 

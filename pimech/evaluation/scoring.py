@@ -192,6 +192,7 @@ def _vsd_tasks(pairs: Pairs, estimates: Estimates, dataset: EvalDataset, delta: 
     models: dict[int, File] = {}
     images: list[NDArray[np.int64]] = []
     depths: list[File] = []
+    taken = 0  # the pairs of ``images``
 
     def task() -> tuple[NDArray[np.int64], tuple[Any, ...]]:
         r = np.concatenate(images)
@@ -211,9 +212,10 @@ def _vsd_tasks(pairs: Pairs, estimates: Estimates, dataset: EvalDataset, delta: 
         scene, image = keys[s].tolist()
         images.append(order[s:e])
         depths.append(read_file(dataset.depth_path(scene, image), "the test image's depth"))
-        if sum(len(i) for i in images) >= VSD_TASK_PAIRS:
+        taken += e - s
+        if taken >= VSD_TASK_PAIRS:
             yield task()
-            images, depths = [], []
+            images, depths, taken = [], [], 0
     if images:
         yield task()
 
