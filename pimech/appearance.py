@@ -238,7 +238,7 @@ class UnreadableTexture(GeometryError):
 
 
 def decode_texture(data: bytes, name: str, where: str) -> Texture:
-    """Decode a PNG or JPEG texture, refusing one over :data:`MAX_TEXTURE_PIXELS` before decoding it."""
+    """Decode a PNG, JPEG or WebP texture, refusing one over :data:`MAX_TEXTURE_PIXELS` before decoding it."""
     import PIL.Image
 
     with warnings.catch_warnings():
@@ -257,11 +257,16 @@ def texture_of_image(image: Any, name: str, where: str) -> Texture:
     width, height = image.size
     check_texture_size(width, height, name, where)
     try:
-        rgb = image.convert("RGB")
         factor = max(1, -(-max(width, height) // TEXTURE_SIDE))
+        if factor > 1 and image.mode in ("RGB", "L"):  # (with alpha, reducing first could round otherwise)
+            image = image.reduce(factor)  # before the RGB copy: one full-size image held, not two
+            factor = 1
+        rgb = image.convert("RGB")
         if factor > 1:
             rgb = rgb.reduce(factor)
         pixels = np.asarray(rgb, dtype=np.uint8)
+    except MemoryError:  # a memory ceiling, not a texture that does not decode
+        raise
     except Exception as exc:
         raise UnreadableTexture(where, f"texture {name!r} does not decode ({str(exc)[:80]})") from None
     return Texture.from_pixels(pixels, name)
@@ -454,9 +459,25 @@ def white(count: int) -> Appearance:
     return Appearance("face_colors", np.ones((count, 3, 3), dtype=np.float32))
 
 
+#: Texels within this many 8-bit steps of each other are one colour (a flat colour through JPEG).
+UNIFORM_TEXEL_STEPS = 1
+
+
 def is_uniform(appearance: Appearance) -> bool:
-    """Does every point carry one colour (a model exported with a constant colour carries none)?"""
-    if appearance.textures:
-        return False
+    """Does every point carry one colour? A model exported with a constant colour carries none, nor
+    one whose textures show a single colour where its faces take them (a placeholder image)."""
     c = appearance.corner_colours.reshape(-1, 3)
-    return bool(np.all(np.abs(c - c[0]) <= 1e-6))
+    if not np.all(np.abs(c - c[0]) <= 1e-6):
+        return False
+    colours = [_single_colour(t) for t in appearance.textures]
+    found = [k for k in colours if k is not None]
+    return len(found) == len(colours) and all(np.array_equal(k, found[0]) for k in found)
+
+
+def _single_colour(texture: Texture) -> NDArray[np.uint8] | None:
+    """The one colour of the texels a texture's faces cover, or ``None`` if they show more than one."""
+    covered = texture.covered
+    # Faces too thin to cover a texel of a tiny image take its texels all the same.
+    texels = (texture.pixels if covered is None or not covered.any() else texture.pixels[covered]).reshape(-1, 3)
+    spread = texels.max(axis=0).astype(np.int64) - texels.min(axis=0)
+    return texels[0] if bool(np.all(spread <= UNIFORM_TEXEL_STEPS)) else None

@@ -30,16 +30,18 @@ from ..errors import FormatError, GeometryError
 from ..files import read_regular
 from ..formats import FORMATS, MEDIA_TYPES, MESH_FORMATS, MODEL_FORMATS
 from ..geometry import Geometry, make_geometry
-from . import clouds, gltf, meshes
+from . import clouds, gltf, meshes, off
 from ._format import FileFormat, RawModel
+from .admission import ADMISSIONS
 from .assets import Assets, gather
 
-_READERS = {**meshes.READERS, **gltf.READERS, **clouds.READERS}
-if set(_READERS) != set(MODEL_FORMATS):  # a format without its reader, or a reader of no format
-    raise TypeError(f"readers {sorted(_READERS)} do not match the formats {sorted(MODEL_FORMATS)}")
+_READERS = {**meshes.READERS, **off.READERS, **gltf.READERS, **clouds.READERS}
+if set(_READERS) != set(MODEL_FORMATS) or set(ADMISSIONS) != set(MODEL_FORMATS):  # a format without its reader
+    raise TypeError(f"readers {sorted(_READERS)} and admissions {sorted(ADMISSIONS)} do not match the formats "
+                    f"{sorted(MODEL_FORMATS)}")
 #: Every readable format, by lower-case file suffix, with its reader.
 LOADERS: dict[str, FileFormat] = {
-    name: FileFormat(fmt.name, fmt.description, fmt.holds, fmt.media_types, _READERS[name])
+    name: FileFormat(fmt.name, fmt.description, fmt.holds, fmt.media_types, _READERS[name], ADMISSIONS[name])
     for name, fmt in MODEL_FORMATS.items()}
 
 #: Refuse files larger than this before reading them (2 GiB).
@@ -140,5 +142,6 @@ def load_bytes(data: bytes, format: str, name: str = "<bytes>",
     if len(data) == 0:
         raise GeometryError(name, "file is empty")
     files = assets if isinstance(assets, Assets) else Assets(assets)
+    loader.admit(data, name)  # before the reader allocates anything a header declares
     raw = loader.read(data, name, files)
     return make_geometry(raw.vertices, raw.faces, name, raw.appearance, raw.appearance_problem)

@@ -38,6 +38,10 @@ class FileFormat(ModelFormat):
         ``read(data: bytes, where: str, assets: Assets) -> RawModel``; raises
         :class:`~pimech.errors.GeometryError` for a file it cannot use.
         ``assets`` hands it the files the model refers to (:mod:`.assets`).
+    admit : callable
+        ``admit(data: bytes, where: str)``, run before ``read``: refuses a header that
+        declares more than the file holds (:mod:`.admission`).
     """
 
     read: Callable[[bytes, str, Assets], RawModel]
+    admit: Callable[[bytes, str], None]

@@ -37,6 +37,8 @@ MAX_ASSETS = 32
 
 _MTLLIB = re.compile(rb"^[ \t]*mtllib[ \t]+([^\r\n]+?)[ \t]*$", re.MULTILINE)
 _MAP = re.compile(rb"^[ \t]*map_Kd[ \t]+(?:-[a-z]+[ \t]+(?:[-\d.]+[ \t]+)*)*([^\r\n]+?)[ \t]*$", re.MULTILINE)
+_USEMTL = re.compile(rb"^[ \t]*usemtl[ \t]+([^\r\n]+?)[ \t]*$", re.MULTILINE)
+_NEWMTL = re.compile(rb"^[ \t]*newmtl[ \t]+([^\r\n]+?)[ \t]*$", re.MULTILINE)
 _PLY_TEXTURE = re.compile(rb"^comment[ \t]+TextureFile[ \t]+([^\r\n]+?)[ \t]*$", re.MULTILINE)
 
 
@@ -115,6 +117,21 @@ def missing(data: bytes, fmt: str, found: Mapping[str, bytes]) -> list[str]:
 def material_references(data: bytes) -> list[str]:
     """The texture images an MTL file names."""
     return _names(_MAP, data)
+
+
+def used_materials(data: bytes) -> list[str]:
+    """The materials an OBJ file's faces use (``usemtl``), in order, each once."""
+    return list(dict.fromkeys(_names(_USEMTL, data)))
+
+
+def defined_materials(data: bytes) -> list[str]:
+    """The materials an MTL file defines (``newmtl``)."""
+    return _names(_NEWMTL, data)
+
+
+def rename_materials(data: bytes, name: str) -> bytes:
+    """An OBJ file whose every ``usemtl`` names ``name``."""
+    return _USEMTL.sub(b"usemtl " + name.encode("utf-8"), data)
 
 
 class Assets:
@@ -207,8 +224,8 @@ def image_size(data: bytes) -> tuple[int, int] | None:
     """``(width, height)`` from an image's header (nothing is decoded), or ``None`` if it is none."""
     if data.startswith(b"\x89PNG\r\n\x1a\n") and len(data) >= 24:
         return int.from_bytes(data[16:20], "big"), int.from_bytes(data[20:24], "big")  # IHDR
-    if not data.startswith(b"\xff\xd8"):
-        return None
+    if not data.startswith(b"\xff\xd8") and not (data[:4] == b"RIFF" and data[8:12] == b"WEBP"):
+        return None  # PNG, JPEG and WebP are the textures read (Pillow reads their headers alone)
     import PIL.Image
 
     with warnings.catch_warnings():

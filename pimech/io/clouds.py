@@ -52,6 +52,8 @@ def read_npy(data: bytes, where: str, assets: Assets | None = None) -> RawModel:
         raise GeometryError(where, f".npy array declares {shape[0]} points, more than {MAX_NPY_POINTS}")
     try:
         arr = np.load(io.BytesIO(data), allow_pickle=False)
+    except MemoryError:  # a memory ceiling: the shape was admitted against the bytes present
+        raise
     except Exception as exc:  # same parser as above
         raise GeometryError(where, f"not a valid .npy array ({exc})") from None
     return RawModel(np.asarray(arr, dtype=np.float64), None)

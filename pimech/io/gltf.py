@@ -21,7 +21,7 @@ from __future__ import annotations
 import base64
 import json
 import struct
-from typing import Any
+from typing import Any, TypeGuard
 
 import numpy as np
 from numpy.typing import NDArray
@@ -30,6 +30,7 @@ from ..appearance import Appearance, Texture, UnreadableTexture, concatenate, de
 from ..errors import GeometryError
 from ..geometry import MAX_FACES, MAX_VERTICES
 from ._format import RawModel
+from .admission import AMPLIFICATION, BYTES_PER_ELEMENT, FREE_ELEMENTS
 from .assets import Assets
 
 _GLB_MAGIC = 0x46546C67
@@ -65,11 +66,11 @@ def read_glb(data: bytes, where: str, assets: Assets | None = None) -> RawModel:
         offset += 8 + size
     if doc is None:
         raise GeometryError(where, "GLB file has no JSON chunk")
-    return _Scene(doc, where, glb_binary=binary, assets=assets).flatten()
+    return _Scene(doc, where, glb_binary=binary, assets=assets, size=len(data)).flatten()
 
 
 def read_gltf(data: bytes, where: str, assets: Assets | None = None) -> RawModel:
-    return _Scene(_parse_json(data, where), where, glb_binary=None, assets=assets).flatten()
+    return _Scene(_parse_json(data, where), where, glb_binary=None, assets=assets, size=len(data)).flatten()
 
 
 def _parse_json(data: bytes, where: str) -> Any:
@@ -102,8 +103,8 @@ _Mesh = tuple[list[NDArray[np.float64]], list[NDArray[np.int64]], list[NDArray[n
 
 
 class _Scene:
-    def __init__(self, doc: dict[str, Any], where: str, glb_binary: bytes | None, assets: Assets | None = None
-                 ) -> None:
+    def __init__(self, doc: dict[str, Any], where: str, glb_binary: bytes | None, assets: Assets | None = None,
+                 size: int = 0) -> None:
         self.doc, self.where, self.glb = doc, where, glb_binary
         self.assets = assets or Assets()
         self._textures: dict[int, Texture | None] = {}
@@ -113,6 +114,10 @@ class _Scene:
             raise GeometryError(where, f"compressed glTF ({', '.join(bad)}) is not supported")
         self._buffers: dict[int, bytes] = {}
         self._meshes: dict[int, _Mesh] = {}
+        self._accessors: dict[tuple[Any, tuple[str, ...]], NDArray[np.float64]] = {}
+        # What the file may materialise (admission.AMPLIFICATION), and what it has so far.
+        self._budget = max(FREE_ELEMENTS, AMPLIFICATION * size // BYTES_PER_ELEMENT)
+        self._materialised = 0
 
     def _fail(self, what: str) -> GeometryError:
         return GeometryError(self.where, what)
@@ -151,41 +156,83 @@ class _Scene:
             self._buffers[index] = data
         return self._buffers[index]
 
-    def _accessor(self, index: Any, kinds: tuple[str, ...]) -> NDArray[Any]:
+    def _materialise(self, count: int, what: str) -> None:
+        """Count ``count`` more elements against what the file may materialise, before they are."""
+        self._materialised += count
+        if self._materialised > self._budget:
+            raise self._fail(f"{what} would make the file materialise more than {self._budget} elements ("
+                             f"{AMPLIFICATION} per {BYTES_PER_ELEMENT} bytes it holds, or {FREE_ELEMENTS})")
+
+    def _accessor(self, index: Any, kinds: tuple[str, ...]) -> NDArray[np.float64]:
+        """An accessor's elements as ``(count, width)`` float64, read once, and admitted before anything is
+        allocated: its count against what the file may materialise (:meth:`_materialise`), and against
+        its buffer view's bytes where it has one (zeros, glTF's default, where it has none); a sparse
+        accessor's substitutions against theirs."""
+        key = (index, kinds)
+        if key not in self._accessors:
+            self._accessors[key] = self._read_accessor(index, kinds)
+        return self._accessors[key]
+
+    def _read_accessor(self, index: Any, kinds: tuple[str, ...]) -> NDArray[np.float64]:
         acc = self._item("accessors", index)
         kind = acc.get("type")
         if kind not in kinds:
             raise self._fail(f"accessor {index} has type {kind!r}, expected {' or '.join(kinds)}")
-        if "sparse" in acc:
-            raise self._fail(f"accessor {index} is sparse, which is not supported")
         dtype = _COMPONENTS.get(acc.get("componentType"))  # type: ignore[arg-type]
         count = acc.get("count")
-        if dtype is None or not isinstance(count, int) or count < 0:
+        if dtype is None or not _is_count(count):
             raise self._fail(f"accessor {index} has an invalid componentType or count")
         width = _WIDTH[kind]
-        if "bufferView" not in acc:
-            return np.zeros((count, width))
-        view = self._item("bufferViews", acc["bufferView"])
+        what = f"accessor {index}"
+        self._materialise(count, what)
+        if "bufferView" in acc:
+            values = self._elements(acc["bufferView"], acc.get("byteOffset", 0), count, dtype, width, what)
+        else:
+            values = np.zeros((count, width))
+        if "sparse" in acc:
+            self._substitute(values, acc["sparse"], dtype, width, what)
+        if acc.get("normalized") and np.dtype(dtype).kind in "iu":
+            values /= float(np.iinfo(np.dtype(dtype)).max)
+        return values
+
+    def _elements(self, view_index: Any, offset: Any, count: int, dtype: str, width: int, what: str,
+                  tight: bool = False) -> NDArray[np.float64]:
+        """``count`` elements of ``width`` components from a buffer view, checked to lie inside it before
+        they are read (``tight``: packed, as sparse indices and values are)."""
+        view = self._item("bufferViews", view_index)
         data = self._buffer(view.get("buffer", 0))
         item = np.dtype(dtype).itemsize * width
         try:
-            stride = int(view.get("byteStride") or item)
+            stride = item if tight else int(view.get("byteStride") or item)
             view_start = int(view.get("byteOffset", 0))
             view_end = view_start + int(view.get("byteLength", 0))
-            start = view_start + int(acc.get("byteOffset", 0))
+            start = view_start + int(offset)
         except (TypeError, ValueError):
-            raise self._fail(f"accessor {index} has invalid offsets") from None
+            raise self._fail(f"{what} has invalid offsets") from None
         end = start + (count - 1) * stride + item if count else start
         if view_start < 0 or start < view_start or stride < item or end > view_end or view_end > len(data):
-            raise self._fail(f"accessor {index} reads past the end of its buffer")
+            raise self._fail(f"{what} reads past the end of its buffer")
         raw = np.frombuffer(data, dtype=np.uint8, count=end - start, offset=start) if count else np.zeros(0, np.uint8)
         if count and stride != item:
             rows = np.lib.stride_tricks.as_strided(raw, shape=(count, item), strides=(stride, 1))
             raw = np.ascontiguousarray(rows).reshape(-1)
-        values = raw.view(dtype).reshape(count, width).astype(np.float64)
-        if acc.get("normalized") and np.dtype(dtype).kind in "iu":
-            values /= float(np.iinfo(np.dtype(dtype)).max)
-        return values
+        return raw.view(dtype).reshape(count, width).astype(np.float64)
+
+    def _substitute(self, values: NDArray[np.float64], sparse: Any, dtype: str, width: int, what: str) -> None:
+        """Apply a sparse accessor's substitutions to ``values`` (its base) in place."""
+        block = sparse if isinstance(sparse, dict) else {}
+        indices, replaced, count = block.get("indices"), block.get("values"), block.get("count")
+        if not isinstance(indices, dict) or not isinstance(replaced, dict) or not _is_count(count) or count < 1:
+            raise self._fail(f"{what} has an invalid sparse block")
+        index_type = _COMPONENTS.get(indices.get("componentType"))  # type: ignore[arg-type]
+        if index_type not in ("<u1", "<u2", "<u4") or count > values.shape[0]:
+            raise self._fail(f"{what} has invalid sparse indices")
+        at = self._elements(indices.get("bufferView"), indices.get("byteOffset", 0), count, index_type, 1,
+                            f"{what} sparse indices", tight=True).reshape(-1).astype(np.int64)
+        if at.size and (at.max() >= values.shape[0] or np.any(np.diff(at) <= 0)):
+            raise self._fail(f"{what} has sparse indices out of range or not increasing")
+        values[at] = self._elements(replaced.get("bufferView"), replaced.get("byteOffset", 0), count, dtype, width,
+                                    f"{what} sparse values", tight=True)
 
     def _mesh(self, index: int) -> _Mesh:
         if index not in self._meshes:
@@ -205,6 +252,8 @@ class _Scene:
                     idx = np.arange(pos.shape[0], dtype=np.int64)
                 if idx.size and (idx.min() < 0 or idx.max() >= pos.shape[0]):
                     raise self._fail(f"mesh {index} has a vertex index out of range")
+                # What this primitive builds (its triangles, their colours), each primitive afresh.
+                self._materialise(pos.shape[0] + idx.size, f"mesh {index}")
                 if mode == 0:
                     points.append(pos[idx])
                     continue
@@ -247,7 +296,9 @@ class _Scene:
         """The image a texture shows (``None``, and a problem recorded, if it cannot be had)."""
         if not isinstance(index, int) or index in self._textures:
             return self._textures.get(index) if isinstance(index, int) else None
-        source = self._item("textures", index).get("source")
+        texture_item = self._item("textures", index)
+        webp = (texture_item.get("extensions") or {}).get("EXT_texture_webp")
+        source = webp.get("source") if isinstance(webp, dict) and "source" in webp else texture_item.get("source")
         image = self._item("images", source)
         name = f"images[{source}]"
         if "bufferView" in image:
@@ -312,14 +363,7 @@ class _Scene:
             if not isinstance(children, list):
                 raise self._fail(f"glTF node {index} children is not a list")
             stack.extend((c, world) for c in reversed(children))
-        total_v = total_f = 0
-        for mesh, _ in instances:
-            tri_v, tri_f, pts, _ = self._mesh(mesh)
-            total_v += sum(v.shape[0] for v in tri_v) + sum(p.shape[0] for p in pts)
-            total_f += sum(f.shape[0] for f in tri_f)
-        if total_v > MAX_VERTICES or total_f > MAX_FACES:
-            raise self._fail(f"the scene instances {total_v} vertices and {total_f} faces, more than "
-                             f"the limits of {MAX_VERTICES} and {MAX_FACES}")
+        self._admit(instances)
         out_v: list[NDArray[np.float64]] = []
         out_f: list[NDArray[np.int64]] = []
         out_p: list[NDArray[np.float64]] = []
@@ -339,6 +383,24 @@ class _Scene:
             return RawModel(np.concatenate(out_p), None)
         raise self._fail("glTF file contains no geometry")
 
+    def _admit(self, instances: list[tuple[int, NDArray[np.float64]]]) -> None:
+        """Refuse a scene whose instances would materialise more than the limits, or more than the file
+        may (:data:`.admission.AMPLIFICATION`), before any is transformed."""
+        sizes: dict[int, tuple[int, int]] = {}
+        for mesh in dict.fromkeys(m for m, _ in instances):
+            tri_v, tri_f, pts, _ = self._mesh(mesh)
+            sizes[mesh] = (sum(v.shape[0] for v in tri_v) + sum(p.shape[0] for p in pts),
+                           sum(f.shape[0] for f in tri_f))
+        total_v = sum(sizes[m][0] for m, _ in instances)
+        total_f = sum(sizes[m][1] for m, _ in instances)
+        if total_v > MAX_VERTICES or total_f > MAX_FACES:
+            raise self._fail(f"the scene instances {total_v} vertices and {total_f} faces, more than "
+                             f"the limits of {MAX_VERTICES} and {MAX_FACES}")
+        if total_v + total_f > self._budget:
+            raise self._fail(f"the scene instances {total_v + total_f} vertices and faces, more than the file may "
+                             f"materialise ({self._budget}: {AMPLIFICATION} per {BYTES_PER_ELEMENT} bytes it "
+                             f"holds, or {FREE_ELEMENTS})")
+
     def _colour(self, parts: list[Appearance | None], faces: list[NDArray[np.int64]]
                 ) -> tuple[Appearance | None, str | None]:
         """The scene's appearance (primitives without colour are white, glTF's default), and its problem."""
@@ -347,6 +409,10 @@ class _Scene:
             return None, problem
         joined = concatenate([a if a is not None else white(f.shape[0]) for a, f in zip(parts, faces, strict=True)])
         return (None if is_uniform(joined) else joined), None
+
+
+def _is_count(value: Any) -> TypeGuard[int]:
+    return isinstance(value, int) and not isinstance(value, bool) and value >= 0
 
 
 def _triangles(idx: NDArray[np.int64], mode: Any) -> NDArray[np.int64] | None:

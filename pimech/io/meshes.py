@@ -1,9 +1,9 @@
-"""Mesh readers through trimesh: PLY, OBJ, STL, OFF.
+"""Mesh readers through trimesh: PLY, OBJ, STL (OFF has its own, :mod:`.off`).
 
-PLY, OBJ and OFF files without faces are read as point clouds. Positions and
+PLY and OBJ files without faces are read as point clouds. Positions and
 triangles are read with ``process=False`` (pimech welds and cleans the mesh
 itself, see :mod:`pimech.normalize`), and with them the colour the file
-carries (:mod:`pimech.appearance`): vertex or face colours (PLY, OFF), or a
+carries (:mod:`pimech.appearance`): vertex or face colours (PLY), or a
 texture with per-vertex texture coordinates (OBJ with its MTL, BOP's PLY
 with ``comment TextureFile``), its files asked of :class:`.assets.Assets`.
 A texture that cannot be had leaves the geometry and a problem that names
@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import io
 import re
+import warnings
 from typing import Any
 
 import numpy as np
@@ -30,9 +31,17 @@ from ..appearance import (
     texture_of_image,
     white,
 )
-from ..errors import GeometryError
+from ..errors import GeometryError, PimechWarning
 from ._format import RawModel
-from .assets import Assets, clean_name, material_references, references
+from .assets import (
+    Assets,
+    clean_name,
+    defined_materials,
+    material_references,
+    references,
+    rename_materials,
+    used_materials,
+)
 
 #: An OBJ face index with this many digits does not fit an int64.
 _HUGE_OBJ_INDEX = re.compile(rb"^f[ \t][^\n]*?(?<![\d.])-?\d{19,}", re.MULTILINE)
@@ -51,6 +60,8 @@ def _parse(data: bytes, fmt: str, where: str, assets: Assets, named: list[str]) 
         return trimesh.load(io.BytesIO(data), **kwargs)
     except RecursionError:
         raise GeometryError(where, f"cannot parse {fmt.upper()} (nested too deeply)") from None
+    except MemoryError:  # a memory ceiling, not a malformed file
+        raise
     except Exception as exc:  # parsers raise anything from IndexError to KeyError
         text = str(exc).strip()
         detail = text.splitlines()[0][:120] if text else type(exc).__name__
@@ -64,6 +75,7 @@ def _read(data: bytes, fmt: str, where: str, assets: Assets | None) -> RawModel:
         raise GeometryError(where, "an OBJ face index is out of range (more than 18 digits)")
     assets = assets or Assets()
     named = references(data, fmt)
+    data, material_problem = _materials(data, where, assets, named) if fmt == "obj" else (data, None)
     loaded = _parse(data, fmt, where, assets, named)
     parts = [loaded]
     if isinstance(loaded, trimesh.Scene):
@@ -81,11 +93,14 @@ def _read(data: bytes, fmt: str, where: str, assets: Assets | None) -> RawModel:
     offsets = np.cumsum([0] + [len(p.vertices) for p in parts])
     faces = np.concatenate([np.asarray(p.faces, dtype=np.int64) + o for p, o in zip(parts, offsets, strict=False)])
     if faces.size == 0:
-        if fmt in ("ply", "obj", "off") and vertices.shape[0] > 0:
+        if fmt in ("ply", "obj") and vertices.shape[0] > 0:
             return RawModel(vertices, None)
         raise GeometryError(where, f"{fmt.upper()} file contains no faces")
     _check_declared_counts(data, fmt, where, vertices.shape[0])
+    _check_indices(faces, vertices.shape[0], where)  # before colours are gathered by vertex
     assets.check(where)
+    if material_problem is not None:  # trimesh's placeholder stands for what is missing: not a colour
+        return RawModel(vertices, faces, None, material_problem)
     appearance, problem = _colour(data, fmt, where, faces, parts, _textures(fmt, named, assets), assets)
     return RawModel(vertices, faces, appearance, problem)
 
@@ -97,8 +112,7 @@ def _colour(data: bytes, fmt: str, where: str, faces: NDArray[np.int64], parts: 
     images = ", ".join(textures) or "texture"  # what a message calls the texture
     materials = fmt == "obj" and all(assets.used.get(clean_name(n) or n) is not None for n in textures)
     try:
-        found = ([_off_colours(data, faces)] if fmt == "off"
-                 else [_appearance(p, where, images, materials) for p in parts])
+        found = [_appearance(p, where, images, materials) for p in parts]
     except UnreadableTexture as exc:
         return None, exc.what
     problem = "; ".join(assets.problems) or None
@@ -108,6 +122,25 @@ def _colour(data: bytes, fmt: str, where: str, faces: NDArray[np.int64], parts: 
         return None, problem
     appearance = concatenate([f if f is not None else white(len(p.faces)) for f, p in zip(found, parts, strict=True)])
     return (None if is_uniform(appearance) else appearance), problem
+
+
+def _materials(data: bytes, where: str, assets: Assets, libraries: list[str]) -> tuple[bytes, str | None]:
+    """An OBJ file whose faces use materials its MTL files define, and why its colour cannot be had.
+
+    A ``usemtl`` that names no material is named in a warning; where the MTL files define exactly one
+    material, the faces take it (as viewers do), else the model carries no colour (``problem``).
+    """
+    used = used_materials(data)
+    defined = [m for name in libraries for m in defined_materials(assets.get(name) or b"")]
+    unknown = [m for m in used if m not in defined]
+    if not unknown or not defined:
+        return data, None
+    names = ", ".join(repr(m) for m in unknown[:3])
+    if len(set(defined)) == 1:
+        warnings.warn(PimechWarning(f"{where}: uses material {names}, which its MTL files do not define; "
+                                    f"their one material {defined[0]!r} is used"), stacklevel=2)
+        return rename_materials(data, defined[0]), None
+    return data, f"uses material {names}, which its MTL files do not define"
 
 
 def _appearance(mesh: Any, where: str, images: str, materials: bool) -> Appearance | None:
@@ -136,43 +169,6 @@ def _appearance(mesh: Any, where: str, images: str, materials: bool) -> Appearan
     return None
 
 
-def _off_colours(data: bytes, faces: NDArray[np.int64]) -> Appearance | None:
-    """The colours of an OFF file (trimesh reads none): per vertex (``COFF``, or numbers after a
-    vertex's coordinates) or per face (numbers after a face's indices), 8-bit or in [0, 1], for the
-    ``faces`` the file's polygons were triangulated into (each triangle takes its polygon's colour,
-    found by a directed edge of the polygon's boundary that it keeps)."""
-    lines = [ln.split("#", 1)[0].split() for ln in data.decode("utf-8", "replace").splitlines()]
-    lines = [ln for ln in lines if ln]
-    if not lines or not lines[0][0].upper().endswith("OFF"):
-        return None
-    head = lines[0][1:] if len(lines[0]) > 1 else None
-    counts, body = (head, lines[1:]) if head else (lines[1], lines[2:])
-    nv, nf = int(counts[0]), int(counts[1])
-    vertex_rows, face_rows = body[:nv], body[nv: nv + nf]
-    vertex_colour = _colour_columns([row[3:] for row in vertex_rows])
-    if vertex_colour is not None:
-        return from_vertex_colours(vertex_colour, faces)
-    polygons = [row[1: 1 + int(row[0])] for row in face_rows]
-    face_colour = _colour_columns([row[1 + int(row[0]):] for row in face_rows])
-    if face_colour is None:
-        return None
-    owner = {(int(p[k]), int(p[(k + 1) % len(p)])): i for i, p in enumerate(polygons) for k in range(len(p))}
-    index = [next((owner[e] for e in ((a, b), (b, c), (c, a)) if e in owner), 0) for a, b, c in faces.tolist()]
-    return from_face_colours(face_colour[np.asarray(index, dtype=np.int64)])
-
-
-def _colour_columns(rows: list[list[str]]) -> NDArray[np.uint8] | None:
-    """8-bit RGB from rows of 3 or 4 colour numbers each (integers 0-255, or floats in [0, 1])."""
-    if not rows or any(len(r) not in (3, 4) for r in rows):
-        return None
-    try:
-        values = np.array([r[:3] for r in rows], dtype=np.float64)
-    except ValueError:
-        return None
-    scale = 255.0 if values.max(initial=0.0) <= 1.0 and any("." in x for r in rows for x in r[:3]) else 1.0
-    return np.clip(np.round(values * scale), 0, 255).astype(np.uint8)
-
-
 def _textures(fmt: str, named: list[str], assets: Assets) -> list[str]:
     """The texture images a model names: an OBJ through its MTL files (one without ``map_Kd`` names
     none: its colours are the materials'), a PLY itself."""
@@ -183,7 +179,8 @@ def _textures(fmt: str, named: list[str], assets: Assets) -> list[str]:
 
 
 def _check_declared_counts(data: bytes, fmt: str, where: str, nv: int) -> None:
-    """Catch truncated PLY/STL files that a lenient parser read short."""
+    """Catch truncated PLY files that a lenient parser read short (STL's count is admitted before
+    parsing, :mod:`.admission`)."""
     if fmt == "ply":
         head = data[: data.find(b"end_header")].decode("ascii", "replace")
         for line in head.splitlines():
@@ -191,12 +188,12 @@ def _check_declared_counts(data: bytes, fmt: str, where: str, nv: int) -> None:
             if len(parts) == 3 and parts[0] == "element" and parts[1] == "vertex" and parts[2].isdigit():
                 if int(parts[2]) != nv:
                     raise GeometryError(where, f"declares {parts[2]} vertices, {nv} could be read")
-    elif fmt == "stl" and data[:5].lower() != b"solid" and len(data) >= 84:
-        declared = int(np.frombuffer(data[80:84], dtype="<u4")[0])
-        if len(data) < 84 + 50 * declared:
-            raise GeometryError(
-                where, f"declares {declared} triangles but holds {(len(data) - 84) // 50} (truncated)"
-            )
+
+
+def _check_indices(faces: NDArray[np.int64], count: int, where: str) -> None:
+    if faces.size and (int(faces.min()) < 0 or int(faces.max()) >= count):
+        bad = int(faces.max()) if int(faces.max()) >= count else int(faces.min())
+        raise GeometryError(where, f"a face index ({bad}) is out of range: the file has {count} vertices")
 
 
 def _reader(fmt: str):
@@ -208,4 +205,4 @@ def _reader(fmt: str):
 
 
 #: This family's readers, by format (:data:`pimech.formats.MODEL_FORMATS`).
-READERS = {fmt: _reader(fmt) for fmt in ("ply", "obj", "stl", "off")}
+READERS = {fmt: _reader(fmt) for fmt in ("ply", "obj", "stl")}

@@ -7,9 +7,13 @@ in its flatbuffer metadata; a compressed buffer starts with its decoded length
 (int64). Summing those bounds what reading the stream will allocate, so a
 stream can be refused before a byte is decompressed.
 
-Only the few flatbuffer fields needed are read (Arrow's ``Message.fbs``):
-``Message.header_type``/``header``, ``RecordBatch.buffers``/``compression``,
-``DictionaryBatch.data``.
+An IPC *file* is read through its footer, whose blocks say where each batch
+lies (and may name one batch many times): :func:`file_blocks` lists them, so
+that each batch a reader will decode is counted, as the stream's are.
+
+Only the few flatbuffer fields needed are read (Arrow's ``Message.fbs`` and
+``File.fbs``): ``Message.header_type``/``header``, ``RecordBatch.buffers``/
+``compression``, ``DictionaryBatch.data``, ``Footer.dictionaries``/``recordBatches``.
 """
 
 from __future__ import annotations
@@ -18,6 +22,7 @@ import struct
 from typing import Any
 
 _RECORD_BATCH, _DICTIONARY_BATCH = 3, 2
+_FILE_MAGIC = b"ARROW1"
 
 
 class MalformedIPC(ValueError):
@@ -120,3 +125,22 @@ def decoded_size(message: Any) -> int:
         return 0
     body = memoryview(b"") if message.body is None else memoryview(message.body)  # no copy
     return _batch_size(batch, body)
+
+
+def file_blocks(data: bytes) -> list[tuple[int, int]]:
+    """``(offset, length)`` of every dictionary and record batch message an IPC file's footer lists,
+    each checked to lie inside the file."""
+    end = len(data) - len(_FILE_MAGIC) - 4
+    if len(data) < 2 * len(_FILE_MAGIC) + 4 or not data.startswith(_FILE_MAGIC) or not data.endswith(_FILE_MAGIC):
+        raise MalformedIPC("not an Arrow IPC file (no ARROW1 magic)")
+    size = struct.unpack_from("<i", data, end)[0]
+    if size < 4 or size > end - len(_FILE_MAGIC):
+        raise MalformedIPC("the footer lies outside the file")
+    footer = data[end - size: end]
+    root = _Table(footer, struct.unpack_from("<I", footer, 0)[0])
+    blocks = []
+    for offset, meta, body in root.structs(2, "<qi4xq") + root.structs(3, "<qi4xq"):
+        if offset < 0 or meta < 0 or body < 0 or offset + meta + body > end - size:
+            raise MalformedIPC("a batch lies outside the file")
+        blocks.append((offset, meta + body))
+    return blocks

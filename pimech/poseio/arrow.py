@@ -16,7 +16,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..errors import MalformedPoses, OptionError, PimechError, PoseError, TooLarge
-from ._ipc import batch_rows, decoded_size
+from ._ipc import MalformedIPC, batch_rows, decoded_size, file_blocks
 from ._table import (
     ROTATION_KEY,
     SYM_ANGLE,
@@ -103,17 +103,28 @@ def stream_of(table: Any) -> Encoded:
     return _written(table, _pa().ipc.new_stream)
 
 
-def _check_decoded(pa: Any, data: bytes, limit: int | None, max_bytes: int | None, where: str) -> None:
-    """Refuse, from the messages' metadata alone, a stream that decodes past ``max_bytes``
-    or holds more than ``limit`` rows: nothing is decompressed yet."""
+def _check_decoded(messages: Any, limit: int | None, max_bytes: int | None, where: str, what: str) -> None:
+    """Refuse, from the messages' metadata alone, a stream or file (``what``) that decodes past
+    ``max_bytes`` or holds more than ``limit`` rows: nothing is decompressed yet."""
     decoded, rows = 0, 0
-    for message in pa.ipc.MessageReader.open_stream(pa.py_buffer(data)):
+    for message in messages:
         decoded += decoded_size(message)
         if max_bytes is not None and decoded > max_bytes:
-            raise TooLarge(where, f"the Arrow stream decodes to more than {max_bytes} bytes", limit=max_bytes)
+            raise TooLarge(where, f"the Arrow {what} decodes to more than {max_bytes} bytes", limit=max_bytes)
         rows += batch_rows(message)
         if limit is not None and rows > limit:
             raise TooLarge(where, f"more than {limit} poses", limit=limit)
+
+
+def _file_messages(pa: Any, data: bytes) -> Any:
+    """The messages an IPC file's footer names, in its order (one batch named twice, twice)."""
+    buffer = pa.py_buffer(data)
+    try:
+        blocks = file_blocks(data)
+    except MalformedIPC as exc:
+        raise pa.ArrowInvalid(str(exc)) from None
+    for offset, length in blocks:
+        yield pa.ipc.read_message(buffer.slice(offset, length))
 
 
 def _checked_names(schema: Any, where: str) -> None:
@@ -201,7 +212,8 @@ def read_stream(data: bytes, where: str, limits: Limits) -> ArrowTable:
     a malformed stream is refused here, never a crash later on.
     """
     def read(pa: Any) -> Any:
-        _check_decoded(pa, data, limits.poses, limits.decoded_bytes, where or "poses")
+        _check_decoded(pa.ipc.MessageReader.open_stream(pa.py_buffer(data)), limits.poses, limits.decoded_bytes,
+                       where or "poses", "stream")
         reader = pa.ipc.open_stream(pa.py_buffer(data), options=_inline(pa))
         _checked_names(reader.schema, where or "poses")
         batches = []
@@ -214,12 +226,13 @@ def read_stream(data: bytes, where: str, limits: Limits) -> ArrowTable:
 
 
 def read_file(data: bytes, where: str, limits: Limits) -> ArrowTable:
-    """An Arrow IPC file (or stream) from a file: its rows are counted once read."""
+    """An Arrow IPC file (or a stream in a file), bounded as :func:`read_stream` is: each batch its
+    footer names is counted, rows and decoded bytes, before any is decompressed."""
     def read(pa: Any) -> Any:
-        try:
-            return pa.ipc.open_file(pa.py_buffer(data), options=_inline(pa)).read_all()
-        except pa.ArrowInvalid:
+        if not data.startswith(b"ARROW1"):
             return read_stream(data, where, limits).table
+        _check_decoded(_file_messages(pa, data), limits.poses, limits.decoded_bytes, where or "poses", "file")
+        return pa.ipc.open_file(pa.py_buffer(data), options=_inline(pa)).read_all()
 
     return _validated(_guarded(where, read), where, limits)
 

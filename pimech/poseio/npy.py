@@ -41,6 +41,8 @@ def read(data: bytes, where: str, limits: Limits) -> NpyTable:
         raise TooLarge(name, f"{shape[0]} poses exceed the limit of {limits.poses}", limit=limits.poses)
     try:
         rows = np.load(io.BytesIO(data), allow_pickle=False).astype(np.float64, copy=False)
+    except MemoryError:  # a memory ceiling: the shape was admitted against the bytes present
+        raise
     except Exception as exc:  # numpy's reader raises anything from ValueError to EOFError
         raise MalformedPoses(name, f"not a valid .npy array ({str(exc)[:80]})") from None
     return NpyTable(rows, where)

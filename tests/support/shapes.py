@@ -218,3 +218,30 @@ def off_centre_axis(knob: float = 0.18):
     the diameter deep, a firm call), but its axis no longer passes through the centroid."""
     v, f = tube(r=0.5, h=2.0)
     return with_parts((v, f), block((knob, knob, knob), (0.5 + knob / 2 - 0.01, 0.0, 0.0)))
+
+
+def bumpy_torus(faces: int):
+    """A closed torus grid of about ``faces`` triangles, bumped out of every symmetry (any size, in
+    milliseconds: the large model of memory tests)."""
+    nu = max(8, round(np.sqrt(faces / 2 * 3)))
+    nv = max(4, round(faces / 2 / nu))
+    u, v = np.meshgrid(np.linspace(0, 2 * np.pi, nu, endpoint=False), np.linspace(0, 2 * np.pi, nv, endpoint=False),
+                       indexing="ij")
+    tube = 12 + 6 * np.sin(3 * u + 0.7) + 4 * np.cos(2 * v + u)
+    big = 40 + 9 * np.cos(u + 0.3)
+    pts = np.stack([(big + tube * np.cos(v)) * np.cos(u), (big + tube * np.cos(v)) * np.sin(u),
+                    tube * np.sin(v) * 1.3], axis=-1).reshape(-1, 3)
+    i, j = np.meshgrid(np.arange(nu), np.arange(nv), indexing="ij")
+    a, b = i * nv + j, ((i + 1) % nu) * nv + j
+    c, d = ((i + 1) % nu) * nv + (j + 1) % nv, i * nv + (j + 1) % nv
+    f = np.concatenate([np.stack([a, b, c], -1).reshape(-1, 3), np.stack([a, c, d], -1).reshape(-1, 3)])
+    return pts, f
+
+
+def binary_ply(v, f) -> bytes:
+    """A binary PLY of a mesh, written by numpy alone (fast at millions of faces)."""
+    head = (f"ply\nformat binary_little_endian 1.0\nelement vertex {len(v)}\nproperty float x\nproperty float y\n"
+            f"property float z\nelement face {len(f)}\nproperty list uchar int vertex_indices\nend_header\n").encode()
+    face = np.zeros(len(f), dtype=[("n", "u1"), ("i", "<i4", 3)])
+    face["n"], face["i"] = 3, f
+    return head + np.asarray(v, "<f4").tobytes() + face.tobytes()
