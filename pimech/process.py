@@ -8,6 +8,7 @@ import gc
 import logging
 import multiprocessing
 import os
+import resource
 import threading
 from collections.abc import Iterator, Sequence
 from contextlib import contextmanager
@@ -46,6 +47,60 @@ def keep_heap() -> bool:
         return False
     mallopt.argtypes, mallopt.restype = [ctypes.c_int, ctypes.c_int], ctypes.c_int
     return all([mallopt(parameter, value) == 1 for parameter, value in HEAP.items()])
+
+
+#: What a service or a command keeps for its main process beside its workers (the interpreter with
+#: Open3D, ~360 MB of data, and room for the tables it gathers), in MB.
+MAIN_PROCESS_MB = 1024
+#: The smallest memory ceiling a process is given: a warmed analysis worker holds ~360 MB of data.
+MIN_CEILING_MB = 512
+
+
+def machine_memory_mb() -> int:
+    """This machine's memory in MB, or its control group's limit where that is lower (a container)."""
+    total = os.sysconf("SC_PHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
+    for path in ("/sys/fs/cgroup/memory.max", "/sys/fs/cgroup/memory/memory.limit_in_bytes"):
+        try:
+            with open(path) as fh:
+                text = fh.read().strip()
+        except OSError:
+            continue
+        if text.isdigit():
+            total = min(total, int(text))
+    return int(total // (1 << 20))
+
+
+def default_ceiling_mb(processes: int, reserved_mb: float = MAIN_PROCESS_MB) -> int:
+    """Each of ``processes`` workers' share of the machine's memory once ``reserved_mb`` is kept for the
+    main process: ``(memory − reserved) / processes``, so that all of them together fit the machine."""
+    return max(MIN_CEILING_MB, int((machine_memory_mb() - reserved_mb) / max(processes, 1)))
+
+
+def limit_memory(megabytes: float | None) -> None:
+    """Hold this process (and the processes it starts, which inherit it) to ``megabytes`` of memory,
+    enforced by the operating system; ``None`` leaves the limit as it is.
+
+    The limit is ``RLIMIT_DATA``: the process's heap and private writable mappings, which is what
+    numpy's arrays, Open3D's buffers and the interpreter's objects take. An allocation past it fails
+    (``MemoryError`` in Python, ``std::bad_alloc`` in C++), so the process can say so and go on, where
+    a control group's limit would have the kernel kill it. ``RLIMIT_AS`` would count reservations
+    never used (thread stacks, the allocator's arenas: a warmed worker maps 1.3 GB, of which it holds
+    360 MB of data); a control group needs a delegated hierarchy, which a worker of an unprivileged
+    service or container seldom has. Applications call this; the library never does.
+    """
+    if megabytes is None:
+        return
+    limit = int(megabytes * (1 << 20))
+    _, hard = resource.getrlimit(resource.RLIMIT_DATA)
+    if hard != resource.RLIM_INFINITY:
+        limit = min(limit, hard)
+    resource.setrlimit(resource.RLIMIT_DATA, (limit, hard))
+
+
+def memory_limit_mb() -> float | None:
+    """The memory ceiling this process runs under (:func:`limit_memory`), in MB, or ``None``."""
+    soft, _ = resource.getrlimit(resource.RLIMIT_DATA)
+    return None if soft == resource.RLIM_INFINITY else soft / (1 << 20)
 
 
 class _CollectionPause:
@@ -108,6 +163,8 @@ def limit_open3d(o3d: Any) -> None:
 
 
 _SPAWN = multiprocessing.get_context("spawn")
+#: Held while this process's environment carries a starting child's thread limits.
+_ENVIRONMENT = threading.Lock()
 #: Where the platform has it (not on Windows): see :func:`worker_context`.
 _FORKSERVER = multiprocessing.get_context("forkserver") if "forkserver" in multiprocessing.get_all_start_methods() \
     else None
@@ -120,14 +177,17 @@ class _Limited:
     threads = 1
 
     def start(self) -> None:
-        saved = {name: os.environ.get(name) for name in THREAD_VARIABLES}
-        os.environ.update({name: str(self.threads) for name in THREAD_VARIABLES if saved[name] is None})
-        try:
-            super().start()  # type: ignore[misc]
-        finally:
-            for name, value in saved.items():
-                if value is None:
-                    os.environ.pop(name, None)
+        # One start at a time: two threads starting workers would each save the other's limits as
+        # the user's, and leave them set in this process.
+        with _ENVIRONMENT:
+            saved = {name: os.environ.get(name) for name in THREAD_VARIABLES}
+            os.environ.update({name: str(self.threads) for name in THREAD_VARIABLES if saved[name] is None})
+            try:
+                super().start()  # type: ignore[misc]
+            finally:
+                for name, value in saved.items():
+                    if value is None:
+                        os.environ.pop(name, None)
 
 
 def _limited_context(base: Any, process_type: type) -> Any:

@@ -84,7 +84,7 @@ class Analyzer:
         self.cache = cache
         # The owner identity in claims: this process, unique across restarts.
         self.owner = f"{os.uname().nodename}:{os.getpid()}:{uuid.uuid4().hex[:8]}"
-        self.pool = WorkerPool(settings.workers, settings.max_queue)
+        self.pool = WorkerPool(settings.workers, settings.max_queue, settings.worker_memory_limit_mb)
         self._flights: dict[str, _Flight] = {}
         self.computed = 0
 

@@ -66,7 +66,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         cache = await asyncio.to_thread(open_settings_cache, settings)
         analyzer = Analyzer(settings, cache)
         app.state.cache, app.state.analyzer = cache, analyzer
-        app.state.converter = Converter(settings.pose_processes, settings.max_queue)
+        app.state.converter = Converter(settings.pose_processes, settings.max_queue, settings.worker_memory_limit_mb)
         # A server lives long: its compiled conversions load while the analysis workers start,
         # so that from the first request every batch of poses takes the same (compiled) path.
         await asyncio.gather(analyzer.start(), asyncio.to_thread(load_kernels))

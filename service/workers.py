@@ -25,7 +25,7 @@ from typing import Any
 
 from pimech._open3d import load_open3d
 from pimech.poseio import POSE_FORMATS, load_kernels
-from pimech.process import configure_process, spawn_context
+from pimech.process import configure_process, limit_memory, spawn_context
 
 from .tasks import Upload, analyze, convert_poses, identify
 
@@ -53,6 +53,20 @@ class WorkerCrashed(Exception):
     """A worker died while running a task (e.g. out of memory)."""
 
 
+#: What each task does, in the words of a problem: what needed the memory.
+TASK_WORDS = {"pimech_service.tasks:identify": "reading the upload", "pimech_service.tasks:analyze": "the analysis",
+              "pimech_service.tasks:pose_errors": "scoring the estimates",
+              "pimech_service.tasks:convert_poses": "converting the poses"}
+
+
+class OverCeiling(Exception):
+    """A task needed more memory than its process's ceiling (``limit_mb``); a worker was replaced."""
+
+    def __init__(self, limit_mb: float, task: str) -> None:
+        self.limit_mb, self.task = limit_mb, task
+        super().__init__(f"{TASK_WORDS.get(task, task)} needs more memory than the ceiling of {limit_mb:g} MB")
+
+
 def _die_with_parent(parent: int) -> None:
     if sys.platform.startswith("linux"):
         try:
@@ -72,11 +86,12 @@ def _die_with_parent(parent: int) -> None:
     threading.Thread(target=watch, daemon=True, name="parent-watchdog").start()
 
 
-def _worker_main(conn: Connection, parent: int) -> None:
-    """Worker process: import once, then answer ``(task, args)`` messages."""
+def _worker_main(conn: Connection, parent: int, memory_mb: float | None) -> None:
+    """Worker process: import once, then answer ``(task, args)`` messages, within ``memory_mb``."""
     import importlib
 
     _die_with_parent(parent)
+    limit_memory(memory_mb)
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # the server decides when workers stop
     configure_process()
     load_open3d()  # pay the import before the first request
@@ -117,10 +132,11 @@ class _Worker:
 
 
 class WorkerPool:
-    """``size`` worker processes and at most ``max_queue`` tasks waiting for one."""
+    """``size`` worker processes, each held to ``memory_mb`` (:func:`pimech.process.limit_memory`; ``None``:
+    unlimited), and at most ``max_queue`` tasks waiting for one."""
 
-    def __init__(self, size: int, max_queue: int) -> None:
-        self.size, self.max_queue = size, max_queue
+    def __init__(self, size: int, max_queue: int, memory_mb: float | None = None) -> None:
+        self.size, self.max_queue, self.memory_mb = size, max_queue, memory_mb
         self._ctx = spawn_context(1)  # one thread per pool: the workers are what scales
         self._idle: asyncio.Queue[_Worker] = asyncio.Queue()
         self._workers: set[_Worker] = set()
@@ -139,7 +155,7 @@ class WorkerPool:
 
     def _spawn(self) -> _Worker:
         parent_conn, child_conn = self._ctx.Pipe()
-        process = self._ctx.Process(target=_worker_main, args=(child_conn, os.getpid()), daemon=True,
+        process = self._ctx.Process(target=_worker_main, args=(child_conn, os.getpid(), self.memory_mb), daemon=True,
                                     name="pimech-worker")
         process.start()
         child_conn.close()
@@ -198,9 +214,10 @@ class WorkerPool:
         """Run ``task(*args)`` in a worker within ``timeout`` seconds.
 
         Raises :class:`QueueFull` at once when the pool is saturated,
-        :class:`TaskTimeout` or :class:`WorkerCrashed` (the worker is
-        replaced), or whatever the task raised. Cancelling the caller stops
-        the task (its worker is replaced).
+        :class:`TaskTimeout`, :class:`WorkerCrashed` or :class:`OverCeiling`
+        (the worker is replaced: a heap that reached its ceiling is not kept),
+        or whatever the task raised. Cancelling the caller stops the task (its
+        worker is replaced).
         """
         if task not in TASKS:
             raise ValueError(f"unknown task {task!r}")
@@ -221,6 +238,9 @@ class WorkerPool:
             except BaseException:  # cancelled: the client is gone; stop the work
                 self._replace(worker)
                 raise
+            if kind == "error" and isinstance(value, MemoryError):
+                self._replace(worker)
+                raise OverCeiling(self.memory_mb or 0.0, task) from None
             self._idle.put_nowait(worker)
         finally:
             self._pending -= 1
@@ -244,8 +264,9 @@ class WorkerPool:
         return [w.process.pid for w in self._workers if w.process.pid is not None]
 
 
-def _converter_init(parent: int) -> None:
+def _converter_init(parent: int, memory_mb: float | None) -> None:
     _die_with_parent(parent)
+    limit_memory(memory_mb)
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     configure_process()
     load_kernels()  # the server's path: a large JSON body gets the bits a binary one gets
@@ -262,15 +283,15 @@ class Converter:
     #: The one format parsed in Python: large bodies of it go to a process.
     IN_PYTHON = POSE_FORMATS["json"].media_types
 
-    def __init__(self, processes: int, max_queue: int) -> None:
-        self.processes, self.capacity = processes, processes + max_queue
+    def __init__(self, processes: int, max_queue: int, memory_mb: float | None = None) -> None:
+        self.processes, self.capacity, self.memory_mb = processes, processes + max_queue, memory_mb
         self._pending = 0
         self._pool = self._new_pool()
 
     def _new_pool(self) -> concurrent.futures.ProcessPoolExecutor:
         return concurrent.futures.ProcessPoolExecutor(
             max_workers=self.processes, mp_context=spawn_context(1),
-            initializer=_converter_init, initargs=(os.getpid(),))
+            initializer=_converter_init, initargs=(os.getpid(), self.memory_mb))
 
     async def run(self, *args: Any) -> Any:
         """``tasks.convert_poses(*args)``; :class:`QueueFull` when saturated."""
@@ -284,6 +305,8 @@ class Converter:
                 return await asyncio.to_thread(convert_poses, *args)
             try:
                 return await asyncio.get_running_loop().run_in_executor(self._pool, convert_poses, *args)
+            except MemoryError:  # the process's ceiling; what it allocated is freed with the task
+                raise OverCeiling(self.memory_mb or 0.0, "pimech_service.tasks:convert_poses") from None
             except concurrent.futures.process.BrokenProcessPool:
                 self._pool.shutdown(wait=False, cancel_futures=True)
                 self._pool = self._new_pool()

@@ -11,13 +11,14 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import os
 import sys
 import warnings
 from collections.abc import Callable
 from typing import Any, NoReturn
 
-from ..errors import PimechError, PimechWarning, internal_error
-from ..process import configure_process
+from ..errors import OptionError, PimechError, PimechWarning, internal_error
+from ..process import configure_process, default_ceiling_mb, limit_memory
 
 #: Exit statuses: bad input (one line on stderr), and a batch with failed items.
 EXIT_BAD_INPUT = 2
@@ -108,8 +109,24 @@ def _runner(command: str) -> Callable[[argparse.Namespace], None]:
     return runner
 
 
+def memory_ceiling(args: argparse.Namespace) -> float | None:
+    """The memory ceiling of an analysing command's processes (``--max-memory-mb``, or each local
+    process's share of the machine), ``None`` for the others."""
+    if not hasattr(args, "max_memory_mb"):
+        return None
+    if args.max_memory_mb is not None:
+        if not args.max_memory_mb > 0:
+            raise OptionError("max_memory_mb", f"must be a positive number of MB, not {args.max_memory_mb:g}")
+        return float(args.max_memory_mb)
+    local = 1 if getattr(args, "scheduler", None) or not hasattr(args, "jobs") else args.jobs or os.cpu_count() or 1
+    return float(default_ceiling_mb(max(1, local)))
+
+
 def _run(args: argparse.Namespace) -> int:
+    ceiling = None
     try:
+        ceiling = memory_ceiling(args)
+        limit_memory(ceiling)  # inherited by the command's local workers
         _runner(args.command)(args)
     except PimechError as exc:
         sys.stderr.write(f"pimech: {loaded('flags', 'error_message')(exc)}\n")
@@ -123,8 +140,13 @@ def _run(args: argparse.Namespace) -> int:
     except BrokenPipeError:
         return 0
     except MemoryError:
-        sys.stderr.write("pimech: out of memory\n")
-        return EXIT_FAILED
+        if ceiling is None:
+            sys.stderr.write("pimech: out of memory\n")
+            return EXIT_FAILED
+        model = getattr(args, "model", None)
+        sys.stderr.write(f"pimech: {f'{model}: ' if model else ''}needs more memory than --max-memory-mb "
+                         f"{ceiling:g} allows\n")
+        return EXIT_BAD_INPUT
     except RecursionError:
         sys.stderr.write("pimech: input is nested too deeply\n")
         return EXIT_BAD_INPUT

@@ -18,6 +18,7 @@ from ..errors import PimechError
 from ..formats import FORMATS
 from ..operations import FRAMES, OPERATIONS
 from ..option_table import option_fields
+from ..process import MAIN_PROCESS_MB, machine_memory_mb
 from ..tokens import SCOPES
 from . import Parser
 
@@ -29,7 +30,8 @@ def flag_of(field: str) -> str:
 
 
 #: Fields that library errors name and that are this CLI's flags (analysis options come from their table).
-FLAG_FIELDS = {"to", "frame", "reference", "input", "output", "scheduler", "obj_id", "split", "symmetries", "jobs"}
+FLAG_FIELDS = {"to", "frame", "reference", "input", "output", "scheduler", "obj_id", "split", "symmetries", "jobs",
+               "max_memory_mb"}
 
 
 def error_message(exc: PimechError) -> str:
@@ -66,11 +68,20 @@ def add_cache_flag(p: argparse.ArgumentParser) -> None:
                         f"or 'off' (default {default_cache_url()})")
 
 
+def add_memory_flag(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--max-memory-mb", type=float, default=None, metavar="MB",
+                   help=f"hold each process of this command (its local workers too) to MB of memory, enforced by "
+                        f"the operating system; a model that needs more is one line and exit 2 (default: each "
+                        f"local process's share of the machine's {machine_memory_mb()} MB less {MAIN_PROCESS_MB})")
+
+
 def add_collection_flags(p: argparse.ArgumentParser) -> None:
-    """What every command over many models takes: the analysis options, where they run, the cache."""
+    """What every command over many models takes: the analysis options, where they run, the cache, the
+    memory ceiling."""
     add_option_flags(p)
     add_engine_flags(p)
     add_cache_flag(p)
+    add_memory_flag(p)
 
 
 def add_review_flags(p: argparse.ArgumentParser) -> None:
@@ -94,6 +105,7 @@ def add_analyze(sub: Any, name: str, text: str) -> None:
     a.add_argument("--obj-id", type=int, default=None,
                    help="entry of --symmetries (default: from an obj_NNNNNN file name)")
     add_cache_flag(a)
+    add_memory_flag(a)
 
 
 def add_poses(sub: Any, name: str, text: str) -> None:
@@ -116,6 +128,7 @@ def add_poses(sub: Any, name: str, text: str) -> None:
                             "file stem, or one entry) instead of detecting them")
         add_option_flags(q)
         add_cache_flag(q)
+        add_memory_flag(q)
         if name == "canonicalize":
             q.add_argument("--frame", choices=list(FRAMES), default=FRAMES[0],
                            help="express canonical labels in the PA frame (default) or the model frame")
@@ -194,6 +207,7 @@ def add_eval(bsub: Any) -> None:
                    help="write every (estimate, ground truth) pair's errors as Parquet")
     add_engine_flags(e)
     add_cache_flag(e)
+    add_memory_flag(e)
 
 
 def add_review(sub: Any, name: str, text: str) -> None:
@@ -240,6 +254,7 @@ def serve_settings() -> dict[str, tuple[type, str]]:
             out[setting.name] = (list, f"{setting.description} ({variable})")
             continue
         default = setting.machine_default()
-        shown = "none" if default is None else f"{default:g}" if isinstance(default, float) else default
+        shown = setting.derived if setting.derived and default is None else "none" if default is None else \
+            f"{default:g}" if isinstance(default, float) else default
         out[setting.name] = (setting.kind, f"{setting.description} (default {shown}; {variable})")
     return out

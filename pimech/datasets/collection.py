@@ -24,6 +24,7 @@ from ..errors import PimechError, internal_error
 from ..io import gather, read_file
 from ..io.assets import missing
 from ..options import AnalysisOptions
+from ..process import memory_limit_mb
 from ..report import Report
 from ..symmetry.given import GivenSymmetries, override_for
 from .engine import ANALYSIS_PRELOAD, Engine, LocalEngine, NamedTask
@@ -132,6 +133,8 @@ def _describe(error: BaseException | None) -> str:
         return ""
     if isinstance(error, PimechError):
         return str(error)
+    if isinstance(error, MemoryError) and memory_limit_mb() is not None:  # the workers' limit is this one's
+        return f"needs more memory than the ceiling of {memory_limit_mb():g} MB"
     return internal_error(error)
 
 

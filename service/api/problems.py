@@ -27,7 +27,7 @@ from pimech.labels import REFERENCE_PATTERN
 
 from ..analysis import CacheUnavailable
 from ..middleware import REQUEST_ID
-from ..workers import QueueFull, TaskTimeout, WorkerCrashed
+from ..workers import OverCeiling, QueueFull, TaskTimeout, WorkerCrashed
 
 PROBLEM = "application/problem+json"
 log = logging.getLogger("pimech.service")
@@ -87,6 +87,9 @@ def as_problem(exc: BaseException) -> Problem | None:
     if isinstance(exc, TaskTimeout):
         return Problem(422, f"the analysis exceeded its budget of {exc.seconds:g} s and was stopped",
                        limit=exc.seconds)
+    if isinstance(exc, OverCeiling):
+        return Problem(413, f"{exc}, which each worker of this service is held to (worker_memory_mb); the "
+                            "worker was replaced", limit=exc.limit_mb)
     if isinstance(exc, BodiesBusy):
         return Problem(503, "the service is receiving too many uploads at once; retry later")
     if isinstance(exc, QueueFull):
@@ -150,7 +153,8 @@ def _message(error: Any) -> str:
 
 
 def install(app: FastAPI, telemetry: Any, retry_after_s: int) -> None:
-    for kind in (Problem, PimechError, QueueFull, TaskTimeout, WorkerCrashed, CacheUnavailable, BodiesBusy):
+    for kind in (Problem, PimechError, QueueFull, TaskTimeout, WorkerCrashed, OverCeiling, CacheUnavailable,
+                 BodiesBusy):
         @app.exception_handler(kind)
         async def _known(request: Request, exc: Exception) -> JSONResponse:
             p = as_problem(exc)

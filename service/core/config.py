@@ -8,6 +8,8 @@ from typing import Annotated, Any, Literal, get_args, get_origin
 from pydantic import Field, field_validator
 from pydantic_settings import BaseSettings, NoDecode, SettingsConfigDict
 
+from pimech.process import MAIN_PROCESS_MB, default_ceiling_mb
+
 from .setting_table import SETTINGS
 
 _BY_NAME = {s.name: s for s in SETTINGS}
@@ -45,6 +47,7 @@ class Settings(BaseSettings):
     max_connections: int = declared("max_connections")
     max_body_memory_mb: float = declared("max_body_memory_mb")
     pose_processes: int = declared("pose_processes")
+    worker_memory_mb: float | None = declared("worker_memory_mb")
     retry_after_s: int = declared("retry_after_s")
     log_format: Literal["text", "json"] = declared("log_format")
     tokens_file: str | None = declared("tokens_file")
@@ -71,6 +74,13 @@ class Settings(BaseSettings):
     @property
     def max_body_memory_bytes(self) -> int:
         return max(int(self.max_body_memory_mb * 1024 * 1024), self.max_upload_bytes)
+
+    @property
+    def worker_memory_limit_mb(self) -> float:
+        """Each worker's memory ceiling: the setting, or its share (:func:`pimech.process.default_ceiling_mb`)."""
+        if self.worker_memory_mb is not None:
+            return self.worker_memory_mb
+        return default_ceiling_mb(self.workers + self.pose_processes, MAIN_PROCESS_MB + self.max_body_memory_mb)
 
     @property
     def cache_max_bytes(self) -> int | None:

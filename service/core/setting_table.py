@@ -14,6 +14,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from pimech.cache import default_cache_url
+from pimech.process import MAIN_PROCESS_MB, MIN_CEILING_MB, default_ceiling_mb, machine_memory_mb
 
 
 @dataclass(frozen=True)
@@ -22,7 +23,8 @@ class Setting:
 
     ``kind`` is the type of its flag (``list``: a repeatable one); ``default`` a value, or a
     function of no arguments for a default that depends on the machine; a number is bounded by
-    ``above`` (strictly) or ``at_least``; ``optional`` settings may be unset (``None``).
+    ``above`` (strictly) or ``at_least``; ``optional`` settings may be unset (``None``); ``derived``
+    says how an unset one's value follows from the others.
     """
 
     name: str
@@ -33,14 +35,25 @@ class Setting:
     at_least: float | None = None
     optional: bool = False
     choices: tuple[str, ...] | None = None
+    derived: str | None = None
 
     def machine_default(self) -> Any:
         """The default on this machine."""
         return self.default() if callable(self.default) else self.default
 
 
+#: Defaults that another setting's default is derived from.
+_BODY_MEMORY_MB = 512.0
+_POSE_PROCESSES = 1
+
+
 def _default_workers() -> int:
     return max(1, min(4, os.cpu_count() or 1))
+
+
+def _default_ceiling() -> int:
+    """The workers' memory ceiling with every other setting at its default."""
+    return default_ceiling_mb(_default_workers() + _POSE_PROCESSES, MAIN_PROCESS_MB + _BODY_MEMORY_MB)
 
 
 #: Every limit and connection of the service, in the order ``pimech serve --help`` lists them.
@@ -71,11 +84,18 @@ SETTINGS: tuple[Setting, ...] = (
     Setting("header_timeout_s", float, 10.0,
             "seconds a request's headers must arrive within, or the connection is closed", above=0),
     Setting("max_connections", int, 256, "open connections at most; past it new requests get 503", above=0),
-    Setting("max_body_memory_mb", float, 512.0,
+    Setting("max_body_memory_mb", float, _BODY_MEMORY_MB,
             "MB all request bodies being received may hold together (at least one largest upload); past it "
             "a new chunk gets 503", above=0),
-    Setting("pose_processes", int, 1,
+    Setting("pose_processes", int, _POSE_PROCESSES,
             "processes that parse, convert and serialise large pose batches, off the event loop", above=0),
+    Setting("worker_memory_mb", float, None,
+            "each analysis worker's and pose process's memory ceiling in MB, enforced by the operating system "
+            "(RLIMIT_DATA); a request that needs more gets 413 and its worker is replaced",
+            at_least=MIN_CEILING_MB, optional=True,
+            derived=f"(machine memory - {MAIN_PROCESS_MB} - max_body_memory_mb) / (workers + pose_processes), at "
+                    f"least {MIN_CEILING_MB}, so that all of them and the main process fit the machine: "
+                    f"{_default_ceiling()} MB of this machine's {machine_memory_mb()} with the other defaults"),
     Setting("retry_after_s", int, 5,
             "seconds a client is told to wait (Retry-After) when the service is busy", above=0),
     Setting("log_format", str, "text",
