@@ -70,11 +70,33 @@ class SQLiteCache:
                     kind = "REAL" if column == "created" else "INTEGER"
                     self._db.execute(f"ALTER TABLE reports ADD COLUMN {column} {kind} NOT NULL DEFAULT 0")
             self._db.execute("CREATE INDEX IF NOT EXISTS reports_created ON reports (created)")
+            self._keep_total()
             self._db.execute("CREATE TABLE IF NOT EXISTS claims "
                              "(id TEXT PRIMARY KEY, owner TEXT NOT NULL, expires REAL NOT NULL)")
             self._db.execute("CREATE TABLE IF NOT EXISTS probe (id INTEGER PRIMARY KEY, at REAL)")
         except (sqlite3.Error, OSError) as exc:
             raise CacheError(f"cannot open the SQLite cache {path} ({exc})") from None
+
+    def _keep_total(self) -> None:
+        """The reports' total size in a row of its own, kept by triggers in every process that writes
+        the file: eviction reads one row, not the size of every report (``put`` was O(n))."""
+        self._db.execute("BEGIN IMMEDIATE")
+        try:
+            self._db.execute("CREATE TABLE IF NOT EXISTS totals (id INTEGER PRIMARY KEY CHECK (id = 1), "
+                             "bytes INTEGER NOT NULL)")
+            self._db.execute("INSERT OR IGNORE INTO totals (id, bytes) SELECT 1, COALESCE(SUM(size), 0) FROM reports")
+            self._db.execute("CREATE TRIGGER IF NOT EXISTS reports_added AFTER INSERT ON reports "
+                             "BEGIN UPDATE totals SET bytes = bytes + NEW.size WHERE id = 1; END")
+            self._db.execute("CREATE TRIGGER IF NOT EXISTS reports_removed AFTER DELETE ON reports "
+                             "BEGIN UPDATE totals SET bytes = bytes - OLD.size WHERE id = 1; END")
+            self._db.execute("COMMIT")
+        except BaseException:
+            self._db.execute("ROLLBACK")
+            raise
+
+    def total_bytes(self) -> int:
+        """The size of every report held, in bytes."""
+        return int(self._run("SELECT bytes FROM totals WHERE id = 1").fetchone()[0])
 
     def _run(self, sql: str, args: tuple[Any, ...] = ()) -> sqlite3.Cursor:
         try:
@@ -100,18 +122,22 @@ class SQLiteCache:
     def _evict(self, now: float) -> None:
         if self.max_age_s is not None:
             self._run("DELETE FROM reports WHERE created < ?", (now - self.max_age_s,))
-        if self.max_bytes is not None:
-            total = self._run("SELECT COALESCE(SUM(size), 0) FROM reports").fetchone()[0]
-            if total > self.max_bytes:  # drop the oldest until the rest fits
-                rows = self._run("SELECT id, size FROM reports ORDER BY created").fetchall()
-                drop = []
-                for key, size in rows:
-                    if total <= self.max_bytes:
-                        break
-                    drop.append((key,))
-                    total -= size
-                with self._lock:
-                    self._db.executemany("DELETE FROM reports WHERE id = ?", drop)
+        if self.max_bytes is None:
+            return
+        total = self.total_bytes()
+        while total > self.max_bytes:  # drop the oldest until the rest fits, a page of them at a time
+            rows = self._run("SELECT id, size FROM reports ORDER BY created LIMIT 64").fetchall()
+            if not rows:
+                return
+            drop = []
+            for key, size in rows:
+                if total <= self.max_bytes:
+                    break
+                drop.append((key,))
+                total -= size
+            with self._lock:
+                self._db.executemany("DELETE FROM reports WHERE id = ?", drop)
+            total = self.total_bytes()
 
     def claim(self, key: str, owner: str, ttl_s: float) -> bool:
         now = time.time()
