@@ -68,6 +68,25 @@ def test_sqlite_size_and_age_limits(tmp_path):
     assert aged.get("old") is None and aged.get("fresh") == b"z" and aged.get("new") == b"y"
 
 
+def test_sqlite_keeps_the_total_size_of_its_reports_for_every_writer(tmp_path):
+    # Two processes' caches on one file (two connections): each write and eviction of either is in
+    # the total both read, which is what eviction compares with its limit.
+    path = str(tmp_path / "t.sqlite3")
+    one, two = SQLiteCache(path, max_bytes=10_000), SQLiteCache(path, max_bytes=10_000)
+    sizes = [700, 1300, 2100, 3400, 4100, 900]
+    for i, size in enumerate(sizes):
+        (one if i % 2 else two).put(f"k{i}", bytes(size))
+        time.sleep(0.01)
+        with sqlite3.connect(path) as db:
+            held = db.execute("SELECT COALESCE(SUM(size), 0) FROM reports").fetchone()[0]
+        assert one.total_bytes() == two.total_bytes() == held <= 10_000
+    assert one.get("k0") is None and one.get("k5") is not None  # the oldest went first
+    one.put("k0", bytes(5))  # a key written again is not counted again
+    one.put("k0", bytes(5))
+    with sqlite3.connect(path) as db:
+        assert one.total_bytes() == db.execute("SELECT SUM(size) FROM reports").fetchone()[0]
+
+
 def test_sqlite_file_of_an_older_version_is_migrated(tmp_path):
     path = tmp_path / "old.sqlite3"
     db = sqlite3.connect(path)
@@ -76,8 +95,9 @@ def test_sqlite_file_of_an_older_version_is_migrated(tmp_path):
     db.commit()
     db.close()
     cache = SQLiteCache(str(path), max_bytes=10)
+    assert cache.total_bytes() == 0  # the old rows' sizes are unknown (0), as the eviction counted them
     cache.put("b", b"23")
-    assert cache.get("a") == b"\x01" and cache.get("b") == b"23"
+    assert cache.get("a") == b"\x01" and cache.get("b") == b"23" and cache.total_bytes() == 2
 
 
 def test_unusable_caches_are_clear_errors(tmp_path):
