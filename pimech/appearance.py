@@ -449,7 +449,10 @@ def from_uv(uv: NDArray[np.floating], faces: NDArray[np.int64], texture: Texture
     m = faces.shape[0]
     tint = np.ones(3, dtype=np.float32) if colour is None else np.asarray(colour, dtype=np.float32)
     corners = tint[faces] if tint.ndim == 2 else np.broadcast_to(tint, (m, 3, 3))
-    corner_uv = np.ascontiguousarray(np.asarray(uv, dtype=np.float32)[faces])
+    coordinates = np.asarray(uv, dtype=np.float32).reshape(len(uv), -1)
+    if coordinates.shape[1] < 2:  # OBJ's "vt u": v is 0 where a file leaves it out
+        coordinates = np.pad(coordinates, ((0, 0), (0, 2 - coordinates.shape[1])))
+    corner_uv = np.ascontiguousarray(coordinates[:, :2][faces])
     return Appearance("texture", np.ascontiguousarray(corners, dtype=np.float32), corner_uv,
                       np.zeros(m, dtype=np.int32), (texture.covering(corner_uv),))
 

@@ -27,7 +27,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..appearance import Appearance, Texture, UnreadableTexture, concatenate, decode_texture, from_uv, is_uniform, white
-from ..errors import GeometryError
+from ..errors import GeometryError, PimechError
 from ..geometry import MAX_FACES, MAX_VERTICES
 from ._format import RawModel
 from .admission import AMPLIFICATION, BYTES_PER_ELEMENT, FREE_ELEMENTS
@@ -66,11 +66,23 @@ def read_glb(data: bytes, where: str, assets: Assets | None = None) -> RawModel:
         offset += 8 + size
     if doc is None:
         raise GeometryError(where, "GLB file has no JSON chunk")
-    return _Scene(doc, where, glb_binary=binary, assets=assets, size=len(data)).flatten()
+    return _flattened(_Scene(doc, where, glb_binary=binary, assets=assets, size=len(data)))
 
 
 def read_gltf(data: bytes, where: str, assets: Assets | None = None) -> RawModel:
-    return _Scene(_parse_json(data, where), where, glb_binary=None, assets=assets, size=len(data)).flatten()
+    return _flattened(_Scene(_parse_json(data, where), where, glb_binary=None, assets=assets, size=len(data)))
+
+
+def _flattened(scene: _Scene) -> RawModel:
+    """The scene flattened; a JSON value of a type the glTF schema does not allow where the reader did
+    not check it (every value of the document is the file's) is a clear error, not an internal one."""
+    try:
+        return scene.flatten()
+    except PimechError:  # the reader's own errors (a ValueError too) say what they found
+        raise
+    except (TypeError, ValueError, AttributeError, KeyError, IndexError) as exc:
+        raise GeometryError(scene.where, f"glTF JSON does not follow the glTF schema ({type(exc).__name__}: "
+                                         f"{str(exc)[:80]})") from None
 
 
 def _parse_json(data: bytes, where: str) -> Any:
@@ -241,10 +253,14 @@ class _Scene:
             tri_f: list[NDArray[np.int64]] = []
             points: list[NDArray[np.float64]] = []
             tri_a: list[Appearance | None] = []
-            for prim in mesh.get("primitives", []) or []:
-                if not isinstance(prim, dict) or "POSITION" not in (prim.get("attributes") or {}):
+            primitives = mesh.get("primitives") or []
+            if not isinstance(primitives, list):
+                raise self._fail(f"glTF mesh {index} primitives is not a list")
+            for prim in primitives:
+                attributes = prim.get("attributes") if isinstance(prim, dict) else None
+                if not isinstance(attributes, dict) or "POSITION" not in attributes:
                     continue
-                pos = self._accessor(prim["attributes"]["POSITION"], ("VEC3",))
+                pos = self._accessor(attributes["POSITION"], ("VEC3",))
                 mode = prim.get("mode", 4)
                 if "indices" in prim:
                     idx = self._accessor(prim["indices"], ("SCALAR",)).reshape(-1).astype(np.int64)
@@ -273,10 +289,13 @@ class _Scene:
         attributes = prim["attributes"]
         material = self._item("materials", prim["material"]) if "material" in prim else None
         pbr = (material or {}).get("pbrMetallicRoughness") or {}
-        factor = np.asarray(pbr.get("baseColorFactor", [1, 1, 1, 1]), dtype=np.float64).reshape(-1)[:3]
+        factor = pbr.get("baseColorFactor", [1, 1, 1, 1])
+        if not isinstance(factor, list) or len(factor) < 3 or not all(_is_number(x) for x in factor):
+            raise self._fail(f"glTF material {prim['material']} has an invalid baseColorFactor")
+        factor = np.asarray(factor[:3], dtype=np.float64)
         colour = np.ones((count, 3)) * factor
         if "COLOR_0" in attributes:
-            colour = colour * self._accessor(attributes["COLOR_0"], ("VEC3", "VEC4"))[:, :3]
+            colour = colour * self._per_vertex(attributes["COLOR_0"], ("VEC3", "VEC4"), count)[:, :3]
         if material is None and "COLOR_0" not in attributes:
             return None
         colour = np.clip(colour, 0.0, 1.0)
@@ -289,8 +308,15 @@ class _Scene:
         if texture is None or uv_name not in attributes:
             return None
         # glTF puts v = 0 at the image's top; pimech's textures, as OBJ and PLY, at its bottom.
-        uv = self._accessor(attributes[uv_name], ("VEC2",)) * np.array([1.0, -1.0]) + np.array([0.0, 1.0])
+        uv = self._per_vertex(attributes[uv_name], ("VEC2",), count) * np.array([1.0, -1.0]) + np.array([0.0, 1.0])
         return from_uv(uv, faces, texture, colour)
+
+    def _per_vertex(self, index: Any, kinds: tuple[str, ...], count: int) -> NDArray[np.float64]:
+        """An attribute accessor of a primitive of ``count`` vertices: one element a vertex."""
+        values = self._accessor(index, kinds)
+        if values.shape[0] != count:
+            raise self._fail(f"accessor {index} has {values.shape[0]} elements for a primitive of {count} vertices")
+        return values
 
     def _texture(self, index: Any) -> Texture | None:
         """The image a texture shows (``None``, and a problem recorded, if it cannot be had)."""
@@ -358,6 +384,7 @@ class _Scene:
             except (TypeError, ValueError):
                 raise self._fail(f"glTF node {index} has an invalid transform") from None
             if "mesh" in node:
+                self._item("meshes", node["mesh"])  # an index in range, before it is planned
                 instances.append((node["mesh"], world))
             children = node.get("children") or []
             if not isinstance(children, list):
@@ -409,6 +436,10 @@ class _Scene:
             return None, problem
         joined = concatenate([a if a is not None else white(f.shape[0]) for a, f in zip(parts, faces, strict=True)])
         return (None if is_uniform(joined) else joined), None
+
+
+def _is_number(value: Any) -> bool:
+    return isinstance(value, (int, float)) and not isinstance(value, bool)
 
 
 def _is_count(value: Any) -> TypeGuard[int]:
