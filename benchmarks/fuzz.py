@@ -21,7 +21,6 @@ inputs the run added, and findings.
 from __future__ import annotations
 
 import argparse
-import hashlib
 import os
 import re
 import shutil
@@ -37,6 +36,9 @@ CORPUS = ROOT / "tests" / "fuzz"
 INSTRUMENTED = ["pimech", "pimech_service", "trimesh"]
 #: An input that takes longer than this is a finding (libFuzzer stops the run at it).
 INPUT_TIMEOUT_S = 20
+#: A slow input (libFuzzer reports those past 10 s, instrumented) is a finding when it takes longer
+#: than this again without instrumentation; otherwise it is counted as slowed by the fuzzing alone.
+SLOW_S = 2.0
 #: The largest input the fuzzer makes: a reader's bugs show in small files.
 MAX_LEN = 65536
 
@@ -53,18 +55,21 @@ def _child(target: str, findings: Path, memory_mb: float, fuzzer_args: list[str]
 
     configure_process()
     limit_memory(memory_mb)
-    seen: set[str] = set()
+    smallest: dict[str, int] = {}
 
     def one_input(data: bytes) -> None:
         exc = fuzz.finding(target, data)
         if exc is None:
             return
         kind = fuzz.signature(exc)
-        digest = hashlib.sha1(data).hexdigest()[:12]
-        (findings / f"{_slug(kind)}-{digest}").write_bytes(data)
-        if kind not in seen:
-            seen.add(kind)
+        # Each kind's first input (a MemoryError may follow from what an earlier input left) and its
+        # smallest, for the parent to classify again and minimise.
+        if kind not in smallest:
+            (findings / f"first-{_slug(kind)}").write_bytes(data)
             sys.stderr.write(f"FINDING {kind}: {str(exc)[:160]}\n")
+        if len(data) < smallest.get(kind, 1 << 62):
+            smallest[kind] = len(data)
+            (findings / f"small-{_slug(kind)}").write_bytes(data)
 
     atheris.Setup([sys.argv[0], *fuzzer_args], one_input)
     atheris.Fuzz()
@@ -107,19 +112,33 @@ def run(target: str, seconds: float, memory_mb: float, record: bool) -> dict[str
     elapsed = time.perf_counter() - started
     stats = _stats(proc.stderr)
     kinds: dict[str, bytes] = {}
+    spurious = 0
     for path in sorted(findings.iterdir(), key=lambda p: p.stat().st_size):
         data = path.read_bytes()
         exc = fuzz.finding(target, data)
-        kind = fuzz.signature(exc) if exc is not None else f"libFuzzer-{path.name.split('-')[0]}"
-        kinds.setdefault(kind, data)
-    minimised = {kind: (fuzz.minimise(target, data, kind) if not kind.startswith("libFuzzer") else data)
-                 for kind, data in kinds.items()}
+        if exc is not None:
+            kinds.setdefault(fuzz.signature(exc), data)
+        elif path.name.startswith("slow-unit"):  # slow under instrumentation: how slow is it without?
+            started = time.perf_counter()
+            fuzz.finding(target, data)
+            again = time.perf_counter() - started
+            if again > SLOW_S:
+                kinds.setdefault(f"libFuzzer-slow-{again:.0f}s", data)
+            else:
+                spurious += 1
+        elif not path.name.startswith(("first-", "small-")):  # libFuzzer's own: a crash or a timeout
+            kinds.setdefault(f"libFuzzer-{path.name.split('-')[0]}", data)
+        else:  # raised only in the fuzzing process (after what earlier inputs left): kept as it was
+            kinds.setdefault(f"in-process-{path.name.split('-', 1)[1]}", data)
+    minimised = {kind: (fuzz.minimise(target, data, kind) if not kind.startswith(("libFuzzer", "in-process"))
+                        else data) for kind, data in kinds.items()}
     if record:
         for kind, data in minimised.items():
             (CORPUS / target / f"finding-{_slug(kind)}").write_bytes(data)
     added = len(list(corpus.iterdir())) - started_with
     shutil.rmtree(work, ignore_errors=True)
     return {"target": target, "seconds": elapsed, **stats, "added": added, "findings": minimised,
+            "slow_only_instrumented": spurious,
             "exit": proc.returncode,
             "tail": proc.stderr[-1500:] if proc.returncode not in (0,) and not minimised else ""}
 
@@ -162,6 +181,9 @@ def main() -> None:
         for kind, data in findings.items():
             shown = data if len(data) <= 512 else data[:512] + b"..."
             print(f"    finding {kind}: {len(data)} bytes after minimising: {shown!r}")
+        if row["slow_only_instrumented"]:
+            print(f"    {row['slow_only_instrumented']} input(s) slow only under instrumentation "
+                  f"(at most {SLOW_S:g} s again without): not findings")
         if row["tail"]:
             print(f"    the fuzzer exited {row['exit']}:\n{row['tail']}")
 

@@ -14,3 +14,6 @@ fi
 ruff check pimech service tests benchmarks scripts experiments
 mypy
 python -m pytest -n "${PIMECH_TEST_WORKERS:-2}" -q "$@"
+# The memory bounds (pytest-memray's limit_memory) count allocations only in a run memray tracks;
+# the rest of the suite runs untracked (tests/conftest.py skips them there). Exit 5: none selected.
+python -m pytest -n "${PIMECH_TEST_WORKERS:-2}" -q --memray --hide-memray-summary -m limit_memory "$@" || [ $? = 5 ]

@@ -18,7 +18,7 @@ from pimech.poseio import Limits
 from pimech.poseio.arrow import read_file
 from tests.support import shapes
 from tests.support.bombs import BOMBS, glb_of
-from tests.support.formats import write_mesh
+from tests.support.formats import CLOUD_FORMATS, write_cloud, write_mesh
 
 #: A refusal by admission allocates nothing of the declared size: the largest declares 10¹² × 3
 #: doubles (24 TB); what is left is the parse of a header of a few hundred bytes and the reader's
@@ -208,3 +208,52 @@ def test_any_declared_count_costs_memory_in_proportion_to_the_bytes_present(coun
         load_bytes(data, fmt, "declared")
     except GeometryError:
         pass
+
+
+PCD_HEAD = "VERSION 0.7\nFIELDS x y z\nSIZE 4 4 4\nTYPE F F F\nCOUNT 1 1 1\nWIDTH 4\nHEIGHT 1\nPOINTS 4\nDATA ascii\n"
+PCD_BODY = b"0 0 0\n1 0 0\n0 1 0\n0 0 1\n"
+
+
+@pytest.mark.parametrize(("line", "replacement"), [
+    ("POINTS 4", "POINTS\x1d4"),  # a control byte Python splits at and Open3D does not
+    ("POINTS 4", "POINTS"),        # a keyword without its value: Open3D reads whatever memory held
+    ("COUNT 1 1 1", "COUN T 1 1 1"),
+    ("POINTS 4", "points 4"),      # Open3D matches capitals only
+    ("WIDTH 4", "WIDTHS 4"),       # Open3D matches by prefix
+])
+def test_a_pcd_header_is_admitted_only_when_open3d_reads_it_as_we_do(line, replacement):
+    data = PCD_HEAD.replace(line, replacement).encode() + PCD_BODY
+    with pytest.raises(GeometryError, match="PCD header"):
+        load_bytes(data, "pcd", "cloud.pcd")
+    assert load_bytes(PCD_HEAD.encode() + PCD_BODY, "pcd", "cloud.pcd").vertices.shape == (4, 3)
+
+
+#: What reading a model may allocate: a working set for the reader's own tables, plus a multiple of
+#: the file's bytes (the decoded arrays in float64 and int64, trimesh's merge and caches). The
+#: targets allow 1 GiB for any file of 1 MiB; a reader is held far tighter, to proportion.
+READ_WORKING_SET_MB = 32
+READ_BYTES_PER_FILE_BYTE = 64
+
+
+@pytest.fixture
+def model_file(request, tmp_path) -> tuple[bytes, str]:
+    """A bumpy torus (or a cloud) in a format and of a size, with this test's memory bound set from
+    its bytes."""
+    kind, fmt, size = request.param
+    if kind == "mesh":
+        data = write_mesh(*shapes.bumpy_torus(size), tmp_path / "torus", fmt).read_bytes()
+    else:
+        points = np.random.default_rng(size).normal(size=(size, 3))
+        data = write_cloud(points, tmp_path / "cloud", fmt).read_bytes()
+    bound = READ_WORKING_SET_MB + READ_BYTES_PER_FILE_BYTE * len(data) / 2**20
+    request.node.add_marker(pytest.mark.limit_memory(f"{bound:.1f} MB"))
+    return data, fmt.split("_")[0]
+
+
+@pytest.mark.parametrize("model_file", [("mesh", fmt, faces) for fmt in ("ply", "ply_ascii", "obj", "stl", "off", "glb")
+                                        for faces in (2_000, 100_000)]
+                         + [("cloud", fmt, points) for fmt in CLOUD_FORMATS for points in (2_000, 100_000)],
+                         indirect=True, ids=lambda p: f"{p[1]}-{p[2]}")
+def test_reading_a_model_costs_memory_in_proportion_to_its_bytes(model_file):
+    data, fmt = model_file
+    assert load_bytes(data, fmt, f"model.{fmt}").vertices.shape[0] > 0

@@ -23,6 +23,12 @@ def test_every_target_has_inputs_and_every_input_folder_a_target():
     assert folders == set(fuzz.TARGETS)
 
 
+#: What a kept input (at most 64 KiB) may cost: the fuzzer's findings include allocations past its
+#: 1 GiB ceiling (a PCD header without SIZE), which this bound, far below it, catches again.
+KEPT_INPUT_MEMORY = "128 MB"
+
+
+@pytest.mark.limit_memory(KEPT_INPUT_MEMORY)
 @pytest.mark.parametrize(("target", "name"), INPUTS, ids=[f"{t}/{n}" for t, n in INPUTS])
 def test_a_kept_input_raises_only_what_bad_input_may(target, name):
     data = (fuzz.CORPUS / target / name).read_bytes()

@@ -114,32 +114,68 @@ def _stl(data: bytes, where: str) -> None:
         raise _refuse(where, f"declares {declared} triangles but holds {(len(data) - 84) // 50} (truncated)")
 
 
+#: The header entries Open3D's PCD parser needs: without one it reads sizes or counts it never set
+#: (a 30-byte header without SIZE, or one without POINTS and of TYPE "1", made it allocate past a
+#: 1 GiB ceiling).
+_PCD_ENTRIES = ("FIELDS", "SIZE", "TYPE", "WIDTH", "HEIGHT", "POINTS", "DATA")
+#: The sizes each PCD type may have (F: float, I: signed, U: unsigned).
+_PCD_TYPES = {"F": (4, 8), "I": (1, 2, 4, 8), "U": (1, 2, 4, 8)}
+#: Every keyword a PCD header line may start with. Open3D matches keywords by prefix and reads a
+#: value it was not given ("POINTS\x1d9" is a POINTS line without a value to it, and its count is
+#: whatever memory held), so a header is admitted only when it reads the same both ways: whole
+#: keywords in capitals, each with its values, words split by spaces and tabs, comments only as
+#: whole lines.
+_PCD_KEYWORDS = frozenset(("VERSION", "FIELDS", "COLUMNS", "SIZE", "TYPE", "COUNT", "WIDTH", "HEIGHT",
+                           "VIEWPOINT", "POINTS", "DATA"))
+_PCD_HEADER_BYTES = re.compile(rb"[\t\r\n\x20-\x7e]*")
+
+
+def _pcd_header(header: bytes, where: str) -> dict[str, list[str]]:
+    if not _PCD_HEADER_BYTES.fullmatch(header):
+        raise _refuse(where, "PCD header holds a byte that is not printable ASCII")
+    fields: dict[str, list[str]] = {}
+    for line in header.decode("ascii").split("\n"):
+        words = re.split(r"[ \t\r]+", line.strip(" \t\r"))
+        if not words[0] or words[0].startswith("#"):
+            continue
+        if words[0] not in _PCD_KEYWORDS or len(words) < 2:
+            raise _refuse(where, f"PCD header line {line[:40]!r} is not a keyword with its values")
+        fields["FIELDS" if words[0] == "COLUMNS" else words[0]] = words[1:]
+    return fields
+
+
 def _pcd(data: bytes, where: str) -> None:
     head_end = data.find(b"\nDATA")
-    if head_end < 0:
-        return
-    line_end = data.find(b"\n", head_end + 1)
+    line_end = data.find(b"\n", head_end + 1) if head_end >= 0 else -1
     body_start = len(data) if line_end < 0 else line_end + 1
-    fields: dict[str, list[str]] = {}
-    for line in data[: body_start].decode("ascii", "replace").splitlines():
-        words = line.split("#", 1)[0].split()
-        if words:
-            fields[words[0].upper()] = words[1:]
+    if head_end < 0:
+        raise _refuse(where, "not a PCD file (its header has no DATA)")
+    fields = _pcd_header(data[:body_start], where)
+    missing = [e for e in _PCD_ENTRIES if e not in fields]
+    if missing:
+        raise _refuse(where, f"not a PCD file (its header has no {' or '.join(missing)})")
+    names, types = fields["FIELDS"], fields["TYPE"]
     try:
-        sizes = [int(s) for s in fields.get("SIZE", [])]
-        counts = [int(c) for c in fields.get("COUNT", ["1"] * len(sizes))]
-        points = int((fields.get("POINTS") or ["0"])[0])
-        if "POINTS" not in fields:
-            points = int((fields.get("WIDTH") or ["0"])[0]) * int((fields.get("HEIGHT") or ["1"])[0])
+        sizes = [int(x) for x in fields["SIZE"]]
+        counts = [int(c) for c in fields.get("COUNT", ["1"] * len(names))]
+        points, width, height = (int(fields[e][0]) for e in ("POINTS", "WIDTH", "HEIGHT"))
     except ValueError:
-        raise _refuse(where, "PCD header has a count that is not a number") from None
-    row = sum(s * c for s, c in zip(sizes, counts, strict=False))
+        raise _refuse(where, "PCD header has a size or count that is not a number") from None
+    if not len(sizes) == len(counts) == len(types) == len(names):
+        raise _refuse(where, f"PCD header declares {len(names)} fields with {len(sizes)} sizes, "
+                             f"{len(types)} types and {len(counts)} counts")
+    if any(t not in _PCD_TYPES or z not in _PCD_TYPES[t] for t, z in zip(types, sizes, strict=True)) \
+            or min(counts) < 1:
+        raise _refuse(where, "PCD header has a field whose type, size or count is none PCD defines")
+    if points < 1 or width * height != points:
+        raise _refuse(where, f"PCD header declares {points} points as {width} × {height}")
+    row = sum(s * c for s, c in zip(sizes, counts, strict=True))
     body = len(data) - body_start
-    kind = (fields.get("DATA") or ["ascii"])[0].lower()
+    kind = fields["DATA"][0].lower()
     if kind == "ascii":
-        admit_count(where, "PCD points", points, TEXT_BYTES_PER_NUMBER * max(sum(counts), 1), body, MAX_VERTICES)
+        admit_count(where, "PCD points", points, TEXT_BYTES_PER_NUMBER * sum(counts), body, MAX_VERTICES)
     elif kind == "binary":
-        admit_count(where, "PCD points", points, max(row, 1), body, MAX_VERTICES)
+        admit_count(where, "PCD points", points, row, body, MAX_VERTICES)
     elif kind == "binary_compressed":
         admit_count(where, "PCD points", points, 0, body, MAX_VERTICES)
         if body < 8:
@@ -148,6 +184,8 @@ def _pcd(data: bytes, where: str) -> None:
         if compressed > body - 8 or decoded != points * row or decoded > LZF_MAX_RATIO * max(compressed, 1):
             raise _refuse(where, f"PCD compressed data declares {decoded} bytes from {compressed}, which "
                                  f"{points} points of {row} bytes and {body - 8} bytes present cannot be")
+    else:
+        raise _refuse(where, f"PCD DATA {kind[:20]!r} is none of ascii, binary, binary_compressed")
 
 
 def _none(data: bytes, where: str) -> None:

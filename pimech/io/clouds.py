@@ -88,7 +88,9 @@ def read_pcd(data: bytes, where: str, assets: Assets | None = None) -> RawModel:
         path = os.path.join(tmp, "cloud.pcd")
         with open(path, "wb") as fh:
             fh.write(data)
-        cloud = o3d.io.read_point_cloud(path, format="pcd")
+        # Open3D's own warnings would go to stdout; what is wrong is said below, once, on stderr.
+        with o3d.utility.VerbosityContextManager(o3d.utility.VerbosityLevel.Error):
+            cloud = o3d.io.read_point_cloud(path, format="pcd")
     points = np.asarray(cloud.points)
     if points.shape[0] == 0:
         raise GeometryError(where, "no points could be read (empty or truncated PCD)")

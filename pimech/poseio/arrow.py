@@ -189,7 +189,7 @@ def _guarded(where: str, read: Any) -> Any:
         return read(pa)
     except PimechError:
         raise
-    except (pa.ArrowException, OSError, ValueError, IndexError, UnicodeDecodeError) as exc:
+    except (pa.ArrowException, OSError, EOFError, ValueError, IndexError, UnicodeDecodeError) as exc:
         raise MalformedPoses(where or "poses", f"not a valid pose table ({str(exc)[:80]})") from None
 
 
@@ -222,7 +222,7 @@ def read_stream(data: bytes, where: str, limits: Limits) -> ArrowTable:
             batches.append(batch)
         return pa.Table.from_batches(batches, schema=reader.schema)
 
-    return _validated(_guarded(where, read), where, limits)
+    return _guarded(where, lambda pa: _validated(read(pa), where, limits))
 
 
 def read_file(data: bytes, where: str, limits: Limits) -> ArrowTable:
@@ -234,7 +234,7 @@ def read_file(data: bytes, where: str, limits: Limits) -> ArrowTable:
         _check_decoded(_file_messages(pa, data), limits.poses, limits.decoded_bytes, where or "poses", "file")
         return pa.ipc.open_file(pa.py_buffer(data), options=_inline(pa)).read_all()
 
-    return _validated(_guarded(where, read), where, limits)
+    return _guarded(where, lambda pa: _validated(read(pa), where, limits))
 
 
 def _inline(pa: Any) -> Any:
@@ -270,7 +270,7 @@ def read_parquet(data: bytes, where: str, limits: Limits) -> ArrowTable:
                            limit=limits.poses)
         return source.read()
 
-    return _validated(_guarded(where, read), where, limits)
+    return _guarded(where, lambda pa: _validated(read(pa), where, limits))
 
 
 def _ipc(table: PoseTable, update: Update, writer: Any) -> Encoded:
