@@ -19,7 +19,7 @@ CASE = r"""
 import json, resource, sys, time
 import numpy as np, trimesh
 import pimech
-from pimech import report as rep
+from pimech import analysis as rep
 
 kind, size, repeats = sys.argv[1], int(sys.argv[2]), int(sys.argv[3])
 

@@ -1,7 +1,7 @@
 """The workers' memory ceiling and admission at the service: a model past the ceiling is a 413 that
 names it, its worker is replaced and the next upload is served; header bombs are refused at once.
 
-Sizes come from the memory model (docs/conventions.md §8): a 4M-triangle model needs some 1.6 GB,
+Sizes come from the memory model (docs/conventions.md §11): a 4M-triangle model needs some 1.7 GB,
 far past a 600 MB ceiling; a box needs nothing beyond a warmed worker's ~360 MB.
 """
 
