@@ -15,7 +15,6 @@ from __future__ import annotations
 import argparse
 import tempfile
 import time
-from importlib.util import find_spec
 from pathlib import Path
 
 import numpy as np
@@ -33,15 +32,15 @@ TOOLKIT_STEP = 0.01
 
 
 def compare_with_toolkit(rows: list, truths: dict) -> None:
-    """The same pairs' MSSD and MSPD by pimech (exact, batched per object) and by the toolkit's
-    loop (sampled); bop_toolkit itself is not on PyPI, so its loops are written out here."""
+    """The same pairs' MSSD and MSPD by pimech (exact, batched per object) and by the toolkit's own
+    ``pose_error`` over its own samples (``../shared/reference/bop_toolkit``, as the tests call it)."""
     infos = {o: e for o, (_, _, e) in models().items()}
     points = {o: v for o, (v, _, _) in models().items()}
     every = [(o, r, t, g_r, g_t) for s, i, o, _, r, t, _ in rows for g_obj, g_r, g_t, _ in truths[(s, i)] if g_obj == o]
     pairs = [p for obj in sorted(points) for p in [q for q in every if q[0] == obj][:TOOLKIT_PAIRS // len(points)]]
     sampled = {o: toolkit_symmetries(infos[o], TOOLKIT_STEP) for o in points}
-    print(f"bop_toolkit's loops ({'importable' if find_spec('bop_toolkit_lib') else 'not importable here'}; "
-          f"written out as it computes): {len(pairs)} pairs, its step {TOOLKIT_STEP}")
+    print(f"bop_toolkit's pose_error, sampled as misc.get_symmetry_transformations does: {len(pairs)} pairs, "
+          f"its step {TOOLKIT_STEP}")
     for name in ("mssd", "mspd"):
         start = time.perf_counter()
         theirs = np.array([toolkit_error(name, r, t, r_gt, t_gt, points[o], sampled[o], np.asarray(K))

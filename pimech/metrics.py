@@ -71,15 +71,15 @@ class Symmetries:
         """bop_toolkit's discrete set (``misc.get_symmetry_transformations``) of a
         ``models_info.json`` entry, to reproduce its numbers: each continuous axis sampled at
         ``ceil(π / step)`` angles, ``step`` being the largest move of the point furthest from
-        the axis as a fraction of the diameter. Like the toolkit, the samples start at one step
-        (the angle 0 is not among them) and compose with every discrete element."""
+        the axis as a fraction of the diameter. Like the toolkit (since 2022), the samples start
+        at the angle 0 and compose with every discrete element."""
         given = GivenSymmetries.from_entry(info, "models_info entry")
         discrete = [np.eye(4)] + [np.asarray(m, float).reshape(4, 4) for m in given.discrete]
         samples = []
         for axis, offset in given.continuous:
             count = int(np.ceil(np.pi / step))
             samples += list(_about(np.asarray(axis, float) / np.linalg.norm(axis), np.asarray(offset, float),
-                                   np.arange(1, count, dtype=np.float64) * (2.0 * np.pi / count)))
+                                   np.arange(count, dtype=np.float64) * (2.0 * np.pi / count)))
         if not samples:
             return cls(np.array(discrete))
         return cls(np.array([c @ d for d in discrete for c in samples]))

@@ -1,6 +1,6 @@
 """``pimech bop eval``: BOP19's recalls on a dataset with known symmetries (depth rendered by
-raycasting), against bop_toolkit's rules written out as its scripts loop, and the errors
-against brute force and hand-counted pixels."""
+raycasting), against bop_toolkit's own functions (its symmetry samples, pose errors, matching and
+localisation scores), and the errors against brute force and hand-counted pixels."""
 
 from __future__ import annotations
 
@@ -19,6 +19,7 @@ from pimech.errors import OptionError, PoseError
 from pimech.evaluation import EVALUATION_PRELOAD, EvalDataset, evaluate, read_results
 from pimech.evaluation.vsd import vsd
 from pimech.metrics import Symmetries, mssd
+from tests.support import toolkit
 from tests.support.bop_eval import (
     models,
     reference_recalls,
@@ -165,12 +166,23 @@ def test_exact_continuous_errors_against_brute_force_and_the_toolkits_samples():
     fine = mssd(r_est, t_est, r_gt, t_gt, v, Symmetries.discretized(entry, 0.001))
     coarse = mssd(r_est, t_est, r_gt, t_gt, v, Symmetries.discretized(entry, 0.01))
     # brute force over 3142 angles brackets the exact minimum from above, by at most the
-    # distance a point 0.5 D from the axis travels in one step of 2 pi / 3142 (two near the
-    # angle 0, which the toolkit's samples leave out): 0.001 D
-    assert (exact <= fine + 1e-9).all() and (fine - exact <= entry["diameter"] * 0.001 + 1e-9).all()
+    # distance a point 0.5 D from the axis travels in half a step of 2 pi / 3142: 0.0005 D
+    assert (exact <= fine + 1e-9).all() and (fine - exact <= entry["diameter"] * 0.0005 + 1e-9).all()
     assert (coarse >= exact - 1e-9).all()
-    # the toolkit's set: ceil(pi / step) - 1 angles per discrete element (no angle 0)
-    assert len(Symmetries.discretized(entry, 0.01).discrete) == 2 * (int(np.ceil(np.pi / 0.01)) - 1)
+
+
+@pytest.mark.parametrize("obj", sorted(models()))
+@pytest.mark.parametrize("step", [0.01, 0.3])
+def test_discretized_symmetries_are_the_toolkits_own_set(obj, step):
+    # misc.get_symmetry_transformations itself: the identity and every discrete element, each
+    # composed with the continuous axis's ceil(pi / step) turns from the angle 0, in its order
+    info = models()[obj][2]
+    theirs = toolkit.misc.get_symmetry_transformations(info, step)
+    ours = Symmetries.discretized(info, step).discrete
+    assert ours.shape == (len(theirs), 4, 4)
+    for mine, sym in zip(ours, theirs, strict=True):
+        assert mine[:3, :3] == pytest.approx(sym["R"], abs=1e-12)
+        assert mine[:3, 3] == pytest.approx(np.ravel(sym["t"]), abs=1e-9)
 
 
 def test_discretize_reproduces_the_toolkit_and_stays_near_the_exact_recall(dataset, tmp_path):
@@ -180,20 +192,22 @@ def test_discretize_reproduces_the_toolkit_and_stays_near_the_exact_recall(datas
     sampled = scored(tmp_path, root, rows, discretize=0.01, errors=GEOMETRIC)
     for name in GEOMETRIC:
         assert abs(float(exact.recalls[name].mean()) - float(sampled.recalls[name].mean())) <= 0.05
-    # the toolkit's samples start one step off the angle 0: a pose on the ground truth itself
-    # is off by up to the step (0.01 of the diameter) on the cylinder, 0 with the exact minimum
+    # moved about the cylinder's axis, a pose is off by at most half a step sampled (0.005 D for
+    # points within D / 2 of the axis), 0 exactly; on the ground truth itself, 0 both ways: the
+    # toolkit's samples include the angle 0 (before 2022 they began a step off it)
     def nearest(result):  # per cylinder estimate, its error to its own ground truth (the nearest)
         p = result.pairs
         return np.array([p.errors["mssd"][(p.estimate == e)].min() for e in np.unique(p.estimate[p.obj_id == 2])])
 
     assert nearest(exact).max() < 1e-6
-    assert 0 < nearest(sampled).min() and nearest(sampled).max() <= 0.01 + 1e-9
+    assert 0 < nearest(sampled).max() <= 0.005 + 1e-9
+    assert nearest(scored(tmp_path, root, perfect(truths), discretize=0.01, errors=GEOMETRIC)).max() < 1e-9
 
 
 def test_discretize_gives_bop_toolkits_average_recall(dataset, tmp_path):
     # The issue's bar: within 0.002 of the toolkit's AR with its 0.01 step, exactly where the
-    # symmetries are discrete (the box, the polytope); the toolkit's errors are its loops over
-    # its own sampled set (tests/support/bop_eval.py), not pimech's metrics.
+    # symmetries are discrete (the box, the polytope); the toolkit's errors are its pose_error over
+    # its own sampled set (its pose_error and misc, called as they are), not pimech's metrics.
     root, truths = dataset
     rng = np.random.default_rng(11)
     rows = [(s, i, o, float(rng.uniform()), Rotation.from_rotvec(rng.normal(size=3) * 0.06).as_matrix() @ r,

@@ -1,5 +1,5 @@
-"""A BOP test split with known symmetries, results files made from its ground truths, and
-bop_toolkit's scoring written as its scripts are (one loop per estimate), to compare with."""
+"""A BOP test split with known symmetries, results files made from its ground truths, and BOP19
+scores made by bop_toolkit's own functions (``tests.support.toolkit``), to compare with."""
 
 from __future__ import annotations
 
@@ -12,7 +12,7 @@ from PIL import Image
 from scipy.spatial.transform import Rotation
 
 from pimech.metrics import Symmetries, mspd, mssd
-from tests.support import shapes
+from tests.support import shapes, toolkit
 from tests.support.formats import write_mesh
 
 WIDTH, HEIGHT = 640, 480
@@ -116,95 +116,70 @@ def write_results(path: Path, rows: list[tuple[int, int, int, float, np.ndarray,
     return path
 
 
-def toolkit_symmetries(info: dict, step: float) -> list[tuple[np.ndarray, np.ndarray]]:
-    """bop_toolkit's ``misc.get_symmetry_transformations(info, max_sym_disc_step=step)``, as it
-    loops: the identity and the discrete symmetries, each composed with the continuous one's
-    rotations by ``i 2 pi / ceil(pi / step)``, i = 1 ... (the angle 0 not among them)."""
-    discrete = [(np.eye(3), np.zeros(3))] + [(np.reshape(m, (4, 4))[:3, :3], np.reshape(m, (4, 4))[:3, 3])
-                                             for m in info.get("symmetries_discrete", [])]
-    turns = []
-    for sym in info.get("symmetries_continuous", []):
-        axis, offset = np.asarray(sym["axis"], float), np.asarray(sym["offset"], float)
-        count = int(np.ceil(np.pi / step))
-        for i in range(1, count):
-            r = Rotation.from_rotvec(i * 2.0 * np.pi / count * axis / np.linalg.norm(axis)).as_matrix()
-            turns.append((r, offset - r @ offset))
-    if not turns:
-        return discrete
-    return [(rc @ rd, rc @ td + tc) for rd, td in discrete for rc, tc in turns]
+def toolkit_symmetries(info: dict, step: float) -> list[dict]:
+    """The toolkit's own ``misc.get_symmetry_transformations(info, max_sym_disc_step=step)``."""
+    return toolkit.misc.get_symmetry_transformations(info, step)
 
 
 def toolkit_error(name: str, r: np.ndarray, t: np.ndarray, r_gt: np.ndarray, t_gt: np.ndarray, pts: np.ndarray,
-                  syms: list[tuple[np.ndarray, np.ndarray]], camera: np.ndarray | None = None) -> float:
-    """bop_toolkit's ``pose_error.mssd`` or ``mspd`` of one pair, as it loops over ``syms``."""
-    def seen(x: np.ndarray) -> np.ndarray:
-        if name == "mssd":
-            return x
-        uvw = x @ np.asarray(camera).T
-        return uvw[:, :2] / uvw[:, 2:]
-
-    est = seen(pts @ r.T + t)
-    return min(float(np.linalg.norm(est - seen(pts @ (r_gt @ rs).T + (r_gt @ ts + t_gt)), axis=1).max())
-               for rs, ts in syms)
+                  syms: list[dict], camera: np.ndarray | None = None) -> float:
+    """The toolkit's own ``pose_error.mssd`` or ``pose_error.mspd`` of one pair over ``syms``."""
+    t, t_gt = np.reshape(t, (3, 1)), np.reshape(t_gt, (3, 1))
+    if name == "mssd":
+        return float(toolkit.pose_error.mssd(r, t, r_gt, t_gt, pts, syms))
+    return float(toolkit.pose_error.mspd(r, t, r_gt, t_gt, np.asarray(camera), pts, syms))
 
 
 def reference_recalls(rows: list, truths: dict, points: dict[int, np.ndarray], infos: dict[int, dict],
                       thresholds: dict[str, list[float]], visib_gt_min: float = 0.1,
                       step: float | None = None) -> dict[str, list[float]]:
-    """bop_toolkit's eval_calc_errors, eval_calc_scores (localization, n_top = -1),
-    pose_matching.match_poses and score.calc_localization_scores, as those scripts loop; with
-    ``step``, its errors too (:func:`toolkit_error` over its sampled symmetries), else
-    pimech's exact ones."""
-    targets = {}
+    """BOP19 recalls as eval_calc_errors and eval_calc_scores (localization, n_top = -1) make them:
+    each target's inst_count best estimates against every ground truth of its object in the image,
+    then the toolkit's own ``pose_matching.match_poses_scene`` and
+    ``score.calc_localization_scores``; with ``step``, the toolkit's errors too (its
+    ``pose_error`` over its sampled symmetries), else pimech's exact ones."""
+    targets: dict = {}
     for (s, i), gts in truths.items():
         for obj in {g[0] for g in gts}:
             targets.setdefault((s, i), {})[obj] = sum(g[0] == obj for g in gts)
     ests: dict = {}
     for est_id, (s, i, o, score, r, t, _) in enumerate(rows):
         ests.setdefault((s, i, o), []).append((est_id, score, r, t))
+    scenes = sorted({s for s, _ in targets})
     out = {}
     for name, ths in thresholds.items():
-        # eval_calc_errors: per target, its inst_count best estimates against every ground
-        # truth of the object in the image
-        scene_errs = {}
+        errs: dict[int, list[dict]] = {s: [] for s in scenes}
         for (s, i), wanted in targets.items():
             gts = truths[(s, i)]
             for obj, count in wanted.items():
-                chosen = sorted(ests.get((s, i, obj), []), key=lambda e: e[1], reverse=True)[:count]
-                errs = []
-                for _est_id, score, r, t in chosen:
-                    e = {}
-                    for gt_id, (g_obj, g_r, g_t, _) in enumerate(gts):
-                        if g_obj != obj:
-                            continue
-                        if step is not None:
-                            value = toolkit_error(name, r, t, g_r, g_t, points[obj],
-                                                  toolkit_symmetries(infos[obj], step), np.array(K))
-                        elif name == "mssd":
-                            value = mssd(r, t, g_r, g_t, points[obj], Symmetries.from_bop(infos[obj]))[0]
-                        else:
-                            value = mspd(r, t, g_r, g_t, np.array(K), points[obj], Symmetries.from_bop(infos[obj]))[0]
-                        e[gt_id] = value / infos[obj]["diameter"] if name == "mssd" else value * 640.0 / WIDTH
-                    errs.append({"score": score, "errors": e})
-                scene_errs[(s, i, obj)] = errs
-        # eval_calc_scores: per threshold, greedy matching and the recall
+                for est_id, score, r, t in sorted(ests.get((s, i, obj), []), key=lambda e: e[1], reverse=True)[:count]:
+                    errors = {gt_id: [_normalised(name, r, t, g_r, g_t, points[obj], infos[obj], step)]
+                              for gt_id, (g_obj, g_r, g_t, _) in enumerate(gts) if g_obj == obj}
+                    errs[s].append({"im_id": i, "obj_id": obj, "est_id": est_id, "score": score, "errors": errors,
+                                    "gt_visib_fracts": {gt_id: gts[gt_id][3] for gt_id in errors}})
         recalls = []
         for th in ths:
-            tps = tars = 0
-            for (s, i), wanted in targets.items():
-                gts = truths[(s, i)]
-                valid = [g[0] in wanted and g[3] >= visib_gt_min for g in gts]
-                tars += sum(valid)
-                for obj in wanted:
-                    matched = []
-                    for err in sorted(scene_errs[(s, i, obj)], key=lambda x: x["score"], reverse=True):
-                        best, best_err = -1, th
-                        for gt_id, value in err["errors"].items():
-                            if valid[gt_id] and gt_id not in matched and value < best_err:
-                                best, best_err = gt_id, value
-                        if best >= 0:
-                            matched.append(best)
-                            tps += 1
-            recalls.append(tps / tars)
+            matches = []
+            for s in scenes:
+                images = sorted(i for ss, i in targets if ss == s)
+                scene_gt = {i: [{"obj_id": g[0]} for g in truths[(s, i)]] for i in images}
+                scene_gt_info = {i: [{"visib_fract": g[3]} for g in truths[(s, i)]] for i in images}
+                valid = {i: [g[0] in targets[(s, i)] and g[3] >= visib_gt_min for g in truths[(s, i)]] for i in images}
+                matches += toolkit.pose_matching.match_poses_scene(s, scene_gt, scene_gt_info, valid, errs[s], [th], -1)
+            objs = sorted({o for wanted in targets.values() for o in wanted})
+            recalls.append(toolkit.score.calc_localization_scores(scenes, objs, matches, -1, do_print=False)["recall"])
         out[name] = recalls
     return out
+
+
+def _normalised(name: str, r: np.ndarray, t: np.ndarray, r_gt: np.ndarray, t_gt: np.ndarray, pts: np.ndarray,
+                info: dict, step: float | None) -> float:
+    """One error as eval_calc_scores compares it: MSSD over the diameter, MSPD in pixels of a
+    640-pixel-wide image."""
+    if step is not None:
+        value = toolkit_error(name, r, t, r_gt, t_gt, pts, toolkit_symmetries(info, step), np.array(K))
+    elif name == "mssd":
+        value = float(mssd(r, t, r_gt, t_gt, pts, Symmetries.from_bop(info))[0])
+    else:
+        value = float(mspd(r, t, r_gt, t_gt, np.array(K), pts, Symmetries.from_bop(info))[0])
+    return value / info["diameter"] if name == "mssd" else value * 640.0 / WIDTH
