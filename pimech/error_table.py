@@ -1,4 +1,5 @@
-"""The pose errors that ``pimech bop eval`` scores, with BOP19's thresholds of correctness.
+"""The pose errors that ``pimech bop eval`` scores, with the thresholds of correctness of each
+BOP protocol: BOP19's 6D localisation and BOP 2024/2025's 6D detection.
 
 Plain Python (no numpy): the command line's ``--errors`` and the scores' names are built
 from it without loading the evaluation.
@@ -11,7 +12,7 @@ from dataclasses import dataclass
 
 @dataclass(frozen=True)
 class ErrorKind:
-    """One pose error of BOP19: its thresholds of correctness, on the normalised error."""
+    """One pose error of a protocol: its thresholds of correctness, on the normalised error."""
 
     name: str
     thresholds: tuple[float, ...]
@@ -39,3 +40,39 @@ VISIB_GT_MIN = 0.1
 #: Where the symmetries of the errors come from by name: the dataset's models_info.json, or
 #: pimech's analysis of each model (cached); else a models_info.json-like file.
 SYMMETRY_SOURCES = ("models_info", "detected")
+
+
+#: BOP 2024/2025's errors of 6D detection (``eval_bop24_pose.py``): MSSD over the diameter at
+#: ``np.arange(0.05, 0.51, 0.05)`` (these floats, 0.15000000000000002 among them), MSSD in mm at
+#: 2-20 mm, MSPD at 5-50 px (scaled as BOP19's).
+DETECTION_ERRORS = {e.name: e for e in (
+    ErrorKind("mssd", tuple(0.05 + k * 0.05 for k in range(10)),
+              "Maximum Symmetry-aware Surface Distance, over the object's diameter"),
+    ErrorKind("mssd_mm", tuple(float(k) for k in range(2, 21, 2)),
+              "Maximum Symmetry-aware Surface Distance, in mm"),
+    ErrorKind("mspd", tuple(5.0 * k for k in range(1, 11)),
+              f"Maximum Symmetry-aware Projection Distance, in px x {MSPD_REFERENCE_WIDTH:g} / image width"),
+)}
+#: 6D detection scores at most this many estimates of an image, those of highest score
+#: (``max_num_estimates_per_image``), more for the datasets named here.
+MAX_ESTIMATES_PER_IMAGE = 100
+MAX_ESTIMATES_PER_IMAGE_BY_DATASET = {"xyzibd": 200}
+
+
+@dataclass(frozen=True)
+class Protocol:
+    """A BOP evaluation protocol: its name, its targets file and what it scores."""
+
+    name: str
+    targets_file: str
+    description: str
+
+
+#: The protocols of ``pimech bop eval --protocol``, by name; a dataset's default is the one whose
+#: targets file it holds (BOP19's where it holds both, or neither).
+PROTOCOLS = {p.name: p for p in (
+    Protocol("bop19", "test_targets_bop19.json",
+             "6D localisation: average recall of VSD, MSSD and MSPD (eval_bop19_pose.py)"),
+    Protocol("bop24", "test_targets_bop24.json",
+             "6D detection: mAP over MSSD, MSSD in mm and MSPD (eval_bop24_pose.py; BOP 2024 and 2025)"),
+)}

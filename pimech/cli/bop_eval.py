@@ -1,4 +1,4 @@
-"""``pimech bop eval``: BOP19 scores of results files on a dataset."""
+"""``pimech bop eval``: BOP19 or BOP 2024/2025 scores of results files on a dataset."""
 
 from __future__ import annotations
 
@@ -12,7 +12,7 @@ from ..datasets.engine import open_engine
 from ..datasets.outputs import refuse_inside
 from ..error_table import VSD_TAUS
 from ..errors import OptionError
-from ..evaluation import EVALUATION_PRELOAD, Scores, evaluate, scores_document
+from ..evaluation import EVALUATION_PRELOAD, DetectionScores, Scores, evaluate, scores_document
 from .common import cache_of, write_json
 
 
@@ -23,10 +23,11 @@ def run(args: argparse.Namespace) -> None:
     for output in (args.out, args.errors_table):
         if output:
             refuse_inside(Path(output), [Path(dataset)])
-    errors = [e.strip() for e in args.errors.split(",") if e.strip()]
+    errors = None if args.errors is None else [e.strip() for e in args.errors.split(",") if e.strip()]
     engine = open_engine(args.jobs, args.scheduler, EVALUATION_PRELOAD)
     try:
-        scores = evaluate(results, dataset, split=args.split, errors=errors, symmetries=args.symmetries,
+        scores = evaluate(results, dataset, split=args.split, protocol=args.protocol, errors=errors,
+                          symmetries=args.symmetries,
                           discretize=args.discretize, visib_gt_min=args.visib_gt_min, vsd_delta=args.vsd_delta,
                           progress=True, cache=cache_of(args) if args.symmetries == "detected" else None,
                           engine=engine)
@@ -36,12 +37,10 @@ def run(args: argparse.Namespace) -> None:
         _write_table(scores, args.errors_table)
     write_json(scores_document(scores), args.out)
     for s in scores:
-        averages = ", ".join(f"AR_{name} {r.mean():.4f}" for name, r in s.recalls.items())
-        sys.stderr.write(f"pimech: {s.name}: {averages} ({s.targets} targets, {s.estimates} estimates, "
-                         f"{s.scored} scored)\n")
+        sys.stderr.write(f"pimech: {s.name}: {s.summary()}\n")
 
 
-def _write_table(scores: list[Scores], path: str) -> None:
+def _write_table(scores: list[Scores | DetectionScores], path: str) -> None:
     try:
         import pyarrow as pa
         import pyarrow.parquet as pq

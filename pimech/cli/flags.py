@@ -13,7 +13,7 @@ from typing import Any
 from pimech_service.core.setting_table import SETTINGS
 
 from ..cache import default_cache_url
-from ..error_table import ERRORS, SYMMETRY_SOURCES, VISIB_GT_MIN, VSD_DELTA
+from ..error_table import ERRORS, PROTOCOLS, SYMMETRY_SOURCES, VISIB_GT_MIN, VSD_DELTA
 from ..errors import PimechError
 from ..formats import FORMATS
 from ..operations import FRAMES, OPERATIONS
@@ -185,13 +185,17 @@ def add_audit(bsub: Any) -> None:
 
 
 def add_eval(bsub: Any) -> None:
-    e = bsub.add_parser("eval", help="score BOP19 results files on a BOP dataset (VSD, MSSD, MSPD) as bop_toolkit does")
+    e = bsub.add_parser("eval", help="score BOP results files on a BOP dataset as bop_toolkit does: BOP19's 6D "
+                                     "localisation (VSD, MSSD, MSPD) or BOP 2024/2025's 6D detection (mAP)")
     e.add_argument("paths", nargs="+", metavar="PATH",
                    help="one or more results files (scene_id,im_id,obj_id,score,R,t,time), then the dataset")
     e.add_argument("--split", default="test", help="the split folder of the ground truths (default: test)")
     e.add_argument("--out", metavar="SCORES.json", help="write the scores per results file (default: stdout)")
-    e.add_argument("--errors", default=",".join(ERRORS), metavar="NAMES",
-                   help=f"comma-separated errors to score: {', '.join(ERRORS)} (default: all)")
+    e.add_argument("--protocol", choices=list(PROTOCOLS), default=None,
+                   help="; ".join(f"{p.name}: {p.description}" for p in PROTOCOLS.values())
+                        + " (default: bop24 where the dataset holds only its targets file, else bop19)")
+    e.add_argument("--errors", default=None, metavar="NAMES",
+                   help=f"bop19: comma-separated errors to score: {', '.join(ERRORS)} (default: all)")
     e.add_argument("--symmetries", default=SYMMETRY_SOURCES[0], metavar="SOURCE",
                    help="models_info (the dataset's), detected (pimech's analysis of each model, cached), "
                         "or a models_info.json-like FILE")

@@ -4,7 +4,8 @@ The layout is BOP's (``docs/conventions.md`` §7): ``models_eval/`` (or
 ``models/`` where there is none, as bop_toolkit reads the models of the
 errors) with ``models_info.json`` and ``obj_NNNNNN.ply``; ``camera.json``
 (the image width that scales MSPD); ``test_targets_bop19.json`` (else every
-ground truth is a target); per scene of the split ``scene_gt.json``,
+ground truth is a target) or, for 6D detection, ``test_targets_bop24.json``
+(images; else every image of the split); per scene of the split ``scene_gt.json``,
 ``scene_gt_info.json`` (``visib_fract``) and ``scene_camera.json``
 (``cam_K``). Nothing is written inside it.
 """
@@ -21,14 +22,16 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..bop import model_files
+from ..error_table import PROTOCOLS
 from ..errors import PimechError, PoseError
 from ..files import read_regular
 from ..io import LOADERS, MAX_FILE_BYTES, Assets
 
 #: A dataset file is read whole.
 MAX_JSON_BYTES = 1 << 30
-#: BOP19's list of targets, at the dataset's root.
-TARGETS_FILE = "test_targets_bop19.json"
+#: BOP19's and BOP24's lists of targets, at the dataset's root.
+TARGETS_FILE = PROTOCOLS["bop19"].targets_file
+DETECTION_TARGETS_FILE = PROTOCOLS["bop24"].targets_file
 
 
 def read_json(path: Path) -> Any:
@@ -163,6 +166,32 @@ class EvalDataset:
             except (TypeError, KeyError, ValueError):
                 raise PoseError(f"{path}: target {i}", "needs scene_id, im_id, obj_id and inst_count") from None
         return np.array(rows, dtype=np.int64).reshape(-1, 4)
+
+    @property
+    def default_protocol(self) -> str:
+        """BOP24 where the dataset holds only BOP24's targets, else BOP19."""
+        only_bop24 = (self.root / DETECTION_TARGETS_FILE).exists() and not (self.root / TARGETS_FILE).exists()
+        return "bop24" if only_bop24 else "bop19"
+
+    @cached_property
+    def detection_images(self) -> NDArray[np.int64]:
+        """``(I, 2)`` images (scene, image) of 6D detection, in the order the targets file first
+        names them (the toolkit's order); from BOP24's targets file, else every image of the split."""
+        path = self.root / DETECTION_TARGETS_FILE
+        if not path.exists():
+            return np.unique(self._every_truth()[:, :2], axis=0)
+        doc = read_json(path)
+        if not isinstance(doc, list):
+            raise PoseError(str(path), "must be a list of targets")
+        rows: dict[tuple[int, int], None] = {}
+        for i, t in enumerate(doc):
+            try:
+                rows[(int(t["scene_id"]), int(t["im_id"]))] = None
+            except (TypeError, KeyError, ValueError):
+                raise PoseError(f"{path}: target {i}", "needs scene_id and im_id") from None
+        scenes = list(dict.fromkeys(s for s, _ in rows))  # the toolkit groups images by scene, in order
+        ordered = sorted(rows, key=lambda row: scenes.index(row[0]))
+        return np.array(ordered, dtype=np.int64).reshape(-1, 2)
 
     def _every_truth(self) -> NDArray[np.int64]:
         rows = []

@@ -96,8 +96,12 @@ class Scores:
         out["counts"] = {"targets": self.targets, "estimates": self.estimates, "scored": self.scored}
         return out
 
+    def summary(self) -> str:
+        averages = ", ".join(f"AR_{name} {r.mean():.4f}" for name, r in self.recalls.items())
+        return f"{averages} ({self.targets} targets, {self.estimates} estimates, {self.scored} scored)"
 
-def _runs(keys: NDArray[np.int64]) -> list[tuple[int, int]]:
+
+def runs(keys: NDArray[np.int64]) -> list[tuple[int, int]]:
     """``(start, end)`` of each run of equal rows of sorted ``keys`` (N, k)."""
     if not len(keys):
         return []
@@ -111,7 +115,7 @@ def _top_estimates(estimates: Estimates, targets: NDArray[np.int64]) -> dict[tup
     order = np.lexsort((np.arange(len(estimates)), -estimates.score, estimates.obj_id, estimates.im_id,
                         estimates.scene_id))
     keys = np.stack([estimates.scene_id, estimates.im_id, estimates.obj_id], axis=1)[order]
-    groups = {tuple(int(x) for x in keys[s]): order[s:e] for s, e in _runs(keys)}
+    groups = {tuple(int(x) for x in keys[s]): order[s:e] for s, e in runs(keys)}
     wanted = {(int(s), int(i), int(o)): int(n) for s, i, o, n in targets}
     return {key: groups[key][:n].tolist() for key, n in wanted.items() if key in groups}
 
@@ -208,7 +212,7 @@ def _vsd_tasks(pairs: Pairs, estimates: Estimates, dataset: EvalDataset, delta: 
                    pairs.gt_rotation[r], pairs.gt_translation[r], pairs.camera[r], pairs.depth_scale[r],
                    {o: dataset.diameter(o) for o in used}, delta)
 
-    for s, e in _runs(keys):
+    for s, e in runs(keys):
         scene, image = keys[s].tolist()
         images.append(order[s:e])
         depths.append(read_file(dataset.depth_path(scene, image), "the test image's depth"))
@@ -220,7 +224,7 @@ def _vsd_tasks(pairs: Pairs, estimates: Estimates, dataset: EvalDataset, delta: 
         yield task()
 
 
-def _errors(pairs: Pairs, estimates: Estimates, dataset: EvalDataset, kinds: list[str],
+def compute_errors(pairs: Pairs, estimates: Estimates, dataset: EvalDataset, kinds: list[str],
             symmetries: Callable[[int], Symmetries], vsd_delta: float, bar: Any, engine: Engine) -> None:
     """Each error of every pair, as tasks on ``engine``; ``bar`` counts pairs done, per error."""
     for name in kinds:
@@ -241,7 +245,7 @@ def _errors(pairs: Pairs, estimates: Estimates, dataset: EvalDataset, kinds: lis
                 bar.update(len(rows) * len(result))
 
 
-def _match(pairs: Pairs, errors: NDArray[np.float64], thresholds: tuple[float, ...], estimates: Estimates
+def greedy_matches(pairs: Pairs, errors: NDArray[np.float64], thresholds: tuple[float, ...], estimates: Estimates
            ) -> NDArray[np.bool_]:
     """``(C T, P)``: which pairs are matches by each of the ``errors`` (C, P) at each threshold
     (greedy, see the module's text), every row at once: a group of one pair matches where its
@@ -254,16 +258,16 @@ def _match(pairs: Pairs, errors: NDArray[np.float64], thresholds: tuple[float, .
     # One group per (scene, image, object): its pairs ordered by the estimate's rank, then gt.
     score = estimates.score[pairs.estimate]
     order = np.lexsort((pairs.gt_id, pairs.estimate, -score, pairs.obj_id, pairs.im_id, pairs.scene_id))
-    runs = np.array(_runs(np.stack([pairs.scene_id, pairs.im_id, pairs.obj_id], axis=1)[order]),
-                    dtype=np.int64).reshape(-1, 2)
-    alone = order[runs[runs[:, 1] - runs[:, 0] == 1, 0]]
+    groups = np.array(runs(np.stack([pairs.scene_id, pairs.im_id, pairs.obj_id], axis=1)[order]),
+                      dtype=np.int64).reshape(-1, 2)
+    alone = order[groups[groups[:, 1] - groups[:, 0] == 1, 0]]
     matched[:, alone] = below[:, alone]
     every = np.arange(rows)
-    for s, e in runs[runs[:, 1] - runs[:, 0] > 1].tolist():
+    for s, e in groups[groups[:, 1] - groups[:, 0] > 1].tolist():
         group = order[s:e]
         gt = pairs.gt_id[group]
         taken = np.zeros((rows, int(gt.max()) + 1), dtype=bool)
-        for a, b in _runs(pairs.estimate[group][:, None]):
+        for a, b in runs(pairs.estimate[group][:, None]):
             ks, g = group[a:b], gt[a:b]
             open_ = below[:, ks] & ~taken[:, g]
             pick = np.where(open_, err[:, ks], np.inf).argmin(axis=1)
@@ -282,7 +286,7 @@ def score(estimates: Estimates, dataset: EvalDataset, kinds: list[str], symmetri
     pairs, valid_count = _pairs(estimates, dataset, top, visib_gt_min)
     bar = progress_bar(len(pairs.estimate) * len(kinds), "error") if progress else None
     try:
-        _errors(pairs, estimates, dataset, kinds, symmetries, vsd_delta, bar, engine or LocalEngine(1))
+        compute_errors(pairs, estimates, dataset, kinds, symmetries, vsd_delta, bar, engine or LocalEngine(1))
     finally:
         if bar is not None:
             bar.close()
@@ -294,7 +298,7 @@ def score(estimates: Estimates, dataset: EvalDataset, kinds: list[str], symmetri
         thresholds = ERRORS[name].thresholds
         errors = pairs.errors[name]
         columns = errors.T if name == "vsd" else errors[None, :]  # VSD: one error per tolerance
-        matched = _match(pairs, columns, thresholds, estimates)
+        matched = greedy_matches(pairs, columns, thresholds, estimates)
         matched &= pairs.valid[None, :]
         recalls[name] = matched.sum(axis=1) / targets if targets else np.zeros(len(matched))
         object_recalls[name] = {

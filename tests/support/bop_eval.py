@@ -68,8 +68,9 @@ def write_depth(path: Path, placed: list) -> None:
 
 
 def write_eval_dataset(root: Path, scenes: int = 2, images: int = 5, seed: int = 0,
-                       targets: bool = True, depth: bool = True) -> dict:
-    """The dataset; returns its ground truths {(scene, image): [(obj, R, t, visib)]}."""
+                       targets: bool = True, depth: bool = True, first_scene: int = 0) -> dict:
+    """The dataset (its scenes numbered from ``first_scene``); returns its ground truths
+    {(scene, image): [(obj, R, t, visib)]}."""
     rng = np.random.default_rng(seed)
     found = models()
     (root / "models").mkdir(parents=True)
@@ -78,7 +79,7 @@ def write_eval_dataset(root: Path, scenes: int = 2, images: int = 5, seed: int =
     (root / "models" / "models_info.json").write_text(json.dumps({str(o): e for o, (_, _, e) in found.items()}))
     (root / "camera.json").write_text(json.dumps({"width": WIDTH, "height": 480}))
     truths, target_rows = {}, []
-    for s in range(scenes):
+    for s in range(first_scene, first_scene + scenes):
         folder = root / "test" / f"{s:06d}"
         folder.mkdir(parents=True)
         gt, info, cam = {}, {}, {}
