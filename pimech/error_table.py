@@ -35,7 +35,8 @@ ERRORS = {e.name: e for e in (
 VSD_TAUS = tuple(round(0.05 * k, 2) for k in range(1, 11))
 #: VSD's tolerance delta of the visibility test, mm (BOP19's vsd_deltas: 15, 5 for ITODD).
 VSD_DELTA = 15.0
-#: A valid ground truth is at least this visible (BOP19's visib_gt_min).
+#: A ground truth counts when it is at least this visible: BOP 2024/2025's visib_gt_min, and the
+#: visibility BOP19's targets files count instances by.
 VISIB_GT_MIN = 0.1
 #: Where the symmetries of the errors come from by name: the dataset's models_info.json, or
 #: pimech's analysis of each model (cached); else a models_info.json-like file.
@@ -66,13 +67,17 @@ class Protocol:
     name: str
     targets_file: str
     description: str
+    #: Its visib_gt_min: BOP19's ``-1`` takes each target's inst_count most visible ground
+    #: truths (its targets file counted those at least VISIB_GT_MIN visible).
+    visib_gt_min: float
 
 
 #: The protocols of ``pimech bop eval --protocol``, by name; a dataset's default is the one whose
 #: targets file it holds (BOP19's where it holds both, or neither).
 PROTOCOLS = {p.name: p for p in (
     Protocol("bop19", "test_targets_bop19.json",
-             "6D localisation: average recall of VSD, MSSD and MSPD (eval_bop19_pose.py)"),
+             "6D localisation: average recall of VSD, MSSD and MSPD (eval_bop19_pose.py)", -1.0),
     Protocol("bop24", "test_targets_bop24.json",
-             "6D detection: mAP over MSSD, MSSD in mm and MSPD (eval_bop24_pose.py; BOP 2024 and 2025)"),
+             "6D detection: mAP over MSSD, MSSD in mm and MSPD (eval_bop24_pose.py; BOP 2024 and 2025)",
+             VISIB_GT_MIN),
 )}

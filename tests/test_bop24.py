@@ -70,8 +70,7 @@ def toolkit_scores(base, tmp_path, rows, name="method_tudl-test.csv"):
     results, evaluation = tmp_path / "results", tmp_path / "eval"
     results.mkdir(exist_ok=True)
     write_results(results / name, rows)
-    toolkit.run_script("eval_bop24_pose.py", base, results, evaluation, f"--result_filenames={name}")
-    return json.loads((evaluation / name.split(".")[0] / "scores_bop24.json").read_text()), results / name
+    return toolkit.bop24_scores(base, results, evaluation, name), results / name
 
 
 @pytest.mark.timeout(600)

@@ -1,10 +1,11 @@
 """``pimech bop eval``: BOP19's recalls on a dataset with known symmetries (depth rendered by
-raycasting), against bop_toolkit's own functions (its symmetry samples, pose errors, matching and
-localisation scores), and the errors against brute force and hand-counted pixels."""
+raycasting), against bop_toolkit itself (eval_bop19_pose.py's own steps run as published, its
+symmetry samples and pose errors), and the errors against brute force and hand-counted pixels."""
 
 from __future__ import annotations
 
 import json
+import shutil
 import subprocess
 import sys
 
@@ -22,15 +23,13 @@ from pimech.metrics import Symmetries, mssd
 from tests.support import toolkit
 from tests.support.bop_eval import (
     models,
-    reference_recalls,
     toolkit_error,
     toolkit_symmetries,
     write_eval_dataset,
     write_results,
 )
 
-THRESHOLDS = {name: list(kind.thresholds) for name, kind in ERRORS.items() if name != "vsd"}
-#: The errors whose reference (below) needs no rendering.
+#: The errors whose reference (the toolkit's scripts) needs no renderer.
 GEOMETRIC = ["mssd", "mspd"]
 
 
@@ -45,8 +44,26 @@ def dataset(tmp_path_factory):
     return root, write_eval_dataset(root)
 
 
-def perfect(truths, score=1.0):
-    return [(s, i, o, score, r, t, 0.5) for (s, i), gts in truths.items() for o, r, t, _ in gts]
+@pytest.fixture(scope="module")
+def bop19(tmp_path_factory):
+    """``BOP_PATH`` with this dataset as ``tudl`` (three objects, which the toolkit's tables know),
+    scenes 1 and 2, for the toolkit's own scripts; no depth (MSSD and MSPD)."""
+    base = tmp_path_factory.mktemp("bop19")
+    truths = write_eval_dataset(base / "tudl", depth=False, first_scene=1)
+    shutil.copytree(base / "tudl" / "models", base / "tudl" / "models_eval")
+    # a ground truth the targets file counts but whose visibility reads 0.09 (BOP's targets and
+    # its visibility were computed apart): BOP19 takes each target's inst_count most visible
+    info = base / "tudl" / "test" / "000001" / "scene_gt_info.json"
+    doc = json.loads(info.read_text())
+    doc["0"][0]["visib_fract"] = 0.09
+    info.write_text(json.dumps(doc))
+    return base, truths
+
+
+def perfect(truths):
+    """An estimate on every ground truth, scored by its visibility (a detector's confidence): where
+    a target takes fewer estimates than the image has instances, the most visible come first."""
+    return [(s, i, o, v, r, t, 0.5) for (s, i), gts in truths.items() for o, r, t, v in gts]
 
 
 def moved(rows, change):
@@ -117,8 +134,8 @@ def test_known_noise_gives_the_recall_its_distribution_implies(dataset, tmp_path
         for g, (o, r, t, v) in enumerate(gts):
             f = rng.uniform(0, 0.6)
             direction = rng.normal(size=3)
-            rows.append((s, i, o, 1.0, r, t + f * models()[o][2]["diameter"] * direction / np.linalg.norm(direction),
-                         0.5))
+            rows.append((s, i, o, v, r, t + f * models()[o][2]["diameter"] * direction / np.linalg.norm(direction),
+                         0.5))  # scored by visibility: the most visible instances are a target's
             fraction[(s, i, g)] = (f, v >= 0.1)
     result = scored(tmp_path, root, rows, errors=["mssd"])
     valid = np.array([f for f, ok in fraction.values() if ok])
@@ -130,8 +147,10 @@ def test_known_noise_gives_the_recall_its_distribution_implies(dataset, tmp_path
         assert abs(got - p) <= 4 * np.sqrt(p * (1 - p) / len(valid)) + 1e-12
 
 
-def test_counts_match_bop_toolkits_with_two_files_missing_and_duplicate_estimates(dataset, tmp_path):
-    root, truths = dataset
+def test_counts_match_bop_toolkits_with_two_files_missing_and_duplicate_estimates(bop19, tmp_path):
+    # eval_bop19_pose.py's own steps (its eval_calc_errors.py and eval_calc_scores.py, run as
+    # published) on two files with missing estimates, duplicates and an object no target names
+    base, truths = bop19
     rng = np.random.default_rng(2)
     rows = []
     for n, ((s, i), gts) in enumerate(sorted(truths.items())):
@@ -142,17 +161,18 @@ def test_counts_match_bop_toolkits_with_two_files_missing_and_duplicate_estimate
             rows.append((s, i, o, float(rng.uniform()), noisy, t + rng.normal(size=3) * 4, 0.5))
             if g % 3 == 0:  # a duplicate, lower score: only the targets' count of best ones are scored
                 rows.append((s, i, o, 0.01, r, t, 0.5))
-    rows.append((0, 0, 7, 0.9, np.eye(3), np.zeros(3), 0.5))  # an object no target names: ignored
+    rows.append((1, 0, 7, 0.9, np.eye(3), np.zeros(3), 0.5))  # an object no target names: ignored
     other = [(s, i, o, sc, r, t + [3.0, 0, 0], tm) for s, i, o, sc, r, t, tm in rows]
-    first, second = write_results(tmp_path / "a_ds-test.csv", rows), write_results(tmp_path / "b_ds-test.csv", other)
-    out = evaluate([first, second], root, errors=GEOMETRIC)
-    assert [s.name for s in out] == ["a_ds-test.csv", "b_ds-test.csv"]
-    points = {o: v for o, (v, _, _) in models().items()}
-    infos = {o: e for o, (_, _, e) in models().items()}
-    for result, written in zip(out, (rows, other), strict=True):
-        expected = reference_recalls(written, truths, points, infos, THRESHOLDS)
+    results = tmp_path / "results"
+    results.mkdir()
+    paths = [write_results(results / "a_tudl-test.csv", rows), write_results(results / "b_tudl-test.csv", other)]
+    out = evaluate(paths, base / "tudl", errors=GEOMETRIC, discretize=0.01)
+    assert [s.name for s in out] == ["a_tudl-test.csv", "b_tudl-test.csv"]
+    for result, path in zip(out, paths, strict=True):
         for name in GEOMETRIC:
-            np.testing.assert_allclose(result.recalls[name], expected[name], rtol=0, atol=1e-12)
+            theirs = toolkit.bop19_recalls(base, results, tmp_path / "eval", path.name, name)
+            assert 0.1 < float(np.mean(theirs)) < 1.0  # recalls that the counts could move
+            np.testing.assert_allclose(result.recalls[name], theirs, rtol=0, atol=1e-12)
 
 
 def test_exact_continuous_errors_against_brute_force_and_the_toolkits_samples():
@@ -204,38 +224,31 @@ def test_discretize_reproduces_the_toolkit_and_stays_near_the_exact_recall(datas
     assert nearest(scored(tmp_path, root, perfect(truths), discretize=0.01, errors=GEOMETRIC)).max() < 1e-9
 
 
-def test_discretize_gives_bop_toolkits_average_recall(dataset, tmp_path):
-    # The issue's bar: within 0.002 of the toolkit's AR with its 0.01 step, exactly where the
-    # symmetries are discrete (the box, the polytope); the toolkit's errors are its pose_error over
-    # its own sampled set (its pose_error and misc, called as they are), not pimech's metrics.
-    root, truths = dataset
+def test_discretize_gives_bop_toolkits_average_recall(bop19, tmp_path):
+    # With the toolkit's own 0.01 step, every recall is its own, eval_bop19_pose.py's steps run as
+    # published; and every pair's sampled error is its pose_error over its own sampled set.
+    base, truths = bop19
     rng = np.random.default_rng(11)
     rows = [(s, i, o, float(rng.uniform()), Rotation.from_rotvec(rng.normal(size=3) * 0.06).as_matrix() @ r,
              t + rng.normal(size=3) * 6, 0.5) for (s, i), gts in sorted(truths.items()) for o, r, t, _ in gts]
-    (ours,) = evaluate(write_results(tmp_path / "t_ds-test.csv", rows), root, errors=GEOMETRIC, discretize=0.01)
-    points = {o: v for o, (v, _, _) in models().items()}
-    infos = {o: e for o, (_, _, e) in models().items()}
-    theirs = reference_recalls(rows, truths, points, infos, THRESHOLDS, step=0.01)
+    results = tmp_path / "results"
+    results.mkdir()
+    path = write_results(results / "t_tudl-test.csv", rows)
+    (ours,) = evaluate(path, base / "tudl", errors=GEOMETRIC, discretize=0.01)
     for name in GEOMETRIC:
-        assert 0.1 < float(np.mean(theirs[name])) < 0.95  # a recall that errors could move
-        assert abs(float(ours.recalls[name].mean()) - float(np.mean(theirs[name]))) <= 0.002
-    # and every pair's sampled error is the toolkit's own number (the recalls' grain is coarse)
+        theirs = toolkit.bop19_recalls(base, results, tmp_path / "eval", path.name, name)
+        assert 0.1 < float(np.mean(theirs)) < 0.95  # a recall that errors could move
+        np.testing.assert_allclose(ours.recalls[name], theirs, rtol=0, atol=1e-12)
     p = ours.pairs
-    estimates = read_results(tmp_path / "t_ds-test.csv")
-    files = EvalDataset(root)  # the model files' vertices (float32 in the PLY)
+    estimates = read_results(path)
+    files = EvalDataset(base / "tudl")  # the model files' vertices (float32 in the PLY)
+    infos = {o: e for o, (_, _, e) in models().items()}
     for k in range(len(p.estimate)):
         obj, e = int(p.obj_id[k]), int(p.estimate[k])
         args = (estimates.rotation[e], estimates.translation[e], p.gt_rotation[k], p.gt_translation[k],
                 files.points(obj), toolkit_symmetries(infos[obj], 0.01), p.camera[k])
         assert p.errors["mssd"][k] == pytest.approx(toolkit_error("mssd", *args) / infos[obj]["diameter"], abs=1e-9)
         assert p.errors["mspd"][k] == pytest.approx(toolkit_error("mspd", *args), abs=1e-9)  # 640 px wide
-    # Without the cylinder's estimates (its targets stay, missed on both sides): the same counts.
-    discrete = [row for row in rows if row[2] != 2]
-    (ours,) = evaluate(write_results(tmp_path / "d_ds-test.csv", discrete), root, errors=GEOMETRIC, discretize=0.01)
-    theirs = reference_recalls(discrete, truths, points, infos, THRESHOLDS, step=0.01)
-    for name in GEOMETRIC:
-        assert ours.recalls[name].tolist() == pytest.approx(theirs[name], abs=1e-12)
-        assert 0 < float(np.mean(theirs[name]))
 
 
 def test_visibility_and_the_most_visible_rule(dataset, tmp_path):
@@ -244,8 +257,11 @@ def test_visibility_and_the_most_visible_rule(dataset, tmp_path):
     strict = scored(tmp_path, root, rows, visib_gt_min=0.5, errors=["mssd"])
     assert strict.targets == sum(v >= 0.5 for gts in truths.values() for *_, v in gts)
     assert strict.recalls["mssd"].tolist() == [1.0] * 10
-    most = scored(tmp_path, root, rows, visib_gt_min=-1, errors=["mssd"])
-    assert most.targets == sum(len(gts) for gts in truths.values())  # inst_count = every instance
+    most = scored(tmp_path, root, rows, visib_gt_min=-1, errors=["mssd"])  # BOP19's own rule, the default
+    # inst_count (the instances at least 0.1 visible) most visible ones: those the 0.1 rule takes
+    assert most.targets == sum(v >= 0.1 for gts in truths.values() for *_, v in gts)
+    assert most.recalls["mssd"].tolist() == [1.0] * 10
+    assert scored(tmp_path, root, rows, errors=["mssd"]).targets == most.targets
 
 
 def test_bad_input_is_named(dataset, tmp_path):
@@ -289,7 +305,10 @@ def test_the_command_line_scores_writes_outside_the_dataset_and_errs_in_one_line
     # one row per (estimate, ground truth of its object in its image)
     assert len(read_results(results)) == sum(len(gts) for gts in truths.values())
     written = pq.read_table(table)
-    assert written.num_rows == sum(sum(o2 == o for o2, *_ in gts) for gts in truths.values() for o, *_ in gts)
+    targets = json.loads((root / "test_targets_bop19.json").read_text())
+    instances = {(t["scene_id"], t["im_id"], t["obj_id"]): t["inst_count"] for t in targets}
+    assert written.num_rows == sum(n * sum(o == obj for o, *_ in truths[(s, i)])
+                                   for (s, i, obj), n in instances.items())
     assert {"mssd", "mspd", "vsd_tau0.05", "vsd_tau0.5"} <= set(written.column_names)
     code, _, err = run("bop", "eval", str(results), str(root), "--out", str(root / "scores.json"))
     assert code == 2 and "inside the input" in err and err.count("\n") == 1

@@ -13,7 +13,7 @@ from typing import Any
 from pimech_service.core.setting_table import SETTINGS
 
 from ..cache import default_cache_url
-from ..error_table import ERRORS, PROTOCOLS, SYMMETRY_SOURCES, VISIB_GT_MIN, VSD_DELTA
+from ..error_table import ERRORS, PROTOCOLS, SYMMETRY_SOURCES, VSD_DELTA
 from ..errors import PimechError
 from ..formats import FORMATS
 from ..operations import FRAMES, OPERATIONS
@@ -202,9 +202,10 @@ def add_eval(bsub: Any) -> None:
     e.add_argument("--discretize", type=float, default=None, metavar="STEP",
                    help="sample continuous symmetries as bop_toolkit does (its max_sym_disc_step, e.g. 0.01) "
                         "instead of minimising over the angle exactly")
-    e.add_argument("--visib-gt-min", type=float, default=VISIB_GT_MIN, metavar="FRACTION",
-                   help=f"least visible fraction of a valid ground truth (default: {VISIB_GT_MIN:g}; negative: "
-                        "each target's inst_count most visible)")
+    e.add_argument("--visib-gt-min", type=float, default=None, metavar="FRACTION",
+                   help="least visible fraction of a ground truth that counts (default: the protocol's, "
+                        + ", ".join(f"{p.name} {p.visib_gt_min:g}" for p in PROTOCOLS.values())
+                        + "; negative: each target's inst_count most visible)")
     e.add_argument("--vsd-delta", type=float, default=VSD_DELTA, metavar="MM",
                    help=f"VSD's tolerance of the visibility test (default: {VSD_DELTA:g} mm; BOP uses 5 for ITODD)")
     e.add_argument("--errors-table", metavar="ERRORS.parquet",

@@ -84,7 +84,7 @@ def symmetry_source(dataset: EvalDataset, source: str, discretize: float | None,
 
 def evaluate(results: str | Path | Sequence[str | Path], dataset: str | Path | EvalDataset, *, split: str = "test",
              protocol: str | None = None, errors: Sequence[str] | None = None, symmetries: str = "models_info",
-             discretize: float | None = None, visib_gt_min: float = VISIB_GT_MIN, vsd_delta: float = VSD_DELTA,
+             discretize: float | None = None, visib_gt_min: float | None = None, vsd_delta: float = VSD_DELTA,
              progress: bool = False, cache: Any = None, engine: Engine | None = None
              ) -> list[Scores | DetectionScores]:
     """The scores of each results file on ``dataset`` (each file on its own, as bop_toolkit
@@ -92,8 +92,10 @@ def evaluate(results: str | Path | Sequence[str | Path], dataset: str | Path | E
     the dataset holds only ``test_targets_bop24.json``, else BOP19); ``scores.to_dict()`` has
     the toolkit's names, ``scores.pairs`` every (estimate, ground truth) pair's errors. BOP19
     scores ``errors`` (default: all of :data:`~pimech.error_table.ERRORS`); BOP24 always its
-    three. The errors are computed on ``engine`` (:func:`pimech.datasets.engine.open_engine`
-    with ``preload=EVALUATION_PRELOAD``; default: in this process)."""
+    three. ``visib_gt_min`` defaults to the protocol's (BOP19: ``-1``, each target's inst_count
+    most visible ground truths; BOP24: 0.1). The errors are computed on ``engine``
+    (:func:`pimech.datasets.engine.open_engine` with ``preload=EVALUATION_PRELOAD``; default: in
+    this process)."""
     if not vsd_delta > 0:
         raise OptionError("vsd-delta", f"must be a positive distance in mm, not {vsd_delta:g}")
     data = dataset if isinstance(dataset, EvalDataset) else EvalDataset(dataset, split)
@@ -101,6 +103,8 @@ def evaluate(results: str | Path | Sequence[str | Path], dataset: str | Path | E
     if protocol not in PROTOCOLS:
         raise OptionError("protocol", f"{protocol} is none of {', '.join(PROTOCOLS)}")
     kinds = _errors_of(protocol, errors)
+    if visib_gt_min is None:
+        visib_gt_min = PROTOCOLS[protocol].visib_gt_min
     of = symmetry_source(data, symmetries, discretize, cache)
     files = [results] if isinstance(results, str | Path) else list(results)
     out: list[Scores | DetectionScores] = []

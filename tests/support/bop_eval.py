@@ -1,5 +1,5 @@
-"""A BOP test split with known symmetries, results files made from its ground truths, and BOP19
-scores made by bop_toolkit's own functions (``tests.support.toolkit``), to compare with."""
+"""A BOP test split with known symmetries, results files made from its ground truths, and
+bop_toolkit's own symmetry samples and pose errors (``tests.support.toolkit``), to compare with."""
 
 from __future__ import annotations
 
@@ -11,7 +11,6 @@ import open3d as o3d
 from PIL import Image
 from scipy.spatial.transform import Rotation
 
-from pimech.metrics import Symmetries, mspd, mssd
 from tests.support import shapes, toolkit
 from tests.support.formats import write_mesh
 
@@ -99,8 +98,10 @@ def write_eval_dataset(root: Path, scenes: int = 2, images: int = 5, seed: int =
             if depth:
                 write_depth(folder / "depth" / f"{i:06d}.png", [(found[o][0], found[o][1], r, t)
                                                                 for o, r, t, _ in truths[(s, i)]])
-            for obj in sorted(set(objs)):
-                target_rows.append({"im_id": i, "inst_count": objs.count(obj), "obj_id": obj, "scene_id": s})
+            for obj in sorted(set(objs)):  # BOP19's targets count the instances at least 0.1 visible
+                seen = sum(o == obj and v["visib_fract"] >= 0.1 for o, v in zip(objs, vis, strict=True))
+                if seen:
+                    target_rows.append({"im_id": i, "inst_count": seen, "obj_id": obj, "scene_id": s})
         for name, doc in (("scene_gt.json", gt), ("scene_gt_info.json", info), ("scene_camera.json", cam)):
             (folder / name).write_text(json.dumps(doc))
     if targets:
@@ -129,58 +130,3 @@ def toolkit_error(name: str, r: np.ndarray, t: np.ndarray, r_gt: np.ndarray, t_g
     if name == "mssd":
         return float(toolkit.pose_error.mssd(r, t, r_gt, t_gt, pts, syms))
     return float(toolkit.pose_error.mspd(r, t, r_gt, t_gt, np.asarray(camera), pts, syms))
-
-
-def reference_recalls(rows: list, truths: dict, points: dict[int, np.ndarray], infos: dict[int, dict],
-                      thresholds: dict[str, list[float]], visib_gt_min: float = 0.1,
-                      step: float | None = None) -> dict[str, list[float]]:
-    """BOP19 recalls as eval_calc_errors and eval_calc_scores (localization, n_top = -1) make them:
-    each target's inst_count best estimates against every ground truth of its object in the image,
-    then the toolkit's own ``pose_matching.match_poses_scene`` and
-    ``score.calc_localization_scores``; with ``step``, the toolkit's errors too (its
-    ``pose_error`` over its sampled symmetries), else pimech's exact ones."""
-    targets: dict = {}
-    for (s, i), gts in truths.items():
-        for obj in {g[0] for g in gts}:
-            targets.setdefault((s, i), {})[obj] = sum(g[0] == obj for g in gts)
-    ests: dict = {}
-    for est_id, (s, i, o, score, r, t, _) in enumerate(rows):
-        ests.setdefault((s, i, o), []).append((est_id, score, r, t))
-    scenes = sorted({s for s, _ in targets})
-    out = {}
-    for name, ths in thresholds.items():
-        errs: dict[int, list[dict]] = {s: [] for s in scenes}
-        for (s, i), wanted in targets.items():
-            gts = truths[(s, i)]
-            for obj, count in wanted.items():
-                for est_id, score, r, t in sorted(ests.get((s, i, obj), []), key=lambda e: e[1], reverse=True)[:count]:
-                    errors = {gt_id: [_normalised(name, r, t, g_r, g_t, points[obj], infos[obj], step)]
-                              for gt_id, (g_obj, g_r, g_t, _) in enumerate(gts) if g_obj == obj}
-                    errs[s].append({"im_id": i, "obj_id": obj, "est_id": est_id, "score": score, "errors": errors,
-                                    "gt_visib_fracts": {gt_id: gts[gt_id][3] for gt_id in errors}})
-        recalls = []
-        for th in ths:
-            matches = []
-            for s in scenes:
-                images = sorted(i for ss, i in targets if ss == s)
-                scene_gt = {i: [{"obj_id": g[0]} for g in truths[(s, i)]] for i in images}
-                scene_gt_info = {i: [{"visib_fract": g[3]} for g in truths[(s, i)]] for i in images}
-                valid = {i: [g[0] in targets[(s, i)] and g[3] >= visib_gt_min for g in truths[(s, i)]] for i in images}
-                matches += toolkit.pose_matching.match_poses_scene(s, scene_gt, scene_gt_info, valid, errs[s], [th], -1)
-            objs = sorted({o for wanted in targets.values() for o in wanted})
-            recalls.append(toolkit.score.calc_localization_scores(scenes, objs, matches, -1, do_print=False)["recall"])
-        out[name] = recalls
-    return out
-
-
-def _normalised(name: str, r: np.ndarray, t: np.ndarray, r_gt: np.ndarray, t_gt: np.ndarray, pts: np.ndarray,
-                info: dict, step: float | None) -> float:
-    """One error as eval_calc_scores compares it: MSSD over the diameter, MSPD in pixels of a
-    640-pixel-wide image."""
-    if step is not None:
-        value = toolkit_error(name, r, t, r_gt, t_gt, pts, toolkit_symmetries(info, step), np.array(K))
-    elif name == "mssd":
-        value = float(mssd(r, t, r_gt, t_gt, pts, Symmetries.from_bop(info))[0])
-    else:
-        value = float(mspd(r, t, r_gt, t_gt, np.array(K), pts, Symmetries.from_bop(info))[0])
-    return value / info["diameter"] if name == "mssd" else value * 640.0 / WIDTH
