@@ -1,12 +1,13 @@
-"""``pimech bop eval``'s errors on many estimates (issue #34's targets: MSSD and MSPD of 50k
-estimates in <= 60 s, VSD in <= 20 ms an estimate at 640 x 480).
+"""``pimech bop eval``'s errors on many estimates (targets: MSSD and MSPD of 50k estimates in <= 20 s
+on 2 workers, VSD in <= 20 ms an estimate at 640 x 480, BOP24's run of 20k estimates in <= 20 s).
 
-    python -m benchmarks.bop_eval [--estimates 50000] [--lines mssd+mspd,vsd]
+    python -m benchmarks.bop_eval [--estimates 50000] [--lines mssd+mspd,vsd,bop24]
 
 A test split of the tests' three models (a box, a cylinder with its continuous symmetry, a
 generic polytope) with depth images, one estimate per ground truth made from it with noise;
 prints the time of :func:`pimech.evaluate` (errors, matching and recalls) per error, and its
-rate, in this process and on 2 local workers.
+rate, in this process and on 2 local workers; the line ``bop24`` times BOP 2024/2025's 6D
+detection (its three errors, matching and mAP) on the same estimates.
 (Run as a module from the repository root.)
 """
 
@@ -65,8 +66,8 @@ def compare_with_toolkit(rows: list, truths: dict) -> None:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--estimates", type=int, default=50_000)
-    parser.add_argument("--lines", default="vsd,mssd,mspd,mssd+mspd,vsd+mssd+mspd",
-                        help="the errors timed, a line each (errors of one line joined by +)")
+    parser.add_argument("--lines", default="vsd,mssd,mspd,mssd+mspd,vsd+mssd+mspd,bop24",
+                        help="the errors timed, a line each (errors of one line joined by +; bop24: BOP24's run)")
     parser.add_argument("--jobs", default="1,2", help="local worker counts, each timed (1: in this process)")
     args = parser.parse_args()
     images = max(1, round(args.estimates / 3.5))  # 3.5 ground truths per image on average, 10 per scene
@@ -86,9 +87,14 @@ def main() -> None:
             try:
                 for errors in lines:
                     start = time.perf_counter()
-                    (scores,) = evaluate(results, root, errors=errors, engine=engine)
-                    took = time.perf_counter() - start
-                    averages = ", ".join(f"AR_{e} {scores.recalls[e].mean():.3f}" for e in errors)
+                    if errors == ["bop24"]:
+                        (detection,) = evaluate(results, root, protocol="bop24", engine=engine)
+                        took = time.perf_counter() - start
+                        averages = f"bop24_mAP {detection.to_dict()['bop24_mAP']:.3f}"
+                    else:
+                        (scores,) = evaluate(results, root, protocol="bop19", errors=errors, engine=engine)
+                        took = time.perf_counter() - start
+                        averages = ", ".join(f"AR_{e} {scores.recalls[e].mean():.3f}" for e in errors)
                     print(f"{engine.name:<18} {'+'.join(errors):<14} {took:7.2f} s   {len(rows) / took:8.0f} "
                           f"estimates/s   {took / len(rows) * 1e3:6.2f} ms an estimate   {averages}", flush=True)
             finally:
