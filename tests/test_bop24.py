@@ -15,7 +15,7 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 from pimech.error_table import DETECTION_ERRORS, MAX_ESTIMATES_PER_IMAGE
-from pimech.errors import OptionError
+from pimech.errors import OptionError, PoseError
 from pimech.evaluation import evaluate
 from pimech.evaluation.detection import coco_ap
 from tests.support import toolkit
@@ -150,3 +150,14 @@ def test_the_command_line_scores_bop24_and_writes_its_errors_table(bop, tmp_path
     bad = subprocess.run([sys.executable, "-m", "pimech.cli", "bop", "eval", str(path), str(base / "tudl"),
                           "--protocol", "bop24", "--errors", "vsd"], capture_output=True, text=True, timeout=300)
     assert bad.returncode == 2 and bad.stderr.count("\n") == 1 and "bop24 scores its own errors" in bad.stderr
+
+
+def test_an_image_the_targets_name_and_the_dataset_lacks_is_named(bop, tmp_path):
+    base, _ = bop
+    copy = tmp_path / "tudl"
+    shutil.copytree(base / "tudl", copy)
+    targets = json.loads((copy / "test_targets_bop24.json").read_text())
+    (copy / "test_targets_bop24.json").write_text(json.dumps(targets + [{"scene_id": 1, "im_id": 99}]))
+    path = write_results(tmp_path / "m_tudl-test.csv", [(1, 0, 1, 1.0, np.eye(3), np.zeros(3), 0.5)])
+    with pytest.raises(PoseError, match="has no image 99, which the targets name"):
+        evaluate(path, copy)

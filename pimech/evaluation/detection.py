@@ -29,6 +29,7 @@ from numpy.typing import NDArray
 from ..datasets.collection import progress_bar
 from ..datasets.engine import Engine, LocalEngine
 from ..error_table import DETECTION_ERRORS, VISIB_GT_MIN
+from ..errors import PoseError
 from ..metrics import Symmetries
 from .dataset import EvalDataset
 from .results import Estimates
@@ -104,9 +105,12 @@ def _pairs(estimates: Estimates, rows: NDArray[np.int64], dataset: EvalDataset, 
     counts: dict[int, int] = {}
     scenes: dict[int, Any] = {}
     for scene, image in dataset.detection_images.tolist():
-        images = scenes.setdefault(scene, dataset.scene(scene))
+        if scene not in scenes:
+            scenes[scene] = dataset.scene(scene)  # its three files, read once
+        images = scenes[scene]
         if image not in images:
-            continue  # an image without ground truths (the toolkit's get_im_targets: nothing to score)
+            raise PoseError(f"{dataset.split_dir / f'{scene:06d}' / 'scene_gt.json'}",
+                            f"has no image {image}, which the targets name")
         truth = images[image]
         seen = truth.visib_fract >= visib_gt_min
         for g, obj in enumerate(truth.obj_id.tolist()):
