@@ -220,3 +220,14 @@ def test_each_family_names_its_standard_group(name):
     (D30 and I have 60 elements; D30 was named I once)."""
     discrete, axes = standard_group(name)
     assert len(discrete) == group_order(name) and name_of(discrete, axes) == name
+
+
+@pytest.mark.parametrize("name", ["C2", "C5", "C7", "D2", "D3", "D6", "D30", "T", "O", "I"])
+def test_each_standard_group_is_scipys_own(name):
+    """scipy's ``Rotation.create_group`` (main axis z) as the oracle: the same rotations, every
+    one (pimech closes T, O and I from two generators of its own)."""
+    ours = np.array(standard_group(name)[0])
+    theirs = Rotation.create_group(name, axis="Z").as_matrix()
+    apart = np.abs(ours[:, None] - theirs[None]).max(axis=(2, 3))
+    assert len(ours) == len(theirs)
+    assert (apart.min(axis=1) < 1e-9).all() and (apart.min(axis=0) < 1e-9).all()
