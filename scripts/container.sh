@@ -1,20 +1,21 @@
 #!/usr/bin/env bash
 # Build, run and test pimech's container image with Docker or Podman.
 #
-#   scripts/container.sh build [--base IMAGE] [--ca-bundle FILE | --no-ca-bundle] [--tag TAG]
+#   scripts/container.sh build [--base IMAGE] [--mirror URL] [--ca-bundle FILE | --no-ca-bundle] [--tag TAG]
 #   scripts/container.sh run   [--port PORT] [--cache URL] [--tag TAG]
 #   scripts/container.sh test  [--no-build] [--tag TAG]
 #
 # The engine: Docker when its daemon answers, else Podman (PIMECH_ENGINE=docker|podman
 # to choose). Where the default base image cannot be pulled (no registry), a Debian
-# bookworm base is made locally with debootstrap from the Debian mirror
-# (PIMECH_DEBIAN_MIRROR). Builds and runs use the host's network.
+# bookworm base is made locally with debootstrap from a Debian archive: --mirror URL,
+# else PIMECH_DEBIAN_MIRROR, else the one this machine's apt uses. Builds and runs use
+# the host's network.
 set -euo pipefail
 cd "$(dirname "${BASH_SOURCE[0]}")/.."
 
 DEFAULT_BASE="python:3.11-slim-bookworm"
 LOCAL_BASE="localhost/debian:bookworm-minbase"
-MIRROR="${PIMECH_DEBIAN_MIRROR:-http://deb.debian.org/debian}"
+MIRROR="${PIMECH_DEBIAN_MIRROR:-}"
 HOST_CA=/etc/ssl/certs/ca-certificates.crt
 CA_IN_BUILD=/run/secrets/pip_cert
 tag="localhost/pimech:latest"
@@ -43,6 +44,16 @@ fi
 
 have_image() { "${ce[@]}" image inspect "$1" >/dev/null 2>&1; }
 
+# The Debian archive this machine's apt uses: the first URI of its deb822 sources, else of
+# its one-line ones, that is not the security archive (empty where it has none).
+apt_mirror() {
+    {
+        sed -n 's/^URIs:[[:space:]]*//p' /etc/apt/sources.list.d/*.sources 2>/dev/null || true
+        sed -E -n 's/^deb[[:space:]]+(\[[^]]*\][[:space:]]+)?([^[:space:]]+).*/\2/p' \
+            /etc/apt/sources.list /etc/apt/sources.list.d/*.list 2>/dev/null || true
+    } | tr ' ' '\n' | grep -E '^(https?|file)://' | grep -v -- '-security' | head -n1 || true
+}
+
 # The base: the one asked for if it is here or can be pulled; for the default
 # base, else a local Debian made with debootstrap.
 resolve_base() {
@@ -53,6 +64,8 @@ resolve_base() {
     [ "$base" = "$DEFAULT_BASE" ] || die "cannot pull the base image $base"
     if ! have_image "$LOCAL_BASE"; then
         command -v debootstrap >/dev/null 2>&1 || die "$base cannot be pulled and debootstrap is not installed"
+        [ -n "$MIRROR" ] || MIRROR="$(apt_mirror)"
+        [ -n "$MIRROR" ] || die "$base cannot be pulled and no Debian archive is known: give --mirror URL"
         say "$base cannot be pulled; making $LOCAL_BASE with debootstrap from $MIRROR"
         local rootfs
         rootfs="$(mktemp -d)"
@@ -88,6 +101,7 @@ cmd_build() {
     while [ $# -gt 0 ]; do
         case "$1" in
             --base) base="${2:?--base needs an image}"; shift 2 ;;
+            --mirror) MIRROR="${2:?--mirror needs a URL}"; shift 2 ;;
             --ca-bundle) ca="${2:?--ca-bundle needs a file}"; shift 2 ;;
             --no-ca-bundle) ca=""; shift ;;
             --tag) tag="${2:?--tag needs a name}"; shift 2 ;;
