@@ -10,10 +10,12 @@ import sys
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 ROOT = Path(__file__).resolve().parents[2].parent / "shared" / "reference" / "bop_toolkit"
-if not (ROOT / "bop_toolkit_lib").is_dir():
-    raise ImportError(f"the BOP toolkit is not at {ROOT}: the scoring tests compare with it")
+if not (ROOT / "bop_toolkit_lib").is_dir():  # a checkout without CI's shared folder beside it
+    pytest.skip(f"the BOP toolkit, which the scoring tests compare with, is not at {ROOT}",
+                allow_module_level=True)
 sys.path.insert(0, str(ROOT))
 
 from bop_toolkit_lib import misc, pose_error, pose_matching, score  # noqa: E402
