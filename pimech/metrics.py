@@ -10,8 +10,10 @@ images is largest), continuous and piecewise smooth, so its minimum is bracketed
 on a 5° grid and located by a vectorised golden-section search to 1e-10 rad
 (MSPD's the same way, its points turned by Rodrigues' formula once and
 projected once). Both search over tens of points, the most erring ones, and check
-every point at the angle found (cutting planes, exact: see :func:`_min_over_angle`; a basin
-narrower than the grid can be missed, docs/conventions.md §7);
+every point at the angle found (cutting planes, exact: see :func:`_min_over_angle`); the
+minimum is certified by bounds per interval (each point's exact range over a cell: a
+sinusoid's trough, or for MSPD its coordinates' ranges divided by depth), cells that may hold
+a lower basin halved and searched (:func:`_certified`), docs/conventions.md §7;
 the symmetry-aware rotation error has a closed form (``θ* = atan2(B, A)``,
 as in :mod:`pimech.canonical`).
 
@@ -171,17 +173,25 @@ class _AngleErrors:
 
     terms: tuple[NDArray[np.float64], ...]
     formula: Callable[..., NDArray[np.float64]]
+    #: ``lower(lo, hi, *terms)``: (N, n) lower bounds of the squared errors over [lo, hi] (N, 1).
+    lower: Callable[..., NDArray[np.float64]]
 
     def __call__(self, theta: NDArray[np.float64]) -> NDArray[np.float64]:
         """(N, n) squared errors at the angles ``theta`` (N,)."""
         return self.formula(np.cos(theta)[:, None], np.sin(theta)[:, None], *self.terms)
 
+    def bound(self, lo: NDArray[np.float64], hi: NDArray[np.float64]) -> NDArray[np.float64]:
+        """(N,) a lower bound of the largest error over [lo, hi] (N,): the largest of the points'
+        lower bounds (the largest error is at least each point's)."""
+        return self.lower(lo[:, None], hi[:, None], *self.terms).max(axis=1)
+
     def rows(self, rows: NDArray[np.intp] | NDArray[np.bool_]) -> _AngleErrors:
-        return _AngleErrors(tuple(t[rows] for t in self.terms), self.formula)
+        return _AngleErrors(tuple(t[rows] for t in self.terms), self.formula, self.lower)
 
     def points(self, points: NDArray[np.intp]) -> _AngleErrors:
         """The errors of ``points`` (N, k): for each pose, its own k points."""
-        return _AngleErrors(tuple(np.take_along_axis(t, points, axis=1) for t in self.terms), self.formula)
+        return _AngleErrors(tuple(np.take_along_axis(t, points, axis=1) for t in self.terms), self.formula,
+                            self.lower)
 
 
 #: The angles that bracket a minimum (radians).
@@ -227,6 +237,58 @@ def _least_largest(errors: _AngleErrors, values: NDArray[np.float64]) -> tuple[N
     return theta, best
 
 
+#: The certificate's cells: a turn cut in 12 (30°, each bounded at once); a cell whose lower
+#: bound is below the best value found is halved this many times (to 0.06°), each half kept
+#: while its bound still is; golden section then searches every cell left.
+_CELLS = np.radians(np.arange(0.0, 360.0, 30.0))
+_SPLITS = 9
+
+
+def _cells_below(errors: _AngleErrors, ceiling: NDArray[np.float64]) -> tuple[NDArray[np.intp], NDArray[np.float64]]:
+    """Every (pose, cell of :data:`_CELLS`) whose lower bound (:meth:`_AngleErrors.bound`: each
+    point's exact range over it) is below the pose's ``ceiling``: the pose and the cell's start."""
+    n = len(ceiling)
+    width = _CELLS[1] - _CELLS[0]
+    below = [np.flatnonzero(errors.bound(np.full(n, c), np.full(n, c + width)) < ceiling) for c in _CELLS]
+    return (np.concatenate(below).astype(np.intp),
+            np.concatenate([np.full(len(rows), c) for c, rows in zip(_CELLS, below, strict=True)]))
+
+
+def _certified(errors: _AngleErrors, theta: NDArray[np.float64], best: NDArray[np.float64],
+               cap: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Per pose, the angle and value found made sure of: a cell of the bracketing grid whose
+    lower bound is below the best value (and below ``cap``, the best of the other symmetries:
+    past it nothing counts) may hold a lower minimum, a basin narrower than the grid; such cells
+    are halved and bounded again, their midpoints tried, and golden section searches those
+    left, so no basin is missed beyond the last cells' bound."""
+    slack = 1e-9 * np.abs(best) + 1e-12  # the bound and the value agree to rounding at the minimum
+    pose, lo = _cells_below(errors, np.minimum(best, cap) - slack)
+    hi = lo + (_CELLS[1] - _CELLS[0])
+    for _ in range(_SPLITS):
+        if not len(pose):
+            return theta, best
+        mid = (lo + hi) / 2
+        theta, best = _lowest(pose, mid, errors.rows(pose)(mid).max(axis=1), theta, best)
+        pose, lo, hi = np.repeat(pose, 2), np.stack([lo, mid], axis=1).ravel(), np.stack([mid, hi], axis=1).ravel()
+        keep = errors.rows(pose).bound(lo, hi) < np.minimum(best, cap)[pose] - slack[pose]
+        pose, lo, hi = pose[keep], lo[keep], hi[keep]
+    if len(pose):
+        at, value = _golden(errors.rows(pose), lo, hi)
+        theta, best = _lowest(pose, at, value, theta, best)
+    return theta, best
+
+
+def _lowest(pose: NDArray[np.intp], at: NDArray[np.float64], value: NDArray[np.float64], theta: NDArray[np.float64],
+            best: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """``theta`` and ``best`` where a candidate (``pose``, angle ``at``, ``value``) is lower."""
+    theta, best = theta.copy(), best.copy()
+    order = np.lexsort((value, pose))
+    first = order[np.r_[True, pose[order][1:] != pose[order][:-1]]]  # each pose's least candidate
+    better = value[first] < best[pose[first]]
+    theta[pose[first][better]], best[pose[first][better]] = at[first][better], value[first][better]
+    return theta, best
+
+
 def _extremes(pts: NDArray[np.float64]) -> NDArray[np.intp]:
     """The points farthest along the 26 directions of a cube's faces, edges and corners: where
     the largest error of a pose usually lies, the cutting planes' first subset."""
@@ -238,33 +300,48 @@ def _extremes(pts: NDArray[np.float64]) -> NDArray[np.intp]:
 _ADDED = 4
 
 
-def _min_over_angle(errors: _AngleErrors, first: NDArray[np.intp]) -> NDArray[np.float64]:
-    """Per pose, ``min_θ max_x`` of the squared errors, by cutting planes: minimised over a
-    subset of the points (``first``), then checked over all of them at the angle found. Where a
-    point outside the subset errs more there, the most erring join that pose's subset and the
-    pose is solved again; where none does, the subset's minimum (a lower bound) is attained, so
-    it is the minimum over all points. The largest error sits at a few points, so the search
-    runs on tens of points instead of all of them; the grid's values only grow by the points
-    added."""
+def _min_over_angle(errors: _AngleErrors, first: NDArray[np.intp], cap: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Per pose, ``min_θ max_x`` of the squared errors where it is below ``cap`` (else ``inf``),
+    by cutting planes: minimised over a subset of the points (``first``), then checked over all
+    of them at the angle found. Where a point outside the subset errs more there, the most
+    erring join that pose's subset and the pose is solved again; where none does, the subset's
+    minimum (a lower bound), certified by :func:`_certified`, is attained, so it is the minimum
+    over all points. The largest error sits at a few points, so the search runs on tens of
+    points instead of all of them; the grid's values only grow by the points added. A pose
+    whose bound over the subset is nowhere below ``cap`` is not searched."""
     n, count = errors.terms[0].shape
+    best = np.full(n, np.inf)
     if count <= 2 * len(first):
-        return _least_largest(errors, _grid(errors))[1]
-    best = np.empty(n)
-    rows = np.arange(n)
+        theta, value = _least_largest(errors, _grid(errors))
+        return _certified(errors, theta, value, cap)[1]
     points = np.broadcast_to(first, (n, len(first)))
-    part, added, values = errors, points, np.full((n, len(_GRID)), -np.inf)
+    # the poses this symmetry may improve: a bound below the others' best somewhere
+    rows = np.arange(n) if np.isinf(cap).all() else np.unique(_cells_below(errors.points(points), cap)[0])
+    part, points = errors.rows(rows), points[rows]
+    added, values = points, np.full((len(rows), len(_GRID)), -np.inf)
     for _ in range(thresholds.cutting_rounds):
-        values = np.maximum(values, _grid(part.points(added)))
-        theta, value = _least_largest(part.points(points), values)
-        full = part(theta)
-        worst = np.argpartition(full, -_ADDED, axis=1)[:, -_ADDED:]
-        open_ = full.max(axis=1) > value
-        best[rows[~open_]] = value[~open_]
-        if not open_.any():
+        if not len(rows):
             return best
+        values = np.maximum(values, _grid(part.points(added)))
+        subset = part.points(points)
+        theta, value = _least_largest(subset, values)
+        full = part(theta)
+        open_ = full.max(axis=1) > value
+        closing = np.flatnonzero(~open_)
+        if len(closing):  # made sure of over the subset; a lower basin found there is checked over all
+            sure_theta, sure = _certified(subset.rows(closing), theta[closing], value[closing], cap[rows[closing]])
+            lower = sure < value[closing]
+            theta[closing[lower]] = sure_theta[lower]
+            full[closing[lower]] = part.rows(closing[lower])(sure_theta[lower])
+            value[closing] = sure
+            open_ = full.max(axis=1) > value
+        best[rows[~open_]] = value[~open_]
+        worst = np.argpartition(full, -_ADDED, axis=1)[:, -_ADDED:]
         rows, added, values, part = rows[open_], worst[open_], values[open_], part.rows(open_)
         points = np.concatenate([points[open_], added], axis=1)
-    best[rows] = _least_largest(part, _grid(part))[1]  # past the rounds: over every point
+    if len(rows):  # past the rounds: over every point
+        theta, value = _least_largest(part, _grid(part))
+        best[rows] = _certified(part, theta, value, cap[rows])[1]
     return best
 
 
@@ -284,6 +361,43 @@ def _sinusoids(cos: NDArray[np.float64], sin: NDArray[np.float64], a: NDArray[np
                c: NDArray[np.float64]) -> NDArray[np.float64]:
     """MSSD's squared distances at a turn: ``a + b cos θ + c sin θ`` per point."""
     return a + b * cos + c * sin
+
+
+def _sinusoid_range(lo: NDArray[np.float64], hi: NDArray[np.float64], a: NDArray[np.float64], b: NDArray[np.float64],
+                    c: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """The least and largest of ``a + b cos θ + c sin θ`` over [lo, hi] (shorter than half a
+    turn): at an end, or ``a ∓ √(b² + c²)`` where the slope changes sign inside (a trough where
+    it rises at ``hi`` after falling at ``lo``, a crest the other way)."""
+    cos_lo, sin_lo, cos_hi, sin_hi = np.cos(lo), np.sin(lo), np.cos(hi), np.sin(hi)
+    at_lo, at_hi = a + b * cos_lo + c * sin_lo, a + b * cos_hi + c * sin_hi
+    slope_lo, slope_hi = c * cos_lo - b * sin_lo, c * cos_hi - b * sin_hi
+    amplitude = np.hypot(b, c)
+    least = np.where((slope_lo < 0) & (slope_hi > 0), a - amplitude, np.minimum(at_lo, at_hi))
+    largest = np.where((slope_lo > 0) & (slope_hi < 0), a + amplitude, np.maximum(at_lo, at_hi))
+    return least, largest
+
+
+def _sinusoids_lower(lo: NDArray[np.float64], hi: NDArray[np.float64], a: NDArray[np.float64],
+                     b: NDArray[np.float64], c: NDArray[np.float64]) -> NDArray[np.float64]:
+    """MSSD's squared distances over [lo, hi]: each sinusoid's least value there."""
+    return _sinusoid_range(lo, hi, a, b, c)[0]
+
+
+def _pixel_offsets_lower(lo: NDArray[np.float64], hi: NDArray[np.float64], u: NDArray[np.float64],
+                         v: NDArray[np.float64], *lift: NDArray[np.float64]) -> NDArray[np.float64]:
+    """MSPD's squared pixel offsets over [lo, hi]: the projected lift's coordinates are sinusoids,
+    so each has a range there; the pixel's range follows by dividing by depth (0 where the depth
+    may reach the camera plane: no bound), and the offset's least square from it."""
+    x, y, z = (_sinusoid_range(lo, hi, lift[i], lift[3 + i], lift[6 + i]) for i in range(3))
+    ahead = z[0] > 0
+    depth = (np.where(ahead, z[0], 1.0), np.where(ahead, z[1], 1.0))
+    total = np.zeros(np.broadcast(u, lo).shape)
+    for seen, (least, largest) in ((u, x), (v, y)):
+        low = np.minimum(least / depth[0], least / depth[1])
+        high = np.maximum(largest / depth[0], largest / depth[1])
+        gap = np.maximum(np.maximum(low - seen, seen - high), 0.0)
+        total = total + gap * gap
+    return np.where(ahead, total, 0.0)
 
 
 def _pixel_offsets(cos: NDArray[np.float64], sin: NDArray[np.float64], u: NDArray[np.float64], v: NDArray[np.float64],
@@ -310,7 +424,7 @@ def _symmetric_min(points_error: Callable[[NDArray[np.float64]], NDArray[np.floa
             best = np.minimum(best, points_error(_transform(g @ d[:3, :3], g @ d[:3, 3] + tg, pts)))
             continue
         axis, offset = symmetries.continuous[0]
-        squared = _min_over_angle(angle_errors(*_lift(g, tg, d, axis, offset, pts)), first)
+        squared = _min_over_angle(angle_errors(*_lift(g, tg, d, axis, offset, pts)), first, best * best)
         best = np.minimum(best, np.sqrt(np.maximum(squared, 0.0)))
     return best
 
@@ -370,7 +484,8 @@ def _mssd_rows(e: NDArray[np.float64], te_: NDArray[np.float64], g: NDArray[np.f
     def angle_errors(base: NDArray[np.float64], q: NDArray[np.float64], w: NDArray[np.float64]) -> _AngleErrors:
         delta = base - est
         a = (delta * delta).sum(axis=2) + (q * q).sum(axis=2)
-        return _AngleErrors((a, 2 * (delta * q).sum(axis=2), 2 * (delta * w).sum(axis=2)), _sinusoids)
+        return _AngleErrors((a, 2 * (delta * q).sum(axis=2), 2 * (delta * w).sum(axis=2)), _sinusoids,
+                            _sinusoids_lower)
 
     return _symmetric_min(points_error, angle_errors, g, tg, p, sym)
 
@@ -407,7 +522,7 @@ def _mspd_rows(e: NDArray[np.float64], te_: NDArray[np.float64], g: NDArray[np.f
         # K is linear: the lift is projected once, each angle only mixes and divides, on one
         # contiguous (N, n) array per coordinate.
         projected = [np.ascontiguousarray(c) for x in (base, q, w) for c in np.moveaxis(x @ kt, 2, 0)]
-        return _AngleErrors((u, v, *projected), _pixel_offsets)
+        return _AngleErrors((u, v, *projected), _pixel_offsets, _pixel_offsets_lower)
 
     return _symmetric_min(points_error, angle_errors, g, tg, p, sym)
 

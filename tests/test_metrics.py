@@ -201,3 +201,42 @@ def test_batches_of_poses_give_the_errors_of_one_batch(monkeypatch):
     for one, many in zip(whole, batched, strict=True):
         np.testing.assert_array_equal(many, one)
     assert not np.allclose(whole[1], whole[2])  # the cameras differ per pose, and count
+
+
+def test_the_least_largest_over_the_angle_misses_no_basin():
+    # Envelopes of six steep sinusoids (a point's squared distance about an axis) have basins
+    # narrower than the 5° bracket: each value must be at most the envelope's least over 20001
+    # angles (an upper bound of its minimum), and at least that less its slope over half a step.
+    rng = np.random.default_rng(1)
+    n, points = 3000, 6
+    a, b, c = rng.uniform(10, 12, (n, points)), rng.normal(0, 3, (n, points)), rng.normal(0, 3, (n, points))
+    errors = metrics._AngleErrors((a, b, c), metrics._sinusoids, metrics._sinusoids_lower)
+    got = metrics._min_over_angle(errors, np.arange(2), np.full(n, np.inf))  # cutting planes from two points
+    theta = np.linspace(0, 2 * np.pi, 20001)
+    sampled = np.full(n, np.inf)
+    for s in range(0, len(theta), 2000):
+        t = theta[s:s + 2000]
+        sampled = np.minimum(sampled, (a[..., None] + b[..., None] * np.cos(t) + c[..., None] * np.sin(t))
+                             .max(axis=1).min(axis=1))
+    assert (got <= sampled + 1e-9).all()
+    assert (got >= sampled - np.hypot(b, c).max(axis=1) * np.pi / 20000 - 1e-9).all()
+
+
+@pytest.mark.parametrize("kind", ["mssd", "mspd"])
+def test_the_bounds_over_an_interval_are_below_every_value_in_it(kind):
+    rng = np.random.default_rng(3 if kind == "mssd" else 4)
+    n, points = 400, 8
+    if kind == "mssd":
+        terms = (rng.uniform(10, 12, (n, points)), rng.normal(0, 3, (n, points)), rng.normal(0, 3, (n, points)))
+        formula, lower = metrics._sinusoids, metrics._sinusoids_lower
+    else:  # pixels (u, v) and a lift whose depth stays ahead of the camera or, for some, reaches it
+        base = rng.normal(0, 50, (9, n, points))
+        base[2] += rng.choice([700.0, 40.0], size=(n, 1))
+        terms = (rng.normal(0, 0.3, (n, points)), rng.normal(0, 0.3, (n, points)), *base)
+        formula, lower = metrics._pixel_offsets, metrics._pixel_offsets_lower
+    errors = metrics._AngleErrors(terms, formula, lower)
+    lo = rng.uniform(0, 2 * np.pi, n)
+    hi = lo + rng.uniform(0, np.radians(30), n)
+    bound = errors.bound(lo, hi)
+    for f in np.linspace(0, 1, 41):
+        assert (bound <= errors(lo + f * (hi - lo)).max(axis=1) + 1e-9).all()
