@@ -12,8 +12,8 @@ on a 5° grid and located by a vectorised golden-section search to 1e-10 rad
 projected once). Both search over tens of points, the most erring ones, and check
 every point at the angle found (cutting planes, exact: see :func:`_min_over_angle`); the
 minimum is certified by bounds per interval (each point's exact range over a cell: a
-sinusoid's trough, or for MSPD its coordinates' ranges divided by depth), cells that may hold
-a lower basin halved and searched (:func:`_certified`), docs/conventions.md §7;
+sinusoid's trough), cells that may hold a lower basin halved and searched
+(:func:`_certified`); MSPD's is not certified yet, docs/conventions.md §7;
 the symmetry-aware rotation error has a closed form (``θ* = atan2(B, A)``,
 as in :mod:`pimech.canonical`).
 
@@ -173,8 +173,9 @@ class _AngleErrors:
 
     terms: tuple[NDArray[np.float64], ...]
     formula: Callable[..., NDArray[np.float64]]
-    #: ``lower(lo, hi, *terms)``: (N, n) lower bounds of the squared errors over [lo, hi] (N, 1).
-    lower: Callable[..., NDArray[np.float64]]
+    #: ``lower(lo, hi, *terms)``: (N, n) lower bounds of the squared errors over [lo, hi] (N, 1);
+    #: ``None``: none known, the minimum found is not certified.
+    lower: Callable[..., NDArray[np.float64]] | None = None
 
     def __call__(self, theta: NDArray[np.float64]) -> NDArray[np.float64]:
         """(N, n) squared errors at the angles ``theta`` (N,)."""
@@ -183,6 +184,7 @@ class _AngleErrors:
     def bound(self, lo: NDArray[np.float64], hi: NDArray[np.float64]) -> NDArray[np.float64]:
         """(N,) a lower bound of the largest error over [lo, hi] (N,): the largest of the points'
         lower bounds (the largest error is at least each point's)."""
+        assert self.lower is not None
         return self.lower(lo[:, None], hi[:, None], *self.terms).max(axis=1)
 
     def rows(self, rows: NDArray[np.intp] | NDArray[np.bool_]) -> _AngleErrors:
@@ -239,7 +241,8 @@ def _least_largest(errors: _AngleErrors, values: NDArray[np.float64]) -> tuple[N
 
 #: The certificate's cells: a turn cut in 12 (30°, each bounded at once); a cell whose lower
 #: bound is below the best value found is halved this many times (to 0.06°), each half kept
-#: while its bound still is; golden section then searches every cell left.
+#: while its bound still is; golden section then searches every cell left but the one that
+#: holds the basin already searched.
 _CELLS = np.radians(np.arange(0.0, 360.0, 30.0))
 _SPLITS = 9
 
@@ -261,7 +264,10 @@ def _certified(errors: _AngleErrors, theta: NDArray[np.float64], best: NDArray[n
     past it nothing counts) may hold a lower minimum, a basin narrower than the grid; such cells
     are halved and bounded again, their midpoints tried, and golden section searches those
     left, so no basin is missed beyond the last cells' bound."""
+    if errors.lower is None:
+        return theta, best
     slack = 1e-9 * np.abs(best) + 1e-12  # the bound and the value agree to rounding at the minimum
+    searched = theta % (2 * np.pi)  # the basin already located (to 1e-10 rad)
     pose, lo = _cells_below(errors, np.minimum(best, cap) - slack)
     hi = lo + (_CELLS[1] - _CELLS[0])
     for _ in range(_SPLITS):
@@ -272,6 +278,8 @@ def _certified(errors: _AngleErrors, theta: NDArray[np.float64], best: NDArray[n
         pose, lo, hi = np.repeat(pose, 2), np.stack([lo, mid], axis=1).ravel(), np.stack([mid, hi], axis=1).ravel()
         keep = errors.rows(pose).bound(lo, hi) < np.minimum(best, cap)[pose] - slack[pose]
         pose, lo, hi = pose[keep], lo[keep], hi[keep]
+    # The cells left but the one that holds the basin searched before (its least is known).
+    pose, lo, hi = (x[(searched[pose] < lo) | (searched[pose] > hi)] for x in (pose, lo, hi))
     if len(pose):
         at, value = _golden(errors.rows(pose), lo, hi)
         theta, best = _lowest(pose, at, value, theta, best)
@@ -316,7 +324,8 @@ def _min_over_angle(errors: _AngleErrors, first: NDArray[np.intp], cap: NDArray[
         return _certified(errors, theta, value, cap)[1]
     points = np.broadcast_to(first, (n, len(first)))
     # the poses this symmetry may improve: a bound below the others' best somewhere
-    rows = np.arange(n) if np.isinf(cap).all() else np.unique(_cells_below(errors.points(points), cap)[0])
+    rows = (np.arange(n) if errors.lower is None or np.isinf(cap).all()
+            else np.unique(_cells_below(errors.points(points), cap)[0]))
     part, points = errors.rows(rows), points[rows]
     added, values = points, np.full((len(rows), len(_GRID)), -np.inf)
     for _ in range(thresholds.cutting_rounds):
@@ -363,41 +372,15 @@ def _sinusoids(cos: NDArray[np.float64], sin: NDArray[np.float64], a: NDArray[np
     return a + b * cos + c * sin
 
 
-def _sinusoid_range(lo: NDArray[np.float64], hi: NDArray[np.float64], a: NDArray[np.float64], b: NDArray[np.float64],
-                    c: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-    """The least and largest of ``a + b cos θ + c sin θ`` over [lo, hi] (shorter than half a
-    turn): at an end, or ``a ∓ √(b² + c²)`` where the slope changes sign inside (a trough where
-    it rises at ``hi`` after falling at ``lo``, a crest the other way)."""
-    cos_lo, sin_lo, cos_hi, sin_hi = np.cos(lo), np.sin(lo), np.cos(hi), np.sin(hi)
-    at_lo, at_hi = a + b * cos_lo + c * sin_lo, a + b * cos_hi + c * sin_hi
-    slope_lo, slope_hi = c * cos_lo - b * sin_lo, c * cos_hi - b * sin_hi
-    amplitude = np.hypot(b, c)
-    least = np.where((slope_lo < 0) & (slope_hi > 0), a - amplitude, np.minimum(at_lo, at_hi))
-    largest = np.where((slope_lo > 0) & (slope_hi < 0), a + amplitude, np.maximum(at_lo, at_hi))
-    return least, largest
-
-
 def _sinusoids_lower(lo: NDArray[np.float64], hi: NDArray[np.float64], a: NDArray[np.float64],
                      b: NDArray[np.float64], c: NDArray[np.float64]) -> NDArray[np.float64]:
-    """MSSD's squared distances over [lo, hi]: each sinusoid's least value there."""
-    return _sinusoid_range(lo, hi, a, b, c)[0]
-
-
-def _pixel_offsets_lower(lo: NDArray[np.float64], hi: NDArray[np.float64], u: NDArray[np.float64],
-                         v: NDArray[np.float64], *lift: NDArray[np.float64]) -> NDArray[np.float64]:
-    """MSPD's squared pixel offsets over [lo, hi]: the projected lift's coordinates are sinusoids,
-    so each has a range there; the pixel's range follows by dividing by depth (0 where the depth
-    may reach the camera plane: no bound), and the offset's least square from it."""
-    x, y, z = (_sinusoid_range(lo, hi, lift[i], lift[3 + i], lift[6 + i]) for i in range(3))
-    ahead = z[0] > 0
-    depth = (np.where(ahead, z[0], 1.0), np.where(ahead, z[1], 1.0))
-    total = np.zeros(np.broadcast(u, lo).shape)
-    for seen, (least, largest) in ((u, x), (v, y)):
-        low = np.minimum(least / depth[0], least / depth[1])
-        high = np.maximum(largest / depth[0], largest / depth[1])
-        gap = np.maximum(np.maximum(low - seen, seen - high), 0.0)
-        total = total + gap * gap
-    return np.where(ahead, total, 0.0)
+    """MSSD's squared distances over [lo, hi] (shorter than half a turn): each sinusoid's least
+    there, at an end or, where its slope rises at ``hi`` after falling at ``lo``, its trough
+    ``a − √(b² + c²)``."""
+    cos_lo, sin_lo, cos_hi, sin_hi = np.cos(lo), np.sin(lo), np.cos(hi), np.sin(hi)
+    ends = np.minimum(a + b * cos_lo + c * sin_lo, a + b * cos_hi + c * sin_hi)
+    trough = (c * cos_lo - b * sin_lo < 0) & (c * cos_hi - b * sin_hi > 0)
+    return np.where(trough, a - np.hypot(b, c), ends)
 
 
 def _pixel_offsets(cos: NDArray[np.float64], sin: NDArray[np.float64], u: NDArray[np.float64], v: NDArray[np.float64],
@@ -522,7 +505,9 @@ def _mspd_rows(e: NDArray[np.float64], te_: NDArray[np.float64], g: NDArray[np.f
         # K is linear: the lift is projected once, each angle only mixes and divides, on one
         # contiguous (N, n) array per coordinate.
         projected = [np.ascontiguousarray(c) for x in (base, q, w) for c in np.moveaxis(x @ kt, 2, 0)]
-        return _AngleErrors((u, v, *projected), _pixel_offsets, _pixel_offsets_lower)
+        # No bound certifies MSPD's minimum yet: its coordinates' ranges divided by depth were
+        # too loose to close cells cheaply (2.2x its time on the eval benchmark).
+        return _AngleErrors((u, v, *projected), _pixel_offsets)
 
     return _symmetric_min(points_error, angle_errors, g, tg, p, sym)
 

@@ -222,19 +222,11 @@ def test_the_least_largest_over_the_angle_misses_no_basin():
     assert (got >= sampled - np.hypot(b, c).max(axis=1) * np.pi / 20000 - 1e-9).all()
 
 
-@pytest.mark.parametrize("kind", ["mssd", "mspd"])
-def test_the_bounds_over_an_interval_are_below_every_value_in_it(kind):
-    rng = np.random.default_rng(3 if kind == "mssd" else 4)
+def test_the_bounds_over_an_interval_are_below_every_value_in_it():
+    rng = np.random.default_rng(3)
     n, points = 400, 8
-    if kind == "mssd":
-        terms = (rng.uniform(10, 12, (n, points)), rng.normal(0, 3, (n, points)), rng.normal(0, 3, (n, points)))
-        formula, lower = metrics._sinusoids, metrics._sinusoids_lower
-    else:  # pixels (u, v) and a lift whose depth stays ahead of the camera or, for some, reaches it
-        base = rng.normal(0, 50, (9, n, points))
-        base[2] += rng.choice([700.0, 40.0], size=(n, 1))
-        terms = (rng.normal(0, 0.3, (n, points)), rng.normal(0, 0.3, (n, points)), *base)
-        formula, lower = metrics._pixel_offsets, metrics._pixel_offsets_lower
-    errors = metrics._AngleErrors(terms, formula, lower)
+    terms = (rng.uniform(10, 12, (n, points)), rng.normal(0, 3, (n, points)), rng.normal(0, 3, (n, points)))
+    errors = metrics._AngleErrors(terms, metrics._sinusoids, metrics._sinusoids_lower)
     lo = rng.uniform(0, 2 * np.pi, n)
     hi = lo + rng.uniform(0, np.radians(30), n)
     bound = errors.bound(lo, hi)
