@@ -189,8 +189,8 @@ class EvalDataset:
                 rows[(int(t["scene_id"]), int(t["im_id"]))] = None
             except (TypeError, KeyError, ValueError):
                 raise PoseError(f"{path}: target {i}", "needs scene_id and im_id") from None
-        scenes = list(dict.fromkeys(s for s, _ in rows))  # the toolkit groups images by scene, in order
-        ordered = sorted(rows, key=lambda row: scenes.index(row[0]))
+        scenes = {s: k for k, s in enumerate(dict.fromkeys(s for s, _ in rows))}  # the toolkit groups
+        ordered = sorted(rows, key=lambda row: scenes[row[0]])  # images by scene, in order
         return np.array(ordered, dtype=np.int64).reshape(-1, 2)
 
     def _every_truth(self) -> NDArray[np.int64]:

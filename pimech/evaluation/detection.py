@@ -93,8 +93,9 @@ def capped(estimates: Estimates, cap: int) -> NDArray[np.int64]:
 
 def _pairs(estimates: Estimates, rows: NDArray[np.int64], dataset: EvalDataset, visib_gt_min: float
            ) -> tuple[Pairs, NDArray[np.bool_], dict[int, int]]:
-    """Every kept estimate against every ground truth of its object in its target image; which
-    pairs' ground truths are visible; the visible ground truths per object."""
+    """Every kept estimate against every ground truth of its object in its target image, image by
+    image in the targets' order, estimates in file order; which pairs' ground truths are
+    visible; the visible ground truths per object."""
     groups: dict[tuple[int, int, int], list[int]] = {}
     for row in rows.tolist():
         groups.setdefault((int(estimates.scene_id[row]), int(estimates.im_id[row]), int(estimates.obj_id[row])),
@@ -151,34 +152,29 @@ def coco_ap(recall: NDArray[np.float64], precision: NDArray[np.float64]) -> floa
 
 
 def _precisions(pairs: Pairs, visible: NDArray[np.bool_], matched: NDArray[np.bool_], estimates: Estimates,
-                counts: dict[int, int], image_rank: NDArray[np.int64]) -> dict[int, NDArray[np.float64]]:
+                counts: dict[int, int]) -> dict[int, NDArray[np.float64]]:
     """Per object with a visible ground truth: its AP at each threshold (a row of ``matched``)."""
-    rows, inverse = np.unique(pairs.estimate, return_inverse=True)
+    rows, first, inverse = np.unique(pairs.estimate, return_index=True, return_inverse=True)
     obj = estimates.obj_id[rows]
-    # the toolkit ranks by score, ties in the order it met them: image by image, then file order
-    rank = np.lexsort((rows, image_rank[_first_pair(inverse, len(rows))], -estimates.score[rows]))
+    # The toolkit ranks by score, ties in the order it meets them: image by image in the targets'
+    # order, then file order; the order of each estimate's first pair (:func:`_pairs` makes them so).
+    rank = np.lexsort((first, -estimates.score[rows]))
+    true = np.zeros((len(matched), len(rows)), dtype=bool)
+    ignored = np.zeros_like(true)
+    for k, m in enumerate(matched):
+        true[k, inverse[m & visible]] = True
+        ignored[k, inverse[m & ~visible]] = True
     out: dict[int, NDArray[np.float64]] = {}
     for o in sorted(k for k, n in counts.items() if n > 0):
         ranked = rank[obj[rank] == o]
         aps = np.empty(len(matched))
-        for k, m in enumerate(matched):
-            true = np.zeros(len(rows), dtype=bool)
-            ignored = np.zeros(len(rows), dtype=bool)
-            true[inverse[m & visible]] = True
-            ignored[inverse[m & ~visible]] = True
-            hits = true[ranked[~ignored[ranked]]]
+        for k in range(len(matched)):
+            hits = true[k, ranked[~ignored[k, ranked]]]
             tp = np.cumsum(hits)
             fp = np.cumsum(~hits)
             aps[k] = coco_ap(tp / counts[o], tp / np.maximum(tp + fp, 1))
         out[o] = aps
     return out
-
-
-def _first_pair(inverse: NDArray[np.int64], count: int) -> NDArray[np.int64]:
-    """For each of ``count`` unique values, the index of its first occurrence in ``inverse``."""
-    first = np.full(count, len(inverse), dtype=np.int64)
-    np.minimum.at(first, inverse, np.arange(len(inverse)))
-    return first
 
 
 def score_detection(estimates: Estimates, dataset: EvalDataset, symmetries: Callable[[int], Symmetries],
@@ -195,12 +191,9 @@ def score_detection(estimates: Estimates, dataset: EvalDataset, symmetries: Call
         if bar is not None:
             bar.close()
     _with_millimetres(pairs, estimates, dataset)
-    order = {(s, i): k for k, (s, i) in enumerate(dataset.detection_images.tolist())}
-    image_rank = np.array([order[(s, i)] for s, i in zip(pairs.scene_id.tolist(), pairs.im_id.tolist(), strict=True)],
-                          dtype=np.int64)
     precisions = {}
     for name, kind in DETECTION_ERRORS.items():
         matched = greedy_matches(pairs, pairs.errors[name][None, :], kind.thresholds, estimates)
-        precisions[name] = _precisions(pairs, visible, matched, estimates, counts, image_rank)
+        precisions[name] = _precisions(pairs, visible, matched, estimates, counts)
     return DetectionScores(estimates.name, precisions, sum(counts.values()), len(estimates),
                            len(np.unique(pairs.estimate)), time_per_image, pairs, visible)
