@@ -34,8 +34,8 @@ def analyze_geometry(geometry: Geometry, options: AnalysisOptions) -> Report:
     points, weights = evaluation_set(geometry, model)
     colour = None
     if opts.symmetry and opts.convention == "appearance" and geometry.appearance is not None:
-        assert geometry.faces is not None
-        colour = surface_colours(geometry.vertices, geometry.faces, geometry.face_areas, geometry.appearance)
+        areas = None if geometry.faces is None else geometry.face_areas
+        colour = surface_colours(geometry.vertices, geometry.faces, areas, geometry.appearance)
     selector = FrameSelector(points, weights, mass.centroid, colour=colour)
     frame = principal_frame(mass.tensor, mass.centroid, selector)
     size_points = geometry.vertices

@@ -298,10 +298,11 @@ class Appearance:
 
     Attributes
     ----------
-    kind : {"vertex_colors", "face_colors", "texture"}
-        Where the colour came from (``"texture"`` if any face has one).
-    corner_colours : (m, 3, 3) float32
-        Linear RGB at each face's corners (white where only a texture colours it).
+    kind : {"vertex_colors", "face_colors", "texture", "point_colors"}
+        Where the colour came from (``"texture"`` if any face has one; ``"point_colors"``: a point
+        cloud's, each point a primitive of one corner).
+    corner_colours : (m, 3, 3) or, for a point cloud, (n, 1, 3) float32
+        Linear RGB at each face's corners (white where only a texture colours it), or at each point.
     corner_uv : (m, 3, 2) float32 or None
         Texture coordinates at each face's corners.
     face_texture : (m,) int32 or None
@@ -412,15 +413,20 @@ def decision_spacing(areas: NDArray[np.float64]) -> float:
     return float(np.sqrt(areas.sum() / thresholds.fine_samples))
 
 
-def surface_colours(vertices: NDArray[np.float64], faces: NDArray[np.int64], areas: NDArray[np.float64],
-                    appearance: Appearance) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float32]]:
-    """Weighted colour points of a mesh: ``(points (3m, 3), weights (3m,), CIELAB (3m, 3))``.
+def surface_colours(vertices: NDArray[np.float64], faces: NDArray[np.int64] | None,
+                    areas: NDArray[np.float64] | None, appearance: Appearance
+                    ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float32]]:
+    """Weighted colour points of a coloured model: ``(points (k, 3), weights (k,), CIELAB (k, 3))``.
 
-    The edge midpoints of every face, a third of its area each (exact for
-    a quadratic field over the triangle), coloured at the decision scale:
-    they move rigidly with the mesh, so moments of the colour computed from
-    them are equivariant (:class:`pimech.frame.FrameSelector`).
+    For a mesh, the edge midpoints of every face, a third of its area each
+    (exact for a quadratic field over the triangle), coloured at the
+    decision scale; for a point cloud (``faces`` and ``areas`` ``None``),
+    its points with unit weights. They move rigidly with the model, so
+    moments of the colour computed from them are equivariant
+    (:class:`pimech.frame.FrameSelector`).
     """
+    if faces is None or areas is None:
+        return vertices, np.ones(vertices.shape[0]), linear_to_lab(appearance.corner_colours[:, 0])
     mid = np.array([[0.5, 0.5, 0.0], [0.0, 0.5, 0.5], [0.5, 0.0, 0.5]])
     m = faces.shape[0]
     face = np.repeat(np.arange(m), 3)
@@ -434,6 +440,22 @@ def from_vertex_colours(rgba: NDArray[np.integer], faces: NDArray[np.int64]) -> 
     """Per-vertex 8-bit colours ``(n, 3|4)`` as corner data of ``faces``."""
     linear = _LINEAR_OF_BYTE[np.clip(np.asarray(rgba)[:, :3], 0, 255).astype(np.uint8)]
     return Appearance("vertex_colors", np.ascontiguousarray(linear[faces]))
+
+
+def from_point_colours(rgba: NDArray[np.integer]) -> Appearance:
+    """A point cloud's 8-bit colours ``(n, 3|4)``: each point a primitive with one corner, so that its
+    colour is read as a face's is (``faces`` the point indices, ``bary`` ones ``(k, 1)``)."""
+    linear = _LINEAR_OF_BYTE[np.clip(np.asarray(rgba)[:, :3], 0, 255).astype(np.uint8)]
+    return Appearance("point_colors", np.ascontiguousarray(linear[:, None, :]))
+
+
+def point_colour_or_none(rgba: NDArray[np.integer] | None, count: int) -> Appearance | None:
+    """:func:`from_point_colours` for ``count`` points, or ``None`` where there are none of that many,
+    or all are one colour (a scanner's or an exporter's default carries no colour)."""
+    if rgba is None or len(rgba) != count or count == 0:
+        return None
+    appearance = from_point_colours(rgba)
+    return None if is_uniform(appearance) else appearance
 
 
 def from_face_colours(rgba: NDArray[np.integer]) -> Appearance:

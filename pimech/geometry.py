@@ -41,8 +41,9 @@ class Geometry:
     unreferenced_vertices : int
         Vertices no face used, removed during validation.
     appearance : Appearance or None
-        The colour on the faces (corner data, in the order of ``faces``),
-        where the model carries any (:mod:`pimech.appearance`).
+        The colour on the faces (corner data, in the order of ``faces``), or
+        of each point of a cloud, where the model carries any
+        (:mod:`pimech.appearance`).
     appearance_problem : str or None
         Why colour the file refers to could not be read (a missing texture).
     """
@@ -167,7 +168,8 @@ def make_geometry(
     source : str
         Name used in error messages.
     appearance : Appearance, optional
-        Colour as corner data of ``faces`` (it follows them through clean-up).
+        Colour as corner data of ``faces`` (it follows them through clean-up), or for a point
+        cloud one colour per point (:func:`pimech.appearance.from_point_colours`).
     appearance_problem : str, optional
         Why the colour the file refers to is missing.
 
@@ -181,11 +183,20 @@ def make_geometry(
         raise GeometryError(source, f"coordinates have shape {v.shape}, expected (n, 3)")
     if faces is None or np.size(faces) == 0:  # type: ignore[arg-type]
         _check_points(v, source)
-        return Geometry(np.ascontiguousarray(v), None, source, appearance_problem=appearance_problem)
-
+        if appearance is not None and appearance.faces != v.shape[0]:
+            raise GeometryError(source, f"has colour for {appearance.faces} points, not its {v.shape[0]}")
+        return Geometry(np.ascontiguousarray(v), None, source, appearance=appearance,
+                        appearance_problem=appearance_problem)
     f = _checked_faces(faces, v, source)
     if appearance is not None and appearance.faces != f.shape[0]:
         raise GeometryError(source, f"has colour for {appearance.faces} faces, not its {f.shape[0]}")
+    return _cleaned_mesh(v, f, source, appearance, appearance_problem)
+
+
+def _cleaned_mesh(v: NDArray[np.float64], f: NDArray[np.int64], source: str, appearance: Appearance | None,
+                  appearance_problem: str | None) -> Geometry:
+    """The mesh welded, its degenerate and duplicate faces dropped, turned outwards and compacted,
+    its colour following its faces (:mod:`pimech.normalize`)."""
     kept_faces = np.arange(f.shape[0])
     used = _used_vertices(f, v.shape[0])
     _check_points(v[used], source)

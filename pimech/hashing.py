@@ -7,7 +7,8 @@ vertex numbering and any starting corner (the orientation kept) — with
 coordinates equal in single precision. So a mesh saved as PLY, STL (a
 triangle soup), OBJ or OFF by the same exporter, or re-indexed, has one id;
 moving a vertex by more than float32 resolves (~6e-8 of its magnitude) is
-another geometry. A point cloud is the set of its points in single precision.
+another geometry. A point cloud is the set of its points in single precision (with, in the
+appearance convention, each point's 8-bit colour).
 The options that change the result, and the algorithm version, are hashed too.
 
 **Same colour.** In the appearance convention the colour is part of the
@@ -45,6 +46,13 @@ def _canonical_points(points: NDArray[np.float64]) -> NDArray[np.float32]:
     return single[_byte_order(single)]
 
 
+def _canonical_coloured_points(points: NDArray[np.float64], colours: NDArray[np.uint8]) -> NDArray[np.uint8]:
+    """Each point's single-precision coordinates and its 8-bit colour, as rows in canonical order."""
+    single = np.ascontiguousarray(points, dtype="<f4").view(np.uint8).reshape(points.shape[0], 12)
+    rows = np.ascontiguousarray(np.concatenate([single, colours.reshape(points.shape[0], 3)], axis=1))
+    return rows[_byte_order(rows)]
+
+
 def _canonical_mesh(vertices: NDArray[np.float64], faces: NDArray[np.int64]
                     ) -> tuple[NDArray[np.float32], NDArray[np.int64], NDArray[np.int64], NDArray[np.int64]]:
     """Canonical vertices and faces, and how the faces were reordered: ``(vertices, faces, face
@@ -75,14 +83,20 @@ def object_id(geometry: Geometry, options: dict[str, Any]) -> str:
     h.update(ALGORITHM_VERSION.encode())
     h.update(json.dumps(options, sort_keys=True, separators=(",", ":")).encode())
     h.update(geometry.kind.encode())
-    if geometry.faces is None:
+    coloured = geometry.appearance is not None and options.get("convention") == "appearance"
+    if geometry.faces is None and coloured:
+        assert geometry.appearance is not None
+        h.update(b"coloured points")
+        h.update(_canonical_coloured_points(geometry.vertices, geometry.appearance.corner_key()).tobytes())
+    elif geometry.faces is None:
         h.update(_canonical_points(geometry.vertices).tobytes())
     else:
         vertices, faces, face_order, cols = _canonical_mesh(geometry.vertices, geometry.faces)
         h.update(vertices.tobytes())
         h.update(b"faces")
         h.update(faces.tobytes())
-        if geometry.appearance is not None and options.get("convention") == "appearance":
+        if coloured:
+            assert geometry.appearance is not None
             corners = geometry.appearance.corner_key()[face_order]
             h.update(b"appearance")
             h.update(geometry.appearance.identity())

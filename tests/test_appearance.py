@@ -21,6 +21,7 @@ from scipy.spatial.transform import Rotation
 import pimech
 from pimech.appearance import colour_difference, linear_to_lab, linear_to_srgb8, srgb_to_linear
 from pimech.errors import GeometryError, PimechWarning
+from pimech.hashing import object_id
 from pimech.io import load, load_bytes
 from pimech.rotations import rotation_axis
 from tests.support import coloured, corpus
@@ -50,8 +51,8 @@ def _axis(report) -> np.ndarray:
     return min(angles, key=lambda a: a[0])[1]  # the smallest turn: the main axis of C_n
 
 
-def _parallel(a: np.ndarray, b: list[float]) -> bool:
-    return abs(float(a @ np.asarray(b, float))) > np.cos(np.radians(1.0))
+def _parallel(a: np.ndarray, b: list[float], degrees: float = 1.0) -> bool:
+    return abs(float(a @ np.asarray(b, float))) > np.cos(np.radians(degrees))
 
 
 @pytest.mark.parametrize("name", list(SHAPES))
@@ -356,3 +357,78 @@ def test_shading_baked_in_by_a_side_light_changes_nothing(name, tmp_path):
     path.write_bytes(coloured.Coloured(shape.vertices, shape.faces, lit).ply())
     report = pimech.analyze(path)
     assert report.symmetry.name == SHAPES[name][0] and not report.symmetry.review
+
+
+# ------------------------------------------------------------------ point clouds
+# The same coloured shapes sampled as clouds, as an RGB-D scan or a reconstruction gives them: judged
+# by their colour as their meshes are, and by their shape without it.
+
+@pytest.mark.parametrize("seed", [1, 2])
+@pytest.mark.parametrize("name", list(SHAPES))
+def test_a_coloured_cloud_has_the_group_its_colour_leaves(name, seed):
+    group, axis, shape_group = SHAPES[name]
+    cloud = coloured.sampled(getattr(coloured, name)(), seed=seed)
+    seen = pimech.analyze(cloud.ply(), format="ply")
+    assert seen.kind == "point_cloud" and seen.symmetry.convention == "appearance"
+    assert seen.symmetry.name == group and not seen.symmetry.review
+    # Where the colour alone fixes the axis, a random sampling fixes it to about a degree (the
+    # stripe's colour moment over 20k random points); 2° moves the cylinder's farthest points by
+    # 0.039, inside the distance tolerance (0.044): an axis the decision itself cannot tell apart.
+    assert _parallel(_axis(seen), axis, degrees=2.0)
+    assert [a["group"] for a in seen.symmetry.alternatives if a["kind"] == "geometry"] == [shape_group]
+    bare = pimech.analyze(cloud.ply(coloured=False), format="ply")
+    assert bare.symmetry.convention == "geometry" and bare.symmetry.name == shape_group
+
+
+def test_every_cloud_format_carries_the_same_colours():
+    cloud = coloured.sampled(coloured.box_one_face(), count=3000)
+    reference = load_bytes(cloud.ply(), "ply").appearance
+    assert reference is not None and reference.kind == "point_colors"
+    rng = np.random.default_rng(0)
+    normals = rng.normal(size=(3000, 3))
+    normals /= np.linalg.norm(normals, axis=1, keepdims=True)
+    for data, fmt in [(cloud.xyz(), "xyz"), (cloud.xyz(fractions=True), "xyz"), (cloud.pcd(), "pcd"),
+                      (cloud.xyz(normals=normals), "xyz")]:
+        appearance = load_bytes(data, fmt).appearance
+        assert appearance is not None
+        assert np.array_equal(linear_to_srgb8(appearance.corner_colours), linear_to_srgb8(reference.corner_colours))
+
+
+def test_columns_that_are_no_colour_are_not_read_as_one():
+    cloud = coloured.sampled(coloured.box_one_face(), count=3000)
+    normals = np.random.default_rng(1).normal(size=(3000, 3))
+    table = np.hstack([cloud.points, normals / np.linalg.norm(normals, axis=1, keepdims=True)])
+    plain = "\n".join(" ".join(f"{x:.7g}" for x in row) for row in table).encode()
+    assert load_bytes(plain, "xyz").appearance is None  # x y z nx ny nz: a normal has negative parts
+    grey = coloured.ColouredCloud(cloud.points, np.full_like(cloud.colours, 128))
+    assert load_bytes(grey.ply(), "ply").appearance is None  # one colour everywhere is none
+
+
+def test_a_coloured_cloud_is_another_object_only_in_the_appearance_convention():
+    cloud = coloured.sampled(coloured.box_one_face(), count=3000)
+    recoloured = coloured.ColouredCloud(cloud.points, cloud.colours[::-1].copy())
+    geometry, other = load_bytes(cloud.ply(), "ply"), load_bytes(recoloured.ply(), "ply")
+    shuffled = np.random.default_rng(2).permutation(len(cloud.points))
+    reordered = load_bytes(coloured.ColouredCloud(cloud.points[shuffled], cloud.colours[shuffled]).ply(), "ply")
+    key = {"convention": "appearance"}
+    assert object_id(geometry, key) != object_id(other, key)
+    assert object_id(geometry, key) == object_id(reordered, key)  # a cloud is the set of its points
+    shape = {"convention": "geometry"}
+    assert object_id(geometry, shape) == object_id(other, shape)
+
+
+@pytest.mark.parametrize("seed", [3, 4])
+def test_a_moved_coloured_cloud_gets_the_same_group_and_frame(seed):
+    shape = coloured.cylinder_stripe()
+    rotation = Rotation.random(random_state=seed).as_matrix()
+    shift = np.random.default_rng(seed).normal(0, 5, 3)
+    cloud = coloured.sampled(shape, seed=seed)
+    moved = coloured.ColouredCloud(cloud.points @ rotation.T + shift, cloud.colours)
+    ra = pimech.analyze(cloud.ply(), format="ply")
+    rb = pimech.analyze(moved.ply(), format="ply")
+    assert ra.symmetry.name == rb.symmetry.name == "C2"
+    # The stripe's centre lies on the PA frame's same axis in both (its direction fixed by the colour).
+    red = np.all(cloud.colours == coloured.RED, axis=1)
+    ca = ra.model_to_principal_points(cloud.points[red]).mean(axis=0)
+    cb = rb.model_to_principal_points(moved.points[red]).mean(axis=0)
+    assert np.linalg.norm(ca - cb) < 1e-3 * ra.diameter

@@ -1,4 +1,11 @@
-"""Point-cloud readers: NPY, XYZ, PCD."""
+"""Point-cloud readers: NPY, XYZ, PCD.
+
+A cloud's colour is read where the file carries one (:mod:`pimech.appearance`, one colour per
+point): a PCD's ``rgb``/``rgba`` field, and an XYZ file's ``r g b`` columns after ``x y z``
+(CloudCompare's XYZRGB) or after a normal (MeshLab's ``x y z nx ny nz r g b``), as 0-255 integers
+or as fractions in [0, 1]. Columns that are neither (a normal has negative components over any
+closed surface) are not colour.
+"""
 
 from __future__ import annotations
 
@@ -10,6 +17,7 @@ from typing import Any
 import numpy as np
 
 from .._open3d import load_open3d
+from ..appearance import point_colour_or_none
 from ..errors import GeometryError
 from ._format import RawModel
 from .assets import Assets
@@ -60,8 +68,9 @@ def read_npy(data: bytes, where: str, assets: Assets | None = None) -> RawModel:
 
 
 def read_xyz(data: bytes, where: str, assets: Assets | None = None) -> RawModel:
-    """Whitespace- or comma-separated ``x y z`` lines (more columns ignored, ``#`` comments)."""
-    rows = []
+    """Whitespace- or comma-separated ``x y z`` lines (``#`` comments), and their colour where the
+    further columns carry one (module text)."""
+    rows: list[list[float]] = []
     for lineno, raw in enumerate(data.decode("utf-8", "replace").splitlines(), start=1):
         line = raw.split("#", 1)[0].replace(",", " ").strip()
         if not line:
@@ -70,12 +79,40 @@ def read_xyz(data: bytes, where: str, assets: Assets | None = None) -> RawModel:
         if len(parts) < 3:
             raise GeometryError(where, f"line {lineno} has {len(parts)} values, expected x y z")
         try:
-            rows.append((float(parts[0]), float(parts[1]), float(parts[2])))
+            rows.append([float(p) for p in parts[:3]] + _optional_numbers(parts[3:9]))
         except ValueError:
             raise GeometryError(where, f"line {lineno} is not numeric: {raw.strip()[:40]!r}") from None
     if not rows:
         raise GeometryError(where, "no points")
-    return RawModel(np.array(rows, dtype=np.float64), None)
+    width = min(len(r) for r in rows)
+    table = np.array([r[:width] for r in rows], dtype=np.float64)
+    return RawModel(table[:, :3], None, point_colour_or_none(_xyz_colours(table), len(table)))
+
+
+def _optional_numbers(parts: list[str]) -> list[float]:
+    """The columns after ``x y z`` as numbers, up to the first that is not one."""
+    out: list[float] = []
+    for p in parts:
+        try:
+            out.append(float(p))
+        except ValueError:
+            break
+    return out
+
+
+def _xyz_colours(table: np.ndarray) -> np.ndarray | None:
+    """8-bit colours from the first of columns 4-6 or 7-9 that hold colour, or ``None``."""
+    for start in (3, 6):
+        if table.shape[1] < start + 3:
+            return None
+        c = table[:, start:start + 3]
+        if not np.isfinite(c).all() or c.min() < 0.0 or c.max() > 255.0:
+            continue
+        if np.all(c == np.round(c)) and c.max() > 1.0:
+            return c.astype(np.uint8)
+        if c.max() <= 1.0:
+            return np.round(c * 255.0).astype(np.uint8)
+    return None
 
 
 def read_pcd(data: bytes, where: str, assets: Assets | None = None) -> RawModel:
@@ -94,7 +131,9 @@ def read_pcd(data: bytes, where: str, assets: Assets | None = None) -> RawModel:
     points = np.asarray(cloud.points)
     if points.shape[0] == 0:
         raise GeometryError(where, "no points could be read (empty or truncated PCD)")
-    return RawModel(np.asarray(points, dtype=np.float64), None)
+    # Open3D unpacks a packed ``rgb`` field to fractions of 255.
+    colours = np.round(np.asarray(cloud.colors) * 255.0).astype(np.uint8) if cloud.has_colors() else None
+    return RawModel(np.asarray(points, dtype=np.float64), None, point_colour_or_none(colours, len(points)))
 
 
 #: This family's readers, by format (:data:`pimech.formats.MODEL_FORMATS`).

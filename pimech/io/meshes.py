@@ -28,6 +28,7 @@ from ..appearance import (
     from_uv,
     from_vertex_colours,
     is_uniform,
+    point_colour_or_none,
     texture_of_image,
     white,
 )
@@ -86,7 +87,8 @@ def _read(data: bytes, fmt: str, where: str, assets: Assets | None) -> RawModel:
             raise GeometryError(where, f"{fmt.upper()} file contains no geometry")
         loaded = parts[0] if parts else clouds[0]
     if isinstance(loaded, trimesh.PointCloud):
-        return RawModel(np.asarray(loaded.vertices, dtype=np.float64), None)
+        points = np.asarray(loaded.vertices, dtype=np.float64)
+        return RawModel(points, None, point_colour_or_none(np.asarray(loaded.colors), len(points)))
     if not isinstance(loaded, trimesh.Trimesh):
         raise GeometryError(where, f"{fmt.upper()} file contains no geometry")
     vertices = np.concatenate([np.asarray(p.vertices, dtype=np.float64) for p in parts])

@@ -41,29 +41,29 @@ from ..thresholds import thresholds
 
 
 class SurfaceColour:
-    """The colour field of one mesh at the scale of its decision samples.
+    """The colour field of one model at the scale of its decision samples.
 
     Parameters
     ----------
     appearance : Appearance
-    areas : (m,) float
-        The mesh's face areas.
-    spacing : float
-        The spacing of the decision samples: a texture is read on the mip
-        level whose texels are that large (:mod:`pimech.appearance`).
+        A mesh's, or a point cloud's (each point a primitive of one corner).
+    level : (m,) int or None
+        Per face, the mip level a texture is read on: the one whose texels are
+        as large as the decision samples' spacing
+        (:meth:`pimech.appearance.Appearance.levels`); ``None`` without a texture.
     distance : float
         The distance tolerance (model units) a colour tolerance counts as.
     """
 
-    def __init__(self, appearance: Appearance, areas: NDArray[np.float64], spacing: float, distance: float) -> None:
+    def __init__(self, appearance: Appearance, level: NDArray[np.int64] | None, distance: float) -> None:
         self.appearance = appearance
-        self.level = appearance.levels(areas, spacing)
+        self.level = level
         self.distance = distance
         self.noise = 0.0
         self.tolerance = thresholds.colour_tolerance
 
     def lab(self, faces: NDArray[np.int64], bary: NDArray[np.float64]) -> NDArray[np.float32]:
-        """CIELAB at ``(n,)`` faces and ``(n, 3)`` barycentric coordinates."""
+        """CIELAB at ``(n,)`` faces and ``(n, 3)`` barycentric coordinates (a cloud's: points, ``(n, 1)``)."""
         return self.appearance.lab(faces, bary, self.level)
 
     def measure_noise(self, points: NDArray[np.float64], lab: NDArray[np.float32]) -> None:

@@ -336,8 +336,10 @@ class _Detection:
     def _colour_axes(self) -> list[NDArray[np.float64]]:
         """Where inertia leaves axes free (equal moments), the directions the colour singles out
         (:meth:`pimech.frame.FrameSelector.colour_axes`): a stripe on a cylinder's side, the red
-        face of a cube; none in the geometry convention."""
-        if self.oracle.colour is None or self.frame.degeneracy == "none":
+        face of a cube; none in the geometry convention, nor where inertia fixes every axis firmly
+        (a sampled cloud of a cube splits its equal moments by ~1/√n: loosely fixed axes)."""
+        firm = self.frame.degeneracy == "none" and min(self.frame.eigen_gaps) >= thresholds.loose_axes_gap
+        if self.oracle.colour is None or firm:
             return []
         same = np.cos(np.radians(thresholds.same_axis_deg))
         found: list[NDArray[np.float64]] = []

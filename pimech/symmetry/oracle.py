@@ -18,11 +18,12 @@ Everything is computed in coordinates centred on the model (``x − centre``),
 so a BOP model far from its file's origin keeps its precision in float32.
 All rotations of a batch are stacked into one query.
 
-**Colour.** An oracle made with a colour distance, of a mesh that carries
+**Colour.** An oracle made with a colour distance, of a model that carries
 colour, measures the appearance convention: each moved sample also compares
 its own colour with the surface colour where it lands (the closest point's
-face and barycentric coordinates; on the coarse screen, the nearest indexed
-sample's), and deviates by the larger of its distance and its colour
+face and barycentric coordinates; on the coarse screen, and for a point
+cloud, the nearest indexed sample's, or any within the colour's reach of it),
+and deviates by the larger of its distance and its colour
 deviation (:mod:`.colour`). :meth:`SurfaceOracle.geometric` is the same
 oracle without colour, sharing every query it already answered.
 """
@@ -46,6 +47,14 @@ from ..normalize import edge_defects, signed_volume
 from ..process import limit_open3d
 from ..thresholds import thresholds
 from .colour import SurfaceColour
+
+
+def _sample_counts() -> dict[str, int]:
+    """The decision's sample sets and their sizes (read when an oracle is made: thresholds may be
+    overridden)."""
+    return {"coarse": thresholds.coarse_samples, "refine": thresholds.refine_samples,
+            "fine": thresholds.fine_samples}
+
 
 #: Bytes of query results an oracle remembers (one model's runs need ~10-40 MB).
 _MEMO_BYTES = 64 * 1024 * 1024
@@ -139,61 +148,101 @@ class SurfaceOracle:
         self.centre = np.asarray(centre, dtype=np.float64)
         local = geometry.vertices - self.centre
         self.is_mesh = geometry.faces is not None
-        counts = {"coarse": thresholds.coarse_samples, "refine": thresholds.refine_samples,
-                  "fine": thresholds.fine_samples}
         self.colour: SurfaceColour | None = None
         self.sample_lab: dict[str, NDArray[np.float32]] = {}
         self._coloured = False  # queries record where they land (kept by the geometric twin)
         self.reach: float | None = None
+        coloured = geometry.appearance is not None and colour_distance is not None
         if geometry.faces is not None:
-            areas = geometry.face_areas
-            drawn = {k: surface_samples(local, geometry.faces, n, areas, thresholds.sampling_seed + i, True)
-                     for i, (k, n) in enumerate(counts.items())}
-            self.samples = {k: points for k, (points, _, _) in drawn.items()}
-            self.samples["profile"] = self.samples["coarse"][: thresholds.profile_samples]
-            boundary, inconsistent = edge_defects(geometry.faces)
-            self.solid = not boundary and not inconsistent and signed_volume(local, geometry.faces) > 0
-            self.scene = o3d.t.geometry.RaycastingScene()
-            self.scene.add_triangles(o3d.core.Tensor(local.astype(np.float32)),
-                                     o3d.core.Tensor(geometry.faces.astype(np.uint32)))
-            # The coarse screen asks the same question of a dense sampling
-            # (KD-tree, point-to-plane against each sample's face): its cost
-            # does not grow with the mesh, while exact queries far from the
-            # surface cost several µs on a large BVH.
-            indexed, face, bary = surface_samples(local, geometry.faces, thresholds.indexed_samples, areas,
-                                                  thresholds.sampling_seed + 7, return_faces=True)
-            if geometry.appearance is not None and colour_distance is not None:
-                self._colour_samples(geometry, drawn, face, bary, colour_distance)
-            v, f = local, geometry.faces[face]
-            cross = np.cross(v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]])
-            normals = cross / np.maximum(np.linalg.norm(cross, axis=1, keepdims=True), 1e-300)
+            indexed, normals = self._mesh_setup(geometry, local, colour_distance if coloured else None)
         else:
-            self.solid = False
-            step = max(1, local.shape[0] // thresholds.max_indexed_points)
-            indexed = local[::step]
-            self.samples = {}
-            for k, n in counts.items():
-                stride = max(1, indexed.shape[0] // n)
-                offset = {"coarse": 0, "refine": stride // 3, "fine": (2 * stride) // 3}[k]
-                self.samples[k] = indexed[offset::stride][:n]
-            self.samples["profile"] = self.samples["coarse"][: thresholds.profile_samples]
-            cloud = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(indexed))
-            cloud.estimate_normals(o3d.geometry.KDTreeSearchParamKNN(16))
-            normals = np.asarray(cloud.normals, dtype=np.float64)
+            indexed, normals = self._cloud_setup(geometry, local, colour_distance if coloured else None)
+        self.samples["profile"] = self.samples["coarse"][: thresholds.profile_samples]
+        if self.colour is not None:
+            self.sample_lab["profile"] = self.sample_lab["coarse"][: thresholds.profile_samples]
+            self.colour.measure_noise(self.samples["fine"], self.sample_lab["fine"])
         self._points, self._normals = indexed, normals
+        self._memo = _Memo()
+        self.index = o3d.core.nns.NearestNeighborSearch(o3d.core.Tensor(indexed.astype(np.float32)))
+        self.index.knn_index()
+        self._measure_spacing(indexed, normals)
+
+    def _mesh_setup(self, geometry: Geometry, local: NDArray[np.float64], colour_distance: float | None
+                    ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """A mesh's sample sets on its surface, its raycasting scene, and the dense indexed sampling
+        with its faces' normals (returned); its colour where ``colour_distance`` is given."""
+        assert geometry.faces is not None
+        o3d = self._o3d
+        areas = geometry.face_areas
+        drawn = {k: surface_samples(local, geometry.faces, n, areas, thresholds.sampling_seed + i, True)
+                 for i, (k, n) in enumerate(_sample_counts().items())}
+        self.samples = {k: points for k, (points, _, _) in drawn.items()}
+        boundary, inconsistent = edge_defects(geometry.faces)
+        self.solid = not boundary and not inconsistent and signed_volume(local, geometry.faces) > 0
+        self.scene = o3d.t.geometry.RaycastingScene()
+        self.scene.add_triangles(o3d.core.Tensor(local.astype(np.float32)),
+                                 o3d.core.Tensor(geometry.faces.astype(np.uint32)))
+        # The coarse screen asks the same question of a dense sampling
+        # (KD-tree, point-to-plane against each sample's face): its cost
+        # does not grow with the mesh, while exact queries far from the
+        # surface cost several µs on a large BVH.
+        indexed, face, bary = surface_samples(local, geometry.faces, thresholds.indexed_samples, areas,
+                                              thresholds.sampling_seed + 7, return_faces=True)
+        if geometry.appearance is not None and colour_distance is not None:
+            level = geometry.appearance.levels(areas, decision_spacing(areas))
+            self._colour(SurfaceColour(geometry.appearance, level, colour_distance),
+                         {k: (f, b) for k, (_, f, b) in drawn.items()}, (face, bary))
+        v, f = local, geometry.faces[face]
+        cross = np.cross(v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]])
+        return indexed, cross / np.maximum(np.linalg.norm(cross, axis=1, keepdims=True), 1e-300)
+
+    def _cloud_setup(self, geometry: Geometry, local: NDArray[np.float64], colour_distance: float | None
+                     ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """A cloud's indexed points (a fixed stride of it) with their estimated normals (returned), its
+        sample sets as interleaved strides of those, and its points' colours where ``colour_distance``
+        is given: a point's colour is its own, a landing point's its nearest points' (:meth:`_with_colour`)."""
+        self.solid = False
+        step = max(1, local.shape[0] // thresholds.max_indexed_points)
+        ids = np.arange(0, local.shape[0], step)
+        indexed = local[ids]
+        chosen: dict[str, NDArray[np.int64]] = {}
+        for k, n in _sample_counts().items():
+            stride = max(1, ids.shape[0] // n)
+            offset = {"coarse": 0, "refine": stride // 3, "fine": (2 * stride) // 3}[k]
+            chosen[k] = ids[offset::stride][:n]
+        self.samples = {k: local[i] for k, i in chosen.items()}
+        if geometry.appearance is not None and colour_distance is not None:
+            def point(i: NDArray[np.int64]) -> tuple[NDArray[np.int64], NDArray[np.float64]]:
+                return i, np.ones((i.shape[0], 1))
+            self._colour(SurfaceColour(geometry.appearance, None, colour_distance),
+                         {k: point(i) for k, i in chosen.items()}, point(ids))
+        cloud = self._o3d.geometry.PointCloud(self._o3d.utility.Vector3dVector(indexed))
+        cloud.estimate_normals(self._o3d.geometry.KDTreeSearchParamKNN(16))
+        return indexed, np.asarray(cloud.normals, dtype=np.float64)
+
+    def _colour(self, colour: SurfaceColour, samples: dict[str, tuple[NDArray[np.int64], NDArray[np.float64]]],
+                indexed: tuple[NDArray[np.int64], NDArray[np.float64]]) -> None:
+        """Colour the sample sets and the indexed sampling, each given by its primitives and
+        barycentric coordinates."""
+        self.colour = colour
+        self.sample_lab = {k: colour.lab(f, b) for k, (f, b) in samples.items()}
+        self._indexed_lab = colour.lab(*indexed)
+        self._coloured = True
+        self.reach = thresholds.colour_reach * colour.distance
+
+    def _measure_spacing(self, indexed: NDArray[np.float64], normals: NDArray[np.float64]) -> None:
+        """The fine samples' spacing, the sampling floor (:attr:`spacing`) and, for a cloud, its noise
+        (:attr:`floor`)."""
         fine = self.samples["fine"]
         if fine.shape[0] > 1:
             neighbours, _ = cKDTree(fine).query(fine, min(7, fine.shape[0]))
             self.fine_spacing = float(np.median(neighbours[:, -1]))
         else:
             self.fine_spacing = 0.0
-        self._memo = _Memo()
-        self.index = o3d.core.nns.NearestNeighborSearch(o3d.core.Tensor(indexed.astype(np.float32)))
-        self.index.knn_index()
         # A point of the surface lies within about the nearest-other-sample
         # distance of some sample: that much lateral offset is the floor.
-        probe = self.samples["fine"] if not self.is_mesh else indexed[:: max(1, indexed.shape[0] // 4000)]
-        idx, d2 = self.index.knn_search(o3d.core.Tensor(probe.astype(np.float32)), 2)
+        probe = fine if not self.is_mesh else indexed[:: max(1, indexed.shape[0] // 4000)]
+        idx, d2 = self.index.knn_search(self._o3d.core.Tensor(probe.astype(np.float32)), 2)
         other = np.sqrt(np.maximum(d2.numpy()[:, 1].astype(np.float64), 0.0))
         self.spacing = float(np.quantile(other, 0.9)) if other.size else 0.0
         if self.is_mesh:
@@ -203,20 +252,6 @@ class SurfaceOracle:
             # point, as a symmetry that is exact up to the cloud's noise is.
             j = idx.numpy()[:, 1].astype(np.int64)
             self.floor = self._plane_distance(probe - indexed[j], normals[j])
-
-    def _colour_samples(self, geometry: Geometry, drawn: dict[str, Any], face: NDArray[np.int64],
-                        bary: NDArray[np.float64], colour_distance: float) -> None:
-        """The colour field at the decision samples' scale, and the colour of every sample set."""
-        assert geometry.appearance is not None
-        fine = drawn["fine"][0]
-        spacing = decision_spacing(geometry.face_areas)
-        self.colour = SurfaceColour(geometry.appearance, geometry.face_areas, spacing, colour_distance)
-        self.sample_lab = {k: self.colour.lab(f, b) for k, (_, f, b) in drawn.items()}
-        self.sample_lab["profile"] = self.sample_lab["coarse"][: thresholds.profile_samples]
-        self._indexed_lab = self.colour.lab(face, bary)
-        self._coloured = True
-        self.reach = thresholds.colour_reach * colour_distance
-        self.colour.measure_noise(fine, self.sample_lab["fine"])
 
     def geometric(self) -> SurfaceOracle:
         """This oracle without colour (the geometry convention), sharing the queries answered so far."""

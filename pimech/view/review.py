@@ -23,6 +23,7 @@ from typing import Any
 import numpy as np
 import trimesh
 from numpy.typing import NDArray
+from scipy.spatial import cKDTree
 
 from .._open3d import load_open3d
 from ..appearance import colour_difference, decision_spacing, linear_to_lab, linear_to_srgb8
@@ -51,10 +52,7 @@ def _b64(array: NDArray[Any], dtype: str) -> str:
 def _distances(vertices: NDArray[np.float64], faces: NDArray[np.int64] | None,
                queries: NDArray[np.float64]) -> NDArray[np.float64]:
     """Distances of ``queries`` to the preview surface (or to its points)."""
-    from scipy.spatial import cKDTree
-
     o3d = load_open3d()
-
     if faces is None:
         return np.asarray(cKDTree(vertices).query(queries)[0], dtype=np.float64)
     scene = o3d.t.geometry.RaycastingScene()
@@ -64,12 +62,17 @@ def _distances(vertices: NDArray[np.float64], faces: NDArray[np.int64] | None,
 
 class _Colours:
     """The colour of a model at points given in its PA frame: the colour where each lands on the
-    model's surface, read at the decision scale (:func:`pimech.appearance.decision_spacing`)."""
+    model's surface, read at the decision scale (:func:`pimech.appearance.decision_spacing`), or a
+    point cloud's nearest point's."""
 
     def __init__(self, report: Any, geometry: Geometry) -> None:
-        o3d = load_open3d()
-        assert geometry.appearance is not None and geometry.faces is not None
+        assert geometry.appearance is not None
         self.report, self.appearance = report, geometry.appearance
+        self.points: cKDTree | None = None
+        if geometry.faces is None:
+            self.points = cKDTree(geometry.vertices)
+            return
+        o3d = load_open3d()
         self.level = geometry.appearance.levels(geometry.face_areas, decision_spacing(geometry.face_areas))
         self.scene = o3d.t.geometry.RaycastingScene()
         self.scene.add_triangles(o3d.core.Tensor(geometry.vertices.astype(np.float32)),
@@ -78,6 +81,8 @@ class _Colours:
 
     def linear(self, points_pa: NDArray[np.float64]) -> NDArray[np.float32]:
         model = points_pa @ self.report.rotation.T + self.report.origin
+        if self.points is not None:
+            return self.appearance.corner_colours[np.asarray(self.points.query(model)[1]), 0]
         res = self.scene.compute_closest_points(self._tensor(model.astype(np.float32)))
         uv = res["primitive_uvs"].numpy().astype(np.float64)
         bary = np.stack([1.0 - uv[:, 0] - uv[:, 1], uv[:, 0], uv[:, 1]], axis=1)

@@ -162,6 +162,53 @@ class Coloured:
         return struct.pack("<III", 0x46546C67, 2, 12 + len(body)) + body
 
 
+class ColouredCloud:
+    """Points sampled on a coloured shape ``(n, 3)``, each with its face's 8-bit colour ``(n, 3)``:
+    what an RGB-D scan or a reconstruction of it gives."""
+
+    def __init__(self, points: np.ndarray, colours: np.ndarray) -> None:
+        self.points, self.colours = points, colours
+
+    def ply(self, coloured: bool = True) -> bytes:
+        """Binary PLY of the points, with ``red green blue`` where ``coloured``."""
+        colour = "property uchar red\nproperty uchar green\nproperty uchar blue\n" if coloured else ""
+        head = (f"ply\nformat binary_little_endian 1.0\nelement vertex {len(self.points)}\n"
+                f"property float x\nproperty float y\nproperty float z\n{colour}end_header\n").encode()
+        row = np.zeros(len(self.points), dtype=[("p", "<f4", 3)] + ([("c", "u1", 3)] if coloured else []))
+        row["p"] = self.points
+        if coloured:
+            row["c"] = self.colours
+        return head + row.tobytes()
+
+    def xyz(self, fractions: bool = False, normals: np.ndarray | None = None) -> bytes:
+        """``x y z r g b`` lines (0-255, or fractions in [0, 1]); with ``normals``, MeshLab's
+        ``x y z nx ny nz r g b``."""
+        colour = self.colours / 255.0 if fractions else self.colours
+        table = np.hstack([self.points] + ([normals] if normals is not None else []) + [colour])
+        fmt = " ".join(["%.7g"] * (table.shape[1] - 3)) + (" %.6f" * 3 if fractions else " %d" * 3)
+        buffer = io.StringIO()
+        np.savetxt(buffer, table, fmt=fmt)
+        return buffer.getvalue().encode()
+
+    def pcd(self) -> bytes:
+        """ASCII PCD with a packed ``rgb`` field (PCL's layout: a float whose bytes are 0RGB)."""
+        packed = (self.colours[:, 0].astype(np.uint32) << 16 | self.colours[:, 1].astype(np.uint32) << 8
+                  | self.colours[:, 2].astype(np.uint32)).view(np.float32)
+        head = ("# .PCD v0.7\nVERSION 0.7\nFIELDS x y z rgb\nSIZE 4 4 4 4\nTYPE F F F F\nCOUNT 1 1 1 1\n"
+                f"WIDTH {len(self.points)}\nHEIGHT 1\nVIEWPOINT 0 0 0 1 0 0 0\nPOINTS {len(self.points)}\n"
+                "DATA binary\n").encode()
+        row = np.zeros(len(self.points), dtype=[("p", "<f4", 3), ("c", "<f4")])
+        row["p"], row["c"] = self.points, packed
+        return head + row.tobytes()
+
+
+def sampled(shape: Coloured, count: int = 20_000, seed: int = 1) -> ColouredCloud:
+    """``count`` points drawn uniformly over the shape's surface, each with its face's colour."""
+    mesh = trimesh.Trimesh(shape.vertices, shape.faces, process=False)
+    points, face = trimesh.sample.sample_surface(mesh, count, seed=seed)
+    return ColouredCloud(np.asarray(points), shape.colours[face])
+
+
 def png_header_only(width: int, height: int) -> bytes:
     """A PNG that declares ``width × height`` pixels in a few hundred bytes (a decompression bomb)."""
     def chunk(kind: bytes, body: bytes) -> bytes:
