@@ -283,11 +283,15 @@ def test_the_review_page_draws_colour_and_is_settled_by_keys(browser, tmp_path):
         box, flagged = page.locator("article[data-key='box']"), page.locator("article.flagged")
         assert box.locator("button[data-layer='own']").count() == 1  # drawn in its own colours on request
         assert box.locator("button[data-layer='colour'][aria-pressed='true']").count() == 1
-        for article in (box, flagged.first):  # the pressed choice is the one whose picture and table show
-            pressed = article.locator(".choices button[aria-pressed='true']")
+        for article in (box, flagged.first):  # pressed: the chosen (reported) group; dashed: the one shown
+            pressed = article.locator(".choices button.choice[aria-pressed='true']")
             assert pressed.count() == 1
-            assert pressed.get_attribute("data-group") == article.get_attribute("data-shown")
+            assert pressed.get_attribute("data-group") == article.get_attribute("data-chosen") == \
+                article.locator(".choices button.choice").first.get_attribute("data-group")
+            shown = article.locator(".choices button.look[aria-current='true']")
+            assert shown.count() == 1 and shown.get_attribute("data-group") == article.get_attribute("data-shown")
             assert article.locator("table").inner_text().startswith(f"group\t{article.get_attribute('data-shown')}")
+        assert box.get_attribute("data-shown") == box.get_attribute("data-chosen")  # unflagged: nothing at stake
         page.keyboard.press("1")  # the first model is the flagged one, current from the start
         first = flagged.first.locator(".choices button").first.get_attribute("data-group")
         assert flagged.first.get_attribute("data-chosen") == first

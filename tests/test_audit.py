@@ -12,7 +12,7 @@ import pytest
 
 from pimech.datasets.audit import read_models_info
 from tests.support import shapes
-from tests.support.browser import PAGE_TIMEOUT_MS, choose_and_save, open_page
+from tests.support.browser import PAGE_TIMEOUT_MS, choose_and_save, open_page, pressed_entries
 from tests.support.formats import write_mesh
 
 
@@ -120,9 +120,10 @@ def test_the_published_choice_saved_in_a_browser_feeds_symmetries(audited, brows
         page.wait_for_selector("body[data-ready]", timeout=PAGE_TIMEOUT_MS)
         assert page.get_attribute("body", "data-ready") == "true" and errors == [] and outside == []
         saved = choose_and_save(page, "2", "D2", tmp_path / "choices.json")
+        pressed = pressed_entries(page)
     finally:
         page.close()
-    assert list(json.loads(saved.read_text())) == ["2"]
+    assert json.loads(saved.read_text()) == pressed  # every model's pressed choice, the person's for "2"
     model = ds / "models" / "obj_000002.ply"
     code, out, err = run("analyze", str(model), "--json", "--cache", "off", "--symmetries", str(saved))
     assert code == 0, err

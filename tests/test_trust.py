@@ -210,7 +210,7 @@ def test_collections_say_which_models_need_review(tmp_path):
 
 
 def test_the_review_page_in_a_browser(browser, tmp_path):
-    from tests.support.browser import PAGE_TIMEOUT_MS, choose_and_save, open_page
+    from tests.support.browser import PAGE_TIMEOUT_MS, choose_and_save, open_page, pressed_entries, save
 
     folder = tmp_path / "models"
     for name, family in [("mug", "mug"), ("plate", "box_with_end_plate"), ("obj_000003", "can_with_seam")]:
@@ -227,10 +227,28 @@ def test_the_review_page_in_a_browser(browser, tmp_path):
         articles = page.locator("article[data-object-id]")
         assert articles.count() == 3
         assert articles.nth(2).get_attribute("data-key") == "3"  # unflagged last, keyed by obj id
+        mug, can = page.locator("article[data-key='mug']"), page.locator("article[data-key='3']")
+        reported = {key: a.locator("h2").inner_text().split(": ")[1].split(" ")[0]  # "name: group — review"
+                    for key, a in (("mug", mug), ("3", can))}
+        # Before any choice: the reported group is pressed, flagged or not, and it is what is saved;
+        # a flagged model shows an alternative (dashed), which is not chosen by being shown.
+        before = pressed_entries(page)
+        for key, article in (("mug", mug), ("3", can)):
+            assert article.get_attribute("data-chosen") == reported[key]
+        assert mug.get_attribute("data-shown") != reported["mug"]
+        assert mug.locator("button.look[aria-current='true']").get_attribute("data-group") == \
+            mug.get_attribute("data-shown")
+        assert json.loads(save(page, tmp_path / "before.json").read_text()) == before
+        mug.locator(f"button.look[data-group='{reported['mug']}']").click()  # looking again chooses nothing
+        assert mug.get_attribute("data-shown") == reported["mug"] and pressed_entries(page) == before
+        assert page.inner_text("#decided").startswith("0 decided · 2 flagged left")
         saved = choose_and_save(page, "mug", "C_inf", tmp_path / "overrides.json")
+        after = pressed_entries(page)
+        assert page.inner_text("#decided").startswith("1 decided · 1 flagged left")
     finally:
         page.close()
-    assert list(json.loads(saved.read_text())) == ["mug"]
+    written = json.loads(saved.read_text())
+    assert written == after and after["mug"] != before["mug"] and after["3"] == before["3"]
     again = run_cli("analyze", folder / "mug.ply", "--json", "--cache", "off", "--symmetries", saved)
     assert again.returncode == 0, again.stderr
     sym = json.loads(again.stdout)["symmetry"]

@@ -1,9 +1,13 @@
 /* The pimech review page: one model per article; a person picks a group, then saves the choices.
+   Two states per model, drawn apart: the *chosen* group (a pressed button: what "Save choices" writes,
+   the reported group until a person picks another) and the *shown* one (an outlined "show" button: the
+   group whose moved copy and table are on screen; looking is not choosing).
    Keys: 1-9 pick a choice of the current model, n / p go to the next / previous flagged one. */
 (function () {
   "use strict";
   const data = JSON.parse(document.getElementById("pimech-data").textContent);
-  const chosen = {};  // key -> {group, symmetries}: only what a person clicked
+  const chosen = {};  // key -> the choice "Save choices" writes: the reported one until a person picks another
+  const decided = {};  // key -> true once a person picked (the counts)
   const LAYERS = { shape: "shape deviation", colour: "colour deviation", own: "own colours" };
 
   function decode(b64, Type) {
@@ -67,10 +71,11 @@
     return out;
   }
 
-  function stats(table, model, choice) {
+  function stats(table, model, choice, picked) {
     table.innerHTML = "";
     const roles = { reported: " (reported)", published: " (published)" };
     const rows = [["group", choice.group + (roles[choice.kind] || " (alternative)")],
+      ["chosen", picked === choice ? "yes: Save choices writes it" : "no: " + picked.group + " is chosen"],
       ["why", choice.reason || ""]];
     if (typeof choice.margin === "number") rows.push(["margin", choice.margin.toFixed(2)]);
     if (typeof choice.outside === "number") rows.push(["surface beyond the tolerance", pct(choice.outside)]);
@@ -100,33 +105,55 @@
     const buttons = side.querySelector(".choices");
     const table = side.querySelector("table");
     const hint = side.querySelector(".hint");
-    // The alternative shows what is at stake; what is shown is what is pressed, and a click decides.
-    const state = { choice: model.choices[model.choices.length > 1 ? 1 : 0],
+    // A flagged model shows its first alternative (what is at stake) while the reported group stays chosen.
+    const state = { shown: model.choices[model.review && model.choices.length > 1 ? 1 : 0],
       layer: model.colours && model.convention === "appearance" ? "colour" : "shape" };
+    chosen[model.key] = model.choices[0];
+    el.setAttribute("data-chosen", model.choices[0].group);
     function show() {
-      buttons.querySelectorAll("button").forEach(function (o, k) {
-        o.setAttribute("aria-pressed", model.choices[k] === state.choice ? "true" : "false");
+      buttons.querySelectorAll("button.choice").forEach(function (o, k) {
+        o.setAttribute("aria-pressed", model.choices[k] === chosen[model.key] ? "true" : "false");
+      });
+      buttons.querySelectorAll("button.look").forEach(function (o, k) {
+        o.setAttribute("aria-current", model.choices[k] === state.shown ? "true" : "false");
       });
       layers.querySelectorAll("button").forEach(function (o) {
         o.setAttribute("aria-pressed", o.getAttribute("data-layer") === state.layer ? "true" : "false");
       });
-      el.setAttribute("data-shown", state.choice.group);
-      stats(table, model, state.choice);
+      el.setAttribute("data-shown", state.shown.group);
+      stats(table, model, state.shown, chosen[model.key]);
       hint.textContent = state.layer === "own" ? "The model in its own colours. Blue: the copy moved by the shown group." :
         state.layer === "colour" ? "Colour: how far the colour where the moved copy lands differs from the model's own " +
           "(ΔE) — what the texture tells apart. Blue: the moved copy." :
           "Colour: how far the copy moved by the shown group lands from the surface (% of the diameter) — what " +
           "that group calls details. Blue: the moved copy.";
-      return traces(model, state.choice, state.layer);
+      return traces(model, state.shown, state.layer);
     }
     model.choices.forEach(function (choice, k) {
+      const row = document.createElement("span");
+      row.className = "choice-row";
       const b = document.createElement("button");
       b.type = "button";
+      b.className = "choice";
       b.textContent = (k < 9 ? (k + 1) + " · " : "") + choice.group + (choice.kind === "published" ? " (published)" :
         choice.kind === "geometry" ? " (shape alone)" : "");
+      b.title = "choose " + choice.group + ": what Save choices writes for this model";
       b.setAttribute("data-group", choice.group);
       b.addEventListener("click", function () { decide(model, el, view, state, show, choice); });
-      buttons.appendChild(b);
+      const look = document.createElement("button");
+      look.type = "button";
+      look.className = "look";
+      look.textContent = "show";
+      look.title = "show " + choice.group + "'s moved copy and table, without choosing it";
+      look.setAttribute("data-group", choice.group);
+      look.addEventListener("click", function (e) {
+        e.stopPropagation();
+        state.shown = choice;
+        redraw(view, show());
+      });
+      row.appendChild(b);
+      row.appendChild(look);
+      buttons.appendChild(row);
     });
     const layers = side.querySelector(".layers");
     Object.keys(LAYERS).forEach(function (name) {
@@ -153,17 +180,18 @@
   function redraw(view, traces) { return Plotly.newPlot(view, traces, view.layout, CONFIG); }
 
   function decide(model, el, view, state, show, choice) {
-    state.choice = choice;
-    chosen[model.key] = { group: choice.group, symmetries: choice.symmetries };
+    state.shown = choice;
+    chosen[model.key] = choice;
+    decided[model.key] = true;
     el.setAttribute("data-chosen", choice.group);
+    el.setAttribute("data-decided", "true");
     redraw(view, show());
     tally();
   }
 
   function tally() {
-    const decided = Object.keys(chosen).length;
-    document.getElementById("decided").textContent = decided + " decided · " +
-      data.models.filter(function (m) { return m.review && !(m.key in chosen); }).length + " flagged left";
+    document.getElementById("decided").textContent = Object.keys(decided).length + " decided · " +
+      data.models.filter(function (m) { return m.review && !(m.key in decided); }).length + " flagged left";
   }
 
   const drawn = [];  // the articles, in page order

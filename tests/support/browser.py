@@ -42,9 +42,30 @@ def open_page(browser, url: str, allowed: tuple[str, ...]):
 def choose_and_save(page, key: str, group: str, target):
     """On a review page, pick ``group`` for the model ``key`` and save the choices to ``target``."""
     article = page.locator(f"article[data-key='{key}']")
-    article.locator(f"button[data-group='{group}']").click()
+    article.locator(f"button.choice[data-group='{group}']").click()
     assert article.get_attribute("data-chosen") == group
+    return save(page, target)
+
+
+def save(page, target):
+    """Press "Save choices" on a review page; the file it writes, at ``target``."""
     with page.expect_download() as download:
         page.click("#save-overrides")
     download.value.save_as(target)
     return target
+
+
+def pressed_entries(page) -> dict:
+    """Per model key, the BOP entry of the choice whose button is pressed (what the page says is chosen)."""
+    data = page.evaluate("JSON.parse(document.getElementById('pimech-data').textContent)")
+    out = {}
+    for model in data["models"]:
+        article = page.locator(f"article[data-key='{model['key']}']")
+        pressed = article.locator(".choices button.choice[aria-pressed='true']")
+        assert pressed.count() == 1
+        group = pressed.get_attribute("data-group")
+        assert article.get_attribute("data-chosen") == group
+        entry = next(c["symmetries"] for c in model["choices"] if c["group"] == group)
+        out[model["key"]] = {"symmetries_discrete": entry.get("symmetries_discrete", []),
+                             "symmetries_continuous": entry.get("symmetries_continuous", [])}
+    return out
