@@ -264,22 +264,15 @@ def corpus_items() -> list[tuple[str, str, str, str, Any]]:
     return items
 
 
-def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--realdata", type=Path, default=ROOT.parent / "shared" / "realdata")
-    parser.add_argument("--repeats", type=int, default=3, help="timing repeats per real model (one process)")
-    parser.add_argument("--jobs", type=int, default=2, help="processes for the corpus")
-    parser.add_argument("--no-corpus", action="store_true")
-    args = parser.parse_args()
-    pimech.analyze(next(iter(args.realdata.glob("*/*.stl"))))  # imports and caches warm
-
+def real_figures(realdata: Path, repeats: int) -> list[Outcome]:
+    """The development set, one line a model (median of ``repeats`` timings), and its summaries."""
     print(f"{'model':<18}{'faces':>7}{'want':>7}{'found':>7}{'review':>8}  {'offered':<12}{'mean %D':>9}"
           f"{'≤2 % D':>8}{'s':>7}   reason")
     real = []
-    for item in real_items(args.realdata):
+    for item in real_items(realdata):
         outcome = run_one(item)
         times = [outcome.seconds]
-        for _ in range(args.repeats - 1):
+        for _ in range(repeats - 1):
             start = time.perf_counter()
             report = pimech.analyze(Path(item[4]))
             times.append(time.perf_counter() - start)
@@ -293,28 +286,35 @@ def main() -> None:
     print(summary("development set (real models)", real))
     untextured = [o for o in real if not o.name.startswith("textured/")]
     print(summary("  without colour", untextured))
-    textured(args.realdata, real, args.repeats)
+    textured(realdata, real, repeats)
+    return real
 
-    outcomes = list(real)
-    if not args.no_corpus:
-        with ProcessPoolExecutor(args.jobs) as pool:
-            synthetic = list(pool.map(run_one, corpus_items()))
-        for o in synthetic:
-            if not o.agree:
-                print(f"  {o.name:<40} want {o.want:<6} found {o.found:<6} review {o.review} offered {o.offered}")
-        print(summary("synthetic corpus", synthetic))
-        for role in ("detail", "feature"):
-            kinds = {f.name for f in corpus.FAMILIES if f.role == role}
-            print(summary(f"  {role}s ({len(kinds)} kinds)", [o for o in synthetic if o.kind in kinds]))
-        for rep in ("mesh", "cloud", "scan"):
-            print(summary(f"  {rep}es" if rep == "mesh" else f"  {rep}s", [o for o in synthetic
-                                                                          if o.representation == rep]))
-        outcomes += synthetic
+
+def corpus_figures(jobs: int) -> list[Outcome]:
+    """The synthetic corpus's outcomes, its disagreements and its summaries by role and representation."""
+    with ProcessPoolExecutor(jobs) as pool:
+        synthetic = list(pool.map(run_one, corpus_items()))
+    for o in synthetic:
+        if not o.agree:
+            print(f"  {o.name:<40} want {o.want:<6} found {o.found:<6} review {o.review} offered {o.offered}")
+    print(summary("synthetic corpus", synthetic))
+    for role in ("detail", "feature"):
+        kinds = {f.name for f in corpus.FAMILIES if f.role == role}
+        print(summary(f"  {role}s ({len(kinds)} kinds)", [o for o in synthetic if o.kind in kinds]))
+    for rep in ("mesh", "cloud", "scan"):
+        print(summary(f"  {rep}es" if rep == "mesh" else f"  {rep}s", [o for o in synthetic
+                                                                      if o.representation == rep]))
+    return synthetic
+
+
+def limit_figures(real: list[Outcome], outcomes: list[Outcome]) -> None:
+    """The limits in use replayed in sample, and chosen by leave-one-kind-out cross-validation."""
     used = (thresholds.firm_area_ratio * 0.15, thresholds.firm_depth_ratio * 0.02, thresholds.firm_excess_ratio * 0.02,
             thresholds.around_balance, thresholds.recess_share)
     print(f"in-sample replay with the limits in use {tuple(round(x, 4) for x in used)}: " + ", ".join(
         f"{label} flagged {sum(replay(o, used)[0] for o in group)} of {len(group)}"
         for label, group in (("real", real), ("corpus", outcomes[len(real):])) if group))
+    chosen: list[Any] = []
     for label, held in (("real models", real), ("corpus", outcomes[len(real):]), ("everything", outcomes)):
         if not held:
             continue
@@ -327,11 +327,13 @@ def main() -> None:
     print(f"limits chosen per fold: area {spread[0]}, depth {spread[1]}, mean above median {spread[2]}, balance "
           f"{spread[3]}, cut in {spread[4]}; in use: " + ", ".join(f"{x:.3g}" for x in used))
 
-    # A real model of more than 100k faces: itodd/obj_09 (44,802 faces), each
-    # triangle split in four (the same surface, four times the faces).
+
+def large_model_figure(realdata: Path) -> None:
+    """A real model of more than 100k faces: itodd/obj_09 (44,802 faces), each triangle split in four
+    (the same surface, four times the faces)."""
     import trimesh
 
-    g = pimech.load(args.realdata / "itodd" / "obj_09.stl")
+    g = pimech.load(realdata / "itodd" / "obj_09.stl")
     v, f = trimesh.remesh.subdivide(g.vertices, g.faces)
     if len(f) < 100_000:
         v, f = trimesh.remesh.subdivide(v, f)
@@ -339,6 +341,20 @@ def main() -> None:
     report = pimech.analyze((v, f))
     print(f"itodd/obj_09 subdivided: {len(f)} faces, {report.symmetry.name}, {time.perf_counter() - start:.2f} s "
           "(load and clean-up included)")
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--realdata", type=Path, default=ROOT.parent / "shared" / "realdata")
+    parser.add_argument("--repeats", type=int, default=3, help="timing repeats per real model (one process)")
+    parser.add_argument("--jobs", type=int, default=2, help="processes for the corpus")
+    parser.add_argument("--no-corpus", action="store_true")
+    args = parser.parse_args()
+    pimech.analyze(next(iter(args.realdata.glob("*/*.stl"))))  # imports and caches warm
+    real = real_figures(args.realdata, args.repeats)
+    outcomes = list(real) + ([] if args.no_corpus else corpus_figures(args.jobs))
+    limit_figures(real, outcomes)
+    large_model_figure(args.realdata)
 
 
 if __name__ == "__main__":

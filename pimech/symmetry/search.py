@@ -48,6 +48,28 @@ class Verdict:
         return np.inf if self.kind == "continuous" else float(self.fold or 1)
 
 
+def _quick() -> dict[str, Any]:
+    """The quick refinement of a screen: the coarse samples, few iterations."""
+    return {"which": "coarse", "iterations": thresholds.quick_iterations}
+
+
+@dataclass
+class _AxisSearch:
+    """One axis's search: its start and screened lines, the folds still candidates, and what the
+    continuous test left (``need_exact``: only exact folds; ``rival``: the mean a fold must beat;
+    ``shared``: the refined continuous line, which N ≥ 3 folds share); the tests so far, and the
+    accepted ``(fold, line, test, exact)``."""
+
+    start: Line
+    lines: dict[int | None, Line]
+    folds: list[int]
+    need_exact: bool = False
+    rival: float | None = None
+    shared: Line | None = None
+    tests: list[FoldTest] = field(default_factory=list)
+    accepted: list[tuple[int | None, Line, FoldTest, bool]] = field(default_factory=list)
+
+
 class Search:
     """Symmetry tests for one shape."""
 
@@ -162,71 +184,85 @@ class Search:
         """Test the line through ``p`` along ``u`` for every fold and for continuity (``pinned``: its
         direction is held, only its position refined, see :class:`~.lines.Line`)."""
         max_fold = min(max_fold or self.max_fold, self.max_fold)
-        folds = list(range(2, max_fold + 1))
         start = Line(u / np.linalg.norm(u), np.asarray(p, dtype=np.float64), pinned)
-        quick = dict(which="coarse", iterations=thresholds.quick_iterations)
-        lines, fold_ok, continuous_ok = self._screen(start, folds, quick)
-        slack = thresholds.coarse_slack
-        tests: list[FoldTest] = []
-        accepted: list[tuple[int | None, Line, FoldTest, bool]] = []
-        need_exact = False
-        rival: float | None = None  # the mean of a continuous symmetry that holds, not firmly
-        shared: Line | None = None  # the fully refined continuous line, which N ≥ 3 folds share
-        if continuous_ok:
-            line = shared = refine(self.oracle, lines[None], np.radians(np.array(thresholds.refine_angles_deg)),
-                                   self.diameter)
-            test, exact = self.decide(line, None)
-            if test.passed:
-                prof = self.profile(line)
-                test = replace(test, passed=bool(np.all(np.asarray(prof["margin"]) > 1.0 - slack)))
-            tests.append(test)
-            if test.passed:
-                accepted.append((None, line, test, exact))
-                if exact:
-                    return self._verdict(accepted, tests, with_profile)
-            if test.passed:
-                # Continuous up to details: every rotation passes roughly (a
-                # 12-gon passes 360°/13), so only a fold that is exact at every
-                # multiple can be preferred — the details are then its structure.
-                need_exact = True
-                folds = self._exact_on_coarse([n for n in folds if fold_ok[n]], lines)
-            elif self.rule.judges(None) and test.margin > 0.0:
-                # It holds, only not firmly: a fold is a group of its own only where it fits
-                # clearly better (holes in pairs), not one that scan noise happened to pass.
-                rival = test.mean
+        folds = list(range(2, max_fold + 1))
+        lines, fold_ok, continuous_ok = self._screen(start, folds, _quick())
+        state = _AxisSearch(start, lines, [n for n in folds if fold_ok[n]])
+        if continuous_ok and self._continuous(state):
+            return self._verdict(state.accepted, state.tests, with_profile)
+        self._folds(state)
+        return self._verdict(state.accepted, state.tests, with_profile, start)
+
+    def _continuous(self, state: _AxisSearch) -> bool:
+        """The continuous test on the fully refined line; ``True`` where it holds exactly (nothing else
+        to test). Where it holds up to details, only folds exact at every multiple remain candidates;
+        where it holds, only not firmly, its mean is the rival a fold must fit clearly better."""
+        line = state.shared = refine(self.oracle, state.lines[None],
+                                     np.radians(np.array(thresholds.refine_angles_deg)), self.diameter)
+        test, exact = self.decide(line, None)
+        if test.passed:
+            prof = self.profile(line)
+            test = replace(test, passed=bool(np.all(np.asarray(prof["margin"]) > 1.0 - thresholds.coarse_slack)))
+        state.tests.append(test)
+        if test.passed:
+            state.accepted.append((None, line, test, exact))
+            if exact:
+                return True
+            # Continuous up to details: every rotation passes roughly (a
+            # 12-gon passes 360°/13), so only a fold that is exact at every
+            # multiple can be preferred — the details are then its structure.
+            state.need_exact = True
+            state.folds = self._exact_on_coarse(state.folds, state.lines)
+        elif self.rule.judges(None) and test.margin > 0.0:
+            # It holds, only not firmly: a fold is a group of its own only where it fits
+            # clearly better (holes in pairs), not one that scan noise happened to pass.
+            state.rival = test.mean
+        return False
+
+    def _folds(self, state: _AxisSearch) -> None:
+        """Each screened fold, largest first, on its own line or the continuous one: screened again,
+        refined and decided; the first exact one ends the search, and once one is accepted only its
+        divisors can be preferred over it."""
         largest: int | None = None
-        for n in sorted((n for n in folds if fold_ok[n]), reverse=True):
+        for n in sorted(state.folds, reverse=True):
             if largest is not None and largest % n:
-                continue  # only divisors of the largest accepted fold can be preferred over it
-            on_shared = shared is not None and n not in thresholds.own_line_folds
-            if on_shared:
-                lines[n] = shared  # type: ignore[assignment]
-            elif n not in thresholds.own_line_folds:  # it shared the continuous line while screening
-                lines[n] = refine(self.oracle, start, np.array([2 * np.pi / n]), self.diameter, **quick)  # type: ignore[arg-type]
-            screened, plausible = self.plausible(lines[n], n, exact=need_exact)
-            if plausible and rival is not None and not fits_better(screened.mean, rival * thresholds.coarse_slack,
-                                                                   self.rule.distance):
-                plausible = False  # not refined: even the screen's fit is no clearly better than the rival's
-            if not plausible:
-                tests.append(screened)
                 continue
-            if on_shared:  # its basic rotation first, on the refined line: only a fold that holds is refined
-                test, _ = self.decide(lines[n], n, basic=True)
-                if not test.passed:
-                    tests.append(test)
-                    continue
-            line = refine(self.oracle, lines[n], np.array([2 * np.pi / n]), self.diameter)
+            line = self._fold_line(state, n)
+            if line is None:
+                continue
             test, exact = self.decide(line, n)
-            if rival is not None and test.passed and not fits_better(test.mean, rival, self.rule.distance):
+            if state.rival is not None and test.passed and not fits_better(test.mean, state.rival,
+                                                                           self.rule.distance):
                 test = replace(test, passed=False)
-            tests.append(test)
-            if not test.passed or (need_exact and not exact):
+            state.tests.append(test)
+            if not test.passed or (state.need_exact and not exact):
                 continue
-            accepted.append((n, line, test, exact))
+            state.accepted.append((n, line, test, exact))
             if exact:
                 break
             largest = largest or n
-        return self._verdict(accepted, tests, with_profile, start)
+
+    def _fold_line(self, state: _AxisSearch, n: int) -> Line | None:
+        """The refined line of fold ``n``, or ``None`` (its failed test recorded) where its screen or, on
+        the shared continuous line, its basic rotation fails."""
+        on_shared = state.shared is not None and n not in thresholds.own_line_folds
+        if state.shared is not None and on_shared:
+            state.lines[n] = state.shared
+        elif n not in thresholds.own_line_folds:  # it shared the continuous line while screening
+            state.lines[n] = refine(self.oracle, state.start, np.array([2 * np.pi / n]), self.diameter, **_quick())
+        screened, plausible = self.plausible(state.lines[n], n, exact=state.need_exact)
+        if plausible and state.rival is not None and not fits_better(
+                screened.mean, state.rival * thresholds.coarse_slack, self.rule.distance):
+            plausible = False  # not refined: even the screen's fit is no clearly better than the rival's
+        if not plausible:
+            state.tests.append(screened)
+            return None
+        if on_shared:  # its basic rotation first, on the refined line: only a fold that holds is refined
+            test, _ = self.decide(state.lines[n], n, basic=True)
+            if not test.passed:
+                state.tests.append(test)
+                return None
+        return refine(self.oracle, state.lines[n], np.array([2 * np.pi / n]), self.diameter)
 
     def _screen(self, start: Line, folds: list[int], quick: dict[str, Any]
                 ) -> tuple[dict[int | None, Line], dict[int, bool], bool]:
