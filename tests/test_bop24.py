@@ -44,6 +44,7 @@ def estimates(truths, seed: int):
     estimate of one instance, estimates of no instance, one of an object the image does not hold,
     and one image past the cap of estimates; scores at random, one time per image."""
     rng = np.random.default_rng(seed)
+    objects = {g[0] for gts in truths.values() for g in gts}
     rows = []
     for (s, i), gts in sorted(truths.items()):
         time = float(rng.uniform(0.1, 1.0))
@@ -56,7 +57,7 @@ def estimates(truths, seed: int):
         o = gts[-1][0]  # an estimate of no instance: somewhere else
         rows.append((s, i, o, float(rng.uniform()), Rotation.random(random_state=rng).as_matrix(),
                      np.array([0.0, 0.0, 1400.0]) + rng.normal(size=3) * 50, time))
-        absent = ({1, 2, 3} - {g[0] for g in gts})
+        absent = objects - {g[0] for g in gts}
         if absent:  # an object the image does not hold: not scored
             rows.append((s, i, absent.pop(), 0.99, np.eye(3), np.array([0.0, 0.0, 700.0]), time))
         if (s, i) == (1, 0):  # past the cap: boxes scored above half, most far off, push some out
@@ -85,6 +86,37 @@ def test_every_key_is_the_toolkits_own_with_its_samples_and_near_it_exactly(bop,
         assert exact[key] == pytest.approx(theirs[key], abs=0.01), key
     assert 0.2 < theirs["bop24_mAP"] < 0.9  # scores that errors, ranks and the cap could move
     assert sampled["counts"]["scored"] < len(rows)  # the cap and the absent object left estimates out
+
+
+@pytest.mark.timeout(600)
+def test_a_dataset_of_several_sensors_is_read_from_its_evaluation_sensors_files(tmp_path):
+    # XYZ-IBD is evaluated on its XYZ camera: scene_gt_xyz.json and the rest, images 1440 pixels wide
+    # (so MSPD's thresholds scale by 640/1440), as the toolkit's dataset_params say; no camera.json.
+    base = tmp_path / "bop"
+    root = base / "xyzibd"
+    truths = write_eval_dataset(root, targets=False, depth=False, first_scene=1, sensor="xyz", number={3: 4})
+    info = json.loads((root / "models" / "models_info.json").read_text())
+    for obj in toolkit.dataset_params.get_model_params(str(base), "xyzibd", "eval")["obj_ids"]:
+        if str(obj) not in info:  # the toolkit loads every model of the dataset: copies of the polytope
+            shutil.copy(root / "models" / "obj_000004.ply", root / "models" / f"obj_{obj:06d}.ply")
+            info[str(obj)] = info["4"]
+    (root / "models" / "models_info.json").write_text(json.dumps(info))
+    shutil.copytree(root / "models", root / "models_eval")
+    (root / "test_targets_bop24.json").write_text(json.dumps([{"scene_id": s, "im_id": i} for s, i in sorted(truths)]))
+    rows = estimates(truths, seed=9)
+    theirs, path = toolkit_scores(base, tmp_path, rows, name="method_xyzibd-test.csv")
+    sampled = evaluate(path, root, discretize=0.01)[0].to_dict()
+    for key in KEYS:
+        assert sampled[key] == pytest.approx(theirs[key], abs=1e-6), key
+    classic = tmp_path / "classic" / "tudl"  # the same files read as one camera's 640 pixels: MSPD differs
+    shutil.copytree(root, classic)
+    for scene in classic.glob("test/*"):
+        for name in ("scene_gt", "scene_gt_info", "scene_camera"):
+            (scene / f"{name}_xyz.json").rename(scene / f"{name}.json")
+    (classic / "camera.json").write_text(json.dumps({"width": 640, "height": 480}))
+    narrow = evaluate(path, classic, discretize=0.01)[0].to_dict()
+    assert narrow["bop24_mAP_mssd"] == pytest.approx(sampled["bop24_mAP_mssd"], abs=1e-12)
+    assert narrow["bop24_mAP_mspd"] < sampled["bop24_mAP_mspd"]
 
 
 def test_ground_truth_copies_score_one_on_every_key(bop, tmp_path):
@@ -161,3 +193,22 @@ def test_an_image_the_targets_name_and_the_dataset_lacks_is_named(bop, tmp_path)
     path = write_results(tmp_path / "m_tudl-test.csv", [(1, 0, 1, 1.0, np.eye(3), np.zeros(3), 0.5)])
     with pytest.raises(PoseError, match="has no image 99, which the targets name"):
         evaluate(path, copy)
+
+
+def test_hot3d_reads_each_scene_from_its_own_sensor_and_refuses_fisheye_cameras(tmp_path):
+    root = tmp_path / "hot3d"  # scene 1300: a Quest 3 test scene, evaluated on its gray1 camera
+    truths = write_eval_dataset(root, scenes=1, images=2, targets=False, depth=False, first_scene=1300,
+                                sensor="gray1")
+    rows = [(s, i, o, 1.0, r, t, 0.5) for (s, i), gts in sorted(truths.items()) for o, r, t, _ in gts]
+    path = write_results(tmp_path / "gt_hot3d-test.csv", rows)
+    assert evaluate(path, root, protocol="bop24")[0].to_dict()["bop24_mAP"] == pytest.approx(1.0)
+    camera = root / "test" / "001300" / "scene_camera_gray1.json"
+    fisheye = {k: {"cam_model": {"projection_model_type": "CameraModelType.FISHEYE624"}}
+               for k in json.loads(camera.read_text())}
+    camera.write_text(json.dumps(fisheye))
+    with pytest.raises(PoseError, match="cam_model"):
+        evaluate(path, root, protocol="bop24")
+    (root / "test" / "001300").rename(root / "test" / "005000")  # a scene of neither sensor
+    with pytest.raises(PoseError, match="none of the scenes"):
+        moved = write_results(tmp_path / "x_hot3d-test.csv", [(5000, *row[1:]) for row in rows])
+        evaluate(moved, root, protocol="bop24")

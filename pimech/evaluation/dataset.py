@@ -7,7 +7,8 @@ errors) with ``models_info.json`` and ``obj_NNNNNN.ply``; ``camera.json``
 ground truth is a target) or, for 6D detection, ``test_targets_bop24.json``
 (images; else every image of the split); per scene of the split ``scene_gt.json``,
 ``scene_gt_info.json`` (``visib_fract``) and ``scene_camera.json``
-(``cam_K``). Nothing is written inside it.
+(``cam_K``), or in a dataset of several sensors its evaluation sensor's
+(``scene_gt_photoneo.json`` ..., :mod:`.sensors`). Nothing is written inside it.
 """
 
 from __future__ import annotations
@@ -26,6 +27,7 @@ from ..error_table import PROTOCOLS
 from ..errors import PimechError, PoseError
 from ..files import read_regular
 from ..io import LOADERS, MAX_FILE_BYTES, Assets
+from .sensors import SceneFiles, scene_files
 
 #: A dataset file is read whole.
 MAX_JSON_BYTES = 1 << 30
@@ -75,8 +77,8 @@ def _matrix(value: Any, shape: tuple[int, ...], where: str) -> NDArray[np.float6
 @dataclass(frozen=True)
 class ImageTruth:
     """The ground truths of one image: ``obj_id`` (G,), ``rotation`` (G, 3, 3), ``translation``
-    (G, 3), ``visib_fract`` (G,), the camera ``K`` (3, 3) and the depth image's scale (mm per
-    unit)."""
+    (G, 3), ``visib_fract`` (G,), the camera ``K`` (3, 3), the depth image's scale (mm per
+    unit) and the image's width (pixels: what MSPD's thresholds scale with)."""
 
     obj_id: NDArray[np.int64]
     rotation: NDArray[np.float64]
@@ -84,6 +86,7 @@ class ImageTruth:
     visib_fract: NDArray[np.float64]
     camera: NDArray[np.float64]
     depth_scale: float = 1.0
+    image_width: float = 640.0
 
 
 class EvalDataset:
@@ -202,41 +205,53 @@ class EvalDataset:
                 rows += [[scene, image, int(o), int(c)] for o, c in zip(ids, counts, strict=True)]
         return np.array(rows, dtype=np.int64).reshape(-1, 4)
 
-    def _scene_file(self, scene: int, name: str) -> dict[int, Any]:
-        return read_id_map(self.split_dir / f"{scene:06d}" / name, "image")
+    def files(self, scene: int) -> SceneFiles:
+        """Which files describe ``scene`` (:mod:`.sensors`)."""
+        return scene_files(self.root.name, self.split, scene)
+
+    def scene_path(self, scene: int, stem: str) -> Path:
+        """A scene's file of ``stem`` (``"scene_gt"``, ``"scene_gt_info"``, ``"scene_camera"``)."""
+        return self.split_dir / f"{scene:06d}" / self.files(scene).name(stem)
+
+    def _scene_file(self, scene: int, stem: str) -> dict[int, Any]:
+        return read_id_map(self.scene_path(scene, stem), "image")
 
     def _scene_gt(self, scene: int) -> dict[int, Any]:
-        return self._scene_file(scene, "scene_gt.json")
+        return self._scene_file(scene, "scene_gt")
 
     def scene(self, scene: int) -> dict[int, ImageTruth]:
         """Every image of a scene that its three files describe."""
-        gt, info, camera = (self._scene_file(scene, n) for n in
-                            ("scene_gt.json", "scene_gt_info.json", "scene_camera.json"))
-        folder = self.split_dir / f"{scene:06d}"
+        gt, info, camera = (self._scene_file(scene, n) for n in ("scene_gt", "scene_gt_info", "scene_camera"))
+        gt_path, info_path, camera_path = (self.scene_path(scene, n)
+                                           for n in ("scene_gt", "scene_gt_info", "scene_camera"))
+        width = self.files(scene).width or self.image_width
         images = {}
         for image, records in gt.items():
-            where = f"{folder / 'scene_gt.json'}: image {image}"
+            where = f"{gt_path}: image {image}"
             if not isinstance(records, list):
                 raise PoseError(where, "must be a list of records")
-            visib = _entry(info, image, str(folder / "scene_gt_info.json"))
+            visib = _entry(info, image, str(info_path))
             if not isinstance(visib, list) or len(visib) != len(records):
-                raise PoseError(f"{folder / 'scene_gt_info.json'}: image {image}",
-                                f"needs one entry per ground truth ({len(records)})")
-            cam = _entry(camera, image, str(folder / "scene_camera.json"))
-            k = _matrix(_entry(cam, "cam_K", f"{folder / 'scene_camera.json'}: image {image}"), (3, 3),
-                        f"{folder / 'scene_camera.json'}: image {image}: cam_K")
+                raise PoseError(f"{info_path}: image {image}", f"needs one entry per ground truth ({len(records)})")
+            cam = _entry(camera, image, str(camera_path))
+            if isinstance(cam, dict) and "cam_K" not in cam and "cam_model" in cam:
+                raise PoseError(f"{camera_path}: image {image}", "has a camera model (cam_model, HOT3D's fisheye) and "
+                                "no cam_K: pimech projects pinhole cameras only")
+            k = _matrix(_entry(cam, "cam_K", f"{camera_path}: image {image}"), (3, 3),
+                        f"{camera_path}: image {image}: cam_K")
             scale = cam.get("depth_scale", 1.0) if isinstance(cam, dict) else 1.0
             images[image] = ImageTruth(
                 np.array([int(_entry(r, "obj_id", where)) for r in records], dtype=np.int64),
                 _matrix([_entry(r, "cam_R_m2c", where) for r in records], (-1, 3, 3), f"{where}: cam_R_m2c"),
                 _matrix([_entry(r, "cam_t_m2c", where) for r in records], (-1, 3), f"{where}: cam_t_m2c"),
-                _matrix([_entry(v, "visib_fract", str(folder / "scene_gt_info.json")) for v in visib], (-1,),
-                        f"{folder / 'scene_gt_info.json'}: image {image}: visib_fract"),
-                k, float(_matrix(scale, (1,), f"{folder / 'scene_camera.json'}: image {image}: depth_scale")[0]))
+                _matrix([_entry(v, "visib_fract", str(info_path)) for v in visib], (-1,),
+                        f"{info_path}: image {image}: visib_fract"),
+                k, float(_matrix(scale, (1,), f"{camera_path}: image {image}: depth_scale")[0]), width)
         return images
 
     def depth_path(self, scene: int, image: int) -> Path:
-        """The test image's depth (BOP: ``depth/NNNNNN.png``, or ``.tif``)."""
-        folder = self.split_dir / f"{scene:06d}" / "depth"
+        """The test image's depth (BOP: ``depth/NNNNNN.png``, or ``.tif``; its sensor's folder in a
+        dataset of several)."""
+        folder = self.split_dir / f"{scene:06d}" / self.files(scene).depth
         png = folder / f"{image:06d}.png"
         return png if png.exists() or not (folder / f"{image:06d}.tif").exists() else folder / f"{image:06d}.tif"

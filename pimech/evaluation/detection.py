@@ -102,7 +102,7 @@ def _pairs(estimates: Estimates, rows: NDArray[np.int64], dataset: EvalDataset, 
                           []).append(row)
     table: list[tuple[int, int, int, int, int]] = []
     visible: list[bool] = []
-    pose_r, pose_t, cameras, scales = [], [], [], []
+    pose_r, pose_t, cameras, scales, widths = [], [], [], [], []
     counts: dict[int, int] = {}
     scenes: dict[int, Any] = {}
     for scene, image in dataset.detection_images.tolist():
@@ -110,8 +110,7 @@ def _pairs(estimates: Estimates, rows: NDArray[np.int64], dataset: EvalDataset, 
             scenes[scene] = dataset.scene(scene)  # its three files, read once
         images = scenes[scene]
         if image not in images:
-            raise PoseError(f"{dataset.split_dir / f'{scene:06d}' / 'scene_gt.json'}",
-                            f"has no image {image}, which the targets name")
+            raise PoseError(str(dataset.scene_path(scene, "scene_gt")), f"has no image {image}, which the targets name")
         truth = images[image]
         seen = truth.visib_fract >= visib_gt_min
         for g, obj in enumerate(truth.obj_id.tolist()):
@@ -123,11 +122,13 @@ def _pairs(estimates: Estimates, rows: NDArray[np.int64], dataset: EvalDataset, 
             pose_t.extend([truth.translation[g]] * len(met))
             cameras.extend([truth.camera] * len(met))
             scales.extend([truth.depth_scale] * len(met))
+            widths.extend([truth.image_width] * len(met))
     t = np.array(table, dtype=np.int64).reshape(-1, 5)
     pairs = Pairs(t[:, 0], t[:, 1], t[:, 2], t[:, 3], t[:, 4], np.ones(len(t), dtype=bool),
                   np.array(pose_r, dtype=np.float64).reshape(-1, 3, 3),
                   np.array(pose_t, dtype=np.float64).reshape(-1, 3),
-                  np.array(cameras, dtype=np.float64).reshape(-1, 3, 3), np.array(scales, dtype=np.float64))
+                  np.array(cameras, dtype=np.float64).reshape(-1, 3, 3), np.array(scales, dtype=np.float64),
+                  np.array(widths, dtype=np.float64))
     return pairs, np.array(visible, dtype=bool), counts
 
 

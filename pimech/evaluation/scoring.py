@@ -49,8 +49,8 @@ VSD_TASK_PAIRS = 256
 class Pairs:
     """Every (estimate, ground truth) pair that is scored, one row each: the estimate's row in
     the results file, the ground truth's scene, image and index, its object and validity, its
-    pose (``gt_rotation`` (P, 3, 3), ``gt_translation`` (P, 3)), the image's camera (P, 3, 3) and
-    depth scale, and each error (normalised)."""
+    pose (``gt_rotation`` (P, 3, 3), ``gt_translation`` (P, 3)), the image's camera (P, 3, 3),
+    depth scale and width, and each error (normalised)."""
 
     estimate: NDArray[np.int64]
     scene_id: NDArray[np.int64]
@@ -62,6 +62,7 @@ class Pairs:
     gt_translation: NDArray[np.float64]
     camera: NDArray[np.float64]
     depth_scale: NDArray[np.float64]
+    image_width: NDArray[np.float64]
     errors: dict[str, NDArray[np.float64]] = field(default_factory=dict)
 
 
@@ -147,7 +148,7 @@ def _pairs(estimates: Estimates, dataset: EvalDataset, top: dict[tuple[int, int,
         images = dataset.scene(scene)
         for image, wanted in sorted(by_image.items()):
             if image not in images:
-                raise PoseError(f"{dataset.split_dir / f'{scene:06d}' / 'scene_gt.json'}",
+                raise PoseError(str(dataset.scene_path(scene, "scene_gt")),
                                 f"has no image {image}, which the targets name")
             truth, before = images[image], len(rows)
             valid = _valid(truth, wanted, visib_gt_min)
@@ -168,7 +169,7 @@ def _pairs(estimates: Estimates, dataset: EvalDataset, top: dict[tuple[int, int,
     translations = np.concatenate([t.translation for t, _ in truths]) if truths else np.zeros((0, 3))
     pairs = Pairs(table[:, 0], table[:, 1], table[:, 2], gt, table[:, 4], np.array([r[5] for r in rows], dtype=bool),
                   rotations[starts + gt].reshape(-1, 3, 3), translations[starts + gt].reshape(-1, 3),
-                  per_pair("camera", (3, 3)), per_pair("depth_scale", ()))
+                  per_pair("camera", (3, 3)), per_pair("depth_scale", ()), per_pair("image_width", ()))
     return pairs, valid_count
 
 
@@ -183,7 +184,7 @@ def _geometric_tasks(pairs: Pairs, estimates: Estimates, dataset: EvalDataset, k
             r = rows[start:start + step]
             e = pairs.estimate[r]
             yield r, (kinds, estimates.rotation[e], estimates.translation[e], pairs.gt_rotation[r],
-                      pairs.gt_translation[r], pairs.camera[r], pts, sym, diameter, dataset.image_width)
+                      pairs.gt_translation[r], pairs.camera[r], pts, sym, diameter, pairs.image_width[r])
 
 
 def _vsd_tasks(pairs: Pairs, estimates: Estimates, dataset: EvalDataset, delta: float

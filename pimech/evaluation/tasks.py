@@ -18,9 +18,10 @@ from .vsd import File, Renderer, distances_of_depth, read_depth, vsd
 def geometric_errors(kinds: Sequence[str], est_r: NDArray[np.float64], est_t: NDArray[np.float64],
                      gt_r: NDArray[np.float64], gt_t: NDArray[np.float64], camera: NDArray[np.float64],
                      points: NDArray[np.float64], symmetries: Symmetries, diameter: float,
-                     image_width: float) -> dict[str, NDArray[np.float64]]:
+                     image_width: NDArray[np.float64] | float) -> dict[str, NDArray[np.float64]]:
     """MSSD (over the diameter) and MSPD (in pixels of a 640-pixel-wide image) of P pairs of
-    one object, those of ``kinds``: poses (P, 3, 3) and (P, 3), cameras (P, 3, 3)."""
+    one object, those of ``kinds``: poses (P, 3, 3) and (P, 3), cameras (P, 3, 3), their images'
+    widths (P,)."""
     out = {}
     if "mssd" in kinds:
         out["mssd"] = mssd(est_r, est_t, gt_r, gt_t, points, symmetries) / diameter

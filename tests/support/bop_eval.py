@@ -67,16 +67,22 @@ def write_depth(path: Path, placed: list) -> None:
 
 
 def write_eval_dataset(root: Path, scenes: int = 2, images: int = 5, seed: int = 0,
-                       targets: bool = True, depth: bool = True, first_scene: int = 0) -> dict:
+                       targets: bool = True, depth: bool = True, first_scene: int = 0, sensor: str | None = None,
+                       number: dict[int, int] | None = None) -> dict:
     """The dataset (its scenes numbered from ``first_scene``); returns its ground truths
-    {(scene, image): [(obj, R, t, visib)]}."""
+    {(scene, image): [(obj, R, t, visib)]}. With ``sensor``, in BOP 2024's layout of several sensors:
+    that sensor's scene files (``scene_gt_{sensor}.json`` ...) and depth (``depth_{sensor}/``), and
+    no ``camera.json`` (the width is the toolkit's table's). ``number`` renumbers objects (1-3) as a
+    dataset whose toolkit tables name other ids."""
     rng = np.random.default_rng(seed)
-    found = models()
+    found = {(number or {}).get(o, o): m for o, m in models().items()}
     (root / "models").mkdir(parents=True)
     for obj, (v, f, _) in found.items():
         write_mesh(v, f, root / "models" / f"obj_{obj:06d}", "ply")
     (root / "models" / "models_info.json").write_text(json.dumps({str(o): e for o, (_, _, e) in found.items()}))
-    (root / "camera.json").write_text(json.dumps({"width": WIDTH, "height": 480}))
+    if sensor is None:
+        (root / "camera.json").write_text(json.dumps({"width": WIDTH, "height": 480}))
+    suffix = "" if sensor is None else f"_{sensor}"
     truths, target_rows = {}, []
     for s in range(first_scene, first_scene + scenes):
         folder = root / "test" / f"{s:06d}"
@@ -84,6 +90,7 @@ def write_eval_dataset(root: Path, scenes: int = 2, images: int = 5, seed: int =
         gt, info, cam = {}, {}, {}
         for i in range(images):
             objs = [1, 2, 3, 1] if i % 2 == 0 else [2, 3, 2]  # two instances of an object in each image
+            objs = [(number or {}).get(o, o) for o in objs]
             recs, vis = [], []
             for k, obj in enumerate(objs):
                 r = Rotation.random(random_state=rng).as_matrix()
@@ -96,14 +103,14 @@ def write_eval_dataset(root: Path, scenes: int = 2, images: int = 5, seed: int =
             truths[(s, i)] = [(o, np.array(r["cam_R_m2c"]).reshape(3, 3), np.array(r["cam_t_m2c"]), v["visib_fract"])
                               for o, r, v in zip(objs, recs, vis, strict=True)]
             if depth:
-                write_depth(folder / "depth" / f"{i:06d}.png", [(found[o][0], found[o][1], r, t)
+                write_depth(folder / f"depth{suffix}" / f"{i:06d}.png", [(found[o][0], found[o][1], r, t)
                                                                 for o, r, t, _ in truths[(s, i)]])
             for obj in sorted(set(objs)):  # BOP19's targets count the instances at least 0.1 visible
                 seen = sum(o == obj and v["visib_fract"] >= 0.1 for o, v in zip(objs, vis, strict=True))
                 if seen:
                     target_rows.append({"im_id": i, "inst_count": seen, "obj_id": obj, "scene_id": s})
-        for name, doc in (("scene_gt.json", gt), ("scene_gt_info.json", info), ("scene_camera.json", cam)):
-            (folder / name).write_text(json.dumps(doc))
+        for name, doc in (("scene_gt", gt), ("scene_gt_info", info), ("scene_camera", cam)):
+            (folder / f"{name}{suffix}.json").write_text(json.dumps(doc))
     if targets:
         (root / "test_targets_bop19.json").write_text(json.dumps(target_rows))
     return truths

@@ -18,10 +18,10 @@ if not (ROOT / "bop_toolkit_lib").is_dir():  # a checkout without CI's shared fo
                 allow_module_level=True)
 sys.path.insert(0, str(ROOT))
 
-from bop_toolkit_lib import misc, pose_error, pose_matching, score  # noqa: E402
+from bop_toolkit_lib import dataset_params, misc, pose_error, pose_matching, score  # noqa: E402
 
-__all__ = ["BOP19", "ROOT", "bop19_recalls", "bop24_scores", "misc", "pose_error", "pose_matching", "run_script",
-           "score"]
+__all__ = ["BOP19", "ROOT", "bop19_recalls", "bop24_scores", "dataset_params", "misc", "pose_error", "pose_matching",
+           "run_script", "score"]
 
 
 def run_script(script: str, datasets: Path, results: Path, evaluation: Path, *args: str) -> None:
