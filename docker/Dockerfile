@@ -9,27 +9,26 @@
 # BASE: any Debian bookworm image. The official Python slim image brings its
 # own Python; on a plain Debian image scripts/bootstrap.sh installs Debian's.
 ARG BASE=python:3.11-slim-bookworm
-FROM ${BASE}
+
+# ---------------------------------------------------------------- build stage
+# The very set-up the README's commands run (system packages, venv, pip), then
+# what the service never loads is pruned; the final stage below takes the venv
+# and nothing else of this one (no pip, sources, apt lists, compilers, or the
+# Mesa drivers that Debian's libGL packages pull in).
+FROM ${BASE} AS build
 
 # PIP_CERT: a CA bundle for pip (a TLS-intercepting network's CA), mounted
 # for the install step only, as the build secret pip_cert at
 # /run/secrets/pip_cert (Docker BuildKit and Podman alike), or by any other
 # mount the builder offers; it is never stored in the image.
 ARG PIP_CERT=""
-# SOURCE_DIGEST: a digest of the mounted sources (scripts/container.sh passes
-# it), so that engines which do not hash bind mounts (Podman) rebuild on change.
 ARG SOURCE_DIGEST=""
-LABEL org.opencontainers.image.title="pimech" org.opencontainers.image.licenses="MIT" \
-      io.pimech.source-digest="${SOURCE_DIGEST}"
-ENV DEBIAN_FRONTEND=noninteractive PYTHONDONTWRITEBYTECODE=1 PYTHONUNBUFFERED=1 \
-    PIP_NO_CACHE_DIR=1 PIP_DISABLE_PIP_VERSION_CHECK=1 NUMBA_CACHE_DIR=/opt/pimech-numba
+ENV DEBIAN_FRONTEND=noninteractive PYTHONDONTWRITEBYTECODE=1 PIP_NO_CACHE_DIR=1 \
+    PIP_DISABLE_PIP_VERSION_CHECK=1 NUMBA_CACHE_DIR=/opt/pimech-numba
 
-# The very set-up the README's commands run (system packages, venv, pip), on a
-# copy of the sources that is deleted in the same step: the image keeps the
-# installed venv and no sources, build trees, pip or apt caches. Only the
-# service's runtime extras; Open3D's CPU-only wheel (no CUDA: 321 MB, not 907 MB). numba's
-# compiled kernels and JSON scanner go into NUMBA_CACHE_DIR, owned by the service's user: a
-# container starts on them, and does not compile them on its first start.
+# Only the service's runtime extras; Open3D's CPU-only wheel (no CUDA). numba's compiled kernels
+# and JSON scanner go into NUMBA_CACHE_DIR: a container starts on them, and does not compile them
+# on its first start.
 RUN --mount=type=bind,target=/mnt/pimech-src --mount=type=secret,id=pip_cert,required=false \
     set -eu; echo "sources ${SOURCE_DIGEST:-unknown}"; \
     if [ -z "${PIP_CERT}" ]; then unset PIP_CERT; fi; \
@@ -38,13 +37,53 @@ RUN --mount=type=bind,target=/mnt/pimech-src --mount=type=secret,id=pip_cert,req
         /mnt/pimech-src/service /tmp/pimech-build/; \
     cp /mnt/pimech-src/scripts/bootstrap.sh /tmp/pimech-build/scripts/; \
     PIMECH_VENV=/opt/pimech PIMECH_EXTRAS=service,arrow PIMECH_EDITABLE=0 PIMECH_OPEN3D=open3d-cpu \
-        PYTHON=python3 bash /tmp/pimech-build/scripts/bootstrap.sh; \
+        PYTHON=python3 bash /tmp/pimech-build/scripts/bootstrap.sh
+
+# What the service never loads (measured, MB): Open3D's GUI resources (42), its TensorFlow and
+# PyTorch ops (35) and ML/notebook/example trees (8); pyarrow's Flight, S3, GCS and Azure
+# libraries and their modules (76: pimech reads Arrow IPC and Parquet), C++ headers, tests;
+# every package's tests; pip and setuptools (24). libGL and libEGL (glvnd's dispatchers, which
+# Open3D links) are kept apart: the final stage takes them without the Mesa stack (LLVM, z3, ICU,
+# DRI drivers: 190 MB), which only a GL context would load, and pimech creates none.
+RUN set -eu; \
+    site="$(/opt/pimech/bin/python -c 'import sysconfig; print(sysconfig.get_paths()["purelib"])')"; \
+    cd "$site/open3d"; rm -rf resources open3d_tf_ops.so open3d_torch_ops.so _ml3d examples labextension \
+        nbextension agent_skills; \
+    cd "$site/pyarrow"; rm -rf include tests libarrow_flight.so* libarrow_s3.so* libarrow_gcs.so* \
+        libarrow_azure.so* _flight.*.so _s3fs.*.so _gcsfs.*.so _azurefs.*.so flight.py; \
+    cd /; \
+    find "$site" -depth -type d -name tests -path "*/site-packages/*/tests" -prune -exec rm -rf {} +; \
+    /opt/pimech/bin/python -m pip uninstall -q -y pip setuptools; \
+    multiarch="$(python3 -c 'import sysconfig; print(sysconfig.get_config_var("MULTIARCH"))')"; \
+    mkdir -p /opt/pimech-gl; \
+    cp -aL "/usr/lib/$multiarch"/libGL.so.1 "/usr/lib/$multiarch"/libEGL.so.1 "/usr/lib/$multiarch"/libGLX.so.0 \
+        "/usr/lib/$multiarch"/libGLdispatch.so.0 /opt/pimech-gl/; \
+    rm -f /opt/pimech/.pimech-installed; \
+    LD_LIBRARY_PATH=/opt/pimech-gl /opt/pimech/bin/python -c "import open3d, pyarrow.ipc, pyarrow.parquet, pimech, pimech_service.main"
+
+# ---------------------------------------------------------------- final stage
+FROM ${BASE}
+ARG SOURCE_DIGEST=""
+LABEL org.opencontainers.image.title="pimech" org.opencontainers.image.licenses="MIT" \
+      io.pimech.source-digest="${SOURCE_DIGEST}"
+ENV DEBIAN_FRONTEND=noninteractive PYTHONDONTWRITEBYTECODE=1 PYTHONUNBUFFERED=1 \
+    NUMBA_CACHE_DIR=/opt/pimech-numba LD_LIBRARY_PATH=/opt/pimech-gl
+
+# The runtime's system packages only: Debian's Python where the base has none (the venv's
+# interpreter), libusb (Open3D imports it), OpenMP, X11's client library (libGLX's), CA certificates.
+RUN set -eu; \
+    packages="libusb-1.0-0 libgomp1 libx11-6 ca-certificates"; \
+    command -v python3 >/dev/null 2>&1 || packages="$packages python3"; \
+    apt-get update -qq; \
+    apt-get install -y -qq --no-install-recommends $packages >/dev/null; \
     apt-get clean; \
-    rm -rf /tmp/pimech-build /opt/pimech/.pimech-installed /root/.cache /var/lib/apt/lists/* \
-        /var/cache/debconf/*-old /var/log/apt /var/log/dpkg.log /usr/share/doc /usr/share/man /usr/share/info; \
-    useradd --system --uid 10001 --user-group --home-dir /var/lib/pimech --create-home pimech; \
-    mkdir -p /opt/pimech-numba; chown -R pimech:pimech /opt/pimech-numba; \
-    /opt/pimech/bin/python -c "import open3d, pimech, pimech_service.main"
+    rm -rf /var/lib/apt/lists/* /var/cache/debconf/*-old /var/log/apt /var/log/dpkg.log /usr/share/doc \
+        /usr/share/man /usr/share/info; \
+    useradd --system --uid 10001 --user-group --home-dir /var/lib/pimech --create-home pimech
+COPY --from=build /opt/pimech /opt/pimech
+COPY --from=build /opt/pimech-gl /opt/pimech-gl
+COPY --from=build --chown=10001:10001 /opt/pimech-numba /opt/pimech-numba
+RUN /opt/pimech/bin/python -c "import open3d, pimech, pimech_service.main"
 
 USER pimech
 WORKDIR /var/lib/pimech

@@ -49,19 +49,31 @@ if [ ! -x "$venv/bin/python" ]; then
 fi
 stamp="$venv/.pimech-installed"
 extras="${PIMECH_EXTRAS:-service,arrow,client,dask,experiments,dev}"
-if [ ! -f "$stamp" ] || [ pyproject.toml -nt "$stamp" ]; then
+open3d="${PIMECH_OPEN3D:-open3d}"
+# The stamp names the Open3D distribution installed: another one asked for reinstalls.
+if [ ! -f "$stamp" ] || [ pyproject.toml -nt "$stamp" ] || [ "$(cat "$stamp")" != "$open3d" ]; then
     pip=("$venv/bin/python" -m pip install -q)
     "${pip[@]}" --upgrade pip
     editable=(-e)
     [ "${PIMECH_EDITABLE:-1}" = 1 ] || editable=()
-    if [ "${PIMECH_OPEN3D:-open3d}" = open3d ]; then
+    # open3d and open3d-cpu both write the package open3d/: never both. Removing the other one
+    # removes files they share, so the one asked for is then installed afresh.
+    other=open3d-cpu
+    [ "$open3d" = open3d ] || other=open3d
+    fresh=()
+    if "$venv/bin/python" -m pip show "$other" >/dev/null 2>&1; then
+        "$venv/bin/python" -m pip uninstall -q -y "$other"
+        fresh=(--force-reinstall --no-deps "$open3d")
+    fi
+    if [ "$open3d" = open3d ]; then
         "${pip[@]}" "${editable[@]}" ".[$extras]"
+        [ "${#fresh[@]}" = 0 ] || "${pip[@]}" "${fresh[@]}"
     else
         # Another wheel of the same module: the project's requirements with
         # open3d replaced; that wheel without the requirements it declares for
         # Jupyter notebooks (ipywidgets, nbformat: Open3D's notebook viewer,
         # which pimech never imports); then pimech without re-resolving.
-        mapfile -t requirements < <("$venv/bin/python" - "$extras" "$PIMECH_OPEN3D" <<'PY'
+        mapfile -t requirements < <("$venv/bin/python" - "$extras" "$open3d" <<'PY'
 import re, sys, tomllib
 project = tomllib.load(open("pyproject.toml", "rb"))["project"]
 extras, wheel = sys.argv[1].split(","), sys.argv[2]
@@ -71,10 +83,10 @@ PY
         )
         wheel=() others=()
         for requirement in "${requirements[@]}"; do
-            case "$requirement" in "$PIMECH_OPEN3D"*) wheel+=("$requirement") ;; *) others+=("$requirement") ;; esac
+            case "$requirement" in "$open3d"*) wheel+=("$requirement") ;; *) others+=("$requirement") ;; esac
         done
-        "${pip[@]}" --no-deps "${wheel[@]}"
-        mapfile -t -O "${#others[@]}" others < <("$venv/bin/python" - "$PIMECH_OPEN3D" <<'PY'
+        "${pip[@]}" --no-deps ${fresh[@]:+--force-reinstall} "${wheel[@]}"
+        mapfile -t -O "${#others[@]}" others < <("$venv/bin/python" - "$open3d" <<'PY'
 import sys
 from importlib.metadata import requires
 from pip._vendor.packaging.requirements import Requirement
@@ -87,7 +99,7 @@ PY
         "${pip[@]}" "${others[@]}"
         "${pip[@]}" --no-deps "${editable[@]}" .
     fi
-    touch "$stamp"
+    echo "$open3d" > "$stamp"
 fi
 # numba compiles pimech's kernels once per install (tens of seconds), into its
 # cache: here, not in the first service start or the first large conversion. A no-op when cached.
