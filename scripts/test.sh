@@ -13,7 +13,8 @@ fi
 
 ruff check pimech service tests benchmarks scripts experiments
 mypy
-python -m pytest -n "${PIMECH_TEST_WORKERS:-2}" -q "$@"
+# The slowest 20 tests are listed at the end. The fast lane: bash scripts/test.sh -m "not slow".
+python -m pytest -n "${PIMECH_TEST_WORKERS:-2}" --dist worksteal -q --durations=20 "$@"
 # The memory bounds (pytest-memray's limit_memory) count allocations only in a run memray tracks;
 # the rest of the suite runs untracked (tests/conftest.py skips them there). Exit 5: none selected.
 python -m pytest -n "${PIMECH_TEST_WORKERS:-2}" -q --memray --hide-memray-summary -m limit_memory "$@" || [ $? = 5 ]

@@ -94,7 +94,8 @@ def test_a_dataset_of_several_sensors_is_read_from_its_evaluation_sensors_files(
     # (so MSPD's thresholds scale by 640/1440), as the toolkit's dataset_params say; no camera.json.
     base = tmp_path / "bop"
     root = base / "xyzibd"
-    truths = write_eval_dataset(root, targets=False, depth=False, first_scene=1, sensor="xyz", number={3: 4})
+    truths = write_eval_dataset(root, scenes=1, images=4, targets=False, depth=False, first_scene=1, sensor="xyz",
+                                number={3: 4})
     info = json.loads((root / "models" / "models_info.json").read_text())
     for obj in toolkit.dataset_params.get_model_params(str(base), "xyzibd", "eval")["obj_ids"]:
         if str(obj) not in info:  # the toolkit loads every model of the dataset: copies of the polytope

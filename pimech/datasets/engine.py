@@ -11,9 +11,11 @@ from __future__ import annotations
 import concurrent.futures
 import importlib
 import os
+import socket
 from collections.abc import Callable, Iterable, Iterator, Sequence
 from dataclasses import dataclass
 from typing import Any, Protocol
+from urllib.parse import urlsplit
 
 from ..errors import OptionError
 from ..process import configure_process, worker_context
@@ -84,6 +86,25 @@ class LocalEngine:
             self._pool.shutdown(wait=True, cancel_futures=True)
 
 
+def _refuse_if_nothing_listens(address: str) -> None:
+    """Fail at once where a ``tcp://`` scheduler's port refuses connections: Dask's client would
+    retry until its timeout (a mistyped port waits 20 s for an answer that cannot come)."""
+    parts = urlsplit(address if "://" in address else f"tcp://{address}")
+    try:
+        port = parts.port
+    except ValueError:  # not a port: Dask's client says so
+        return
+    if parts.scheme != "tcp" or parts.hostname is None or port is None:
+        return
+    try:
+        socket.create_connection((parts.hostname, port), timeout=CONNECT_TIMEOUT_S).close()
+    except ConnectionRefusedError:
+        raise OptionError("scheduler", f"cannot reach the Dask scheduler at {address}: nothing listens there "
+                                       "(connection refused)") from None
+    except OSError:
+        return  # unreachable or slow: Dask's own connection says what it meets, within its timeout
+
+
 class DaskEngine:
     """An existing Dask distributed cluster (``dask scheduler`` / ``dask worker``)."""
 
@@ -93,6 +114,7 @@ class DaskEngine:
         except ImportError:
             raise OptionError("scheduler", "Dask needs the distributed package (pip install 'pimech[dask]')") \
                 from None
+        _refuse_if_nothing_listens(address)
         try:
             self._client = Client(address, timeout=CONNECT_TIMEOUT_S, set_as_default=False)
         except (OSError, TimeoutError) as exc:

@@ -88,8 +88,9 @@ def test_nested_gltf_chain_does_not_stall_the_server(server: Server):
     assert probe.answered_during() >= 2  # the server answered while it worked (timings: benchmarks.hostile)
 
 
-def test_a_million_json_poses_do_not_stall_the_server(tmp_path):
-    srv = Server(f"sqlite:///{tmp_path / 'p.sqlite3'}", "--max-poses", "1000000", "--max-upload-mb", "400").start()
+def test_a_quarter_million_json_poses_do_not_stall_the_server(tmp_path):
+    # 250k poses (30 MB of JSON): on the event loop their decoding stalled it for 3-4 s (13.8 s a million)
+    srv = Server(f"sqlite:///{tmp_path / 'p.sqlite3'}", "--max-poses", "250000", "--max-upload-mb", "400").start()
     try:
         v, f = shapes.prism(6)
         oid = httpx.post(srv.url + "/v1/objects", content=ply_bytes(v, f), headers={"content-type": "model/ply"},
@@ -97,7 +98,7 @@ def test_a_million_json_poses_do_not_stall_the_server(tmp_path):
         import orjson
         from scipy.spatial.transform import Rotation
 
-        n = 1_000_000
+        n = 250_000
         rot = Rotation.random(n, random_state=np.random.default_rng(0)).as_matrix().reshape(n, 9)
         tra = np.random.default_rng(1).normal(size=(n, 3)) * 100
         body = orjson.dumps({"poses": [{"cam_R_m2c": a, "cam_t_m2c": b} for a, b in zip(rot, tra, strict=True)]},
