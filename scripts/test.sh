@@ -17,4 +17,5 @@ mypy
 python -m pytest -n "${PIMECH_TEST_WORKERS:-2}" --dist worksteal -q --durations=20 "$@"
 # The memory bounds (pytest-memray's limit_memory) count allocations only in a run memray tracks;
 # the rest of the suite runs untracked (tests/conftest.py skips them there). Exit 5: none selected.
-python -m pytest -n "${PIMECH_TEST_WORKERS:-2}" -q --memray --hide-memray-summary -m limit_memory "$@" || [ $? = 5 ]
+# Its -m comes last, so it wins over one given to the script: the fast lane bounds memory too.
+python -m pytest -n "${PIMECH_TEST_WORKERS:-2}" -q --memray --hide-memray-summary "$@" -m limit_memory || [ $? = 5 ]
