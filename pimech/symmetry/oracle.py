@@ -152,11 +152,10 @@ class SurfaceOracle:
         self.sample_lab: dict[str, NDArray[np.float32]] = {}
         self._coloured = False  # queries record where they land (kept by the geometric twin)
         self.reach: float | None = None
-        coloured = geometry.appearance is not None and colour_distance is not None
         if geometry.faces is not None:
-            indexed, normals = self._mesh_setup(geometry, local, colour_distance if coloured else None)
+            indexed, normals = self._mesh_setup(geometry, local, colour_distance)
         else:
-            indexed, normals = self._cloud_setup(geometry, local, colour_distance if coloured else None)
+            indexed, normals = self._cloud_setup(geometry, local, colour_distance)
         self.samples["profile"] = self.samples["coarse"][: thresholds.profile_samples]
         if self.colour is not None:
             self.sample_lab["profile"] = self.sample_lab["coarse"][: thresholds.profile_samples]
