@@ -11,9 +11,10 @@ on a 5° grid and located by a vectorised golden-section search to 1e-10 rad
 (MSPD's the same way, its points turned by Rodrigues' formula once and
 projected once). Both search over tens of points, the most erring ones, and check
 every point at the angle found (cutting planes, exact: see :func:`_min_over_angle`); the
-minimum is certified by bounds per interval (each point's exact range over a cell: a
-sinusoid's trough), cells that may hold a lower basin halved and searched
-(:func:`_certified`); MSPD's is not certified yet, docs/conventions.md §7;
+minimum is certified by bounds per interval (MSSD: each point's exact range over a cell, a
+sinusoid's trough; MSPD: Taylor's theorem about the cell's midpoint,
+:func:`_pixel_offsets_lower`), cells that may hold a lower basin halved and searched
+(:func:`_certified`);
 the symmetry-aware rotation error has a closed form (``θ* = atan2(B, A)``,
 as in :mod:`pimech.canonical`).
 
@@ -392,6 +393,34 @@ def _pixel_offsets(cos: NDArray[np.float64], sin: NDArray[np.float64], u: NDArra
     return du * du + dv * dv
 
 
+def _pixel_offsets_lower(lo: NDArray[np.float64], hi: NDArray[np.float64], u: NDArray[np.float64],
+                         v: NDArray[np.float64], *lift: NDArray[np.float64]) -> NDArray[np.float64]:
+    """MSPD's squared pixel offsets over [lo, hi], from below, by Taylor's theorem about the
+    midpoint ``m`` (half-width ``h``). A lifted coordinate ``c + c_q cos θ + c_w sin θ`` and its
+    derivatives are at most ``A = √(c_q² + c_w²)`` a radian, so over the cell the projection
+    ``p = (x/z, y/z)`` moves at most ``L`` and bends at most ``C`` a radian (the quotient rule's
+    terms where depth is least, ``z_m − A_z h``). The offset ``d = |p − (u, v)|`` is then at least
+    ``d(m) − L h``, and ``d(m) − |d'(m)| h − C h²/2`` (``|a + b t| ≥ |a| + t a·b/|a|``): the larger
+    of the two. No bound (0) where depth may reach the camera."""
+    mid, half = (lo + hi) / 2, (hi - lo) / 2
+    cos, sin = np.cos(mid), np.sin(mid)
+    x, y, z = (lift[i] + cos * lift[3 + i] + sin * lift[6 + i] for i in range(3))
+    dx, dy, dz = (cos * lift[6 + i] - sin * lift[3 + i] for i in range(3))
+    ax, ay, az = (np.hypot(lift[3 + i], lift[6 + i]) for i in range(3))
+    nearest = z - az * half
+    valid = nearest > 0.0
+    zn = np.where(valid, nearest, 1.0)
+    far_x, far_y, far_z = np.abs(x) + ax * half, np.abs(y) + ay * half, z + az * half
+    speed = np.hypot(ax * far_z + far_x * az, ay * far_z + far_y * az) / (zn * zn)
+    bend = np.hypot(ax / zn + (2 * ax * az + far_x * az) / zn**2 + 2 * far_x * az * az / zn**3,
+                    ay / zn + (2 * ay * az + far_y * az) / zn**2 + 2 * far_y * az * az / zn**3)
+    ex, ey = x / z - u, y / z - v
+    offset = np.hypot(ex, ey)
+    slope = np.abs(ex * (dx * z - x * dz) + ey * (dy * z - y * dz)) / (z * z * np.maximum(offset, 1e-300))
+    best = np.maximum(offset - speed * half, offset - slope * half - bend * half * half / 2)
+    return np.where(valid, np.maximum(best, 0.0), 0.0) ** 2
+
+
 def _symmetric_min(points_error: Callable[[NDArray[np.float64]], NDArray[np.float64]],
                    angle_errors: Callable[[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]],
                                           _AngleErrors],
@@ -505,9 +534,7 @@ def _mspd_rows(e: NDArray[np.float64], te_: NDArray[np.float64], g: NDArray[np.f
         # K is linear: the lift is projected once, each angle only mixes and divides, on one
         # contiguous (N, n) array per coordinate.
         projected = [np.ascontiguousarray(c) for x in (base, q, w) for c in np.moveaxis(x @ kt, 2, 0)]
-        # No bound certifies MSPD's minimum yet: its coordinates' ranges divided by depth were
-        # too loose to close cells cheaply (2.2x its time on the eval benchmark).
-        return _AngleErrors((u, v, *projected), _pixel_offsets)
+        return _AngleErrors((u, v, *projected), _pixel_offsets, _pixel_offsets_lower)
 
     return _symmetric_min(points_error, angle_errors, g, tg, p, sym)
 

@@ -232,3 +232,46 @@ def test_the_bounds_over_an_interval_are_below_every_value_in_it():
     bound = errors.bound(lo, hi)
     for f in np.linspace(0, 1, 41):
         assert (bound <= errors(lo + f * (hi - lo)).max(axis=1) + 1e-9).all()
+
+
+def _pixel_lifts(rng, n: int, points: int):
+    """MSPD's terms for random poses: an estimate's pixels near the truth's, and the truth's points
+    turning about an axis near the camera (100-900 mm away, 30 mm from the axis): fast pixels."""
+    camera = np.array([[572.4, 0, 325.3], [0, 573.6, 242.0], [0, 0, 1]])
+    base = np.stack([rng.normal(0, 80, (n, points)), rng.normal(0, 80, (n, points)),
+                     rng.uniform(100, 900, (n, points))])
+    turning = rng.normal(0, 30, (2, 3, n, points))
+    lift = [np.einsum("ij,jnp->inp", camera, c) for c in (base, *turning)]
+    uv = lift[0][:2] / lift[0][2] + rng.normal(0, 3, (2, n, points))
+    return (uv[0], uv[1], *lift[0], *lift[1], *lift[2])
+
+
+def test_mspds_bound_over_an_interval_is_below_every_value_in_it():
+    rng = np.random.default_rng(6)
+    errors = metrics._AngleErrors(_pixel_lifts(rng, 400, 8), metrics._pixel_offsets, metrics._pixel_offsets_lower)
+    for width in (30.0, 3.0, 0.05):
+        lo = rng.uniform(0, 2 * np.pi, 400)
+        hi = lo + rng.uniform(0, np.radians(width), 400)
+        bound = errors.bound(lo, hi)
+        assert (bound > 0).mean() > 0.3  # a bound that says something
+        for f in np.linspace(0, 1, 41):
+            value = errors(lo + f * (hi - lo)).max(axis=1)
+            assert (bound <= value * (1 + 1e-12) + 1e-9).all()
+
+
+def test_mspds_least_largest_over_the_angle_misses_no_basin():
+    # As MSSD's: each value at most the least of 20001 sampled angles (an upper bound of the minimum);
+    # without the bound, the search over the 5° bracket misses narrower basins of these poses.
+    rng = np.random.default_rng(7)
+    n = 1500
+    terms = _pixel_lifts(rng, n, 6)
+    errors = metrics._AngleErrors(terms, metrics._pixel_offsets, metrics._pixel_offsets_lower)
+    got = metrics._min_over_angle(errors, np.arange(2), np.full(n, np.inf))
+    theta = np.linspace(0, 2 * np.pi, 20001)
+    sampled = np.full(n, np.inf)
+    for s in range(0, len(theta), 500):
+        t = theta[s:s + 500]
+        values = metrics._pixel_offsets(np.cos(t)[None, None], np.sin(t)[None, None],
+                                        *(a[..., None] for a in terms))
+        sampled = np.minimum(sampled, values.max(axis=1).min(axis=1))
+    assert (np.sqrt(got) <= np.sqrt(sampled) + 1e-9).all()
