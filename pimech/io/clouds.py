@@ -70,7 +70,7 @@ def read_npy(data: bytes, where: str, assets: Assets | None = None) -> RawModel:
 def read_xyz(data: bytes, where: str, assets: Assets | None = None) -> RawModel:
     """Whitespace- or comma-separated ``x y z`` lines (``#`` comments), and their colour where the
     further columns carry one (module text)."""
-    rows: list[list[float]] = []
+    rows: list[tuple[float, ...]] = []
     for lineno, raw in enumerate(data.decode("utf-8", "replace").splitlines(), start=1):
         line = raw.split("#", 1)[0].replace(",", " ").strip()
         if not line:
@@ -79,13 +79,15 @@ def read_xyz(data: bytes, where: str, assets: Assets | None = None) -> RawModel:
         if len(parts) < 3:
             raise GeometryError(where, f"line {lineno} has {len(parts)} values, expected x y z")
         try:
-            rows.append([float(p) for p in parts[:3]] + _optional_numbers(parts[3:9]))
+            rows.append((float(parts[0]), float(parts[1]), float(parts[2]), *_optional_numbers(parts[3:9])))
         except ValueError:
             raise GeometryError(where, f"line {lineno} is not numeric: {raw.strip()[:40]!r}") from None
     if not rows:
         raise GeometryError(where, "no points")
     width = min(len(r) for r in rows)
-    table = np.array([r[:width] for r in rows], dtype=np.float64)
+    if any(len(r) != width for r in rows):  # columns every line has (a copy only where some lack them)
+        rows = [r[:width] for r in rows]
+    table = np.array(rows, dtype=np.float64)
     return RawModel(table[:, :3], None, point_colour_or_none(_xyz_colours(table), len(table)))
 
 
