@@ -16,6 +16,8 @@ ARG BASE=python:3.11-slim-bookworm
 # and nothing else of this one (no pip, sources, apt lists, compilers, or the
 # Mesa drivers that Debian's libGL packages pull in).
 FROM ${BASE} AS build
+# Marks this stage's image, so that scripts/container.sh keeps only the newest (the build cache).
+LABEL io.pimech.stage="build"
 
 # PIP_CERT: a CA bundle for pip (a TLS-intercepting network's CA), mounted
 # for the install step only, as the build secret pip_cert at

@@ -125,6 +125,9 @@ cmd_build() {
     if [ -n "$previous" ] && [ "$previous" != "$("${ce[@]}" image inspect --format '{{.Id}}' "$tag")" ]; then
         "${ce[@]}" rmi "$previous" >/dev/null 2>&1 || true
     fi
+    # The build stage's images of earlier sources (1.8 GB each): the newest is the cache, the rest go.
+    "${ce[@]}" images --filter label=io.pimech.stage=build --format '{{.ID}}' | tail -n +2 \
+        | xargs -r "${ce[@]}" rmi >/dev/null 2>&1 || true
     local size
     size="$("${ce[@]}" image inspect --format '{{.Size}}' "$tag")"
     say "built $tag in $((SECONDS - start)) s: $((size / 1000000)) MB"
