@@ -213,18 +213,16 @@ class EvalDataset:
         """A scene's file of ``stem`` (``"scene_gt"``, ``"scene_gt_info"``, ``"scene_camera"``)."""
         return self.split_dir / f"{scene:06d}" / self.files(scene).name(stem)
 
-    def _scene_file(self, scene: int, stem: str) -> dict[int, Any]:
-        return read_id_map(self.scene_path(scene, stem), "image")
-
     def _scene_gt(self, scene: int) -> dict[int, Any]:
-        return self._scene_file(scene, "scene_gt")
+        return read_id_map(self.scene_path(scene, "scene_gt"), "image")
 
     def scene(self, scene: int) -> dict[int, ImageTruth]:
         """Every image of a scene that its three files describe."""
-        gt, info, camera = (self._scene_file(scene, n) for n in ("scene_gt", "scene_gt_info", "scene_camera"))
-        gt_path, info_path, camera_path = (self.scene_path(scene, n)
+        files = self.files(scene)
+        gt_path, info_path, camera_path = (self.split_dir / f"{scene:06d}" / files.name(n)
                                            for n in ("scene_gt", "scene_gt_info", "scene_camera"))
-        width = self.files(scene).width or self.image_width
+        gt, info, camera = (read_id_map(p, "image") for p in (gt_path, info_path, camera_path))
+        width = files.width or self.image_width
         images = {}
         for image, records in gt.items():
             where = f"{gt_path}: image {image}"
@@ -248,6 +246,12 @@ class EvalDataset:
                         f"{info_path}: image {image}: visib_fract"),
                 k, float(_matrix(scale, (1,), f"{camera_path}: image {image}: depth_scale")[0]), width)
         return images
+
+    def image_truth(self, images: dict[int, ImageTruth], scene: int, image: int) -> ImageTruth:
+        """The ground truths of ``image`` among ``images`` (:meth:`scene`), which the targets name."""
+        if image not in images:
+            raise PoseError(str(self.scene_path(scene, "scene_gt")), f"has no image {image}, which the targets name")
+        return images[image]
 
     def depth_path(self, scene: int, image: int) -> Path:
         """The test image's depth (BOP: ``depth/NNNNNN.png``, or ``.tif``; its sensor's folder in a

@@ -29,7 +29,6 @@ from numpy.typing import NDArray
 from ..datasets.collection import progress_bar
 from ..datasets.engine import Engine, LocalEngine
 from ..error_table import DETECTION_ERRORS, VISIB_GT_MIN
-from ..errors import PoseError
 from ..metrics import Symmetries
 from .dataset import EvalDataset
 from .results import Estimates
@@ -108,10 +107,7 @@ def _pairs(estimates: Estimates, rows: NDArray[np.int64], dataset: EvalDataset, 
     for scene, image in dataset.detection_images.tolist():
         if scene not in scenes:
             scenes[scene] = dataset.scene(scene)  # its three files, read once
-        images = scenes[scene]
-        if image not in images:
-            raise PoseError(str(dataset.scene_path(scene, "scene_gt")), f"has no image {image}, which the targets name")
-        truth = images[image]
+        truth = dataset.image_truth(scenes[scene], scene, image)
         seen = truth.visib_fract >= visib_gt_min
         for g, obj in enumerate(truth.obj_id.tolist()):
             counts[obj] = counts.get(obj, 0) + int(seen[g])

@@ -27,7 +27,6 @@ from numpy.typing import NDArray
 from ..datasets.collection import progress_bar
 from ..datasets.engine import Engine, LocalEngine, NamedTask
 from ..error_table import ERRORS, VISIB_GT_MIN, VSD_DELTA, VSD_TAUS
-from ..errors import PoseError
 from ..metrics import CHUNK, Symmetries
 from .dataset import EvalDataset, ImageTruth
 from .results import Estimates
@@ -147,10 +146,7 @@ def _pairs(estimates: Estimates, dataset: EvalDataset, top: dict[tuple[int, int,
     for scene, by_image in sorted(by_scene.items()):
         images = dataset.scene(scene)
         for image, wanted in sorted(by_image.items()):
-            if image not in images:
-                raise PoseError(str(dataset.scene_path(scene, "scene_gt")),
-                                f"has no image {image}, which the targets name")
-            truth, before = images[image], len(rows)
+            truth, before = dataset.image_truth(images, scene, image), len(rows)
             valid = _valid(truth, wanted, visib_gt_min)
             for g, obj in enumerate(truth.obj_id.tolist()):
                 valid_count[(scene, obj)] = valid_count.get((scene, obj), 0) + int(valid[g])
