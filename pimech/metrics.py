@@ -174,9 +174,8 @@ class _AngleErrors:
 
     terms: tuple[NDArray[np.float64], ...]
     formula: Callable[..., NDArray[np.float64]]
-    #: ``lower(lo, hi, *terms)``: (N, n) lower bounds of the squared errors over [lo, hi] (N, 1);
-    #: ``None``: none known, the minimum found is not certified.
-    lower: Callable[..., NDArray[np.float64]] | None = None
+    #: ``lower(lo, hi, *terms)``: (N, n) lower bounds of the squared errors over [lo, hi] (N, 1).
+    lower: Callable[..., NDArray[np.float64]]
 
     def __call__(self, theta: NDArray[np.float64]) -> NDArray[np.float64]:
         """(N, n) squared errors at the angles ``theta`` (N,)."""
@@ -185,7 +184,6 @@ class _AngleErrors:
     def bound(self, lo: NDArray[np.float64], hi: NDArray[np.float64]) -> NDArray[np.float64]:
         """(N,) a lower bound of the largest error over [lo, hi] (N,): the largest of the points'
         lower bounds (the largest error is at least each point's)."""
-        assert self.lower is not None
         return self.lower(lo[:, None], hi[:, None], *self.terms).max(axis=1)
 
     def rows(self, rows: NDArray[np.intp] | NDArray[np.bool_]) -> _AngleErrors:
@@ -265,8 +263,6 @@ def _certified(errors: _AngleErrors, theta: NDArray[np.float64], best: NDArray[n
     past it nothing counts) may hold a lower minimum, a basin narrower than the grid; such cells
     are halved and bounded again, their midpoints tried, and golden section searches those
     left, so no basin is missed beyond the last cells' bound."""
-    if errors.lower is None:
-        return theta, best
     slack = 1e-9 * np.abs(best) + 1e-12  # the bound and the value agree to rounding at the minimum
     searched = theta % (2 * np.pi)  # the basin already located (to 1e-10 rad)
     pose, lo = _cells_below(errors, np.minimum(best, cap) - slack)
@@ -325,7 +321,7 @@ def _min_over_angle(errors: _AngleErrors, first: NDArray[np.intp], cap: NDArray[
         return _certified(errors, theta, value, cap)[1]
     points = np.broadcast_to(first, (n, len(first)))
     # the poses this symmetry may improve: a bound below the others' best somewhere
-    rows = (np.arange(n) if errors.lower is None or np.isinf(cap).all()
+    rows = (np.arange(n) if np.isinf(cap).all()
             else np.unique(_cells_below(errors.points(points), cap)[0]))
     part, points = errors.rows(rows), points[rows]
     added, values = points, np.full((len(rows), len(_GRID)), -np.inf)
