@@ -24,30 +24,44 @@ LABEL io.pimech.stage="build"
 # /run/secrets/pip_cert (Docker BuildKit and Podman alike), or by any other
 # mount the builder offers; it is never stored in the image.
 ARG PIP_CERT=""
-ARG SOURCE_DIGEST=""
 ENV DEBIAN_FRONTEND=noninteractive PYTHONDONTWRITEBYTECODE=1 PIP_NO_CACHE_DIR=1 \
     PIP_DISABLE_PIP_VERSION_CHECK=1 NUMBA_CACHE_DIR=/opt/pimech-numba
 
-# Only the service's runtime extras; Open3D's CPU-only wheel (no CUDA). numba's compiled kernels
-# and JSON scanner go into NUMBA_CACHE_DIR: a container starts on them, and does not compile them
-# on its first start.
+# 1. The requirements: only the service's runtime extras, Open3D's CPU-only wheel (no CUDA). This
+# layer is rebuilt only when what decides them changes (REQUIREMENTS_DIGEST: pyproject.toml and
+# bootstrap.sh), not with every change of pimech's sources.
+ARG REQUIREMENTS_DIGEST=""
+RUN --mount=type=bind,target=/mnt/pimech-src --mount=type=secret,id=pip_cert,required=false \
+    set -eu; echo "requirements ${REQUIREMENTS_DIGEST:-unknown}"; \
+    if [ -z "${PIP_CERT}" ]; then unset PIP_CERT; fi; \
+    mkdir -p /tmp/pimech-build/scripts; \
+    cp /mnt/pimech-src/pyproject.toml /mnt/pimech-src/README.md /tmp/pimech-build/; \
+    cp /mnt/pimech-src/scripts/bootstrap.sh /tmp/pimech-build/scripts/; \
+    PIMECH_VENV=/opt/pimech PIMECH_EXTRAS=service,arrow PIMECH_EDITABLE=0 PIMECH_OPEN3D=open3d-cpu \
+        PIMECH_PROJECT=0 PYTHON=python3 bash /tmp/pimech-build/scripts/bootstrap.sh; \
+    rm -rf /tmp/pimech-build
+
+# 2. pimech itself (SOURCE_DIGEST), its numba kernels compiled into NUMBA_CACHE_DIR (a container
+# starts on them, and does not compile them on its first start), then the venv pruned to what the
+# service loads: docker/prune.py uninstalls what only Open3D's web viewer needs and keeps Plotly's
+# bundle alone. The rest the service never loads (measured, MB): Open3D's GUI resources (42), its
+# TensorFlow and PyTorch ops (35) and ML/notebook/example trees (8); pyarrow's Flight, S3, GCS
+# and Azure libraries and their modules (76: pimech reads Arrow IPC and Parquet), C++
+# headers, tests; every package's tests; pip and setuptools (24). libGL and libEGL (glvnd's
+# dispatchers, which Open3D links) are kept apart: the final stage takes them without the Mesa
+# stack (LLVM, z3, ICU, DRI drivers: 190 MB), which only a GL context would load, and pimech
+# creates none.
+ARG SOURCE_DIGEST=""
 RUN --mount=type=bind,target=/mnt/pimech-src --mount=type=secret,id=pip_cert,required=false \
     set -eu; echo "sources ${SOURCE_DIGEST:-unknown}"; \
     if [ -z "${PIP_CERT}" ]; then unset PIP_CERT; fi; \
-    mkdir -p /tmp/pimech-build/scripts; \
+    mkdir -p /tmp/pimech-build; \
     cp -r /mnt/pimech-src/pyproject.toml /mnt/pimech-src/README.md /mnt/pimech-src/pimech \
         /mnt/pimech-src/service /tmp/pimech-build/; \
-    cp /mnt/pimech-src/scripts/bootstrap.sh /tmp/pimech-build/scripts/; \
-    PIMECH_VENV=/opt/pimech PIMECH_EXTRAS=service,arrow PIMECH_EDITABLE=0 PIMECH_OPEN3D=open3d-cpu \
-        PYTHON=python3 bash /tmp/pimech-build/scripts/bootstrap.sh
-
-# What the service never loads (measured, MB): Open3D's GUI resources (42), its TensorFlow and
-# PyTorch ops (35) and ML/notebook/example trees (8); pyarrow's Flight, S3, GCS and Azure
-# libraries and their modules (76: pimech reads Arrow IPC and Parquet), C++ headers, tests;
-# every package's tests; pip and setuptools (24). libGL and libEGL (glvnd's dispatchers, which
-# Open3D links) are kept apart: the final stage takes them without the Mesa stack (LLVM, z3, ICU,
-# DRI drivers: 190 MB), which only a GL context would load, and pimech creates none.
-RUN set -eu; \
+    /opt/pimech/bin/python -m pip install -q --no-deps /tmp/pimech-build; \
+    /opt/pimech/bin/python -c "from pimech import poseio; poseio.load_kernels()"; \
+    /opt/pimech/bin/python /mnt/pimech-src/docker/prune.py --extras service,arrow; \
+    rm -rf /tmp/pimech-build; \
     site="$(/opt/pimech/bin/python -c 'import sysconfig; print(sysconfig.get_paths()["purelib"])')"; \
     cd "$site/open3d"; rm -rf resources open3d_tf_ops.so open3d_torch_ops.so _ml3d examples labextension \
         nbextension agent_skills; \
@@ -61,7 +75,8 @@ RUN set -eu; \
     cp -aL "/usr/lib/$multiarch"/libGL.so.1 "/usr/lib/$multiarch"/libEGL.so.1 "/usr/lib/$multiarch"/libGLX.so.0 \
         "/usr/lib/$multiarch"/libGLdispatch.so.0 /opt/pimech-gl/; \
     rm -f /opt/pimech/.pimech-installed; \
-    LD_LIBRARY_PATH=/opt/pimech-gl /opt/pimech/bin/python -c "import open3d, pyarrow.ipc, pyarrow.parquet, pimech, pimech_service.main"
+    LD_LIBRARY_PATH=/opt/pimech-gl /opt/pimech/bin/python -c \
+        "import pyarrow.ipc, pyarrow.parquet, pimech, pimech_service.main; from pimech._open3d import load_open3d; load_open3d()"
 
 # ---------------------------------------------------------------- final stage
 FROM ${BASE}
@@ -85,7 +100,7 @@ RUN set -eu; \
 COPY --from=build /opt/pimech /opt/pimech
 COPY --from=build /opt/pimech-gl /opt/pimech-gl
 COPY --from=build --chown=10001:10001 /opt/pimech-numba /opt/pimech-numba
-RUN /opt/pimech/bin/python -c "import open3d, pimech, pimech_service.main"
+RUN /opt/pimech/bin/python -c "import pimech, pimech_service.main; from pimech._open3d import load_open3d; load_open3d()"
 
 USER pimech
 WORKDIR /var/lib/pimech

@@ -6,7 +6,9 @@
 # Environment: PYTHON (interpreter), PIMECH_VENV (default .venv),
 # PIMECH_EXTRAS, PIMECH_EDITABLE=0 (a plain install, for images),
 # PIMECH_OPEN3D=open3d-cpu (Open3D's CPU-only wheel: the same module, a
-# third of the size), PIMECH_WITH_REDIS/BROWSER/CONTAINER=1 (test tools).
+# third of the size), PIMECH_PROJECT=0 (with open3d-cpu: the requirements
+# only, pimech installed later, as the image's own layer),
+# PIMECH_WITH_REDIS/BROWSER/CONTAINER=1 (test tools).
 # pip itself honours PIP_CERT (a CA bundle) and PIP_INDEX_URL.
 set -euo pipefail
 cd "$(dirname "${BASH_SOURCE[0]}")/.."
@@ -66,6 +68,7 @@ if [ ! -f "$stamp" ] || [ pyproject.toml -nt "$stamp" ] || [ "$(cat "$stamp")" !
         fresh=(--force-reinstall --no-deps "$open3d")
     fi
     if [ "$open3d" = open3d ]; then
+        [ "${PIMECH_PROJECT:-1}" = 1 ] || { echo "bootstrap: PIMECH_PROJECT=0 needs PIMECH_OPEN3D=open3d-cpu" >&2; exit 2; }
         "${pip[@]}" "${editable[@]}" ".[$extras]"
         [ "${#fresh[@]}" = 0 ] || "${pip[@]}" "${fresh[@]}"
     else
@@ -97,13 +100,13 @@ for requirement in map(Requirement, requires(sys.argv[1]) or []):
 PY
         )
         "${pip[@]}" "${others[@]}"
-        "${pip[@]}" --no-deps "${editable[@]}" .
+        [ "${PIMECH_PROJECT:-1}" = 0 ] || "${pip[@]}" --no-deps "${editable[@]}" .
     fi
     echo "$open3d" > "$stamp"
 fi
 # numba compiles pimech's kernels once per install (tens of seconds), into its
 # cache: here, not in the first service start or the first large conversion. A no-op when cached.
-"$venv/bin/python" -c "from pimech import poseio; poseio.load_kernels()" 2>/dev/null \
+[ "${PIMECH_PROJECT:-1}" = 0 ] || "$venv/bin/python" -c "from pimech import poseio; poseio.load_kernels()" 2>/dev/null \
     || echo "bootstrap: numba's kernels not compiled now (they compile on first use)" >&2
 case "$venv" in /*) ;; *) venv="$PWD/$venv" ;; esac
 export PATH="$venv/bin:$PATH"

@@ -90,11 +90,13 @@ default_ca_bundle() {
     if [ -z "$certifi" ] || ! cmp -s "$HOST_CA" "$certifi"; then echo "$HOST_CA"; fi
 }
 
-# What the image is built from (.dockerignore lets in the same files).
-source_digest() {
-    find pyproject.toml README.md pimech service scripts/bootstrap.sh -type f -not -path '*/__pycache__/*' -print0 \
-        | sort -z | xargs -0 sha256sum | sha256sum | cut -c1-16
+# A digest of files (.dockerignore lets in the same ones): the requirements' layer is rebuilt when
+# pyproject.toml or bootstrap.sh change, pimech's own layer when anything does.
+digest_of() {
+    find "$@" -type f -not -path '*/__pycache__/*' -print0 | sort -z | xargs -0 sha256sum | sha256sum | cut -c1-16
 }
+source_digest() { digest_of pyproject.toml README.md pimech service scripts/bootstrap.sh docker/prune.py; }
+requirements_digest() { digest_of pyproject.toml scripts/bootstrap.sh; }
 
 cmd_build() {
     local base="$DEFAULT_BASE" ca="auto"
@@ -112,7 +114,7 @@ cmd_build() {
     [ -z "$ca" ] || [ -r "$ca" ] || die "--ca-bundle $ca: no such readable file"
     base="$(resolve_base "$base")"
     local args=(build --network host -f docker/Dockerfile -t "$tag" --build-arg "BASE=$base"
-                --build-arg "SOURCE_DIGEST=$(source_digest)")
+                --build-arg "REQUIREMENTS_DIGEST=$(requirements_digest)" --build-arg "SOURCE_DIGEST=$(source_digest)")
     # A build secret: mounted for the one step that runs pip, in no layer.
     [ -z "$ca" ] || args+=(--secret "id=pip_cert,src=$(readlink -f "$ca")" --build-arg "PIP_CERT=$CA_IN_BUILD")
     # HEALTHCHECK exists only in Docker-format images (OCI drops it).
@@ -217,6 +219,12 @@ cmd_test() {
     [ "$first" = 201 ] || die "test: upload to replica A answered $first, not 201"
     [ "$second" = 200 ] || die "test: the same upload to replica B answered $second, not 200 (shared cache)"
     say "upload: 201 on A, 200 from the shared Redis cache on B"
+    # The image keeps Plotly's bundle alone (docker/prune.py): the report page still draws.
+    local bundle
+    bundle="$(curl -s -o /dev/null -w '%{http_code} %{size_download}' "http://127.0.0.1:$port_a/static/plotly.min.js")"
+    [ "${bundle% *}" = 200 ] && [ "${bundle#* }" -gt 1000000 ] \
+        || die "test: Plotly's bundle answered '$bundle', not 200 and its megabytes"
+    say "the report page's Plotly bundle is served (${bundle#* } bytes)"
 
     local uid
     for name in "$a" "$b"; do

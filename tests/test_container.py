@@ -64,7 +64,7 @@ def test_two_replicas_share_redis_run_unprivileged_and_stop_on_sigterm() -> None
     log = done.stderr[-4000:]
     assert done.returncode == 0, log
     # What the script checked, each on its own line.
-    for line in ("upload: 201 on A, 200 from the shared Redis cache on B", "not root",
+    for line in ("upload: 201 on A, 200 from the shared Redis cache on B", "Plotly bundle is served", "not root",
                  "health check probes PIMECH_PORT", "no CA bundle, sources or package lists",
                  "stopped cleanly", "test passed"):
         assert line in done.stderr, log

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import base64
 import html
+import importlib.util
 import json
 from importlib import resources
 from pathlib import Path
@@ -81,10 +82,12 @@ def _asset(name: str) -> str:
 
 
 def plotly_js_path() -> Path:
-    """Plotly's bundle, as the ``plotly`` package ships it."""
-    import plotly
-
-    return Path(plotly.__file__).parent / "package_data" / "plotly.min.js"
+    """Plotly's bundle, as the ``plotly`` package ships it: found, not imported (none of
+    Plotly's Python runs, so an install may keep the bundle alone: docker/prune.py)."""
+    spec = importlib.util.find_spec("plotly")
+    if spec is None or not spec.submodule_search_locations:
+        raise ModuleNotFoundError("plotly is not installed: its bundle draws the report page")
+    return Path(spec.submodule_search_locations[0]) / "package_data" / "plotly.min.js"
 
 
 def script_text(name: str = "page") -> str:
