@@ -18,6 +18,8 @@ Directions are unit vectors in model coordinates; duplicates (within
 
 from __future__ import annotations
 
+import weakref
+
 import numpy as np
 from numpy.typing import NDArray
 
@@ -106,7 +108,21 @@ def twofold_candidates(geometry: Geometry, frame: Frame, normals: NDArray[np.flo
     return unique_directions(dirs)
 
 
-def critical_directions(selector: FrameSelector, starts: int = 240) -> NDArray[np.float64]:
+#: Each selector's critical directions: the appearance convention's two decisions (shape first,
+#: then colour) and a close call's reruns ask for them again (0.1-0.15 s for a 20k-point cloud).
+_CRITICAL: weakref.WeakKeyDictionary[FrameSelector, NDArray[np.float64]] = weakref.WeakKeyDictionary()
+
+
+def critical_directions(selector: FrameSelector) -> NDArray[np.float64]:
+    """:func:`find_critical_directions` of ``selector``, found once (read-only)."""
+    if selector not in _CRITICAL:
+        found = find_critical_directions(selector)
+        found.flags.writeable = False
+        _CRITICAL[selector] = found
+    return _CRITICAL[selector]
+
+
+def find_critical_directions(selector: FrameSelector, starts: int = 240) -> NDArray[np.float64]:
     """Critical points of the spherical mass profile, by damped Newton on the sphere.
 
     Every rotation axis of a finite group of symmetries is a critical point of
