@@ -170,11 +170,13 @@ def test_bad_arguments_are_one_line_and_exit_2(args, message, tmp_path):
 @pytest.mark.slow
 @pytest.mark.timeout(600)
 def test_quick_run_trains_and_beats_raw_labels_on_a_cone(tmp_path):
-    out = _run("--quick", "--groups", "C_inf,C1", "--jobs", "2", "--out", str(tmp_path))
+    # 500 steps of the quick run's 800: canonical labels already win clearly there (median 13 against
+    # 38 degrees, 10-degree accuracy 0.39 against 0.04), and at half the training time.
+    out = _run("--quick", "--groups", "C_inf,C1", "--jobs", "2", "--steps", "500", "--out", str(tmp_path))
     assert out.returncode == 0, out.stderr[-2000:]
     results = json.loads((tmp_path / "results.json").read_text())
     assert results["command"] == f"python -m experiments.canonical_labels --quick --groups C_inf,C1 --jobs 2 " \
-                                 f"--out {tmp_path}"
+                                 f"--steps 500 --out {tmp_path}"
     assert results["seeds"] == [0]
     assert set(results["schemes"]) == set(schemes.SCHEMES)
     for scheme in results["schemes"].values():

@@ -10,6 +10,7 @@ kind of object, not of one file.
 from __future__ import annotations
 
 import json
+import os
 import subprocess
 import sys
 
@@ -44,9 +45,24 @@ CASES = [corpus.Sample(f, v, 1.0 if i % 2 else 30.0, "mesh") for i, f in enumera
 CASES += [corpus.Sample(f, 0, 1.0, rep) for f in corpus.FAMILIES for rep in ("cloud", "scan")]
 
 
+@pytest.fixture(scope="session")
+def corpus_cache(tmp_path_factory: pytest.TempPathFactory) -> str:
+    """A report cache every test worker shares: a corpus case is analysed once, whichever test
+    asks first (the reports are those the analysis gives: the cache is keyed by object id)."""
+    root = tmp_path_factory.getbasetemp()
+    if os.environ.get("PYTEST_XDIST_WORKER"):
+        root = root.parent  # the one folder above every worker's own
+    return f"sqlite:///{root / 'corpus-reports.sqlite3'}"
+
+
+def corpus_case(sample: corpus.Sample, cache: str):
+    """The report of one of :data:`CASES`, moved by its own motion."""
+    return pimech.analyze(moved_sample(sample, CASES.index(sample)), cache=cache)
+
+
 @pytest.mark.parametrize("sample", CASES, ids=[s.name for s in CASES])
-def test_corpus_is_resolved_without_over_claims(sample):
-    sym = pimech.analyze(moved_sample(sample, CASES.index(sample))).symmetry
+def test_corpus_is_resolved_without_over_claims(sample, corpus_cache):
+    sym = corpus_case(sample, corpus_cache).symmetry
     want = sample.family.group
     # Never more than the annotation, flagged or not: the reported group is the conservative one.
     assert can_contain(want, sym.name), (sym.name, sym.reason)
@@ -57,14 +73,16 @@ def test_corpus_is_resolved_without_over_claims(sample):
         assert set(alt["symmetries"]) == {"symmetries_discrete", "symmetries_continuous"}
 
 
-def test_details_annotators_ignore_are_rarely_flagged():
+def test_details_annotators_ignore_are_rarely_flagged(corpus_cache):
     """A flag on a detail that annotators ignore is a cost: at most a fifth of the detail kinds'
     models (the tool's review-rate target) are flagged, each kind as a mesh in both proportions,
-    moved at random, and none of them loses the annotated group for good (it is offered)."""
-    samples = [corpus.Sample(f, v, 1.0, "mesh") for f in corpus.FAMILIES if f.role == "detail" for v in (0, 1)]
+    moved at random, and none of them loses the annotated group for good (it is offered). They are
+    :data:`CASES`' meshes: analysed once for both tests."""
+    samples = [s for s in CASES if s.family.role == "detail" and s.representation == "mesh"]
+    assert len(samples) == 2 * sum(f.role == "detail" for f in corpus.FAMILIES)
     flagged = []
-    for k, sample in enumerate(samples):
-        sym = pimech.analyze(moved_sample(sample, 500 + k)).symmetry
+    for sample in samples:
+        sym = corpus_case(sample, corpus_cache).symmetry
         assert resolved(sym, sample.family.group), (sample.name, sym.name, sym.reason)
         if sym.review:
             flagged.append(sample.name)
