@@ -38,7 +38,7 @@ RUN --mount=type=bind,target=/mnt/pimech-src --mount=type=secret,id=pip_cert,req
     cp /mnt/pimech-src/pyproject.toml /mnt/pimech-src/README.md /tmp/pimech-build/; \
     cp /mnt/pimech-src/scripts/bootstrap.sh /tmp/pimech-build/scripts/; \
     PIMECH_VENV=/opt/pimech PIMECH_EXTRAS=service,arrow PIMECH_EDITABLE=0 PIMECH_OPEN3D=open3d-cpu \
-        PIMECH_PROJECT=0 PIMECH_BYTECODE=1 PYTHON=python3 bash /tmp/pimech-build/scripts/bootstrap.sh; \
+        PIMECH_PROJECT=0 PYTHON=python3 bash /tmp/pimech-build/scripts/bootstrap.sh; \
     rm -rf /tmp/pimech-build
 
 # 2. pimech itself (SOURCE_DIGEST), its numba kernels compiled into NUMBA_CACHE_DIR (a container

@@ -7,8 +7,7 @@
 # PIMECH_EXTRAS, PIMECH_EDITABLE=0 (a plain install, for images),
 # PIMECH_OPEN3D=open3d-cpu (Open3D's CPU-only wheel: the same module, a
 # third of the size), PIMECH_PROJECT=0 (with open3d-cpu: the requirements
-# only, pimech installed later, as the image's own layer), PIMECH_BYTECODE=1
-# (every module compiled at install, for a read-only venv),
+# only, pimech installed later, as the image's own layer),
 # PIMECH_WITH_REDIS/BROWSER/CONTAINER=1 (test tools).
 # pip itself honours PIP_CERT (a CA bundle) and PIP_INDEX_URL.
 set -euo pipefail
@@ -55,11 +54,9 @@ extras="${PIMECH_EXTRAS:-service,arrow,client,dask,experiments,dev}"
 open3d="${PIMECH_OPEN3D:-open3d}"
 # The stamp names the Open3D distribution installed: another one asked for reinstalls.
 if [ ! -f "$stamp" ] || [ pyproject.toml -nt "$stamp" ] || [ "$(cat "$stamp")" != "$open3d" ]; then
-    # Modules are compiled to bytecode on their first import, not all at install (28 of a fresh
-    # venv's 71 s here, most for modules nothing imports); PIMECH_BYTECODE=1 compiles them all,
-    # for a venv that stays read-only (the image's).
-    pip=("$venv/bin/python" -m pip install -q)
-    [ "${PIMECH_BYTECODE:-0}" = 1 ] || pip+=(--no-compile)
+    # pip compiles each installed module to bytecode one after another (28 of a fresh venv's 71 s
+    # here); they are compiled once everything is installed, on every core, instead.
+    pip=("$venv/bin/python" -m pip install -q --no-compile)
     "${pip[@]}" --upgrade pip
     editable=(-e)
     [ "${PIMECH_EDITABLE:-1}" = 1 ] || editable=()
@@ -107,6 +104,9 @@ PY
         "${pip[@]}" "${others[@]}"
         [ "${PIMECH_PROJECT:-1}" = 0 ] || "${pip[@]}" --no-deps "${editable[@]}" .
     fi
+    # As pip's own step, a file that does not compile is left to fail where it is imported.
+    "$venv/bin/python" -m compileall -q -j 0 \
+        "$("$venv/bin/python" -c 'import sysconfig; print(sysconfig.get_paths()["purelib"])')" >/dev/null 2>&1 || true
     echo "$open3d" > "$stamp"
 fi
 # numba compiles pimech's kernels once per install (tens of seconds), into its

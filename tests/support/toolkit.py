@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import os
+import runpy
 import subprocess
 import sys
 from pathlib import Path
@@ -18,10 +19,10 @@ if not (ROOT / "bop_toolkit_lib").is_dir():  # a checkout without CI's shared fo
                 allow_module_level=True)
 sys.path.insert(0, str(ROOT))
 
-from bop_toolkit_lib import dataset_params, misc, pose_error, pose_matching, score  # noqa: E402
+from bop_toolkit_lib import config, dataset_params, misc, pose_error, pose_matching, score  # noqa: E402
 
 __all__ = ["BOP19", "ROOT", "bop19_recalls", "bop24_scores", "dataset_params", "misc", "pose_error", "pose_matching",
-           "run_script", "score"]
+           "run_script", "run_script_here", "score"]
 
 
 def run_script(script: str, datasets: Path, results: Path, evaluation: Path, *args: str) -> None:
@@ -34,6 +35,27 @@ def run_script(script: str, datasets: Path, results: Path, evaluation: Path, *ar
                           env=env, capture_output=True, text=True, timeout=600)
     if done.returncode != 0:
         raise AssertionError(f"{script} failed ({done.returncode}):\n{done.stderr[-3000:]}")
+
+
+def run_script_here(script: str, datasets: Path, results: Path, evaluation: Path, *args: str) -> None:
+    """:func:`run_script` in this interpreter: the published script's own code (``runpy``), its
+    paths set where it reads them (``bop_toolkit_lib.config``, which reads the environment once).
+    For a script run many times over, as ``eval_bop19_pose.py`` runs ``eval_calc_scores.py`` once
+    per threshold: each fresh interpreter and the toolkit's imports cost 0.7 s of CPU."""
+    paths = {"datasets_path": str(datasets), "results_path": str(results), "eval_path": str(evaluation)}
+    saved = {name: getattr(config, name) for name in paths}, sys.argv
+    for name, value in paths.items():
+        setattr(config, name, value)
+    sys.argv = [str(ROOT / "scripts" / script), *args]
+    try:
+        runpy.run_path(sys.argv[0], run_name="__main__")
+    except SystemExit as done:
+        if done.code not in (None, 0):
+            raise AssertionError(f"{script} failed ({done.code})") from done
+    finally:
+        for name, value in saved[0].items():
+            setattr(config, name, value)
+        sys.argv = saved[1]
 
 
 def bop24_scores(datasets: Path, results: Path, evaluation: Path, name: str) -> dict[str, float]:
@@ -61,8 +83,8 @@ def bop19_recalls(datasets: Path, results: Path, evaluation: Path, name: str, er
     error_dir = Path(name.split(".")[0]) / misc.get_error_signature(error, BOP19["n_top"])
     recalls = []
     for th in BOP19["thresholds"][error]:
-        run_script("eval_calc_scores.py", datasets, results, evaluation, f"--error_dir_paths={error_dir}", *common,
-                   f"--visib_gt_min={BOP19['visib_gt_min']}", f"--correct_th_{error}={th}")
+        run_script_here("eval_calc_scores.py", datasets, results, evaluation, f"--error_dir_paths={error_dir}",
+                        *common, f"--visib_gt_min={BOP19['visib_gt_min']}", f"--correct_th_{error}={th}")
         signature = misc.get_score_signature([th], BOP19["visib_gt_min"])
         recalls.append(json.loads((evaluation / error_dir / f"scores_{signature}.json").read_text())["recall"])
     return recalls
