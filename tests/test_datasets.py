@@ -49,10 +49,12 @@ def dataset(tmp_path_factory):
 
 @pytest.fixture(scope="module")
 def converted(dataset, tmp_path_factory):
+    # One report cache for the three conversions: the first analyses the models, the others read them.
+    cache = f"sqlite:///{tmp_path_factory.mktemp('reports') / 'cache.sqlite3'}"
     out = {}
     for target, frame in (("principal", None), ("canonical", None), ("canonical", "principal")):
         dest = tmp_path_factory.mktemp(f"{target}_{frame}")
-        args = ["bop", "convert", str(dataset), str(dest), "--to", target, "--jobs", "2", "--cache", "off",
+        args = ["bop", "convert", str(dataset), str(dest), "--to", target, "--jobs", "2", "--cache", cache,
                 "--quiet"] + (["--frame", frame] if frame else [])
         code, stdout, err = run(*args)
         assert code == 0, err
