@@ -12,6 +12,10 @@ if ! redis-cli -h 127.0.0.1 -p 6379 ping >/dev/null 2>&1; then
 fi
 
 ruff check pimech service tests benchmarks scripts experiments
+# The project's own modules compiled once, on every core: where PYTHONDONTWRITEBYTECODE is set (as
+# on this machine) no process caches them, and each of the suite's hundreds of interpreters would
+# compile them from source again (0.25 s of CPU each to import the service and the CLI).
+python -m compileall -q -j 0 pimech service tests benchmarks experiments >/dev/null
 mypy
 # The slowest 20 tests are listed at the end. The fast lane: bash scripts/test.sh -m "not slow".
 python -m pytest -n "${PIMECH_TEST_WORKERS:-2}" --dist worksteal -q --durations=20 "$@"
