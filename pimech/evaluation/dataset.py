@@ -218,11 +218,10 @@ class EvalDataset:
 
     def scene(self, scene: int) -> dict[int, ImageTruth]:
         """Every image of a scene that its three files describe."""
-        files = self.files(scene)
-        gt_path, info_path, camera_path = (self.split_dir / f"{scene:06d}" / files.name(n)
+        gt_path, info_path, camera_path = (self.scene_path(scene, n)
                                            for n in ("scene_gt", "scene_gt_info", "scene_camera"))
         gt, info, camera = (read_id_map(p, "image") for p in (gt_path, info_path, camera_path))
-        width = files.width or self.image_width
+        width = self.files(scene).width or self.image_width
         images = {}
         for image, records in gt.items():
             where = f"{gt_path}: image {image}"
