@@ -74,9 +74,7 @@ RUN --mount=type=bind,target=/mnt/pimech-src --mount=type=secret,id=pip_cert,req
     mkdir -p /opt/pimech-gl; \
     cp -aL "/usr/lib/$multiarch"/libGL.so.1 "/usr/lib/$multiarch"/libEGL.so.1 "/usr/lib/$multiarch"/libGLX.so.0 \
         "/usr/lib/$multiarch"/libGLdispatch.so.0 /opt/pimech-gl/; \
-    rm -f /opt/pimech/.pimech-installed; \
-    LD_LIBRARY_PATH=/opt/pimech-gl /opt/pimech/bin/python -c \
-        "import pyarrow.ipc, pyarrow.parquet, pimech, pimech_service.main; from pimech._open3d import load_open3d; load_open3d()"
+    rm -f /opt/pimech/.pimech-installed
 
 # ---------------------------------------------------------------- final stage
 FROM ${BASE}
@@ -100,7 +98,11 @@ RUN set -eu; \
 COPY --from=build /opt/pimech /opt/pimech
 COPY --from=build /opt/pimech-gl /opt/pimech-gl
 COPY --from=build --chown=10001:10001 /opt/pimech-numba /opt/pimech-numba
-RUN /opt/pimech/bin/python -c "import pimech, pimech_service.main; from pimech._open3d import load_open3d; load_open3d()"
+# Everything pruned above was never loaded: the service, pyarrow's readers and Open3D (as pimech
+# loads it) import here, without the Mesa stack, and the report page's Plotly bundle is there.
+RUN /opt/pimech/bin/python -c "import pyarrow.ipc, pyarrow.parquet, pimech_service.main; \
+from pimech._open3d import load_open3d; from pimech.view import plotly_js_path; \
+load_open3d(); assert plotly_js_path().is_file(), plotly_js_path()"
 
 USER pimech
 WORKDIR /var/lib/pimech

@@ -11,8 +11,9 @@ Two things installed with the service's requirements are never loaded by it:
   none of Plotly's modules, so the bundle alone is kept, and nothing only Plotly requires.
 
 What stays is the closure of pimech's own requirements with the extras the image installs, less
-those two edges. The script then imports the service and Open3D (as pimech does) in a fresh
-interpreter and checks the bundle, so an import that this leaves out fails the build, not a request.
+those two edges. The Dockerfile's final stage then imports the service, pyarrow's readers and Open3D
+(as pimech does) and checks the bundle, so an import that this leaves out fails the build, not a
+request.
 """
 
 from __future__ import annotations
@@ -36,9 +37,6 @@ SAME_MODULE = {"open3d": ("open3d", "open3d-cpu")}
 PLOTLY_KEPT = "package_data/plotly.min.js"
 #: Never uninstalled: the installer, which the Dockerfile removes itself after this script.
 INSTALLER = frozenset({"pip", "setuptools", "wheel"})
-#: Run in a fresh interpreter once the venv is pruned: the service imports, and its page's bundle is there.
-CHECK = ("import pimech_service.main; from pimech._open3d import load_open3d; from pimech.view import plotly_js_path; "
-         "load_open3d(); assert plotly_js_path().is_file(), plotly_js_path()")
 
 
 def canonical(name: str) -> str:
@@ -96,13 +94,12 @@ def main() -> None:
     parser.add_argument("--extras", default="service,arrow", help="the extras the image installs")
     args = parser.parse_args()
     keep = needed("pimech", set(args.extras.split(",")))
-    installed = {canonical(d.metadata["Name"]) for d in distributions()}
-    unneeded = sorted(installed - keep - INSTALLER)
+    present = {canonical(d.metadata["Name"]) for d in distributions()}
+    unneeded = sorted(present - keep - INSTALLER)
     if unneeded:
         subprocess.run([sys.executable, "-m", "pip", "uninstall", "-q", "-y", *unneeded], check=True)
     print(f"prune: uninstalled {len(unneeded)} distributions the service never loads: {' '.join(unneeded)}")
     bundle_only(distribution("plotly"))
-    subprocess.run([sys.executable, "-c", CHECK], check=True)
 
 
 if __name__ == "__main__":
